@@ -1,0 +1,31 @@
+# engine: the adaptive mesh and its operators; depends on nothing of the project.
+add_library(sculpt_engine STATIC
+  engine/errors.cpp
+  engine/mesh/adaptive_mesh.cpp
+  engine/mesh/invariants.cpp
+  engine/mesh/mesh_io.cpp
+  engine/mesh/primitives.cpp
+  engine/spatial/chunk_index.cpp
+  engine/ops/domain.cpp
+  engine/ops/sculpt.cpp
+  engine/ops/subdivide.cpp
+  engine/ops/decimate.cpp
+  engine/ops/flip.cpp
+  engine/ops/relax.cpp
+  engine/pipeline.cpp
+  engine/history.cpp
+  engine/sculptor.cpp)
+target_include_directories(sculpt_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sculpt_engine PUBLIC OpenMeshCore)
+target_compile_definitions(sculpt_engine PUBLIC _USE_MATH_DEFINES)
+
+# replay: stroke files (proto3 JSON Lines) -> engine events, and the offline runner.
+add_library(sculpt_replay STATIC
+  replay/stroke_file.cpp
+  replay/base_mesh.cpp
+  replay/replay.cpp)
+target_include_directories(sculpt_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sculpt_replay PUBLIC sculpt_engine sculpt_proto)
+
+add_executable(sculpt-server main.cpp)
+target_link_libraries(sculpt-server PRIVATE sculpt_replay)

@@ -1,0 +1,52 @@
+#pragma once
+// What a caller asks of the engine: brush settings for a stroke and the dabs along it.
+// Plain values, independent of the wire format (proto/ is converted to these in one place).
+
+#include <cstdint>
+
+#include "engine/mesh/trimesh.h"
+
+namespace sculpt::engine {
+
+enum class BrushTool : std::uint8_t {
+  kDraw,       // displace along the brush area normal
+  kClay,       // raise toward a plane above the brush area
+  kCrease,     // carve along the normal and pinch toward the centre (sharper falloff)
+  kSmooth,     // Laplacian smoothing toward the 1-ring centroid
+  kInflate,    // displace along each vertex's own normal
+  kFlatten,    // pull toward the brush area plane
+  kPinch,      // pull tangentially toward the brush centre
+  kGrab,       // move the region grabbed at the first dab with the cursor
+  kSnakeHook,  // drag the region under the previous dab to the current one, refining
+};
+inline constexpr int kBrushToolCount = 9;
+
+enum class DetailMode : std::uint8_t {
+  kConstant,       // detail_size is a world length
+  kRelative,       // detail_size is in pixels; the dab gives the world size of one pixel
+  kBrushRelative,  // detail_size is a fraction of the brush radius
+};
+
+struct BrushSettings {
+  BrushTool tool = BrushTool::kDraw;
+  float radius_world = 0.1f;    // brush sphere radius, world units, > 0
+  float strength = 0.5f;        // 0..1
+  bool invert = false;          // push instead of pull (meaning per tool)
+  DetailMode detail_mode = DetailMode::kConstant;
+  float detail_size = 0.01f;    // target edge length; unit per detail_mode, > 0
+  bool mirror[3] = {false, false, false};  // X/Y/Z mirror symmetry about the origin planes
+  bool topology = true;         // dynamic topology (subdivide/decimate/relax) on
+};
+
+// One dab: either a surface point with its normal, or a ray the engine picks against its
+// own mesh (first hit). A ray that misses changes nothing.
+struct Dab {
+  enum class Kind : std::uint8_t { kSurfacePoint, kRay };
+  Kind kind = Kind::kSurfacePoint;
+  Vec3 position{0.0f};   // surface point, or ray origin
+  Vec3 direction{0.0f};  // surface normal, or ray direction (need not be unit length)
+  float pressure = 1.0f;          // 0..1
+  float pixel_size_world = 0.0f;  // world size of one pixel at the dab; kRelative needs > 0
+};
+
+}  // namespace sculpt::engine

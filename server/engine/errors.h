@@ -1,0 +1,46 @@
+#pragma once
+// Typed errors at the engine boundary (STYLE.md, "Errors in three layers", layer 2).
+// A caller mistake is validated once, up front, and reported here; a rejected call changes
+// nothing. net/ maps the codes to gRPC statuses.
+
+#include <string>
+#include <utility>
+
+namespace sculpt::engine {
+
+enum class ErrorCode {
+  kOk = 0,
+  kInvalidArgument,     // NaN/infinite numbers, radius out of range, unknown enum values
+  kFailedPrecondition,  // a dab outside a begun stroke, undo during a stroke
+  kNotFound,            // unknown file
+  kResourceExhausted,   // a mesh beyond the face limit
+};
+
+class Status {
+ public:
+  Status() = default;
+  Status(ErrorCode code, std::string message) : code_(code), message_(std::move(message)) {}
+  static Status ok() { return {}; }
+
+  bool is_ok() const { return code_ == ErrorCode::kOk; }
+  explicit operator bool() const { return is_ok(); }
+  ErrorCode code() const { return code_; }
+  const std::string& message() const { return message_; }
+
+ private:
+  ErrorCode code_ = ErrorCode::kOk;
+  std::string message_;
+};
+
+inline Status invalid_argument(std::string m) { return {ErrorCode::kInvalidArgument, std::move(m)}; }
+inline Status failed_precondition(std::string m) {
+  return {ErrorCode::kFailedPrecondition, std::move(m)};
+}
+inline Status not_found(std::string m) { return {ErrorCode::kNotFound, std::move(m)}; }
+inline Status resource_exhausted(std::string m) {
+  return {ErrorCode::kResourceExhausted, std::move(m)};
+}
+
+const char* error_code_name(ErrorCode code);
+
+}  // namespace sculpt::engine

@@ -1,0 +1,88 @@
+#include "engine/ops/domain.h"
+
+#include <algorithm>
+
+namespace sculpt::engine {
+
+void select_sculpt_domain(AdaptiveMesh& mesh, const Vec3& center, float radius, FaceSet& out) {
+  out.reset(mesh);
+  mesh.faces_in_sphere(center, radius, out.faces);
+  for (FaceHandle f : out.faces) mesh.set_face_mark(f, out.mark);
+}
+
+int select_subdivision_domain(AdaptiveMesh& mesh, const FaceSet& sculpt,
+                              const DomainOptions& options, FaceSet& out) {
+  const TriMesh& m = mesh.mesh();
+  out.reset(mesh);
+  for (FaceHandle f : sculpt.faces) out.insert(mesh, f);
+
+  // the rim: vertices of the sculpt domain with a face outside it
+  const std::uint32_t seen = mesh.new_mark();
+  std::vector<VertexHandle> ring, next;
+  for (FaceHandle f : sculpt.faces) {
+    for (auto v : m.fv_range(f)) {
+      if (mesh.vertex_marked(v, seen)) continue;
+      mesh.set_vertex_mark(v, seen);
+      for (auto g : m.vf_range(v)) {
+        if (!sculpt.contains(mesh, g)) {
+          ring.push_back(v);
+          break;
+        }
+      }
+    }
+  }
+  // poles inside the sculpt domain are treated as well: walk the rim outward pole_rings
+  // rings, collecting every vertex reached (domain vertices are already marked seen)
+  std::vector<VertexHandle> candidates = ring;
+  for (int r = 0; r < options.pole_rings; ++r) {
+    next.clear();
+    for (VertexHandle v : ring) {
+      for (auto u : m.vv_range(v)) {
+        if (mesh.vertex_marked(u, seen)) continue;
+        mesh.set_vertex_mark(u, seen);
+        next.push_back(u);
+      }
+    }
+    candidates.insert(candidates.end(), next.begin(), next.end());
+    ring.swap(next);
+  }
+  // interior domain vertices can be poles too
+  for (FaceHandle f : sculpt.faces)
+    for (auto v : m.fv_range(f)) candidates.push_back(v);
+  std::sort(candidates.begin(), candidates.end());
+  candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+
+  int poles = 0;
+  for (VertexHandle v : candidates) {
+    if (static_cast<int>(m.valence(v)) <= options.pole_valence) continue;
+    ++poles;
+    for (auto f : m.vf_range(v)) out.insert(mesh, f);
+  }
+  std::sort(out.faces.begin(), out.faces.end());
+  return poles;
+}
+
+void interior_vertices(AdaptiveMesh& mesh, const FaceSet& domain, std::vector<VertexHandle>& out) {
+  const TriMesh& m = mesh.mesh();
+  out.clear();
+  const std::uint32_t seen = mesh.new_mark();
+  for (FaceHandle f : domain.faces) {
+    if (m.status(f).deleted()) continue;
+    for (auto v : m.fv_range(f)) {
+      if (mesh.vertex_marked(v, seen)) continue;
+      mesh.set_vertex_mark(v, seen);
+      if (m.is_boundary(v)) continue;
+      bool inside = true;
+      for (auto g : m.vf_range(v)) {
+        if (!domain.contains(mesh, g)) {
+          inside = false;
+          break;
+        }
+      }
+      if (inside) out.push_back(v);
+    }
+  }
+  std::sort(out.begin(), out.end());
+}
+
+}  // namespace sculpt::engine

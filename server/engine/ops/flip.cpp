@@ -1,0 +1,86 @@
+#include "engine/ops/flip.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "engine/mesh/geometry.h"
+
+namespace sculpt::engine {
+
+namespace {
+
+int target_valence(const TriMesh& m, VertexHandle v) { return m.is_boundary(v) ? 4 : 6; }
+
+// The two triangles an edge flip would create must face the way the old pair does and
+// must not be worse shaped than the old pair or than kMinAngle (no slivers, no collinear
+// triangles, which an absolute area test misses in float).
+constexpr float kMinAngle = 25.0f * static_cast<float>(M_PI) / 180.0f;
+
+bool flip_keeps_shape(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot) {
+  const TriMesh& m = mesh.mesh();
+  const HalfedgeHandle o = m.opposite_halfedge_handle(h);
+  const Vec3 a = m.point(m.to_vertex_handle(h)), b = m.point(m.to_vertex_handle(o));
+  const Vec3 c = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
+  const Vec3 d = m.point(m.to_vertex_handle(m.next_halfedge_handle(o)));
+  // old faces (b, a, c) and (a, b, d); OpenMesh's flip makes (c, d, a) and (d, c, b)
+  const Vec3 o1 = area_vector(b, a, c), o2 = area_vector(a, b, d);
+  const Vec3 n1 = area_vector(c, d, a), n2 = area_vector(d, c, b);
+  const float lo1 = o1.norm(), lo2 = o2.norm(), l1 = n1.norm(), l2 = n2.norm();
+  if (lo1 <= 0.0f || lo2 <= 0.0f || l1 <= 0.0f || l2 <= 0.0f) return false;
+  // each new face agrees with each old face
+  for (const auto& [n, l] : {std::pair{n1, l1}, std::pair{n2, l2}})
+    for (const auto& [o, lo] : {std::pair{o1, lo1}, std::pair{o2, lo2}})
+      if (OpenMesh::dot(n, o) < min_dot * l * lo) return false;
+  // nor fold against the faces around the quad
+  if (!mesh.flip_keeps_surface(m.edge_handle(h))) return false;
+  const float angle_old = std::min(min_angle(b, a, c), min_angle(a, b, d));
+  const float angle_new = std::min(min_angle(c, d, a), min_angle(d, c, b));
+  return angle_new >= std::min(angle_old, kMinAngle);
+}
+
+}  // namespace
+
+FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, const FlipOptions& options) {
+  const TriMesh& m = mesh.mesh();
+  FlipStats stats;
+  std::vector<EdgeHandle> edges;
+  for (int round = 0; round < options.rounds; ++round) {
+    edges.clear();
+    const std::uint32_t seen = mesh.new_mark();
+    for (FaceHandle f : domain.faces) {
+      if (m.status(f).deleted()) continue;
+      for (auto h : m.fh_range(f)) {
+        const EdgeHandle e = m.edge_handle(h);
+        if (mesh.edge_marked(e, seen)) continue;
+        mesh.set_edge_mark(e, seen);
+        const FaceHandle g = m.opposite_face_handle(h);
+        if (g.is_valid() && domain.contains(mesh, g)) edges.push_back(e);
+      }
+    }
+    std::sort(edges.begin(), edges.end());
+    std::size_t flipped = 0;
+    for (EdgeHandle e : edges) {
+      if (m.status(e).deleted() || m.is_boundary(e)) continue;
+      const HalfedgeHandle h = m.halfedge_handle(e, 0), o = m.halfedge_handle(e, 1);
+      const VertexHandle a = m.to_vertex_handle(h), b = m.to_vertex_handle(o);
+      const VertexHandle c = m.to_vertex_handle(m.next_halfedge_handle(h));
+      const VertexHandle d = m.to_vertex_handle(m.next_halfedge_handle(o));
+      const int va = static_cast<int>(m.valence(a)) - target_valence(m, a);
+      const int vb = static_cast<int>(m.valence(b)) - target_valence(m, b);
+      const int vc = static_cast<int>(m.valence(c)) - target_valence(m, c);
+      const int vd = static_cast<int>(m.valence(d)) - target_valence(m, d);
+      const int before = va * va + vb * vb + vc * vc + vd * vd;
+      const int after = (va - 1) * (va - 1) + (vb - 1) * (vb - 1) + (vc + 1) * (vc + 1) +
+                        (vd + 1) * (vd + 1);
+      if (after >= before) continue;
+      if (!flip_keeps_shape(mesh, h, options.min_normal_dot)) continue;
+      if (mesh.flip_edge(e)) ++flipped;
+    }
+    stats.edges_flipped += flipped;
+    if (flipped == 0) break;
+  }
+  return stats;
+}
+
+}  // namespace sculpt::engine

@@ -1,0 +1,269 @@
+// The sculpt operator (paper section 3, figure 3): brush displacements with falloff inside
+// the brush ball. Moves vertices only (through AdaptiveMesh::move_vertex_guarded); never
+// changes topology. The formulas of each brush are documented in sculpt.h.
+
+#include "engine/ops/sculpt.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "engine/ops/domain.h"
+
+namespace sculpt::engine {
+namespace {
+
+// A vertex inside the brush ball and its falloff there.
+struct Affected {
+  VertexHandle v;
+  float falloff = 0.0f;  // brush_falloff(distance / radius), in (0, 1]
+};
+
+// A pending move: the vertex and the position it goes to.
+struct Move {
+  VertexHandle v;
+  Vec3 target{0.0f};
+};
+
+// Scratch reused across calls (one per thread), so that once warm the per-dab path does
+// not allocate; clear() keeps the capacity.
+struct Scratch {
+  std::vector<Affected> affected;
+  std::vector<Move> moves;
+};
+
+Scratch& thread_scratch() {
+  thread_local Scratch scratch;
+  return scratch;
+}
+
+// Unit vector along `v`, or zero when `v` has no usable length.
+Vec3 normalized_or_zero(const Vec3& v) {
+  const float len = v.norm();
+  if (!(len > 0.0f) || !std::isfinite(len)) return Vec3(0.0f);
+  return v / len;
+}
+
+// `v` without its component along the unit vector `n` (n may be zero: `v` unchanged).
+Vec3 tangential(const Vec3& v, const Vec3& n) { return v - n * OpenMesh::dot(v, n); }
+
+// One call of sculpt(): gathers the affected vertices, computes every target position from
+// the old positions (Jacobi), then applies them in ascending handle order.
+class SculptPass {
+ public:
+  SculptPass(AdaptiveMesh& mesh, const FaceSet& domain, const SculptInput& input,
+             Scratch& scratch)
+      : mesh_(mesh),
+        domain_(domain),
+        input_(input),
+        radius_(input.radius_world),
+        sign_(input.invert ? -1.0f : 1.0f),
+        affected_(scratch.affected),
+        moves_(scratch.moves) {
+    affected_.clear();
+    moves_.clear();
+  }
+
+  SculptStats run(BrushTool tool, GrabRegion& grab) {
+    switch (tool) {
+      case BrushTool::kGrab:
+        return grab_brush(grab);
+      case BrushTool::kSnakeHook:
+        return snake_hook();
+      default:
+        break;
+    }
+    collect(input_.center);
+    if (affected_.empty()) return {};
+    compute_area();
+    switch (tool) {
+      case BrushTool::kDraw: draw(); break;
+      case BrushTool::kInflate: inflate(); break;
+      case BrushTool::kClay: clay(); break;
+      case BrushTool::kFlatten: flatten(); break;
+      case BrushTool::kSmooth: smooth(); break;
+      case BrushTool::kPinch: pinch(); break;
+      case BrushTool::kCrease: crease(); break;
+      case BrushTool::kGrab:
+      case BrushTool::kSnakeHook: break;  // handled above
+    }
+    return apply();
+  }
+
+ private:
+  const TriMesh& m() const { return mesh_.mesh(); }
+  float weight(const Affected& a) const { return a.falloff * input_.strength; }
+
+  // the vertices of the domain's faces strictly inside the ball (center, radius),
+  // deduplicated, ascending by handle index
+  void collect(const Vec3& center) {
+    const std::uint32_t seen = mesh_.new_mark();
+    const float inv_radius = 1.0f / radius_;
+    for (const FaceHandle f : domain_.faces) {
+      if (m().status(f).deleted()) continue;
+      for (const VertexHandle v : m().fv_range(f)) {
+        if (mesh_.vertex_marked(v, seen)) continue;
+        mesh_.set_vertex_mark(v, seen);
+        const float dist = (m().point(v) - center).norm();
+        if (!(dist < radius_)) continue;
+        affected_.push_back({v, brush_falloff(dist * inv_radius)});
+      }
+    }
+    // note: iterate by handle index, never by discovery or hash order; the same dab on the
+    // same mesh must give bit-identical positions (replay)
+    std::sort(affected_.begin(), affected_.end(),
+              [](const Affected& a, const Affected& b) { return a.v.idx() < b.v.idx(); });
+  }
+
+  // the falloff-weighted area normal and area centre of the affected vertices
+  void compute_area() {
+    Vec3 normal_sum(0.0f), point_sum(0.0f);
+    float weight_sum = 0.0f;
+    for (const Affected& a : affected_) {
+      normal_sum += m().normal(a.v) * a.falloff;
+      point_sum += m().point(a.v) * a.falloff;
+      weight_sum += a.falloff;
+    }
+    area_normal_ = normalized_or_zero(normal_sum);
+    if (area_normal_ == Vec3(0.0f)) area_normal_ = normalized_or_zero(input_.normal);
+    area_center_ = weight_sum > 0.0f ? point_sum / weight_sum : input_.center;
+  }
+
+  void push(VertexHandle v, const Vec3& target) { moves_.push_back({v, target}); }
+
+  void draw() {
+    const Vec3 step = area_normal_ * (sign_ * kDrawDepth * radius_);
+    for (const Affected& a : affected_) push(a.v, m().point(a.v) + step * weight(a));
+  }
+
+  void inflate() {
+    const float depth = sign_ * kDrawDepth * radius_;
+    for (const Affected& a : affected_)
+      push(a.v, m().point(a.v) + m().normal(a.v) * (depth * weight(a)));
+  }
+
+  void clay() {
+    const Vec3 plane_point = area_center_ + area_normal_ * (sign_ * kDrawDepth * radius_);
+    for (const Affected& a : affected_) {
+      const Vec3 p = m().point(a.v);
+      const float d = OpenMesh::dot(p - plane_point, area_normal_);
+      // only the side the plane moves toward: below it (s = +1) or above it (s = -1)
+      if (d * sign_ >= 0.0f) continue;
+      push(a.v, p - area_normal_ * (d * weight(a)));
+    }
+  }
+
+  void flatten() {
+    for (const Affected& a : affected_) {
+      const Vec3 p = m().point(a.v);
+      const float d = OpenMesh::dot(p - area_center_, area_normal_);
+      push(a.v, p - area_normal_ * (sign_ * d * weight(a)));
+    }
+  }
+
+  void smooth() {
+    for (const Affected& a : affected_) {
+      const Vec3 p = m().point(a.v);
+      // note: a boundary vertex averages only its boundary neighbours, so an open border
+      // is smoothed along itself instead of shrinking into the surface
+      const bool boundary = m().is_boundary(a.v);
+      Vec3 sum(0.0f);
+      int count = 0;
+      for (const HalfedgeHandle h : m().voh_range(a.v)) {
+        if (boundary && !m().is_boundary(m().edge_handle(h))) continue;
+        sum += m().point(m().to_vertex_handle(h));
+        ++count;
+      }
+      if (count == 0) continue;
+      const float w = std::clamp(weight(a), 0.0f, 1.0f);
+      push(a.v, p + (sum / static_cast<float>(count) - p) * w);
+    }
+  }
+
+  void pinch() {
+    for (const Affected& a : affected_) {
+      const Vec3 p = m().point(a.v);
+      const Vec3 d = tangential(input_.center - p, area_normal_) * (sign_ * 0.5f * weight(a));
+      push(a.v, p + d);
+    }
+  }
+
+  void crease() {
+    const float depth = -sign_ * kDrawDepth * radius_;
+    for (const Affected& a : affected_) {
+      const Vec3 p = m().point(a.v);
+      const float w = weight(a);
+      const Vec3 carve = area_normal_ * (depth * w * w);
+      const Vec3 pull = tangential(input_.center - p, area_normal_) * (0.5f * w);
+      push(a.v, p + carve + pull);
+    }
+  }
+
+  SculptStats grab_brush(GrabRegion& grab) {
+    if (!input_.has_previous || grab.vertices.empty()) {
+      // first dab of the stroke: capture the region, move nothing
+      grab.vertices.clear();
+      grab.weights.clear();
+      collect(input_.center);
+      for (const Affected& a : affected_) {
+        grab.vertices.push_back(a.v);
+        grab.weights.push_back(weight(a));
+      }
+      return {};
+    }
+    const Vec3 delta = input_.center - input_.previous_center;
+    const std::size_t n = std::min(grab.vertices.size(), grab.weights.size());
+    for (std::size_t i = 0; i < n; ++i) {
+      const VertexHandle v = grab.vertices[i];
+      if (!v.is_valid() || static_cast<std::size_t>(v.idx()) >= m().n_vertices()) continue;
+      if (m().status(v).deleted()) continue;
+      push(v, m().point(v) + delta * grab.weights[i]);
+    }
+    return apply();
+  }
+
+  SculptStats snake_hook() {
+    if (!input_.has_previous) return {};
+    // note: the pipeline selects the domain around the previous centre for Snake Hook
+    collect(input_.previous_center);
+    const Vec3 delta = input_.center - input_.previous_center;
+    for (const Affected& a : affected_) push(a.v, m().point(a.v) + delta * weight(a));
+    return apply();
+  }
+
+  // moves every vertex whose target differs from its position, in the order pushed
+  // (ascending handle index); the targets were all computed from the old positions, only
+  // the fold guard sees the neighbours already moved
+  SculptStats apply() {
+    SculptStats stats;
+    for (const Move& mv : moves_) {
+      if (mv.target == m().point(mv.v)) continue;
+      // note: guarded, so no brush can fold a face onto its neighbour
+      if (mesh_.move_vertex_guarded(mv.v, mv.target)) ++stats.vertices_moved;
+    }
+    return stats;
+  }
+
+  AdaptiveMesh& mesh_;
+  const FaceSet& domain_;
+  const SculptInput& input_;
+  const float radius_;
+  const float sign_;
+  std::vector<Affected>& affected_;
+  std::vector<Move>& moves_;
+  Vec3 area_normal_{0.0f};
+  Vec3 area_center_{0.0f};
+};
+
+}  // namespace
+
+SculptStats sculpt(AdaptiveMesh& mesh, const FaceSet& domain, BrushTool tool,
+                   const SculptInput& input, GrabRegion& grab) {
+  // note: a radius that is not a positive finite number selects nothing (the engine
+  // boundary rejects it earlier; this keeps the operator total)
+  if (!(input.radius_world > 0.0f) || !std::isfinite(input.radius_world)) return {};
+  SculptPass pass(mesh, domain, input, thread_scratch());
+  return pass.run(tool, grab);
+}
+
+}  // namespace sculpt::engine

@@ -1,0 +1,90 @@
+#pragma once
+// The sculpt operator (paper section 3, figure 3): moves vertices inside the brush ball;
+// never changes topology.
+
+#include <cstddef>
+#include <vector>
+
+#include "engine/brush.h"
+#include "engine/mesh/adaptive_mesh.h"
+
+namespace sculpt::engine {
+
+struct FaceSet;
+
+// Smooth falloff over the ball: 1 at the centre, 0 at the rim, zero slope at both ends
+// (1 - smoothstep). `t` is distance / radius.
+inline float brush_falloff(float t) {
+  if (t >= 1.0f) return 0.0f;
+  if (t <= 0.0f) return 1.0f;
+  return 1.0f - t * t * (3.0f - 2.0f * t);
+}
+
+// Displacement scale: a Draw dab of strength s and pressure p moves the vertex at the
+// centre by kDrawDepth * radius * s * p along the area normal.
+inline constexpr float kDrawDepth = 0.1f;
+
+// The region Grab holds through a stroke: the vertices inside the ball at its first dab and
+// their falloff weights.
+struct GrabRegion {
+  std::vector<VertexHandle> vertices;
+  std::vector<float> weights;
+};
+
+// One brush application.
+struct SculptInput {
+  Vec3 center{0.0f};
+  Vec3 normal{0.0f};           // the dab's surface normal (fallback for the area normal)
+  Vec3 previous_center{0.0f};  // centre of the stroke's previous dab (Grab, Snake Hook)
+  bool has_previous = false;
+  float radius_world = 0.1f;
+  float strength = 0.5f;       // 0..1, times pressure
+  bool invert = false;
+};
+
+struct SculptStats {
+  std::size_t vertices_moved = 0;
+};
+
+// Moves the vertices of `domain` (the sculpt domain) that lie inside the ball, per
+// `tool`. Grab uses and fills `grab` (captured at the first dab of a stroke).
+//
+// The affected vertices are the vertices of `domain.faces` whose distance d to the ball
+// centre is < r = input.radius_world, each with falloff f = brush_falloff(d / r) and weight
+// w = f * input.strength. Every target position is computed from the old positions first
+// and then applied with move_vertex in ascending handle order (Jacobi), so the result does
+// not depend on vertex order and the same input gives bit-identical positions. Uses
+// mesh().normal(v), which the caller keeps current at the start of each dab.
+//   N   area normal: the f-weighted sum of the affected vertex normals, normalized; if it
+//       is zero, input.normal normalized (if that is zero too, N = 0).
+//   C   area centre: the f-weighted centroid of the affected vertices.
+//   s   -1 with input.invert, else +1;  c = input.center;  D = kDrawDepth * r.
+// Per tool, for an affected vertex p with own normal n:
+//   Draw      p += s * N * D * w
+//   Inflate   p += s * n * D * w
+//   Clay      plane through C + s * D * N with normal N; h = dot(p - plane point, N);
+//             vertices with s * h < 0 (below it; above it when inverted) move by -N * h * w,
+//             toward the plane and never past it (w <= 1).
+//   Flatten   h = dot(p - C, N);  p -= s * N * h * w (inverted: pushed away from the plane)
+//   Smooth    p += clamp(w, 0, 1) * (q - p), q = centroid of the 1-ring (a boundary vertex
+//             uses only its two boundary neighbours); invert is ignored.
+//   Pinch     p += s * 0.5 * w * T(c - p), T(x) = x - N * dot(x, N) (tangential part)
+//   Crease    p += -s * N * D * w^2 + 0.5 * w * T(c - p): carves inward (raises when
+//             inverted) and always pinches toward the centre.
+//   Grab      when !input.has_previous or `grab` is empty: clears `grab`, captures the
+//             affected vertices and their weights w, moves nothing. Otherwise moves every
+//             captured vertex that is still live by (c - input.previous_center) * weight;
+//             the ball and `domain` are not consulted.
+//   SnakeHook when !input.has_previous: nothing. Otherwise the affected vertices are taken
+//             around input.previous_center instead (so `domain` must be the sculpt domain
+//             selected around the PREVIOUS centre) and move by (c - previous_center) * w.
+// Each target is applied with move_vertex_guarded, in ascending handle order: the whole
+// step, else half, else a quarter, else none when even that would fold or flatten a face
+// (checked against the neighbours' positions at that moment). Steps of dab size pass whole;
+// a drag much longer than the brush (Grab, Snake Hook) is clipped where it would fold.
+// A radius that is not positive and finite moves nothing. Returns the number of vertices
+// whose position changed.
+SculptStats sculpt(AdaptiveMesh& mesh, const FaceSet& domain, BrushTool tool,
+                   const SculptInput& input, GrabRegion& grab);
+
+}  // namespace sculpt::engine

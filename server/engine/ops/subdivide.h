@@ -1,0 +1,34 @@
+#pragma once
+// The subdivision operator, paper section 3.1 step 5: faces whose incircle radius exceeds
+// the detail size are split 1:4 (Loop-style: every edge halved) with a conforming red-green
+// closure of their neighbours, so there are no T-junctions. A face is split when its
+// incircle radius exceeds that of an equilateral triangle of edge `detail` (d / (2 sqrt 3)).
+
+#include <cstddef>
+
+#include "engine/mesh/adaptive_mesh.h"
+#include "engine/ops/domain.h"
+
+namespace sculpt::engine {
+
+struct SubdivideOptions {
+  bool loop_edge_points = true;   // new points by the Loop edge mask 3/8,3/8,1/8,1/8 (else midpoints)
+  int max_passes = 12;            // 1:4 levels per call; a face 2^12 times the detail converges over dabs
+  std::size_t max_split_faces = 40000;  // per call; the rest converges over later dabs
+};
+
+struct SubdivideStats {
+  std::size_t faces_split = 0;   // faces given a 1:4 split
+  std::size_t edges_split = 0;
+  std::size_t closure_faces = 0; // neighbours split 1:2 to conform
+  int passes = 0;
+  bool converged = true;         // false when a budget stopped it
+};
+
+// Splits the faces of `domain` that exceed `detail`, then the children that still exceed
+// it while they meet the ball (center, radius), up to the budgets. New faces inside the
+// domain are appended to it.
+SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center,
+                         float radius, float detail, const SubdivideOptions& options);
+
+}  // namespace sculpt::engine

@@ -1,0 +1,204 @@
+#include "engine/pipeline.h"
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include "engine/mesh/invariants.h"
+
+namespace sculpt::engine {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point& t) {
+  const auto now = Clock::now();
+  const double ms = std::chrono::duration<double, std::milli>(now - t).count();
+  t = now;
+  return ms;
+}
+
+// World detail size (target edge length) of a dab.
+float resolve_detail(const BrushSettings& brush, const Dab& dab) {
+  switch (brush.detail_mode) {
+    case DetailMode::kConstant: return brush.detail_size;
+    case DetailMode::kRelative: return brush.detail_size * dab.pixel_size_world;
+    case DetailMode::kBrushRelative: return brush.detail_size * brush.radius_world;
+  }
+  return brush.detail_size;
+}
+
+Vec3 mirrored(const Vec3& p, int mask) {
+  return Vec3((mask & 1) ? -p[0] : p[0], (mask & 2) ? -p[1] : p[1], (mask & 4) ? -p[2] : p[2]);
+}
+
+bool drags(BrushTool tool) { return tool == BrushTool::kGrab || tool == BrushTool::kSnakeHook; }
+
+}  // namespace
+
+OperatorTimes& OperatorTimes::operator+=(const OperatorTimes& o) {
+  pick_ms += o.pick_ms;
+  domain_ms += o.domain_ms;
+  sculpt_ms += o.sculpt_ms;
+  subdivide_ms += o.subdivide_ms;
+  decimate_ms += o.decimate_ms;
+  flip_ms += o.flip_ms;
+  relax_ms += o.relax_ms;
+  normals_ms += o.normals_ms;
+  chunks_ms += o.chunks_ms;
+  return *this;
+}
+
+void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& dab,
+                     StrokeState& stroke, DabResult& result) {
+  result = DabResult{};
+  const auto start = Clock::now();
+  auto t = start;
+  const bool has_previous = stroke.dabs > 0;
+
+  // the dab's surface point: given, or picked against the mesh
+  Vec3 center = dab.position, normal = dab.direction;
+  if (dab.kind == Dab::Kind::kRay) {
+    if (drags(brush.tool) && has_previous) {
+      // dragging tools follow the ray in the plane through the previous centre that faces it
+      const Vec3 d = dab.direction;
+      const float tt = OpenMesh::dot(stroke.previous_center[0] - dab.position, d) / d.sqrnorm();
+      center = dab.position + d * tt;
+      normal = stroke.previous_normal[0];
+    } else {
+      const auto hit = mesh.pick(dab.position, dab.direction);
+      result.times.pick_ms = ms_since(t);
+      if (!hit) {
+        result.total_ms = ms_since(t) + result.times.pick_ms;
+        return;
+      }
+      center = hit->point;
+      normal = hit->normal;
+    }
+  }
+  const float n_len = normal.norm();
+  normal = n_len > 0.0f ? normal / n_len : Vec3(0.0f, 0.0f, 1.0f);
+  result.applied = true;
+  result.detail_size_world = resolve_detail(brush, dab);
+  stroke.last_detail_world = result.detail_size_world;
+
+  const float radius = brush.radius_world;
+  for (int mask = 0; mask < 8; ++mask) {
+    if ((mask & 1 && !brush.mirror[0]) || (mask & 2 && !brush.mirror[1]) ||
+        (mask & 4 && !brush.mirror[2]))
+      continue;
+    const int copy = mask;
+    const Vec3 c = mirrored(center, mask), n = mirrored(normal, mask);
+    SculptInput input;
+    input.center = c;
+    input.normal = n;
+    input.has_previous = has_previous;
+    input.previous_center = has_previous ? stroke.previous_center[copy] : c;
+    input.radius_world = radius;
+    input.strength = brush.strength * dab.pressure;
+    input.invert = brush.invert;
+
+    // 1 sculpt domain (Snake Hook drags what lies under the previous dab)
+    t = Clock::now();
+    const Vec3 select_at = brush.tool == BrushTool::kSnakeHook ? input.previous_center : c;
+    select_sculpt_domain(mesh, select_at, radius, sculpt_domain_);
+    result.sculpt_faces += sculpt_domain_.faces.size();
+    result.times.domain_ms += ms_since(t);
+
+    // 4 sculpt
+    const SculptStats s = sculpt(mesh, sculpt_domain_, brush.tool, input, stroke.grab[copy]);
+    result.sculpt.vertices_moved += s.vertices_moved;
+    result.times.sculpt_ms += ms_since(t);
+
+    if (brush.topology && brush.tool != BrushTool::kGrab) {
+      // 2, 3 subdivision and relaxation domains
+      if (brush.tool == BrushTool::kSnakeHook) select_sculpt_domain(mesh, c, radius, sculpt_domain_);
+      select_subdivision_domain(mesh, sculpt_domain_, options_.domain, domain_);
+      result.domain_faces += domain_.faces.size();
+      result.times.domain_ms += ms_since(t);
+      refine(mesh, domain_, BrushSphere{c, radius}, result.detail_size_world, result);
+    }
+    result.spheres.push_back(BrushSphere{c, radius});
+    stroke.previous_center[copy] = c;
+    stroke.previous_normal[copy] = n;
+  }
+  ++stroke.dabs;
+
+  t = Clock::now();
+  mesh.refresh_normals();
+  result.times.normals_ms += ms_since(t);
+  mesh.rebalance_chunks();
+  result.times.chunks_ms += ms_since(t);
+  result.total_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+// Steps 5-6 and the extensions, over one domain.
+static void dbg(const AdaptiveMesh& mesh, const char* stage) {
+  static const bool on = std::getenv("SCULPT_DEBUG") != nullptr;
+  if (!on) return;
+  auto r = check_invariants(mesh.mesh(), {});
+  if (!r.ok) { std::fprintf(stderr, "after %s: %s\n", stage, r.problems[0].c_str()); std::abort(); }
+}
+
+void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere,
+                      float detail, DabResult& result) {
+  dbg(mesh, "sculpt");
+  auto t = Clock::now();
+  const SubdivideStats sub =
+      subdivide(mesh, domain, sphere.center, sphere.radius_world, detail, options_.subdivide);
+  result.subdivide.faces_split += sub.faces_split;
+  result.subdivide.edges_split += sub.edges_split;
+  result.subdivide.closure_faces += sub.closure_faces;
+  result.subdivide.passes += sub.passes;
+  result.subdivide.converged = result.subdivide.converged && sub.converged;
+  result.times.subdivide_ms += ms_since(t);
+  dbg(mesh, "subdivide");
+  if (options_.decimate_enabled) {
+    result.decimate.edges_collapsed += decimate(mesh, domain, detail, options_.decimate).edges_collapsed;
+    result.times.decimate_ms += ms_since(t);
+    dbg(mesh, "decimate");
+  }
+  if (options_.flip_enabled) {
+    result.flip.edges_flipped += flip_edges(mesh, domain, options_.flip).edges_flipped;
+    result.times.flip_ms += ms_since(t);
+    dbg(mesh, "flip");
+  }
+  if (options_.relax_enabled) {
+    result.relax.vertices_moved += relax(mesh, domain, options_.relax).vertices_moved;
+    result.times.relax_ms += ms_since(t);
+    dbg(mesh, "relax");
+    // note: relaxation can stretch a face a hair past the threshold; one more conforming
+    // pass keeps the promise that every face under the brush meets the detail size
+    SubdivideOptions conform = options_.subdivide;
+    conform.max_passes = 1;
+    const SubdivideStats fix =
+        subdivide(mesh, domain, sphere.center, sphere.radius_world, detail, conform);
+    result.subdivide.faces_split += fix.faces_split;
+    result.subdivide.edges_split += fix.edges_split;
+    result.subdivide.closure_faces += fix.closure_faces;
+    result.times.subdivide_ms += ms_since(t);
+  }
+}
+
+void Pipeline::finish_stroke(AdaptiveMesh& mesh, const BrushSettings& brush, StrokeState& stroke) {
+  if (brush.tool != BrushTool::kGrab || !brush.topology || stroke.dabs == 0) return;
+  const TriMesh& m = mesh.mesh();
+  const float detail = stroke.last_detail_world;
+  DabResult scratch;
+  for (GrabRegion& region : stroke.grab) {
+    if (region.vertices.empty()) continue;
+    domain_.reset(mesh);
+    Aabb box;
+    for (VertexHandle v : region.vertices) {
+      if (m.status(v).deleted()) continue;
+      for (auto f : m.vf_range(v)) domain_.insert(mesh, f);
+      box.expand(m.point(v));
+    }
+    std::sort(domain_.faces.begin(), domain_.faces.end());
+    const float radius = box.empty() ? 0.0f : box.extent().norm() * 0.5f + brush.radius_world;
+    refine(mesh, domain_, BrushSphere{box.center(), radius}, detail, scratch);
+  }
+  mesh.refresh_normals();
+  mesh.rebalance_chunks();
+}
+
+}  // namespace sculpt::engine

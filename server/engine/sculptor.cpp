@@ -1,0 +1,130 @@
+#include "engine/sculptor.h"
+
+#include <cmath>
+#include <sstream>
+
+#include "engine/history.h"
+
+namespace sculpt::engine {
+namespace {
+
+bool finite(const Vec3& v) { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
+
+std::string str(float x) {
+  std::ostringstream s;
+  s << x;
+  return s.str();
+}
+
+// A radius above this many times the mesh's bounding diagonal is a mistake, not a brush.
+constexpr float kMaxRadiusPerDiagonal = 4.0f;
+// The detail size may not be finer than this fraction of the radius: one dab would have to
+// create millions of faces.
+constexpr float kMinDetailPerRadius = 1.0f / 500.0f;
+
+}  // namespace
+
+Sculptor::Sculptor(AdaptiveMesh mesh, SculptorOptions options)
+    : mesh_(std::move(mesh)),
+      options_(std::move(options)),
+      pipeline_(options_.pipeline),
+      history_(std::make_unique<History>(options_.history_budget_bytes)) {}
+
+Sculptor::~Sculptor() = default;
+Sculptor::Sculptor(Sculptor&&) noexcept = default;
+Sculptor& Sculptor::operator=(Sculptor&&) noexcept = default;
+
+std::size_t Sculptor::undo_depth() const { return history_->undo_depth(); }
+std::size_t Sculptor::redo_depth() const { return history_->redo_depth(); }
+std::size_t Sculptor::history_bytes() const { return history_->bytes(); }
+
+Status Sculptor::validate(const BrushSettings& b) const {
+  if (static_cast<int>(b.tool) >= kBrushToolCount)
+    return invalid_argument("unknown brush tool");
+  if (static_cast<int>(b.detail_mode) > static_cast<int>(DetailMode::kBrushRelative))
+    return invalid_argument("unknown detail mode");
+  if (!std::isfinite(b.radius_world) || b.radius_world <= 0.0f)
+    return invalid_argument("brush radius must be finite and > 0, got " + str(b.radius_world));
+  const float diagonal = mesh_.chunks().bounds().extent().norm();
+  if (b.radius_world > kMaxRadiusPerDiagonal * std::max(diagonal, 1e-6f))
+    return invalid_argument("brush radius " + str(b.radius_world) + " exceeds " +
+                            str(kMaxRadiusPerDiagonal) + "x the mesh diagonal (" + str(diagonal) + ")");
+  if (!std::isfinite(b.strength) || b.strength < 0.0f || b.strength > 1.0f)
+    return invalid_argument("brush strength must be in [0, 1], got " + str(b.strength));
+  if (!std::isfinite(b.detail_size) || b.detail_size <= 0.0f)
+    return invalid_argument("detail size must be finite and > 0, got " + str(b.detail_size));
+  if (b.detail_mode == DetailMode::kConstant && b.detail_size < b.radius_world * kMinDetailPerRadius)
+    return invalid_argument("detail size " + str(b.detail_size) + " is finer than radius/500");
+  if (b.detail_mode == DetailMode::kBrushRelative && b.detail_size < kMinDetailPerRadius)
+    return invalid_argument("brush-relative detail " + str(b.detail_size) + " is below 1/500");
+  return Status::ok();
+}
+
+Status Sculptor::validate(const Dab& d) const {
+  if (!finite(d.position) || !finite(d.direction))
+    return invalid_argument("dab position and direction must be finite");
+  if (d.direction.sqrnorm() <= 0.0f)
+    return invalid_argument(d.kind == Dab::Kind::kRay ? "ray direction must not be zero"
+                                                      : "surface normal must not be zero");
+  if (!std::isfinite(d.pressure) || d.pressure < 0.0f || d.pressure > 1.0f)
+    return invalid_argument("pressure must be in [0, 1], got " + str(d.pressure));
+  if (!std::isfinite(d.pixel_size_world) || d.pixel_size_world < 0.0f)
+    return invalid_argument("pixel size must be finite and >= 0");
+  if (brush_.detail_mode == DetailMode::kRelative) {
+    if (d.pixel_size_world <= 0.0f)
+      return invalid_argument("relative detail needs the dab's pixel size (> 0)");
+    if (brush_.detail_size * d.pixel_size_world < brush_.radius_world * kMinDetailPerRadius)
+      return invalid_argument("relative detail resolves finer than radius/500");
+  }
+  return Status::ok();
+}
+
+Status Sculptor::begin_stroke(const BrushSettings& brush) {
+  if (in_stroke_) return failed_precondition("a stroke is already open");
+  if (Status s = validate(brush); !s) return s;
+  brush_ = brush;
+  stroke_ = StrokeState{};
+  in_stroke_ = true;
+  mesh_.begin_edit();
+  return Status::ok();
+}
+
+Status Sculptor::dab(const Dab& d, DabResult* result) {
+  if (!in_stroke_) return failed_precondition("dab outside a stroke");
+  if (Status s = validate(d); !s) return s;
+  if (mesh_.n_live_faces() > options_.max_faces)
+    return resource_exhausted("mesh has " + std::to_string(mesh_.n_live_faces()) +
+                              " faces, above the limit of " + std::to_string(options_.max_faces));
+  DabResult local;
+  pipeline_.apply(mesh_, brush_, d, stroke_, result ? *result : local);
+  return Status::ok();
+}
+
+Status Sculptor::end_stroke() {
+  if (!in_stroke_) return failed_precondition("no open stroke to end");
+  pipeline_.finish_stroke(mesh_, brush_, stroke_);
+  in_stroke_ = false;
+  auto record = mesh_.end_edit();
+  if (!record->is_noop()) history_->push(std::move(record));
+  // note: compaction renumbers handles, so it drops history; it runs only when deleted
+  // elements outnumber live ones, at a stroke boundary, deterministically
+  if (mesh_.n_deleted_faces() > std::max<std::size_t>(mesh_.n_live_faces(), 100000)) {
+    history_->clear();
+    mesh_.compact();
+  }
+  return Status::ok();
+}
+
+Status Sculptor::undo() {
+  if (in_stroke_) return failed_precondition("cannot undo during a stroke");
+  if (!history_->undo(mesh_)) return failed_precondition("nothing to undo");
+  return Status::ok();
+}
+
+Status Sculptor::redo() {
+  if (in_stroke_) return failed_precondition("cannot redo during a stroke");
+  if (!history_->redo(mesh_)) return failed_precondition("nothing to redo");
+  return Status::ok();
+}
+
+}  // namespace sculpt::engine

@@ -1,0 +1,27 @@
+#pragma once
+// The offline runner behind `sculpt-server replay`: base mesh + stroke file -> engine ->
+// result mesh and a JSON report (docs/stroke-files.md lists its fields).
+
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+namespace sculpt::replay {
+
+struct ReplayOptions {
+  std::vector<std::string> bases;  // --base specs (base_mesh.h), at least one
+  std::string strokes_path;        // --strokes: the stroke file (stroke_file.h)
+  std::string out_path;            // --out: result mesh (OBJ/PLY/OFF by extension); empty: none
+  bool stats = false;              // --stats: add operators_ms, counts and stroked_region
+};
+
+// Builds the base mesh, applies every event of the stroke file in order through
+// engine::Sculptor, timing each dab, writes the result mesh to out_path (when set) and
+// prints one JSON object to `out`. A stroke left open at the end of the file is ended (with
+// a warning on `err`).
+// Returns 0 on success and 2 on bad input: an unknown base or stroke file, a malformed line
+// or an event the engine rejects (reported on `err` as "path:line: message"; nothing is
+// written or printed). Returns 1 when the result mesh cannot be written.
+int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& err);
+
+}  // namespace sculpt::replay

@@ -1,0 +1,25 @@
+include(GoogleTest)
+
+file(GLOB_RECURSE UNIT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cpp)
+file(GLOB SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cpp)
+add_executable(sculpt_unit_tests ${UNIT_TEST_SOURCES} ${SUPPORT_SOURCES})
+target_include_directories(sculpt_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sculpt_unit_tests PRIVATE sculpt_replay GTest::gtest_main GTest::gmock)
+target_compile_definitions(sculpt_unit_tests PRIVATE
+  SCULPT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+gtest_discover_tests(sculpt_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# The offline runner as a user runs it: real process, real files.
+add_test(NAME cli.replay_standard
+  COMMAND ${CMAKE_COMMAND} -DSERVER=$<TARGET_FILE:sculpt-server>
+          -DDATA=${CMAKE_CURRENT_SOURCE_DIR}/data -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/integration/replay_cli.cmake)
+set_tests_properties(cli.replay_standard PROPERTIES TIMEOUT 300)
+
+# The example stroke files replay cleanly; undo + redo restores the mesh bit-identically.
+add_test(NAME cli.replay_examples
+  COMMAND ${CMAKE_COMMAND} -DSERVER=$<TARGET_FILE:sculpt-server>
+          -DDATA=${CMAKE_CURRENT_SOURCE_DIR}/data -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli-examples
+          -DMODE=examples
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/integration/replay_cli.cmake)
+set_tests_properties(cli.replay_examples PROPERTIES TIMEOUT 300)

@@ -1,0 +1,97 @@
+// The relaxation operator: tangential only, so a sphere stays a sphere and a plane stays
+// flat, while triangle shapes improve.
+
+#include "engine/ops/relax.h"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "engine/mesh/geometry.h"
+#include "engine/mesh/primitives.h"
+#include "support/sculpt_support.h"
+
+namespace sculpt::engine {
+namespace {
+
+FaceSet all_faces(AdaptiveMesh& am) {
+  FaceSet s;
+  s.reset(am);
+  for (auto f : am.mesh().faces()) s.insert(am, f);
+  return s;
+}
+
+float worst_min_angle(const TriMesh& m) {
+  float worst = 10.0f;
+  for (auto f : m.faces()) {
+    Vec3 p[3];
+    int i = 0;
+    for (auto v : m.fv_range(f)) p[i++] = m.point(v);
+    worst = std::min(worst, min_angle(p[0], p[1], p[2]));
+  }
+  return worst;
+}
+
+TEST(Relax, SphereVerticesStayOnTheSphere) {
+  // jitter an icosphere tangentially, then relax: the shape must not shrink
+  TriMesh m = make_icosphere(4);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-0.01f, 0.01f);
+  for (auto v : m.vertices()) {
+    Vec3 p = m.point(v) + Vec3(u(rng), u(rng), u(rng));
+    m.set_point(v, p / p.norm());
+  }
+  AdaptiveMesh am(std::move(m));
+  const float angle_before = worst_min_angle(am.mesh());
+  FaceSet d = all_faces(am);
+  RelaxOptions o;
+  o.iterations = 20;
+  const RelaxStats s = relax(am, d, o);
+  EXPECT_EQ(s.vertices_moved, 20u * 2562u);
+  // tolerance: the tangential step is second order in the edge length (~0.077): < 2e-3
+  for (auto v : am.mesh().vertices()) ASSERT_NEAR(am.mesh().point(v).norm(), 1.0f, 2e-3f);
+  EXPECT_GT(worst_min_angle(am.mesh()), angle_before);
+}
+
+TEST(Relax, PlaneStaysFlatAndBorderStays) {
+  TriMesh m = make_plane(20, 20, 2.0f, 2.0f);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-0.02f, 0.02f);
+  for (auto v : m.vertices()) {
+    if (m.is_boundary(v)) continue;
+    m.set_point(v, m.point(v) + Vec3(u(rng), u(rng), 0.0f));
+  }
+  AdaptiveMesh am(std::move(m));
+  const TriMesh before = am.mesh();
+  FaceSet d = all_faces(am);
+  relax(am, d, RelaxOptions{});
+  for (auto v : am.mesh().vertices()) {
+    ASSERT_EQ(am.mesh().point(v)[2], 0.0f);
+    if (am.mesh().is_boundary(v)) {
+      ASSERT_EQ(am.mesh().point(v), before.point(v));
+    }
+  }
+}
+
+TEST(Relax, OnlyInteriorVerticesOfTheDomainMove) {
+  AdaptiveMesh am(make_icosphere(4));
+  const TriMesh before = am.mesh();
+  FaceSet d;
+  select_sculpt_domain(am, Vec3(0, 0, 1), 0.2f, d);
+  std::vector<VertexHandle> inner;
+  interior_vertices(am, d, inner);
+  relax(am, d, RelaxOptions{});
+  std::size_t moved = 0;
+  for (auto v : am.mesh().vertices()) {
+    const bool is_inner = std::binary_search(inner.begin(), inner.end(), v);
+    if (!is_inner) {
+      ASSERT_EQ(am.mesh().point(v), before.point(v)) << v.idx();
+    }
+    moved += am.mesh().point(v) != before.point(v) ? 1 : 0;
+  }
+  EXPECT_GT(moved, 0u);
+}
+
+}  // namespace
+}  // namespace sculpt::engine

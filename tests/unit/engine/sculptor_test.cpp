@@ -1,0 +1,317 @@
+// Strokes through the whole pipeline: the level of detail under the brush, invariants after
+// every dab on awkward meshes, determinism, undo/redo exactness, untouched faces, bad input.
+
+#include "engine/sculptor.h"
+
+#include <cmath>
+#include <cstdlib>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "engine/mesh/geometry.h"
+#include "engine/mesh/primitives.h"
+#include "support/sculpt_support.h"
+
+namespace sculpt::engine {
+namespace {
+
+using test::mesh_is_valid;
+using test::point_dab;
+using test::run_standard_stroke;
+using test::standard_brush;
+using test::standard_dab;
+
+std::vector<BrushSphere> standard_spheres() {
+  std::vector<BrushSphere> s;
+  for (int i = 0; i < 128; ++i) s.push_back({standard_dab(i).position, 0.1f});
+  return s;
+}
+
+TEST(Sculptor, StandardStrokeMeetsTheDetailSizeEverywhereUnderIt) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  run_standard_stroke(s);
+  EXPECT_LE(test::max_incircle_ratio(s.mesh(), standard_spheres(), 0.01f), 1.0001f);
+  EXPECT_GT(s.mesh().n_live_faces(), 10000u);
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
+  // a Draw stroke raises the surface along the path: the top is now above the unit sphere
+  const auto hit = s.mesh().pick(Vec3(0, 0, 3), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit.has_value());
+  EXPECT_GT(hit->point[2], 1.01f);
+}
+
+TEST(Sculptor, RepeatedPassesKeepAStableDensity) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  std::vector<std::size_t> faces;
+  for (int pass = 0; pass < 3; ++pass) {
+    run_standard_stroke(s);
+    faces.push_back(s.mesh().n_live_faces());
+  }
+  // the bump grows a little with each pass; the face count may follow its area, no more
+  EXPECT_LT(static_cast<double>(faces[2]), faces[0] * 1.25);
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
+}
+
+TEST(Sculptor, SameEventsGiveBitIdenticalMeshes) {
+  auto run = [] {
+    Sculptor s{AdaptiveMesh(make_icosphere(3))};
+    run_standard_stroke(s);
+    BrushSettings b = standard_brush();
+    b.tool = BrushTool::kCrease;
+    b.mirror[0] = true;
+    EXPECT_TRUE(s.begin_stroke(b).is_ok());
+    for (int i = 0; i < 40; ++i) EXPECT_TRUE(s.dab(point_dab(Vec3(0.6f, 0.0f, 0.8f), Vec3(0.6f, 0.0f, 0.8f))).is_ok());
+    EXPECT_TRUE(s.end_stroke().is_ok());
+    EXPECT_TRUE(s.undo().is_ok());
+    EXPECT_TRUE(s.redo().is_ok());
+    return s.mesh().fingerprint();
+  };
+  EXPECT_EQ(run(), run());
+}
+
+TEST(Sculptor, UndoRedoRestoreBitIdentically) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  const auto base = s.mesh().fingerprint();
+  run_standard_stroke(s);
+  const auto one = s.mesh().fingerprint();
+  BrushSettings b = standard_brush();
+  b.tool = BrushTool::kSnakeHook;
+  b.radius_world = 0.2f;
+  ASSERT_TRUE(s.begin_stroke(b).is_ok());
+  for (int i = 0; i < 30; ++i) {
+    const Vec3 p(0.0f, 0.0f, 1.0f + 0.02f * static_cast<float>(i));
+    ASSERT_TRUE(s.dab(point_dab(p, Vec3(0, 0, 1))).is_ok());
+  }
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  const auto two = s.mesh().fingerprint();
+  ASSERT_NE(one, two);
+  ASSERT_EQ(s.undo_depth(), 2u);
+  ASSERT_TRUE(s.undo().is_ok());
+  EXPECT_EQ(s.mesh().fingerprint(), one);
+  ASSERT_TRUE(s.undo().is_ok());
+  EXPECT_EQ(s.mesh().fingerprint(), base);
+  EXPECT_FALSE(s.undo().is_ok());
+  ASSERT_TRUE(s.redo().is_ok());
+  EXPECT_EQ(s.mesh().fingerprint(), one);
+  ASSERT_TRUE(s.redo().is_ok());
+  EXPECT_EQ(s.mesh().fingerprint(), two);
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
+  // a new stroke after an undo drops the redo step
+  ASSERT_TRUE(s.undo().is_ok());
+  run_standard_stroke(s);
+  EXPECT_EQ(s.redo_depth(), 0u);
+}
+
+TEST(Sculptor, HistoryBudgetDropsTheOldestStrokes) {
+  SculptorOptions o;
+  o.history_budget_bytes = 1;  // everything but the newest stroke is over budget
+  Sculptor s{AdaptiveMesh(make_icosphere(3)), o};
+  run_standard_stroke(s);
+  run_standard_stroke(s);
+  EXPECT_EQ(s.undo_depth(), 1u);
+}
+
+// Faces no brush sphere (plus one closure ring) comes near are bit-identical afterwards.
+TEST(Sculptor, FacesOutsideEveryDomainAreUntouched) {
+  Sculptor s{AdaptiveMesh(make_icosphere(5))};
+  const TriMesh before = s.mesh().mesh();
+  run_standard_stroke(s);
+  std::size_t checked = 0;
+  for (auto f : before.faces()) {
+    bool far = true;
+    for (auto v : before.fv_range(f))
+      for (int i = 0; i < 128 && far; i += 4)
+        far = (before.point(v) - standard_dab(i).position).norm() > 0.25f;
+    if (!far) continue;
+    ++checked;
+    ASSERT_FALSE(s.mesh().mesh().status(f).deleted());
+    auto a = before.cfv_begin(f);
+    auto b = s.mesh().mesh().cfv_begin(f);
+    for (int i = 0; i < 3; ++i, ++a, ++b) {
+      ASSERT_EQ(*a, *b);
+      ASSERT_EQ(before.point(*a), s.mesh().mesh().point(*b));
+    }
+  }
+  EXPECT_GT(checked, 15000u);
+}
+
+TEST(Sculptor, DetailModesResolveToTheSameWorldSize) {
+  auto run = [](DetailMode mode, float size, float pixel) {
+    Sculptor s{AdaptiveMesh(make_icosphere(3))};
+    BrushSettings b = standard_brush();
+    b.detail_mode = mode;
+    b.detail_size = size;
+    EXPECT_TRUE(s.begin_stroke(b).is_ok());
+    for (int i = 50; i < 70; ++i) {
+      Dab d = standard_dab(i);
+      d.pixel_size_world = pixel;
+      EXPECT_TRUE(s.dab(d).is_ok());
+    }
+    EXPECT_TRUE(s.end_stroke().is_ok());
+    return s.mesh().fingerprint();
+  };
+  const auto constant = run(DetailMode::kConstant, 0.01f, 0.0f);
+  EXPECT_EQ(run(DetailMode::kRelative, 8.0f, 0.00125f), constant);  // 8 px of 1.25e-3
+  EXPECT_EQ(run(DetailMode::kBrushRelative, 0.1f, 0.0f), constant);  // 0.1 of radius 0.1
+  EXPECT_NE(run(DetailMode::kConstant, 0.02f, 0.0f), constant);
+}
+
+TEST(Sculptor, MirrorSymmetryRefinesBothSides) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  BrushSettings b = standard_brush();
+  b.mirror[0] = true;
+  ASSERT_TRUE(s.begin_stroke(b).is_ok());
+  const Vec3 p(0.6f, 0.0f, 0.8f);
+  DabResult r;
+  ASSERT_TRUE(s.dab(point_dab(p, p), &r).is_ok());
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  ASSERT_EQ(r.spheres.size(), 2u);
+  EXPECT_EQ(r.spheres[1].center, Vec3(-0.6f, 0.0f, 0.8f));
+  EXPECT_LE(test::max_incircle_ratio(s.mesh(), r.spheres, 0.01f), 1.0001f);
+}
+
+TEST(Sculptor, RayDabsPickTheMesh) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  const auto base = s.mesh().fingerprint();
+  ASSERT_TRUE(s.begin_stroke(standard_brush()).is_ok());
+  Dab miss;
+  miss.kind = Dab::Kind::kRay;
+  miss.position = Vec3(0, 0, 3);
+  miss.direction = Vec3(0, 0, 1);
+  DabResult r;
+  ASSERT_TRUE(s.dab(miss, &r).is_ok());
+  EXPECT_FALSE(r.applied);
+  EXPECT_EQ(s.mesh().fingerprint(), base);
+  Dab hit = miss;
+  hit.direction = Vec3(0, 0, -1);
+  ASSERT_TRUE(s.dab(hit, &r).is_ok());
+  EXPECT_TRUE(r.applied);
+  ASSERT_EQ(r.spheres.size(), 1u);
+  EXPECT_NEAR(r.spheres[0].center[2], 1.0f, 0.01f);
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  EXPECT_NE(s.mesh().fingerprint(), base);
+}
+
+TEST(Sculptor, GrabMovesTheRegionAndRefinesItAtStrokeEnd) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  BrushSettings b = standard_brush();
+  b.tool = BrushTool::kGrab;
+  b.radius_world = 0.3f;
+  b.strength = 1.0f;
+  b.detail_size = 0.03f;
+  ASSERT_TRUE(s.begin_stroke(b).is_ok());
+  for (int i = 0; i <= 10; ++i) {
+    const Vec3 p(0.0f, 0.0f, 1.0f + 0.03f * static_cast<float>(i));
+    ASSERT_TRUE(s.dab(point_dab(p, Vec3(0, 0, 1))).is_ok());
+  }
+  const std::size_t faces_during = s.mesh().n_live_faces();
+  EXPECT_EQ(faces_during, 1280u);  // grab moves without changing topology...
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  EXPECT_GT(s.mesh().n_live_faces(), faces_during);  // ...and refines when the stroke ends
+  const auto hit = s.mesh().pick(Vec3(0, 0, 3), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit.has_value());
+  EXPECT_GT(hit->point[2], 1.2f);
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
+}
+
+TEST(Sculptor, BadInputIsRejectedAndChangesNothing) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  const auto base = s.mesh().fingerprint();
+  EXPECT_EQ(s.dab(standard_dab(0)).code(), ErrorCode::kFailedPrecondition);
+  EXPECT_EQ(s.end_stroke().code(), ErrorCode::kFailedPrecondition);
+  BrushSettings b = standard_brush();
+  for (float radius : {std::nanf(""), -1.0f, 0.0f, INFINITY, 1e6f}) {
+    b.radius_world = radius;
+    EXPECT_EQ(s.begin_stroke(b).code(), ErrorCode::kInvalidArgument) << radius;
+  }
+  b = standard_brush();
+  b.strength = 2.0f;
+  EXPECT_EQ(s.begin_stroke(b).code(), ErrorCode::kInvalidArgument);
+  b = standard_brush();
+  b.detail_size = 1e-7f;
+  EXPECT_EQ(s.begin_stroke(b).code(), ErrorCode::kInvalidArgument);
+  b.tool = static_cast<BrushTool>(42);
+  EXPECT_EQ(s.begin_stroke(b).code(), ErrorCode::kInvalidArgument);
+  ASSERT_TRUE(s.begin_stroke(standard_brush()).is_ok());
+  EXPECT_EQ(s.begin_stroke(standard_brush()).code(), ErrorCode::kFailedPrecondition);
+  Dab d = standard_dab(0);
+  d.position[0] = std::nanf("");
+  EXPECT_EQ(s.dab(d).code(), ErrorCode::kInvalidArgument);
+  d = standard_dab(0);
+  d.direction = Vec3(0.0f);
+  EXPECT_EQ(s.dab(d).code(), ErrorCode::kInvalidArgument);
+  d = standard_dab(0);
+  d.pressure = -0.5f;
+  EXPECT_EQ(s.dab(d).code(), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(s.undo().code(), ErrorCode::kFailedPrecondition);
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  EXPECT_EQ(s.mesh().fingerprint(), base);
+  EXPECT_EQ(s.undo_depth(), 0u);  // an empty stroke is no undo step
+}
+
+// Seeded random dabs, every tool, radius and detail, on the awkward shelf; the invariant
+// check runs after every dab. SCULPT_RANDOM_DABS scales the count (default 1000 each).
+struct Shape {
+  const char* name;
+  TriMesh (*make)();
+  long euler;
+  bool closed;
+};
+
+class RandomStrokes : public ::testing::TestWithParam<Shape> {};
+
+TEST_P(RandomStrokes, InvariantsHoldAfterEveryDab) {
+  const Shape& shape = GetParam();
+  int dabs = 1000;
+  if (const char* env = std::getenv("SCULPT_RANDOM_DABS")) dabs = std::atoi(env);
+  const unsigned seed = 12345u + static_cast<unsigned>(shape.euler + 7);
+  SCOPED_TRACE(std::string(shape.name) + " seed " + std::to_string(seed));
+  std::mt19937 rng(seed);
+  Sculptor s{AdaptiveMesh(shape.make())};
+  std::uniform_int_distribution<int> tool(0, kBrushToolCount - 1), len(5, 40);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  int done = 0;
+  while (done < dabs) {
+    BrushSettings b;
+    b.tool = static_cast<BrushTool>(tool(rng));
+    b.radius_world = 0.05f + 0.25f * unit(rng);
+    b.strength = unit(rng);
+    b.invert = unit(rng) < 0.3f;
+    b.detail_mode = DetailMode::kBrushRelative;
+    b.detail_size = 0.08f + 0.3f * unit(rng);
+    b.mirror[0] = unit(rng) < 0.2f;
+    ASSERT_TRUE(s.begin_stroke(b).is_ok());
+    test::SurfaceSample p = test::random_surface_point(s.mesh(), rng);
+    const int n = len(rng);
+    for (int i = 0; i < n && done < dabs; ++i, ++done) {
+      ASSERT_TRUE(s.dab(point_dab(p.point, p.normal, 0.3f + 0.7f * unit(rng))).is_ok());
+      ASSERT_TRUE(mesh_is_valid(s.mesh(), shape.euler, shape.closed)) << "dab " << done;
+      // walk along the surface: the next dab a fraction of the radius away
+      const test::SurfaceSample q = test::random_surface_point(s.mesh(), rng);
+      Vec3 step = q.point - p.point;
+      const float l = step.norm();
+      if (l > 0.0f) p.point += step * (0.3f * b.radius_world / l);
+      if (const auto hit = s.mesh().pick(p.point + p.normal * 0.5f, -p.normal)) {
+        p.point = hit->point;
+        p.normal = hit->normal;
+      }
+    }
+    ASSERT_TRUE(s.end_stroke().is_ok());
+    ASSERT_TRUE(mesh_is_valid(s.mesh(), shape.euler, shape.closed)) << "after stroke";
+    if (unit(rng) < 0.1f) {
+      ASSERT_TRUE(s.undo().is_ok());
+      ASSERT_TRUE(mesh_is_valid(s.mesh(), shape.euler, shape.closed)) << "after undo";
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Shelf, RandomStrokes,
+    ::testing::Values(Shape{"icosphere", [] { return make_icosphere(3); }, 2, true},
+                      Shape{"torus", [] { return make_torus(48, 16, 1.0f, 0.35f); }, 0, true},
+                      Shape{"plane", [] { return make_plane(24, 24, 2.0f, 2.0f); }, 1, false},
+                      Shape{"cube", [] { return make_cube(1.0f); }, 2, true}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+}  // namespace
+}  // namespace sculpt::engine
