@@ -68,7 +68,7 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
       const auto hit = mesh.pick(dab.position, dab.direction);
       result.times.pick_ms = ms_since(t);
       if (!hit) {
-        result.total_ms = ms_since(t) + result.times.pick_ms;
+        result.total_ms = result.times.pick_ms;
         return;
       }
       center = hit->point;
@@ -143,8 +143,9 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
                       float detail, DabResult& result) {
   dbg(mesh, "sculpt");
   auto t = Clock::now();
-  const SubdivideStats sub =
-      subdivide(mesh, domain, sphere.center, sphere.radius_world, detail, options_.subdivide);
+  closure_.clear();
+  const SubdivideStats sub = subdivide(mesh, domain, sphere.center, sphere.radius_world, detail,
+                                       options_.subdivide, &closure_);
   result.subdivide.faces_split += sub.faces_split;
   result.subdivide.edges_split += sub.edges_split;
   result.subdivide.closure_faces += sub.closure_faces;
@@ -157,6 +158,10 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
     result.times.decimate_ms += ms_since(t);
     dbg(mesh, "decimate");
   }
+  // note: the relaxation domain also takes the ring the closure split (paper step 3 reuses
+  // the subdivision domain; its rim was changed too and is left with the worst shapes)
+  for (FaceHandle f : closure_)
+    if (!mesh.mesh().status(f).deleted()) domain.insert(mesh, f);
   if (options_.flip_enabled) {
     result.flip.edges_flipped += flip_edges(mesh, domain, options_.flip).edges_flipped;
     result.times.flip_ms += ms_since(t);
@@ -170,6 +175,7 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
     // pass keeps the promise that every face under the brush meets the detail size
     SubdivideOptions conform = options_.subdivide;
     conform.max_passes = 1;
+    conform.ball_only = true;
     const SubdivideStats fix =
         subdivide(mesh, domain, sphere.center, sphere.radius_world, detail, conform);
     result.subdivide.faces_split += fix.faces_split;

@@ -92,6 +92,7 @@ class Pipeline {
   PipelineOptions options_;
   // scratch reused across dabs so the per-dab path does not allocate
   FaceSet sculpt_domain_, domain_;
+  std::vector<FaceHandle> closure_;
 };
 
 }  // namespace sculpt::engine

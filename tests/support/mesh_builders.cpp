@@ -32,9 +32,8 @@ TriMesh make_tetrahedron() {
 }
 
 TriMesh make_folded_pair() {
-  return mesh_from_arrays(
-      {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0.5f, 1, 0), Vec3(0.5f, 0.9f, 0.01f)},
-      {{0, 1, 2}, {1, 0, 3}});
+  return mesh_from_arrays({Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0.5f, 1, 0), Vec3(0.5f, 0.9f, 0.01f)},
+                          {{0, 1, 2}, {1, 0, 3}});
 }
 
 std::string unique_temp_path(std::string_view stem, std::string_view extension) {

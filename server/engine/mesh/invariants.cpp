@@ -24,8 +24,9 @@ std::string num(double x) {
 std::string str(std::size_t x) { return std::to_string(x); }
 std::string str(int x) { return std::to_string(x); }
 
-// The check, one method per phase. Phases read the arrays by index (never by iterator, which
-// would skip nothing useful and trust links) and range-check every handle they follow.
+// The check, one method per phase. Phases walk the arrays by index instead of using
+// OpenMesh's iterators and circulators (which assume valid links) and range-check every
+// handle they follow.
 class Checker {
  public:
   Checker(const TriMesh& mesh, const InvariantOptions& opts)
@@ -33,14 +34,20 @@ class Checker {
         opts_(opts),
         nv_(static_cast<int>(mesh.n_vertices())),
         ne_(static_cast<int>(mesh.n_edges())),
-        nf_(static_cast<int>(mesh.n_faces())) {}
+        nf_(static_cast<int>(mesh.n_faces())),
+        // note: raw arrays, read once; mesh.status(h) and mesh.point(v) look the property
+        // up (with a dynamic_cast) on every call, which made up most of the check's time
+        vertex_status_(mesh.property(mesh.vertex_status_pph()).data()),
+        halfedge_status_(mesh.property(mesh.halfedge_status_pph()).data()),
+        edge_status_(mesh.property(mesh.edge_status_pph()).data()),
+        face_status_(mesh.property(mesh.face_status_pph()).data()),
+        points_(mesh.points()) {}
 
   InvariantReport run() {
     count_live();
     check_vertex_positions();
-    check_halfedges();
     check_faces();
-    check_folds();
+    check_halfedges();
     check_vertex_fans();
     check_duplicate_edges();
     check_duplicate_faces();
@@ -50,20 +57,21 @@ class Checker {
   }
 
  private:
+  bool vertex_deleted(int i) const { return vertex_status_[i].deleted(); }
+  bool edge_deleted(int i) const { return edge_status_[i].deleted(); }
+  bool face_deleted(int i) const { return face_status_[i].deleted(); }
+
   // --- handle predicates (range-checked) -------------------------------------------------
   bool live_vertex(VertexHandle v) const {
-    return v.idx() >= 0 && v.idx() < nv_ && !mesh_.status(v).deleted();
+    return v.idx() >= 0 && v.idx() < nv_ && !vertex_deleted(v.idx());
   }
   bool live_face(FaceHandle f) const {
-    return f.idx() >= 0 && f.idx() < nf_ && !mesh_.status(f).deleted();
+    return f.idx() >= 0 && f.idx() < nf_ && !face_deleted(f.idx());
   }
   // a halfedge is live when its edge is (OpenMesh stores halfedge 2e and 2e+1 with edge e)
   bool live_halfedge(HalfedgeHandle h) const {
-    return h.idx() >= 0 && h.idx() < 2 * ne_ && !mesh_.status(mesh_.edge_handle(h)).deleted();
+    return h.idx() >= 0 && h.idx() < 2 * ne_ && !edge_deleted(h.idx() >> 1);
   }
-  bool in_range(HalfedgeHandle h) const { return h.idx() >= 0 && h.idx() < 2 * ne_; }
-  bool in_range(VertexHandle v) const { return v.idx() >= 0 && v.idx() < nv_; }
-  bool in_range(FaceHandle f) const { return f.idx() >= 0 && f.idx() < nf_; }
 
   // from-vertex of a live halfedge, without following anything but the opposite
   VertexHandle from(HalfedgeHandle h) const {
@@ -80,11 +88,11 @@ class Checker {
   // --- phases ----------------------------------------------------------------------------
   void count_live() {
     for (int i = 0; i < nv_; ++i)
-      if (!mesh_.status(VertexHandle(i)).deleted()) ++report_.n_vertices;
+      if (!vertex_deleted(i)) ++report_.n_vertices;
     for (int i = 0; i < ne_; ++i)
-      if (!mesh_.status(EdgeHandle(i)).deleted()) ++report_.n_edges;
+      if (!edge_deleted(i)) ++report_.n_edges;
     for (int i = 0; i < nf_; ++i)
-      if (!mesh_.status(FaceHandle(i)).deleted()) ++report_.n_faces;
+      if (!face_deleted(i)) ++report_.n_faces;
     report_.euler_characteristic = static_cast<long>(report_.n_vertices) -
                                    static_cast<long>(report_.n_edges) +
                                    static_cast<long>(report_.n_faces);
@@ -92,24 +100,24 @@ class Checker {
 
   void check_vertex_positions() {
     for (int i = 0; i < nv_; ++i) {
-      const VertexHandle v(i);
-      if (mesh_.status(v).deleted()) continue;
-      const Vec3& p = mesh_.point(v);
+      if (vertex_deleted(i)) continue;
+      const Vec3& p = points_[i];
       if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]))
         problem(report_.non_finite_vertices, "vertex " + str(i) + ": non-finite position");
     }
   }
 
-  // links of every live halfedge; also counts outgoing and outgoing boundary halfedges per
-  // vertex for the fan check
+  // links of every live halfedge and folds across every interior edge (after check_faces,
+  // which computes the face normals); also counts outgoing and outgoing boundary halfedges
+  // per vertex for the fan check
   void check_halfedges() {
     out_count_.assign(nv_, 0);
     boundary_out_count_.assign(nv_, 0);
     for (int e = 0; e < ne_; ++e) {
       const EdgeHandle eh(e);
-      if (mesh_.status(eh).deleted()) continue;
+      if (edge_deleted(e)) continue;
       const HalfedgeHandle h0 = mesh_.halfedge_handle(eh, 0), h1 = mesh_.halfedge_handle(eh, 1);
-      if (mesh_.status(h0).deleted() || mesh_.status(h1).deleted())
+      if (halfedge_status_[h0.idx()].deleted() || halfedge_status_[h1.idx()].deleted())
         problem(report_.broken_links, "edge " + str(e) + ": live edge with a deleted halfedge");
       const VertexHandle a = mesh_.to_vertex_handle(h1), b = mesh_.to_vertex_handle(h0);
       if (!live_vertex(a) || !live_vertex(b)) {
@@ -127,6 +135,8 @@ class Checker {
         problem(report_.broken_links, "edge " + str(e) + ": no incident face");
       else if (boundary0 || boundary1)
         ++report_.boundary_edges;
+      else
+        check_fold(e, mesh_.face_handle(h0), mesh_.face_handle(h1));
       for (const HalfedgeHandle h : {h0, h1}) check_halfedge_links(h);
       ++out_count_[a.idx()];
       ++out_count_[b.idx()];
@@ -140,18 +150,19 @@ class Checker {
     auto name = [&] { return "halfedge " + str(h.idx()); };
     const FaceHandle f = mesh_.face_handle(h);
     if (f.is_valid() && !live_face(f)) {
-      problem(report_.deleted_faces_referenced, name() + ": references deleted or invalid face " +
-                                                    str(f.idx()));
+      problem(report_.deleted_faces_referenced,
+              name() + ": references deleted or invalid face " + str(f.idx()));
     }
     const HalfedgeHandle next = mesh_.next_halfedge_handle(h);
-    const HalfedgeHandle prev = mesh_.prev_halfedge_handle(h);
-    if (!live_halfedge(next) || !live_halfedge(prev)) {
+    if (!live_halfedge(next)) {
       problem(report_.deleted_elements_referenced,
-              name() + ": next or prev is a deleted or invalid halfedge");
+              name() + ": next is a deleted or invalid halfedge");
       return;
     }
-    if (mesh_.prev_halfedge_handle(next) != h || mesh_.next_halfedge_handle(prev) != h)
-      problem(report_.broken_links, name() + ": next/prev disagree");
+    // note: prev(next(h)) == h for every live h makes next a bijection and prev its
+    // inverse, so prev needs no check of its own
+    if (mesh_.prev_halfedge_handle(next) != h)
+      problem(report_.broken_links, name() + ": prev(next) is not itself");
     else if (from(next) != mesh_.to_vertex_handle(h))
       problem(report_.broken_links, name() + ": next does not start at its to-vertex");
     else if (mesh_.face_handle(next) != f)
@@ -164,7 +175,7 @@ class Checker {
     triples_.reserve(report_.n_faces);
     for (int i = 0; i < nf_; ++i) {
       const FaceHandle f(i);
-      if (mesh_.status(f).deleted()) continue;
+      if (face_deleted(i)) continue;
       auto name = [&] { return "face " + str(i); };
       std::array<HalfedgeHandle, 3> hs;
       hs[0] = mesh_.halfedge_handle(f);
@@ -179,8 +190,8 @@ class Checker {
         continue;
       }
       if (mesh_.next_halfedge_handle(hs[2]) != hs[0]) {
-        problem(report_.non_triangles, name() + ": not a triangle (valence " +
-                                           loop_length(hs[0]) + ")");
+        problem(report_.non_triangles,
+                name() + ": not a triangle (valence " + loop_length(hs[0]) + ")");
         continue;
       }
       if (mesh_.face_handle(hs[0]) != f || mesh_.face_handle(hs[1]) != f ||
@@ -199,7 +210,7 @@ class Checker {
         problem(report_.broken_links, name() + ": repeated vertex");
         continue;
       }
-      check_face_geometry(f, mesh_.point(a), mesh_.point(b), mesh_.point(c));
+      check_face_geometry(f, points_[a.idx()], points_[b.idx()], points_[c.idx()]);
       std::array<int, 3> t = {a.idx(), b.idx(), c.idx()};
       std::sort(t.begin(), t.end());
       triples_.push_back({t[0], t[1], t[2], i});
@@ -219,17 +230,14 @@ class Checker {
 
   void check_face_geometry(FaceHandle f, const Vec3& pa, const Vec3& pb, const Vec3& pc) {
     // note: double, so the 1e-12 area threshold is not lost in float rounding
-    const double ux = double{pb[0]} - pa[0], uy = double{pb[1]} - pa[1],
-                 uz = double{pb[2]} - pa[2];
-    const double vx = double{pc[0]} - pa[0], vy = double{pc[1]} - pa[1],
-                 vz = double{pc[2]} - pa[2];
+    const double ux = double{pb[0]} - pa[0], uy = double{pb[1]} - pa[1], uz = double{pb[2]} - pa[2];
+    const double vx = double{pc[0]} - pa[0], vy = double{pc[1]} - pa[1], vz = double{pc[2]} - pa[2];
     const double nx = uy * vz - uz * vy, ny = uz * vx - ux * vz, nz = ux * vy - uy * vx;
     const double len = std::sqrt(nx * nx + ny * ny + nz * nz);
     const double area = 0.5 * len;
     if (!std::isfinite(area)) return;  // reported with the vertex
     if (area < opts_.min_area) {
-      problem(report_.degenerate_faces,
-              "face " + str(f.idx()) + ": degenerate, area " + num(area));
+      problem(report_.degenerate_faces, "face " + str(f.idx()) + ": degenerate, area " + num(area));
       return;
     }
     unit_normals_[f.idx()] = Vec3(static_cast<float>(nx / len), static_cast<float>(ny / len),
@@ -242,30 +250,26 @@ class Checker {
     }
   }
 
-  // interior edges whose two faces point (nearly) opposite ways
-  void check_folds() {
-    for (int e = 0; e < ne_; ++e) {
-      const EdgeHandle eh(e);
-      if (mesh_.status(eh).deleted()) continue;
-      const FaceHandle f0 = mesh_.face_handle(mesh_.halfedge_handle(eh, 0));
-      const FaceHandle f1 = mesh_.face_handle(mesh_.halfedge_handle(eh, 1));
-      if (!live_face(f0) || !live_face(f1)) continue;
-      const Vec3& n0 = unit_normals_[f0.idx()];
-      const Vec3& n1 = unit_normals_[f1.idx()];
-      if (n0.sqrnorm() == 0.0f || n1.sqrnorm() == 0.0f) continue;  // degenerate, reported
-      const double d = OpenMesh::dot(n0, n1);
-      if (d < opts_.fold_dot)
-        problem(report_.folded_edges, "edge " + str(e) + ": folded, faces " + str(f0.idx()) +
-                                          " and " + str(f1.idx()) + ", normal dot " + num(d));
-    }
+  // an interior edge whose two faces point (nearly) opposite ways
+  void check_fold(int e, FaceHandle f0, FaceHandle f1) {
+    if (!live_face(f0) || !live_face(f1)) return;  // reported with the halfedge
+    const Vec3& n0 = unit_normals_[f0.idx()];
+    const Vec3& n1 = unit_normals_[f1.idx()];
+    if (n0.sqrnorm() == 0.0f || n1.sqrnorm() == 0.0f) return;  // degenerate, reported
+    const double d = OpenMesh::dot(n0, n1);
+    if (d < opts_.fold_dot)
+      problem(report_.folded_edges, "edge " + str(e) + ": folded, faces " + str(f0.idx()) +
+                                        " and " + str(f1.idx()) + ", normal dot " + num(d));
   }
 
   // the faces around each vertex form one fan: rotating around the vertex from its outgoing
   // halfedge reaches every outgoing halfedge, with at most one boundary gap
   void check_vertex_fans() {
+    const bool links_verified =
+        report_.broken_links == 0 && report_.deleted_elements_referenced == 0;
     for (int i = 0; i < nv_; ++i) {
       const VertexHandle v(i);
-      if (mesh_.status(v).deleted()) continue;
+      if (vertex_deleted(i)) continue;
       auto name = [&] { return "vertex " + str(i); };
       const int n_out = out_count_[i];
       const HalfedgeHandle start = mesh_.halfedge_handle(v);
@@ -295,7 +299,9 @@ class Checker {
       HalfedgeHandle cur = start;
       do {
         const HalfedgeHandle next = mesh_.next_halfedge_handle(mesh_.opposite_halfedge_handle(cur));
-        if (!live_halfedge(next) || from(next) != v) {
+        // note: with every link verified, next is live and starts at v; skipping the
+        // re-check halves the random reads of this loop
+        if (!links_verified && (!live_halfedge(next) || from(next) != v)) {
           steps = -1;
           break;
         }
@@ -320,7 +326,7 @@ class Checker {
     std::vector<int> neighbours(offset[nv_]);
     for (int e = 0; e < ne_; ++e) {
       const EdgeHandle eh(e);
-      if (mesh_.status(eh).deleted()) continue;
+      if (edge_deleted(e)) continue;
       const VertexHandle a = mesh_.to_vertex_handle(mesh_.halfedge_handle(eh, 1));
       const VertexHandle b = mesh_.to_vertex_handle(mesh_.halfedge_handle(eh, 0));
       if (!live_vertex(a) || !live_vertex(b) || a == b) continue;  // reported
@@ -381,6 +387,11 @@ class Checker {
   const TriMesh& mesh_;
   const InvariantOptions& opts_;
   const int nv_, ne_, nf_;
+  const OpenMesh::Attributes::StatusInfo* vertex_status_;
+  const OpenMesh::Attributes::StatusInfo* halfedge_status_;
+  const OpenMesh::Attributes::StatusInfo* edge_status_;
+  const OpenMesh::Attributes::StatusInfo* face_status_;
+  const Vec3* points_;
   InvariantReport report_;
   std::vector<int> out_count_, boundary_out_count_;
   std::vector<Vec3> unit_normals_;
@@ -390,12 +401,11 @@ class Checker {
 }  // namespace
 
 std::string InvariantReport::summary() const {
-  const std::string counts = "V=" + str(n_vertices) + " E=" + str(n_edges) + " F=" +
-                             str(n_faces) + " chi=" + std::to_string(euler_characteristic) +
+  const std::string counts = "V=" + str(n_vertices) + " E=" + str(n_edges) + " F=" + str(n_faces) +
+                             " chi=" + std::to_string(euler_characteristic) +
                              " boundary=" + str(boundary_edges);
   if (ok) return "ok: " + counts;
-  std::string s = str(n_problems) + " problem" + (n_problems == 1 ? "" : "s") + " (" + counts +
-                  ")";
+  std::string s = str(n_problems) + " problem" + (n_problems == 1 ? "" : "s") + " (" + counts + ")";
   for (const std::string& p : problems) s += "; " + p;
   if (n_problems > problems.size()) s += "; ...";
   return s;

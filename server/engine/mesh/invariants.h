@@ -37,19 +37,19 @@ struct InvariantReport {
   long euler_characteristic = 0;
 
   // counters keep counting after `problems` is full
-  std::size_t broken_links = 0;             // next/prev/face/vertex pointers disagree
-  std::size_t deleted_faces_referenced = 0; // live halfedges naming a deleted/invalid face
+  std::size_t broken_links = 0;                 // next/prev/face/vertex pointers disagree
+  std::size_t deleted_faces_referenced = 0;     // live halfedges naming a deleted/invalid face
   std::size_t deleted_elements_referenced = 0;  // ... naming a deleted vertex/halfedge
-  std::size_t non_triangles = 0;            // live faces whose loop is not 3 halfedges
-  std::size_t non_manifold_edges = 0;       // vertex pairs joined by more than one edge
-  std::size_t non_manifold_vertices = 0;    // incident faces do not form one fan
-  std::size_t isolated_vertices = 0;        // live vertices with no edge
-  std::size_t duplicate_faces = 0;          // faces with the same three vertices as another
-  std::size_t degenerate_faces = 0;         // below min_area or min_angle_rad
-  std::size_t non_finite_vertices = 0;      // NaN or infinite coordinates
-  std::size_t folded_edges = 0;             // interior edges with normal dot < fold_dot
-  std::size_t boundary_edges = 0;           // live edges with one face (not a problem
-                                            // unless expect_closed)
+  std::size_t non_triangles = 0;                // live faces whose loop is not 3 halfedges
+  std::size_t non_manifold_edges = 0;           // vertex pairs joined by more than one edge
+  std::size_t non_manifold_vertices = 0;        // incident faces do not form one fan
+  std::size_t isolated_vertices = 0;            // live vertices with no edge
+  std::size_t duplicate_faces = 0;              // faces with the same three vertices as another
+  std::size_t degenerate_faces = 0;             // below min_area or min_angle_rad
+  std::size_t non_finite_vertices = 0;          // NaN or infinite coordinates
+  std::size_t folded_edges = 0;                 // interior edges with normal dot < fold_dot
+  std::size_t boundary_edges = 0;               // live edges with one face (not a problem
+                                                // unless expect_closed)
 
   static constexpr std::size_t kMaxProblems = 20;
 
@@ -69,7 +69,8 @@ struct InvariantReport {
 // - geometry: finite coordinates, no degenerate faces, no folded edge pairs;
 // - topology: Euler characteristic and boundary against the options.
 // Precondition: `mesh` has the status attributes of trimesh.h (it always does).
-// Cost: O(V + E + F) time and memory; about 0.1 s per million faces in Release.
+// Cost: O(V + E + F) time and memory (a level-8 icosphere, 1.3M faces: about 0.2 s in
+// Release).
 InvariantReport check_invariants(const TriMesh& mesh, const InvariantOptions& opts = {});
 
 }  // namespace sculpt::engine

@@ -1,8 +1,7 @@
 // note: OpenMesh wants its IO header before the mesh type header
-#include <OpenMesh/Core/IO/MeshIO.hh>
-
 #include "engine/mesh/mesh_io.h"
 
+#include <OpenMesh/Core/IO/MeshIO.hh>
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -142,9 +141,9 @@ class MeshSink {
     for (std::size_t t = 0; t < triangles_.size(); ++t) {
       for (const std::uint32_t v : triangles_[t]) {
         if (v >= nv)
-          return invalid_argument("face " + std::to_string(triangle_face_[t]) +
-                                  ": vertex index " + std::to_string(v) + " out of range (" +
-                                  std::to_string(nv) + " vertices)");
+          return invalid_argument("face " + std::to_string(triangle_face_[t]) + ": vertex index " +
+                                  std::to_string(v) + " out of range (" + std::to_string(nv) +
+                                  " vertices)");
       }
     }
 
@@ -161,8 +160,9 @@ class MeshSink {
 
     TriMesh mesh;
     mesh.reserve(n_used, n_used + triangles_.size(), triangles_.size());
+    // note: OpenMesh leaves new normals uninitialized; zero them (AdaptiveMesh computes them)
     for (std::uint32_t v = 0; v < nv; ++v)
-      if (remap[v] != kUnused) mesh.add_vertex(points_[v]);
+      if (remap[v] != kUnused) mesh.set_normal(mesh.add_vertex(points_[v]), Vec3(0.0f));
     for (std::size_t t = 0; t < triangles_.size(); ++t) {
       const auto& tri = triangles_[t];
       const FaceHandle f = mesh.add_face(VertexHandle(static_cast<int>(remap[tri[0]])),
@@ -261,7 +261,9 @@ class TextCursor {
   }
 
  private:
-  static bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\v' || c == '\f'; }
+  static bool is_space(char c) {
+    return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\v' || c == '\f';
+  }
   void skip_blanks() {
     while (p_ != end_ && *p_ != '\n' && is_space(*p_)) ++p_;
   }
@@ -300,7 +302,8 @@ Status read_obj(std::string_view text, const std::string& path, MeshSink& sink) 
         const std::string_view position = t.substr(0, t.find('/'));
         std::int64_t i = 0;
         if (!parse_int(position, i) || i == 0)
-          return at(where(), invalid_argument("malformed vertex reference '" + std::string(t) + "'"));
+          return at(where(),
+                    invalid_argument("malformed vertex reference '" + std::string(t) + "'"));
         // 1-based, or negative: relative to the vertices read so far
         face.push_back(i > 0 ? i - 1 : static_cast<std::int64_t>(sink.n_vertices()) + i);
       }
@@ -406,11 +409,11 @@ enum class PlyType { kInt8, kUint8, kInt16, kUint16, kInt32, kUint32, kFloat32, 
 
 bool ply_type(std::string_view name, PlyType& type) {
   static constexpr std::pair<std::string_view, PlyType> kNames[] = {
-      {"char", PlyType::kInt8},     {"int8", PlyType::kInt8},       {"uchar", PlyType::kUint8},
-      {"uint8", PlyType::kUint8},   {"short", PlyType::kInt16},     {"int16", PlyType::kInt16},
-      {"ushort", PlyType::kUint16}, {"uint16", PlyType::kUint16},   {"int", PlyType::kInt32},
-      {"int32", PlyType::kInt32},   {"uint", PlyType::kUint32},     {"uint32", PlyType::kUint32},
-      {"float", PlyType::kFloat32}, {"float32", PlyType::kFloat32}, {"double", PlyType::kFloat64},
+      {"char", PlyType::kInt8},      {"int8", PlyType::kInt8},       {"uchar", PlyType::kUint8},
+      {"uint8", PlyType::kUint8},    {"short", PlyType::kInt16},     {"int16", PlyType::kInt16},
+      {"ushort", PlyType::kUint16},  {"uint16", PlyType::kUint16},   {"int", PlyType::kInt32},
+      {"int32", PlyType::kInt32},    {"uint", PlyType::kUint32},     {"uint32", PlyType::kUint32},
+      {"float", PlyType::kFloat32},  {"float32", PlyType::kFloat32}, {"double", PlyType::kFloat64},
       {"float64", PlyType::kFloat64}};
   for (const auto& [n, t] : kNames) {
     if (n == name) {
@@ -501,10 +504,14 @@ Status parse_ply_header(std::string_view text, const std::string& path, PlyHeade
     if (w[0] == "format") {
       if (w.size() != 3 || (w[2] != "1.0" && w[2] != "1"))
         return at(where, invalid_argument("malformed format line"));
-      if (w[1] == "ascii") h.format = PlyFormat::kAscii;
-      else if (w[1] == "binary_little_endian") h.format = PlyFormat::kBinaryLittleEndian;
-      else if (w[1] == "binary_big_endian") h.format = PlyFormat::kBinaryBigEndian;
-      else return at(where, invalid_argument("unknown PLY format '" + std::string(w[1]) + "'"));
+      if (w[1] == "ascii")
+        h.format = PlyFormat::kAscii;
+      else if (w[1] == "binary_little_endian")
+        h.format = PlyFormat::kBinaryLittleEndian;
+      else if (w[1] == "binary_big_endian")
+        h.format = PlyFormat::kBinaryBigEndian;
+      else
+        return at(where, invalid_argument("unknown PLY format '" + std::string(w[1]) + "'"));
     } else if (w[0] == "element") {
       std::int64_t count = 0;
       if (w.size() != 3 || !parse_int(w[2], count) || count < 0 ||
@@ -572,14 +579,21 @@ class PlyBinarySource {
 
   bool read_int(PlyType t, std::int64_t& out) {
     switch (t) {
-      case PlyType::kInt8: return read_as<std::int8_t>(out);
-      case PlyType::kUint8: return read_as<std::uint8_t>(out);
-      case PlyType::kInt16: return read_as<std::int16_t>(out);
-      case PlyType::kUint16: return read_as<std::uint16_t>(out);
-      case PlyType::kInt32: return read_as<std::int32_t>(out);
-      case PlyType::kUint32: return read_as<std::uint32_t>(out);
+      case PlyType::kInt8:
+        return read_as<std::int8_t>(out);
+      case PlyType::kUint8:
+        return read_as<std::uint8_t>(out);
+      case PlyType::kInt16:
+        return read_as<std::int16_t>(out);
+      case PlyType::kUint16:
+        return read_as<std::uint16_t>(out);
+      case PlyType::kInt32:
+        return read_as<std::int32_t>(out);
+      case PlyType::kUint32:
+        return read_as<std::uint32_t>(out);
       case PlyType::kFloat32:
-      case PlyType::kFloat64: break;
+      case PlyType::kFloat64:
+        break;
     }
     return false;
   }
@@ -636,7 +650,8 @@ class PlyBinarySource {
 // ASCII PLY values: whitespace-separated tokens, lines do not matter.
 class PlyAsciiSource {
  public:
-  PlyAsciiSource(std::string_view data, std::size_t first_line) : in_(data), first_line_(first_line) {}
+  PlyAsciiSource(std::string_view data, std::size_t first_line)
+      : in_(data), first_line_(first_line) {}
 
   bool read_int(PlyType t, std::int64_t& out) {
     return is_integer(t) && parse_int(in_.token(), out) && fits(t, out);
@@ -671,15 +686,22 @@ class PlyAsciiSource {
  private:
   static bool fits(PlyType t, std::int64_t v) {
     switch (t) {
-      case PlyType::kInt8: return v >= -128 && v <= 127;
-      case PlyType::kUint8: return v >= 0 && v <= 255;
-      case PlyType::kInt16: return v >= -32768 && v <= 32767;
-      case PlyType::kUint16: return v >= 0 && v <= 65535;
-      case PlyType::kInt32: return v >= std::numeric_limits<std::int32_t>::min() &&
-                                   v <= std::numeric_limits<std::int32_t>::max();
-      case PlyType::kUint32: return v >= 0 && v <= std::numeric_limits<std::uint32_t>::max();
+      case PlyType::kInt8:
+        return v >= -128 && v <= 127;
+      case PlyType::kUint8:
+        return v >= 0 && v <= 255;
+      case PlyType::kInt16:
+        return v >= -32768 && v <= 32767;
+      case PlyType::kUint16:
+        return v >= 0 && v <= 65535;
+      case PlyType::kInt32:
+        return v >= std::numeric_limits<std::int32_t>::min() &&
+               v <= std::numeric_limits<std::int32_t>::max();
+      case PlyType::kUint32:
+        return v >= 0 && v <= std::numeric_limits<std::uint32_t>::max();
       case PlyType::kFloat32:
-      case PlyType::kFloat64: break;
+      case PlyType::kFloat64:
+        break;
     }
     return true;
   }
@@ -802,10 +824,14 @@ Status read_mesh(const std::string& path, TriMesh& out, const MeshLimits& limits
   const std::string ext = lowercase_extension(path);
   MeshSink sink(limits);
   Status s;
-  if (ext == "obj") s = read_obj(bytes, path, sink);
-  else if (ext == "off") s = read_off(bytes, path, limits, sink);
-  else if (ext == "ply") s = read_ply(bytes, path, limits, sink);
-  else return invalid_argument(path + ": unsupported mesh format '." + ext + "' (obj, ply, off)");
+  if (ext == "obj")
+    s = read_obj(bytes, path, sink);
+  else if (ext == "off")
+    s = read_off(bytes, path, limits, sink);
+  else if (ext == "ply")
+    s = read_ply(bytes, path, limits, sink);
+  else
+    return invalid_argument(path + ": unsupported mesh format '." + ext + "' (obj, ply, off)");
   if (!s) return s;
   // note: a face limit hit is detected while reading; the build only reports topology
   if (Status b = sink.build(out); !b) return at(path, b);

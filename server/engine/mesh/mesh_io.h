@@ -35,9 +35,9 @@ struct MeshLimits {
 //         other elements and properties are skipped;
 //   .off  ascii OFF (also COFF/NOFF/CNOFF: extra per-vertex values are ignored); binary
 //         OFF is not supported.
-// Only positions are read; vertex normals are left for AdaptiveMesh to compute. Polygons
-// (up to 1024 corners) are fan-triangulated. Vertices no face uses are removed; the
-// survivors keep their file order, and faces keep theirs.
+// Only positions are read; vertex normals are set to zero, for AdaptiveMesh to compute.
+// Polygons (up to 1024 corners) are fan-triangulated. Vertices no face uses are removed;
+// the survivors keep their file order, and faces keep theirs.
 // Returns:
 //   kNotFound          the file does not exist or cannot be opened ("cannot open P: why");
 //   kInvalidArgument   unsupported extension; a malformed or truncated file (fewer

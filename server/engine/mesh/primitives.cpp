@@ -21,7 +21,9 @@ TriMesh build_mesh(const std::vector<Vec3>& points, const std::vector<Triangle>&
   TriMesh mesh;
   // note: E = V + F - chi; chi <= 2 for every shape here, so V + F is a safe upper bound
   mesh.reserve(points.size(), points.size() + triangles.size(), triangles.size());
-  for (const Vec3& p : points) mesh.add_vertex(p);
+  // note: OpenMesh leaves new normals uninitialized (VectorT's default constructor);
+  // zero them so the arrays are fully defined and deterministic
+  for (const Vec3& p : points) mesh.set_normal(mesh.add_vertex(p), Vec3(0.0f));
   for (const Triangle& t : triangles) {
     [[maybe_unused]] const FaceHandle f =
         mesh.add_face(VertexHandle(static_cast<int>(t[0])), VertexHandle(static_cast<int>(t[1])),
@@ -86,14 +88,14 @@ TriMesh make_icosphere(int subdivisions, float radius, Vec3 center) {
 
   // the icosahedron: 12 vertices on the three golden rectangles, 20 faces CCW from outside
   const double t = std::numbers::phi;
-  std::vector<DVec> unit_points = {
-      {-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
-      {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  std::vector<DVec> unit_points = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0},
+                                   {0, -1, t}, {0, 1, t}, {0, -1, -t}, {0, 1, -t},
+                                   {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
   for (DVec& p : unit_points) p = normalized(p);
-  std::vector<Triangle> triangles = {
-      {0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
-      {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
-      {3, 8, 9},  {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+  std::vector<Triangle> triangles = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
+                                     {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
+                                     {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
+                                     {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
 
   // split every face 1:4; a midpoint is created once per edge, by the first face that sees it
   std::vector<Triangle> next;
@@ -136,8 +138,8 @@ TriMesh make_cube(float half_size, Vec3 center) {
                                    (i & 4) ? half_size : -half_size));
   }
   // one quad per side, CCW seen from outside: -x, +x, -y, +y, -z, +z
-  const std::array<std::array<std::uint32_t, 4>, 6> quads = {{
-      {0, 4, 6, 2}, {1, 3, 7, 5}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 2, 3, 1}, {4, 5, 7, 6}}};
+  const std::array<std::array<std::uint32_t, 4>, 6> quads = {
+      {{0, 4, 6, 2}, {1, 3, 7, 5}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 2, 3, 1}, {4, 5, 7, 6}}};
   std::vector<Triangle> triangles;
   triangles.reserve(12);
   for (const auto& q : quads) {
@@ -176,8 +178,7 @@ TriMesh make_plane(int cells_x, int cells_y, float size_x, float size_y) {
   return build_mesh(points, triangles);
 }
 
-TriMesh make_torus(int major_segments, int minor_segments, float major_radius,
-                   float minor_radius) {
+TriMesh make_torus(int major_segments, int minor_segments, float major_radius, float minor_radius) {
   const auto n_major = static_cast<std::uint32_t>(std::max(major_segments, 3));
   const auto n_minor = static_cast<std::uint32_t>(std::max(minor_segments, 3));
 

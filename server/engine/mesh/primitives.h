@@ -5,8 +5,9 @@
 //
 // Every generator is deterministic (same arguments, bit-identical arrays on one platform),
 // returns a compacted mesh (no deleted elements) with consistent orientation, and leaves
-// vertex normals unset: AdaptiveMesh computes them. Arguments out of range are clamped to
-// the documented range, so every call returns a valid mesh.
+// vertex normals zero: AdaptiveMesh computes them. Segment and subdivision counts out of
+// range are clamped to the documented range; sizes and radii must be positive and finite
+// (not checked: the shapes would be degenerate, though still valid topology).
 
 #include "engine/mesh/trimesh.h"
 
@@ -38,7 +39,6 @@ TriMesh make_plane(int cells_x, int cells_y, float size_x, float size_y);
 // the tube (each clamped to >= 3), ring radius `major_radius`, tube radius `minor_radius`
 // (requires major_radius > minor_radius > 0). major * minor vertices, twice as many faces,
 // closed genus 1 (chi = 0), outward orientation.
-TriMesh make_torus(int major_segments, int minor_segments, float major_radius,
-                   float minor_radius);
+TriMesh make_torus(int major_segments, int minor_segments, float major_radius, float minor_radius);
 
 }  // namespace sculpt::engine

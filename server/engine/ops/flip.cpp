@@ -30,13 +30,25 @@ bool flip_keeps_shape(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot)
   if (lo1 <= 0.0f || lo2 <= 0.0f || l1 <= 0.0f || l2 <= 0.0f) return false;
   // each new face agrees with each old face
   for (const auto& [n, l] : {std::pair{n1, l1}, std::pair{n2, l2}})
-    for (const auto& [o, lo] : {std::pair{o1, lo1}, std::pair{o2, lo2}})
-      if (OpenMesh::dot(n, o) < min_dot * l * lo) return false;
+    for (const auto& [old_n, old_l] : {std::pair{o1, lo1}, std::pair{o2, lo2}})
+      if (OpenMesh::dot(n, old_n) < min_dot * l * old_l) return false;
   // nor fold against the faces around the quad
   if (!mesh.flip_keeps_surface(m.edge_handle(h))) return false;
   const float angle_old = std::min(min_angle(b, a, c), min_angle(a, b, d));
   const float angle_new = std::min(min_angle(c, d, a), min_angle(d, c, b));
   return angle_new >= std::min(angle_old, kMinAngle);
+}
+
+// The pair's smallest angle is below 25 degrees and the flip raises it by a fifth or more.
+bool opens_sliver(const TriMesh& m, HalfedgeHandle h) {
+  const HalfedgeHandle o = m.opposite_halfedge_handle(h);
+  const Vec3 a = m.point(m.to_vertex_handle(h)), b = m.point(m.to_vertex_handle(o));
+  const Vec3 c = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
+  const Vec3 d = m.point(m.to_vertex_handle(m.next_halfedge_handle(o)));
+  const float angle_old = std::min(min_angle(b, a, c), min_angle(a, b, d));
+  if (angle_old >= kMinAngle) return false;
+  const float angle_new = std::min(min_angle(c, d, a), min_angle(d, c, b));
+  return angle_new > angle_old * 1.2f;
 }
 
 }  // namespace
@@ -73,7 +85,17 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, const FlipOption
       const int before = va * va + vb * vb + vc * vc + vd * vd;
       const int after = (va - 1) * (va - 1) + (vb - 1) * (vb - 1) + (vc + 1) * (vc + 1) +
                         (vd + 1) * (vd + 1);
-      if (after >= before) continue;
+      // valence-equalizing flips, and Delaunay-like flips that open up a sliver without
+      // making a pole or a valence below 4
+      const bool equalizes = after < before;
+      if (!equalizes) {
+        const int max_after = std::max(va, vb) - 1;
+        const int new_c = static_cast<int>(m.valence(c)) + 1, new_d = static_cast<int>(m.valence(d)) + 1;
+        const int new_a = static_cast<int>(m.valence(a)) - 1, new_b = static_cast<int>(m.valence(b)) - 1;
+        (void)max_after;
+        if (new_c > 8 || new_d > 8 || new_a < 4 || new_b < 4) continue;
+        if (!opens_sliver(m, h)) continue;
+      }
       if (!flip_keeps_shape(mesh, h, options.min_normal_dot)) continue;
       if (mesh.flip_edge(e)) ++flipped;
     }

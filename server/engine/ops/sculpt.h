@@ -52,8 +52,8 @@ struct SculptStats {
 // The affected vertices are the vertices of `domain.faces` whose distance d to the ball
 // centre is < r = input.radius_world, each with falloff f = brush_falloff(d / r) and weight
 // w = f * input.strength. Every target position is computed from the old positions first
-// and then applied with move_vertex in ascending handle order (Jacobi), so the result does
-// not depend on vertex order and the same input gives bit-identical positions. Uses
+// and then applied in ascending handle order (Jacobi; see the guard below), so the result
+// does not depend on domain order and the same input gives bit-identical positions. Uses
 // mesh().normal(v), which the caller keeps current at the start of each dab.
 //   N   area normal: the f-weighted sum of the affected vertex normals, normalized; if it
 //       is zero, input.normal normalized (if that is zero too, N = 0).

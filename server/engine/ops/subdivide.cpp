@@ -12,11 +12,16 @@ namespace {
 
 // One call of subdivide(): repeated 1:4 passes over the faces that still exceed the
 // threshold, each pass a red-green refinement.
+// A closure neighbour more than this many times the size (incircle radius) of the face
+// that splits its edge is split 1:4 as well.
+constexpr float kGradingRatio = 2.0f;
+
 class Subdivider {
  public:
   Subdivider(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center, float radius, float detail,
-             const SubdivideOptions& options)
-      : mesh_(mesh),
+             const SubdivideOptions& options, std::vector<FaceHandle>* closure)
+      : closure_(closure),
+        mesh_(mesh),
         m_(mesh.mesh()),
         domain_(domain),
         center_(center),
@@ -25,7 +30,9 @@ class Subdivider {
         options_(options) {}
 
   SubdivideStats run() {
-    check_ = domain_.faces;
+    check_.clear();
+    for (FaceHandle f : domain_.faces)
+      if (!options_.ball_only || (!m_.status(f).deleted() && meets_ball(f))) check_.push_back(f);
     while (stats_.passes < options_.max_passes) {
       select_faces_to_split();
       if (red_.empty()) break;
@@ -67,6 +74,16 @@ class Subdivider {
     // incircle radius 2A / P > t, without the division
     const float perimeter = (b - a).norm() + (c - b).norm() + (a - c).norm();
     return area_vector(a, b, c).norm() > threshold_ * perimeter;
+  }
+
+  float incircle(FaceHandle f) const {
+    HalfedgeHandle h = m_.halfedge_handle(f);
+    const Vec3& a = m_.point(m_.to_vertex_handle(h));
+    h = m_.next_halfedge_handle(h);
+    const Vec3& b = m_.point(m_.to_vertex_handle(h));
+    h = m_.next_halfedge_handle(h);
+    const Vec3& c = m_.point(m_.to_vertex_handle(h));
+    return incircle_radius(a, b, c);
   }
 
   bool meets_ball(FaceHandle f) const {
@@ -114,26 +131,30 @@ class Subdivider {
   }
 
   // Red faces get all three edges split. A neighbour with two split edges is promoted to
-  // red (its third edge too), which can cascade; one with a single split edge stays green
-  // and is halved. No T-junctions either way.
+  // red (its third edge too); so is one more than kGradingRatio times the size of the red
+  // face that split its edge, so sizes grade by about a factor of two across an edge
+  // (halving a much coarser face again and again as its fine side refines would fan
+  // slivers around its far corner). Promotion can cascade; a neighbour with a single split
+  // edge otherwise stays green and is halved. No T-junctions either way.
   void close_red_green() {
     edge_mark_ = mesh_.new_mark();
     edges_.clear();
     for (FaceHandle f : red_)
       for (auto h : m_.fh_range(f)) mark_edge(m_.edge_handle(h));
-    std::vector<FaceHandle>& queue = queue_;
-    queue.clear();
+    queue_.clear();
     auto enqueue_neighbours = [&](FaceHandle f) {
+      const float size = incircle(f);
       for (auto h : m_.fh_range(f)) {
         const FaceHandle g = m_.opposite_face_handle(h);
-        if (g.is_valid() && !is_red(g)) queue.push_back(g);
+        if (g.is_valid() && !is_red(g)) queue_.push_back({g, size});
       }
     };
     for (FaceHandle f : red_) enqueue_neighbours(f);
-    while (!queue.empty()) {
-      const FaceHandle g = queue.back();
-      queue.pop_back();
-      if (is_red(g) || marked_edges(g) < 2) continue;
+    while (!queue_.empty()) {
+      const auto [g, splitter_size] = queue_.back();
+      queue_.pop_back();
+      if (is_red(g)) continue;
+      if (marked_edges(g) < 2 && incircle(g) <= kGradingRatio * splitter_size) continue;
       set_red(g);
       promoted_.push_back(g);
       for (auto h : m_.fh_range(g)) mark_edge(m_.edge_handle(h));
@@ -185,6 +206,10 @@ class Subdivider {
         if (!r.new_faces[k].is_valid()) continue;
         if (is_red(r.parent_faces[k])) set_red(r.new_faces[k]);
         children_.push_back(r.new_faces[k]);
+        if (closure_ && !domain_.contains(mesh_, r.parent_faces[k])) {
+          closure_->push_back(r.parent_faces[k]);
+          closure_->push_back(r.new_faces[k]);
+        }
         connections_.push_back(r.connection_edges[k]);
       }
     }
@@ -228,6 +253,7 @@ class Subdivider {
     promoted_.clear();
   }
 
+  std::vector<FaceHandle>* closure_;
   AdaptiveMesh& mesh_;
   const TriMesh& m_;
   FaceSet& domain_;
@@ -237,7 +263,8 @@ class Subdivider {
   const SubdivideOptions& options_;
   SubdivideStats stats_;
 
-  std::vector<FaceHandle> check_, next_check_, red_, promoted_, children_, queue_;
+  std::vector<FaceHandle> check_, next_check_, red_, promoted_, children_;
+  std::vector<std::pair<FaceHandle, float>> queue_;  // neighbour, size of the face that split it
   std::vector<EdgeHandle> edges_, connections_;
   std::vector<Vec3> points_;
   std::vector<std::pair<VertexHandle, Vec3>> new_vertices_;
@@ -255,8 +282,9 @@ thread_local std::uint32_t Subdivider::red_counter_ = 0;
 }  // namespace
 
 SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center, float radius,
-                         float detail, const SubdivideOptions& options) {
-  return Subdivider(mesh, domain, center, radius, detail, options).run();
+                         float detail, const SubdivideOptions& options,
+                         std::vector<FaceHandle>* closure) {
+  return Subdivider(mesh, domain, center, radius, detail, options, closure).run();
 }
 
 }  // namespace sculpt::engine

@@ -15,6 +15,7 @@ struct SubdivideOptions {
   bool loop_edge_points = true;   // new points by the Loop edge mask 3/8,3/8,1/8,1/8 (else midpoints)
   int max_passes = 12;            // 1:4 levels per call; a face 2^12 times the detail converges over dabs
   std::size_t max_split_faces = 40000;  // per call; the rest converges over later dabs
+  bool ball_only = false;         // check only domain faces meeting the ball, even in pass 1
 };
 
 struct SubdivideStats {
@@ -28,7 +29,10 @@ struct SubdivideStats {
 // Splits the faces of `domain` that exceed `detail`, then the children that still exceed
 // it while they meet the ball (center, radius), up to the budgets. New faces inside the
 // domain are appended to it.
+// When `closure` is given, the faces outside the domain that the conforming closure split
+// (both halves) are appended to it: the ring the relaxation may smooth next.
 SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center,
-                         float radius, float detail, const SubdivideOptions& options);
+                         float radius, float detail, const SubdivideOptions& options,
+                         std::vector<FaceHandle>* closure = nullptr);
 
 }  // namespace sculpt::engine

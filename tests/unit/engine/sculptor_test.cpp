@@ -260,6 +260,8 @@ struct Shape {
 
 class RandomStrokes : public ::testing::TestWithParam<Shape> {};
 
+std::string shape_name(const ::testing::TestParamInfo<Shape>& p) { return p.param.name; }
+
 TEST_P(RandomStrokes, InvariantsHoldAfterEveryDab) {
   const Shape& shape = GetParam();
   int dabs = 1000;
@@ -311,7 +313,7 @@ INSTANTIATE_TEST_SUITE_P(
                       Shape{"torus", [] { return make_torus(48, 16, 1.0f, 0.35f); }, 0, true},
                       Shape{"plane", [] { return make_plane(24, 24, 2.0f, 2.0f); }, 1, false},
                       Shape{"cube", [] { return make_cube(1.0f); }, 2, true}),
-    [](const auto& info) { return std::string(info.param.name); });
+    shape_name);
 
 }  // namespace
 }  // namespace sculpt::engine

@@ -248,7 +248,7 @@ TEST(AdaptiveMesh, CompactKeepsTheLiveMesh) {
   am.compact();
   EXPECT_EQ(am.n_deleted_faces(), 0u);
   EXPECT_EQ(am.mesh().n_faces(), live);
-  EXPECT_TRUE(mesh_is_valid(am, 2, true));
+  EXPECT_TRUE(topology_is_valid(am));
   expect_chunks_consistent(am);
 }
 

@@ -53,8 +53,8 @@ TEST(Invariants, SharpButUnfoldedEdgeIsFine) {
 
 TEST(Invariants, ZeroAreaFaceIsDegenerate) {
   // vertex 3 sits on edge (0, 1), so face (1, 0, 3) is a sliver of zero area
-  TriMesh mesh = mesh_from_arrays(
-      {Vec3(0, 0, 0), Vec3(2, 0, 0), Vec3(1, 1, 0), Vec3(1, 0, 0)}, {{0, 1, 2}, {1, 0, 3}});
+  TriMesh mesh = mesh_from_arrays({Vec3(0, 0, 0), Vec3(2, 0, 0), Vec3(1, 1, 0), Vec3(1, 0, 0)},
+                                  {{0, 1, 2}, {1, 0, 3}});
   const InvariantReport r = check_invariants(mesh);
   EXPECT_FALSE(r.ok);
   EXPECT_EQ(r.degenerate_faces, 1u);
@@ -109,9 +109,9 @@ TEST(Invariants, DeletedElementsAreIgnored) {
 
 TEST(Invariants, BowtieVertexIsNonManifold) {
   // two triangles touching at vertex 0 only: its faces form two fans
-  TriMesh mesh = mesh_from_arrays({Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(1, 1, 0), Vec3(-1, 0, 0),
-                                   Vec3(-1, -1, 0)},
-                                  {{0, 1, 2}, {0, 3, 4}});
+  TriMesh mesh = mesh_from_arrays(
+      {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(1, 1, 0), Vec3(-1, 0, 0), Vec3(-1, -1, 0)},
+      {{0, 1, 2}, {0, 3, 4}});
   const InvariantReport r = check_invariants(mesh);
   EXPECT_FALSE(r.ok);
   EXPECT_EQ(r.non_manifold_vertices, 1u);
@@ -120,8 +120,8 @@ TEST(Invariants, BowtieVertexIsNonManifold) {
 
 TEST(Invariants, BackToBackDuplicateFacesAreDetected) {
   // a two-triangle "pillow": both faces on vertices {0, 1, 2}, opposite orientation
-  TriMesh mesh = mesh_from_arrays({Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)},
-                                  {{0, 1, 2}, {0, 2, 1}});
+  TriMesh mesh =
+      mesh_from_arrays({Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)}, {{0, 1, 2}, {0, 2, 1}});
   const InvariantReport r = check_invariants(mesh);
   EXPECT_EQ(r.duplicate_faces, 1u);
   EXPECT_TRUE(mentions(r, "same vertices (0, 1, 2)")) << r.summary();

@@ -105,7 +105,8 @@ TEST(MeshIo, TextFormatsRoundTripFloatsExactly) {
 TEST(MeshIo, PlyIsWrittenBinaryLittleEndian) {
   TempFile file("format", ".ply");
   ASSERT_TRUE(write_mesh(file.path(), make_cube()));
-  EXPECT_NE(test::read_file(file.path()).find("format binary_little_endian 1.0"), std::string::npos);
+  EXPECT_NE(test::read_file(file.path()).find("format binary_little_endian 1.0"),
+            std::string::npos);
 }
 
 TEST(MeshIo, ExtensionIsCaseInsensitive) {
@@ -282,7 +283,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"PlyBinaryNan", ".ply", tetrahedron_ply(false, true), "non-finite"},
         BadFile{"ObjNoFaces", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no faces"},
         BadFile{"ObjTwoVertexFace", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n", "2 vertices"},
-        BadFile{"ObjIndexOutOfRange", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", "out of range"},
+        BadFile{"ObjIndexOutOfRange", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n",
+                "out of range"},
         BadFile{"ObjIndexZero", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", "malformed vertex"},
         BadFile{"ObjRelativeBeforeStart", ".obj", "v 0 0 0\nv 1 0 0\nf 1 2 -3\n", "out of range"},
         BadFile{"ObjRepeatedVertex", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 2\n", "repeated"},
@@ -306,7 +308,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"OffNoCounts", ".off", "OFF\n", "truncated"},
         BadFile{"OffMissingFaces", ".off", "OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
                 "truncated: 1 of 2 faces"},
-        BadFile{"OffShortFace", ".off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1\n", "fewer indices"},
+        BadFile{"OffShortFace", ".off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1\n",
+                "fewer indices"},
         BadFile{"OffHugeFaceSize", ".off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4000000000 0 1 2\n",
                 "4000000000 vertices"},
         BadFile{"OffTrailingData", ".off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 1 2\n",
@@ -315,7 +318,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"OffWrongMagic", ".off", "4OFF\n3 1 0\n", "unsupported OFF variant"},
         BadFile{"NotOff", ".off", "hello\n", "not an OFF file"},
         // a header that never ends: OpenMesh 9's PLY reader loops forever on it
-        BadFile{"PlyNoEndHeader", ".ply", "ply\nformat ascii 1.0\nelement vertex 3\n", "end_header"},
+        BadFile{"PlyNoEndHeader", ".ply", "ply\nformat ascii 1.0\nelement vertex 3\n",
+                "end_header"},
         BadFile{"PlyNotPly", ".ply", "plyx\n", "not a PLY file"},
         BadFile{"PlyUnknownFormat", ".ply", "ply\nformat binary_middle_endian 1.0\nend_header\n",
                 "unknown PLY format"},
@@ -355,8 +359,9 @@ TEST(MeshIo, FaceLimitIsResourceExhausted) {
   // polygons count after triangulation; the limit is checked while reading
   TriMesh obj = make_cube();
   limits.max_faces = 1;
-  EXPECT_EQ(read_text(".obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n", obj, limits).code(),
-            ErrorCode::kResourceExhausted);
+  EXPECT_EQ(
+      read_text(".obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n", obj, limits).code(),
+      ErrorCode::kResourceExhausted);
   EXPECT_EQ(obj.n_faces(), 12u);
 }
 
@@ -393,9 +398,10 @@ TEST_P(Truncated, EveryPrefixFailsCleanly) {
   TempFile full("full", ext == ".ascii.ply" ? ".ply" : ext);
   std::string bytes;
   if (ext == ".ascii.ply") {
-    bytes = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
-            "property float z\nelement face 4\nproperty list uchar int vertex_indices\n"
-            "end_header\n1 1 1\n1 -1 -1\n-1 1 -1\n-1 -1 1\n3 0 1 2\n3 0 2 3\n3 0 3 1\n3 1 3 2\n";
+    bytes =
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+        "property float z\nelement face 4\nproperty list uchar int vertex_indices\n"
+        "end_header\n1 1 1\n1 -1 -1\n-1 1 -1\n-1 -1 1\n3 0 1 2\n3 0 2 3\n3 0 3 1\n3 1 3 2\n";
   } else {
     ASSERT_TRUE(write_mesh(full.path(), make_icosphere(0)));
     bytes = test::read_file(full.path());

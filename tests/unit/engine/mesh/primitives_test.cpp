@@ -59,7 +59,8 @@ TEST(Icosphere, EveryVertexLiesOnTheSphere) {
     const TriMesh mesh = make_icosphere(n, radius, center);
     for (const auto v : mesh.vertices()) {
       const Vec3 d = mesh.point(v) - center;
-      const double dist = std::sqrt(double{d[0]} * d[0] + double{d[1]} * d[1] + double{d[2]} * d[2]);
+      const double dist =
+          std::sqrt(double{d[0]} * d[0] + double{d[1]} * d[1] + double{d[2]} * d[2]);
       EXPECT_NEAR(dist / radius, 1.0, 1e-6) << "level " << n << " vertex " << v.idx();
     }
   }
@@ -108,6 +109,7 @@ TEST(Cube, IsClosedWithTwelveOutwardTriangles) {
   for (const auto v : mesh.vertices()) {
     const Vec3 d = mesh.point(v) - center;
     for (int i = 0; i < 3; ++i) EXPECT_FLOAT_EQ(std::fabs(d[i]), 2.0f);
+    EXPECT_EQ(mesh.normal(v), Vec3(0.0f)) << "normals are defined (zero) until computed";
   }
 }
 

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Installs what is missing, builds everything and runs every test: once in Release, once
+# under AddressSanitizer + UndefinedBehaviorSanitizer. CI runs exactly this (.ci/run).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/install-deps.sh
+jobs=$(nproc)
+
+cmake -S . -B build/release -DCMAKE_BUILD_TYPE=Release -DSCULPT_WERROR=ON
+cmake --build build/release -j"$jobs"
+ctest --test-dir build/release --output-on-failure -j"$jobs"
+
+if [ "${SCULPT_SKIP_SANITIZERS:-0}" != 1 ]; then
+  cmake -S . -B build/asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSCULPT_SANITIZE=ON \
+        -DSCULPT_BUILD_BENCH=OFF -DSCULPT_WERROR=ON
+  cmake --build build/asan -j"$jobs"
+  # note: the randomized stroke tests run fewer dabs under the sanitizers (10x slower)
+  SCULPT_RANDOM_DABS=250 ctest --test-dir build/asan --output-on-failure -j"$jobs"
+fi
