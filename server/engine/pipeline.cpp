@@ -1,9 +1,7 @@
 #include "engine/pipeline.h"
 
 #include <chrono>
-#include <cstdio>
-#include <cstdlib>
-#include "engine/mesh/invariants.h"
+#include <limits>
 
 namespace sculpt::engine {
 namespace {
@@ -132,56 +130,73 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
 }
 
 // Steps 5-6 and the extensions, over one domain.
-static void dbg(const AdaptiveMesh& mesh, const char* stage) {
-  static const bool on = std::getenv("SCULPT_DEBUG") != nullptr;
-  if (!on) return;
-  auto r = check_invariants(mesh.mesh(), {});
-  if (!r.ok) { std::fprintf(stderr, "after %s: %s\n", stage, r.problems[0].c_str()); std::abort(); }
+namespace {
+
+void add_stats(SubdivideStats& into, const SubdivideStats& s) {
+  into.faces_split += s.faces_split;
+  into.edges_split += s.edges_split;
+  into.closure_faces += s.closure_faces;
+  into.passes += s.passes;
+  into.converged = into.converged && s.converged;
 }
 
+}  // namespace
+
+// The relaxation domain also takes the ring the closure split (paper step 3 reuses the
+// subdivision domain; its rim was changed too and is left with the worst shapes), and the
+// corners the closure fanned into poles with all their faces, so flips can bring them back
+// to a regular valence.
+void Pipeline::absorb_closure(AdaptiveMesh& mesh, FaceSet& domain) {
+  const TriMesh& m = mesh.mesh();
+  for (FaceHandle f : closure_)
+    if (!m.status(f).deleted()) domain.insert(mesh, f);
+  for (FaceHandle f : closure_) {
+    if (m.status(f).deleted()) continue;
+    for (VertexHandle v : face_vertices(m, f)) {
+      if (valence(m, v) <= options_.domain.pole_valence) continue;
+      for (FaceHandle g : faces_around(m, v)) domain.insert(mesh, g);
+    }
+  }
+  closure_.clear();
+}
+
+// Steps 5-6 and the extensions, over one domain.
 void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere,
                       float detail, DabResult& result) {
-  dbg(mesh, "sculpt");
   auto t = Clock::now();
   closure_.clear();
-  const SubdivideStats sub = subdivide(mesh, domain, sphere.center, sphere.radius_world, detail,
-                                       options_.subdivide, &closure_);
-  result.subdivide.faces_split += sub.faces_split;
-  result.subdivide.edges_split += sub.edges_split;
-  result.subdivide.closure_faces += sub.closure_faces;
-  result.subdivide.passes += sub.passes;
-  result.subdivide.converged = result.subdivide.converged && sub.converged;
+  add_stats(result.subdivide, subdivide(mesh, domain, sphere.center, sphere.radius_world, detail,
+                                        options_.subdivide, &closure_));
   result.times.subdivide_ms += ms_since(t);
-  dbg(mesh, "subdivide");
   if (options_.decimate_enabled) {
     result.decimate.edges_collapsed += decimate(mesh, domain, detail, options_.decimate).edges_collapsed;
     result.times.decimate_ms += ms_since(t);
-    dbg(mesh, "decimate");
   }
-  // note: the relaxation domain also takes the ring the closure split (paper step 3 reuses
-  // the subdivision domain; its rim was changed too and is left with the worst shapes)
-  for (FaceHandle f : closure_)
-    if (!mesh.mesh().status(f).deleted()) domain.insert(mesh, f);
+  absorb_closure(mesh, domain);
   if (options_.flip_enabled) {
-    result.flip.edges_flipped += flip_edges(mesh, domain, options_.flip).edges_flipped;
+    result.flip.edges_flipped += flip_edges(mesh, domain, detail, options_.flip).edges_flipped;
     result.times.flip_ms += ms_since(t);
-    dbg(mesh, "flip");
   }
-  if (options_.relax_enabled) {
-    result.relax.vertices_moved += relax(mesh, domain, options_.relax).vertices_moved;
-    result.times.relax_ms += ms_since(t);
-    dbg(mesh, "relax");
-    // note: relaxation can stretch a face a hair past the threshold; one more conforming
-    // pass keeps the promise that every face under the brush meets the detail size
-    SubdivideOptions conform = options_.subdivide;
-    conform.max_passes = 1;
-    conform.ball_only = true;
-    const SubdivideStats fix =
-        subdivide(mesh, domain, sphere.center, sphere.radius_world, detail, conform);
-    result.subdivide.faces_split += fix.faces_split;
-    result.subdivide.edges_split += fix.edges_split;
-    result.subdivide.closure_faces += fix.closure_faces;
-    result.times.subdivide_ms += ms_since(t);
+  if (!options_.relax_enabled) return;
+  // relax freely first (the detail guard would freeze faces near the threshold) ...
+  constexpr float kNoDetailGuard = std::numeric_limits<float>::max();
+  result.relax.vertices_moved += relax(mesh, domain, kNoDetailGuard, options_.relax).vertices_moved;
+  result.times.relax_ms += ms_since(t);
+
+  // ... then split what relaxation stretched a hair past the threshold, so every face
+  // under the stroke meets the detail size, and clean up after that pass's closure with
+  // operators that may not grow a face past it
+  SubdivideOptions conform = options_.subdivide;
+  conform.max_passes = 1;
+  const SubdivideStats fix = subdivide(mesh, domain, sphere.center, sphere.radius_world, detail,
+                                       conform, &closure_);
+  add_stats(result.subdivide, fix);
+  result.times.subdivide_ms += ms_since(t);
+  if (fix.faces_split == 0) return;
+  absorb_closure(mesh, domain);
+  if (options_.flip_enabled) {
+    result.flip.edges_flipped += flip_edges(mesh, domain, detail, options_.flip).edges_flipped;
+    result.times.flip_ms += ms_since(t);
   }
 }
 
@@ -196,7 +211,7 @@ void Pipeline::finish_stroke(AdaptiveMesh& mesh, const BrushSettings& brush, Str
     Aabb box;
     for (VertexHandle v : region.vertices) {
       if (m.status(v).deleted()) continue;
-      for (auto f : m.vf_range(v)) domain_.insert(mesh, f);
+      for (auto f : faces_around(m, v)) domain_.insert(mesh, f);
       box.expand(m.point(v));
     }
     std::sort(domain_.faces.begin(), domain_.faces.end());

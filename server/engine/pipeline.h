@@ -88,6 +88,7 @@ class Pipeline {
  private:
   void refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere, float detail,
               DabResult& result);
+  void absorb_closure(AdaptiveMesh& mesh, FaceSet& domain);
 
   PipelineOptions options_;
   // scratch reused across dabs so the per-dab path does not allocate

@@ -118,7 +118,7 @@ void AdaptiveMesh::build_chunks() {
 
 Aabb AdaptiveMesh::face_bounds(FaceHandle f) const {
   Aabb box;
-  for (auto v : mesh_.fv_range(f)) box.expand(mesh_.point(v));
+  for (auto v : face_vertices(mesh_, f)) box.expand(mesh_.point(v));
   return box;
 }
 
@@ -166,13 +166,13 @@ void AdaptiveMesh::record_chunk(ChunkId id) {
 void AdaptiveMesh::record_vertex_star(VertexHandle v) {
   if (!edit_) return;
   record_vertex(v);
-  for (auto h : mesh_.voh_range(v)) {
+  for (auto h : outgoing(mesh_, v)) {
     record_vertex(mesh_.to_vertex_handle(h));
     record_edge(mesh_.edge_handle(h));
     const FaceHandle f = mesh_.face_handle(h);
     if (!f.is_valid()) continue;
     record_face(f);
-    for (auto fh : mesh_.fh_range(f)) record_edge(mesh_.edge_handle(fh));
+    for (auto fh : face_halfedges(mesh_, f)) record_edge(mesh_.edge_handle(fh));
   }
 }
 
@@ -342,11 +342,14 @@ void AdaptiveMesh::touch_vertex(VertexHandle v) {
   stale(v);
   Aabb point_box;
   point_box.expand(mesh_.point(v));
-  for (auto h : mesh_.voh_range(v)) {
+  ChunkId done = kNoChunk;  // note: a vertex's faces are nearly always in one chunk
+  for (auto h : outgoing(mesh_, v)) {
     stale(mesh_.to_vertex_handle(h));
     const FaceHandle f = mesh_.face_handle(h);
     if (!f.is_valid()) continue;
     const ChunkId id = mesh_.property(chunk_prop_, f);
+    if (id == done) continue;
+    done = id;
     Chunk& c = chunks_.at(id);
     if (!c.bounds.contains(point_box)) {
       record_chunk(id);
@@ -435,14 +438,14 @@ bool AdaptiveMesh::is_collapse_ok(HalfedgeHandle h) const {
   if (vl == vr) return false;
   // the link condition: v0 and v1 share exactly the neighbours vl and vr
   ring_scratch_.clear();
-  for (auto v : mesh_.vv_range(v0)) ring_scratch_.push_back(v);
-  for (auto v : mesh_.vv_range(v1)) {
+  for (auto v : neighbours(mesh_, v0)) ring_scratch_.push_back(v);
+  for (auto v : neighbours(mesh_, v1)) {
     if (v == vl || v == vr) continue;
     if (std::find(ring_scratch_.begin(), ring_scratch_.end(), v) != ring_scratch_.end()) return false;
   }
   // no vertex may drop below valence 3 (that would leave a doubled face)
-  if (mesh_.valence(vl) <= 3 || mesh_.valence(vr) <= 3) return false;
-  if (mesh_.valence(v0) + mesh_.valence(v1) < 7) return false;
+  if (valence(mesh_, vl) <= 3 || valence(mesh_, vr) <= 3) return false;
+  if (valence(mesh_, v0) + valence(mesh_, v1) < 7) return false;
   return true;
 }
 
@@ -477,7 +480,7 @@ bool AdaptiveMesh::flip_edge(EdgeHandle e) {
   if (edit_) {
     for (FaceHandle f : {fa, fb}) {
       record_face(f);
-      for (auto fh : mesh_.fh_range(f)) record_edge(mesh_.edge_handle(fh));
+      for (auto fh : face_halfedges(mesh_, f)) record_edge(mesh_.edge_handle(fh));
     }
     for (VertexHandle v : corners) record_vertex(v);
   }
@@ -506,7 +509,7 @@ bool AdaptiveMesh::move_keeps_surface(VertexHandle v, const Vec3& p) const {
   constexpr float kFoldDot = -0.5f;         // cosine of 120 degrees
   Vec3 first(0.0f), previous(0.0f);
   bool has_previous = false;
-  for (auto h : mesh_.voh_range(v)) {
+  for (auto h : outgoing(mesh_, v)) {
     if (!mesh_.face_handle(h).is_valid()) {
       has_previous = false;
       continue;
@@ -579,7 +582,7 @@ bool AdaptiveMesh::move_vertex_guarded(VertexHandle v, const Vec3& p) {
 Vec3 AdaptiveMesh::compute_vertex_normal(VertexHandle v) const {
   const Vec3 p = mesh_.point(v);
   Vec3 n(0.0f);
-  for (auto h : mesh_.voh_range(v)) {
+  for (auto h : outgoing(mesh_, v)) {
     if (!mesh_.face_handle(h).is_valid()) continue;
     const Vec3 a = mesh_.point(mesh_.to_vertex_handle(h));
     const Vec3 b = mesh_.point(mesh_.to_vertex_handle(mesh_.next_halfedge_handle(h)));
@@ -596,7 +599,7 @@ void AdaptiveMesh::refresh_normals() {
     if (n == mesh_.normal(v)) continue;
     record_vertex(v);
     mesh_.set_normal(v, n);
-    for (auto f : mesh_.vf_range(v)) mark_dirty(mesh_.property(chunk_prop_, f));
+    for (auto f : faces_around(mesh_, v)) mark_dirty(mesh_.property(chunk_prop_, f));
   }
   stale_normals_.clear();
   ++stale_mark_;
@@ -638,7 +641,7 @@ void AdaptiveMesh::split_chunk(ChunkId id) {
   for (FaceHandle f : chunks_.at(id).faces) {
     if (mesh_.status(f).deleted()) continue;
     Vec3 c(0.0f);
-    for (auto v : mesh_.fv_range(f)) c += mesh_.point(v);
+    for (auto v : face_vertices(mesh_, f)) c += mesh_.point(v);
     c /= 3.0f;
     centroids.expand(c);
     items.push_back({f, c});
@@ -719,7 +722,12 @@ void AdaptiveMesh::faces_in_sphere(const Vec3& center, float radius,
       const Vec3& b = mesh_.point(mesh_.to_vertex_handle(h));
       h = mesh_.next_halfedge_handle(h);
       const Vec3& c = mesh_.point(mesh_.to_vertex_handle(h));
-      if (triangle_intersects_sphere(a, b, c, center, radius)) out.push_back(f);
+      // cheap reject first: the triangle's box against the ball's box
+      bool apart = false;
+      for (int i = 0; i < 3 && !apart; ++i)
+        apart = std::min({a[i], b[i], c[i]}) > center[i] + radius ||
+                std::max({a[i], b[i], c[i]}) < center[i] - radius;
+      if (!apart && triangle_intersects_sphere(a, b, c, center, radius)) out.push_back(f);
     }
   });
   std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end());

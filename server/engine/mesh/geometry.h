@@ -38,6 +38,17 @@ inline float min_angle(const Vec3& a, const Vec3& b, const Vec3& c) {
   return std::min({angle(a, b, c), angle(b, c, a), angle(c, a, b)});
 }
 
+// Cosine of the smallest interior angle of triangle (a, b, c) (the largest of the three
+// cosines): compares shapes without acos. 1 for a degenerate triangle.
+inline float min_angle_cosine(const Vec3& a, const Vec3& b, const Vec3& c) {
+  auto cosine = [](const Vec3& p, const Vec3& q, const Vec3& r) {
+    const Vec3 u = q - p, v = r - p;
+    const float n2 = u.sqrnorm() * v.sqrnorm();
+    return n2 > 0.0f ? OpenMesh::dot(u, v) / std::sqrt(n2) : 1.0f;
+  };
+  return std::max({cosine(a, b, c), cosine(b, c, a), cosine(c, a, b)});
+}
+
 // Closest point on triangle (a, b, c) to p (Ericson, Real-Time Collision Detection 5.1.5).
 inline Vec3 closest_point_on_triangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
   const Vec3 ab = b - a, ac = c - a, ap = p - a;

@@ -11,7 +11,12 @@ namespace {
 class Decimator {
  public:
   Decimator(AdaptiveMesh& mesh, FaceSet& domain, float detail, const DecimateOptions& options)
-      : mesh_(mesh), m_(mesh.mesh()), domain_(domain), detail_(detail), options_(options) {}
+      : mesh_(mesh),
+        m_(mesh.mesh()),
+        domain_(domain),
+        detail_(detail),
+        threshold_(incircle_threshold(detail)),
+        options_(options) {}
 
   DecimateStats run() {
     collect_short_edges();
@@ -46,7 +51,7 @@ class Decimator {
     candidates_.clear();
     for (FaceHandle f : domain_.faces) {
       if (m_.status(f).deleted()) continue;
-      for (auto h : m_.fh_range(f)) {
+      for (auto h : face_halfedges(m_, f)) {
         const EdgeHandle e = m_.edge_handle(h);
         if (mesh_.edge_marked(e, seen)) continue;
         mesh_.set_edge_mark(e, seen);
@@ -60,7 +65,7 @@ class Decimator {
   }
 
   bool all_faces_in_domain(VertexHandle v) const {
-    for (auto f : m_.vf_range(v))
+    for (auto f : faces_around(m_, v))
       if (!domain_.contains(mesh_, f)) return false;
     return true;
   }
@@ -70,11 +75,11 @@ class Decimator {
   bool collapse_keeps_quality(HalfedgeHandle h, const Vec3& p) const {
     const VertexHandle v0 = m_.from_vertex_handle(h), v1 = m_.to_vertex_handle(h);
     if (!all_faces_in_domain(v0) || !all_faces_in_domain(v1)) return false;
-    if (static_cast<int>(m_.valence(v0) + m_.valence(v1)) - 4 > options_.max_valence) return false;
+    if (static_cast<int>(valence(m_, v0) + valence(m_, v1)) - 4 > options_.max_valence) return false;
     const float max_edge2 = detail_ * detail_;
     const FaceHandle fl = m_.face_handle(h), fr = m_.opposite_face_handle(h);
     for (VertexHandle v : {v0, v1}) {
-      for (auto fh : m_.voh_range(v)) {
+      for (auto fh : outgoing(m_, v)) {
         const FaceHandle f = m_.face_handle(fh);
         if (!f.is_valid() || f == fl || f == fr) continue;
         // the face (v, x, y) becomes (p, x, y)
@@ -88,6 +93,7 @@ class Decimator {
           return false;
         if (OpenMesh::dot(before, after) < options_.min_normal_dot * nb * na) return false;
         if ((px - p).sqrnorm() > max_edge2) return false;
+        if (incircle_radius(p, px, py) > threshold_) return false;
         // nor may it fold against the face across its far edge (x, y)
         const HalfedgeHandle link = m_.next_halfedge_handle(fh);
         const FaceHandle g = m_.opposite_face_handle(link);
@@ -102,7 +108,7 @@ class Decimator {
     // faces around the survivor must not fold against each other either
     star_.clear();
     for (VertexHandle v : {v0, v1}) {
-      for (auto fh : m_.voh_range(v)) {
+      for (auto fh : outgoing(m_, v)) {
         const FaceHandle f = m_.face_handle(fh);
         if (!f.is_valid() || f == fl || f == fr) continue;
         const VertexHandle x = m_.to_vertex_handle(fh);
@@ -129,6 +135,7 @@ class Decimator {
   const TriMesh& m_;
   FaceSet& domain_;
   float detail_;
+  float threshold_;
   const DecimateOptions& options_;
   float limit2_ = 0.0f;
   std::vector<Candidate> candidates_;

@@ -20,10 +20,10 @@ int select_subdivision_domain(AdaptiveMesh& mesh, const FaceSet& sculpt,
   const std::uint32_t seen = mesh.new_mark();
   std::vector<VertexHandle> ring, next;
   for (FaceHandle f : sculpt.faces) {
-    for (auto v : m.fv_range(f)) {
+    for (auto v : face_vertices(m, f)) {
       if (mesh.vertex_marked(v, seen)) continue;
       mesh.set_vertex_mark(v, seen);
-      for (auto g : m.vf_range(v)) {
+      for (auto g : faces_around(m, v)) {
         if (!sculpt.contains(mesh, g)) {
           ring.push_back(v);
           break;
@@ -37,7 +37,7 @@ int select_subdivision_domain(AdaptiveMesh& mesh, const FaceSet& sculpt,
   for (int r = 0; r < options.pole_rings; ++r) {
     next.clear();
     for (VertexHandle v : ring) {
-      for (auto u : m.vv_range(v)) {
+      for (auto u : neighbours(m, v)) {
         if (mesh.vertex_marked(u, seen)) continue;
         mesh.set_vertex_mark(u, seen);
         next.push_back(u);
@@ -47,16 +47,23 @@ int select_subdivision_domain(AdaptiveMesh& mesh, const FaceSet& sculpt,
     ring.swap(next);
   }
   // interior domain vertices can be poles too
-  for (FaceHandle f : sculpt.faces)
-    for (auto v : m.fv_range(f)) candidates.push_back(v);
-  std::sort(candidates.begin(), candidates.end());
-  candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+  // note: candidates are unique (marked once) and in traversal order, which is
+  // deterministic; the result is sorted below
+  const std::uint32_t listed = mesh.new_mark();
+  for (VertexHandle v : candidates) mesh.set_vertex_mark(v, listed);
+  for (FaceHandle f : sculpt.faces) {
+    for (auto v : face_vertices(m, f)) {
+      if (mesh.vertex_marked(v, listed)) continue;
+      mesh.set_vertex_mark(v, listed);
+      candidates.push_back(v);
+    }
+  }
 
   int poles = 0;
   for (VertexHandle v : candidates) {
-    if (static_cast<int>(m.valence(v)) <= options.pole_valence) continue;
+    if (valence(m, v) <= options.pole_valence) continue;
     ++poles;
-    for (auto f : m.vf_range(v)) out.insert(mesh, f);
+    for (auto f : faces_around(m, v)) out.insert(mesh, f);
   }
   std::sort(out.faces.begin(), out.faces.end());
   return poles;
@@ -68,12 +75,12 @@ void interior_vertices(AdaptiveMesh& mesh, const FaceSet& domain, std::vector<Ve
   const std::uint32_t seen = mesh.new_mark();
   for (FaceHandle f : domain.faces) {
     if (m.status(f).deleted()) continue;
-    for (auto v : m.fv_range(f)) {
+    for (auto v : face_vertices(m, f)) {
       if (mesh.vertex_marked(v, seen)) continue;
       mesh.set_vertex_mark(v, seen);
       if (m.is_boundary(v)) continue;
       bool inside = true;
-      for (auto g : m.vf_range(v)) {
+      for (auto g : faces_around(m, v)) {
         if (!domain.contains(mesh, g)) {
           inside = false;
           break;
@@ -82,7 +89,6 @@ void interior_vertices(AdaptiveMesh& mesh, const FaceSet& domain, std::vector<Ve
       if (inside) out.push_back(v);
     }
   }
-  std::sort(out.begin(), out.end());
 }
 
 }  // namespace sculpt::engine

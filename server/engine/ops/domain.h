@@ -43,6 +43,7 @@ int select_subdivision_domain(AdaptiveMesh& mesh, const FaceSet& sculpt,
 
 // Vertices of `domain` whose every incident face is in `domain` and which are not on the
 // mesh boundary: the vertices an operator may move without changing a face outside it.
+// In first-seen order over domain.faces (deterministic for a given domain).
 void interior_vertices(AdaptiveMesh& mesh, const FaceSet& domain, std::vector<VertexHandle>& out);
 
 }  // namespace sculpt::engine

@@ -15,7 +15,7 @@ int target_valence(const TriMesh& m, VertexHandle v) { return m.is_boundary(v) ?
 // The two triangles an edge flip would create must face the way the old pair does and
 // must not be worse shaped than the old pair or than kMinAngle (no slivers, no collinear
 // triangles, which an absolute area test misses in float).
-constexpr float kMinAngle = 25.0f * static_cast<float>(M_PI) / 180.0f;
+const float kMinAngleCosine = std::cos(25.0f * static_cast<float>(M_PI) / 180.0f);
 
 bool flip_keeps_shape(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot) {
   const TriMesh& m = mesh.mesh();
@@ -34,27 +34,31 @@ bool flip_keeps_shape(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot)
       if (OpenMesh::dot(n, old_n) < min_dot * l * old_l) return false;
   // nor fold against the faces around the quad
   if (!mesh.flip_keeps_surface(m.edge_handle(h))) return false;
-  const float angle_old = std::min(min_angle(b, a, c), min_angle(a, b, d));
-  const float angle_new = std::min(min_angle(c, d, a), min_angle(d, c, b));
-  return angle_new >= std::min(angle_old, kMinAngle);
+  // (cosines of smallest angles: larger means sharper)
+  const float old_cos = std::max(min_angle_cosine(b, a, c), min_angle_cosine(a, b, d));
+  const float new_cos = std::max(min_angle_cosine(c, d, a), min_angle_cosine(d, c, b));
+  return new_cos <= std::max(old_cos, kMinAngleCosine);
 }
 
-// The pair's smallest angle is below 25 degrees and the flip raises it by a fifth or more.
+// The pair's smallest angle is below 25 degrees and the flip raises it by a margin (a
+// cosine 0.01 lower, about two degrees there).
 bool opens_sliver(const TriMesh& m, HalfedgeHandle h) {
   const HalfedgeHandle o = m.opposite_halfedge_handle(h);
   const Vec3 a = m.point(m.to_vertex_handle(h)), b = m.point(m.to_vertex_handle(o));
   const Vec3 c = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
   const Vec3 d = m.point(m.to_vertex_handle(m.next_halfedge_handle(o)));
-  const float angle_old = std::min(min_angle(b, a, c), min_angle(a, b, d));
-  if (angle_old >= kMinAngle) return false;
-  const float angle_new = std::min(min_angle(c, d, a), min_angle(d, c, b));
-  return angle_new > angle_old * 1.2f;
+  const float old_cos = std::max(min_angle_cosine(b, a, c), min_angle_cosine(a, b, d));
+  if (old_cos <= kMinAngleCosine) return false;
+  const float new_cos = std::max(min_angle_cosine(c, d, a), min_angle_cosine(d, c, b));
+  return new_cos < old_cos - 0.01f;
 }
 
 }  // namespace
 
-FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, const FlipOptions& options) {
+FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
+                     const FlipOptions& options) {
   const TriMesh& m = mesh.mesh();
+  const float threshold = incircle_threshold(detail);
   FlipStats stats;
   std::vector<EdgeHandle> edges;
   for (int round = 0; round < options.rounds; ++round) {
@@ -62,7 +66,7 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, const FlipOption
     const std::uint32_t seen = mesh.new_mark();
     for (FaceHandle f : domain.faces) {
       if (m.status(f).deleted()) continue;
-      for (auto h : m.fh_range(f)) {
+      for (auto h : face_halfedges(m, f)) {
         const EdgeHandle e = m.edge_handle(h);
         if (mesh.edge_marked(e, seen)) continue;
         mesh.set_edge_mark(e, seen);
@@ -78,25 +82,23 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, const FlipOption
       const VertexHandle a = m.to_vertex_handle(h), b = m.to_vertex_handle(o);
       const VertexHandle c = m.to_vertex_handle(m.next_halfedge_handle(h));
       const VertexHandle d = m.to_vertex_handle(m.next_halfedge_handle(o));
-      const int va = static_cast<int>(m.valence(a)) - target_valence(m, a);
-      const int vb = static_cast<int>(m.valence(b)) - target_valence(m, b);
-      const int vc = static_cast<int>(m.valence(c)) - target_valence(m, c);
-      const int vd = static_cast<int>(m.valence(d)) - target_valence(m, d);
+      const int val_a = valence(m, a), val_b = valence(m, b);
+      const int val_c = valence(m, c), val_d = valence(m, d);
+      const int va = val_a - target_valence(m, a), vb = val_b - target_valence(m, b);
+      const int vc = val_c - target_valence(m, c), vd = val_d - target_valence(m, d);
       const int before = va * va + vb * vb + vc * vc + vd * vd;
       const int after = (va - 1) * (va - 1) + (vb - 1) * (vb - 1) + (vc + 1) * (vc + 1) +
                         (vd + 1) * (vd + 1);
       // valence-equalizing flips, and Delaunay-like flips that open up a sliver without
       // making a pole or a valence below 4
-      const bool equalizes = after < before;
-      if (!equalizes) {
-        const int max_after = std::max(va, vb) - 1;
-        const int new_c = static_cast<int>(m.valence(c)) + 1, new_d = static_cast<int>(m.valence(d)) + 1;
-        const int new_a = static_cast<int>(m.valence(a)) - 1, new_b = static_cast<int>(m.valence(b)) - 1;
-        (void)max_after;
-        if (new_c > 8 || new_d > 8 || new_a < 4 || new_b < 4) continue;
+      if (after >= before) {
+        if (val_c + 1 > 8 || val_d + 1 > 8 || val_a - 1 < 4 || val_b - 1 < 4) continue;
         if (!opens_sliver(m, h)) continue;
       }
       if (!flip_keeps_shape(mesh, h, options.min_normal_dot)) continue;
+      if (incircle_radius(m.point(c), m.point(d), m.point(a)) > threshold ||
+          incircle_radius(m.point(d), m.point(c), m.point(b)) > threshold)
+        continue;
       if (mesh.flip_edge(e)) ++flipped;
     }
     stats.edges_flipped += flipped;

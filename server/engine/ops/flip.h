@@ -19,6 +19,9 @@ struct FlipStats {
   std::size_t edges_flipped = 0;
 };
 
-FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, const FlipOptions& options);
+// Flips edges with both faces in `domain`. No flip makes a face whose incircle radius
+// exceeds that of the detail size `detail` (the level of detail stays met).
+FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
+                     const FlipOptions& options);
 
 }  // namespace sculpt::engine

@@ -6,22 +6,42 @@
 
 namespace sculpt::engine {
 
-RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, const RelaxOptions& options) {
+namespace {
+
+// Every face around `v`, with `v` at `p`, has an incircle radius within `threshold` or no
+// larger than it had.
+bool keeps_detail(const TriMesh& m, VertexHandle v, const Vec3& p, float threshold) {
+  const Vec3 old = m.point(v);
+  for (HalfedgeHandle h : outgoing(m, v)) {
+    if (!m.face_handle(h).is_valid()) continue;
+    const Vec3 a = m.point(m.to_vertex_handle(h));
+    const Vec3 b = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
+    const float r = incircle_radius(p, a, b);
+    if (r > threshold && r > incircle_radius(old, a, b)) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
+                 const RelaxOptions& options) {
   const TriMesh& m = mesh.mesh();
+  const float threshold = incircle_threshold(detail);
   RelaxStats stats;
   static thread_local std::vector<VertexHandle> vertices;
   static thread_local std::vector<Vec3> targets;
   interior_vertices(mesh, domain, vertices);
   for (int it = 0; it < options.iterations; ++it) {
-    // note: targets from the old positions (Jacobi), applied in ascending handle order,
-    // each move guarded against folding a face given the moves before it
+    // note: targets from the old positions (Jacobi), applied in domain order, each move
+    // guarded (against folds and the detail size) given the moves before it
     targets.resize(vertices.size());
     for (std::size_t i = 0; i < vertices.size(); ++i) {
       const VertexHandle v = vertices[i];
       const Vec3 p = m.point(v);
       Vec3 centroid(0.0f), normal(0.0f);
       int n = 0;
-      for (auto h : m.voh_range(v)) {
+      for (auto h : outgoing(m, v)) {
         const Vec3 q = m.point(m.to_vertex_handle(h));
         centroid += q;
         ++n;
@@ -42,8 +62,17 @@ RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, const RelaxOptions& 
       targets[i] = p + delta * options.strength;
     }
     for (std::size_t i = 0; i < vertices.size(); ++i) {
-      if (targets[i] == m.point(vertices[i])) continue;
-      if (mesh.move_vertex_guarded(vertices[i], targets[i])) ++stats.vertices_moved;
+      const VertexHandle v = vertices[i];
+      const Vec3 from = m.point(v);
+      Vec3 step = targets[i] - from;
+      if (step == Vec3(0.0f)) continue;
+      for (int attempt = 0; attempt < 3; ++attempt, step *= 0.5f) {
+        const Vec3 p = from + step;
+        if (!mesh.move_keeps_surface(v, p) || !keeps_detail(m, v, p, threshold)) continue;
+        mesh.move_vertex(v, p);
+        ++stats.vertices_moved;
+        break;
+      }
     }
   }
   return stats;

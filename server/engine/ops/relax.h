@@ -19,6 +19,10 @@ struct RelaxStats {
   std::size_t vertices_moved = 0;
 };
 
-RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, const RelaxOptions& options);
+// Relaxes the interior vertices of `domain`. A move is shortened (half, quarter) or skipped
+// when it would fold a face or grow a face past the incircle radius of detail size
+// `detail`, so relaxation never undoes the level of detail.
+RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
+                 const RelaxOptions& options);
 
 }  // namespace sculpt::engine

@@ -101,7 +101,7 @@ class SculptPass {
     const float inv_radius = 1.0f / radius_;
     for (const FaceHandle f : domain_.faces) {
       if (m().status(f).deleted()) continue;
-      for (const VertexHandle v : m().fv_range(f)) {
+      for (const VertexHandle v : face_vertices(m(), f)) {
         if (mesh_.vertex_marked(v, seen)) continue;
         mesh_.set_vertex_mark(v, seen);
         const float dist = (m().point(v) - center).norm();
@@ -169,7 +169,7 @@ class SculptPass {
       const bool boundary = m().is_boundary(a.v);
       Vec3 sum(0.0f);
       int count = 0;
-      for (const HalfedgeHandle h : m().voh_range(a.v)) {
+      for (const HalfedgeHandle h : outgoing(m(), a.v)) {
         if (boundary && !m().is_boundary(m().edge_handle(h))) continue;
         sum += m().point(m().to_vertex_handle(h));
         ++count;

@@ -1,6 +1,7 @@
 #include "engine/ops/subdivide.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <utility>
 #include <vector>
@@ -15,6 +16,10 @@ namespace {
 // A closure neighbour more than this many times the size (incircle radius) of the face
 // that splits its edge is split 1:4 as well.
 constexpr float kGradingRatio = 2.0f;
+
+// A neighbour is halved only if both halves keep a smallest angle above 12 degrees;
+// otherwise it is split 1:4 (which keeps its angles).
+const float kGreenMinAngleCosine = std::cos(12.0f * 3.14159265f / 180.0f);
 
 class Subdivider {
  public:
@@ -76,6 +81,19 @@ class Subdivider {
     return area_vector(a, b, c).norm() > threshold_ * perimeter;
   }
 
+  // Halving `f` at the midpoint of its marked edge leaves both halves with a smallest angle
+  // of at least kGreenMinAngle.
+  bool halving_keeps_shape(FaceHandle f) const {
+    for (HalfedgeHandle h : face_halfedges(m_, f)) {
+      if (!mesh_.edge_marked(m_.edge_handle(h), edge_mark_)) continue;
+      const Vec3 a = m_.point(m_.from_vertex_handle(h)), b = m_.point(m_.to_vertex_handle(h));
+      const Vec3 c = m_.point(m_.to_vertex_handle(m_.next_halfedge_handle(h)));
+      const Vec3 mid = (a + b) * 0.5f;
+      return std::max(min_angle_cosine(a, mid, c), min_angle_cosine(mid, b, c)) <= kGreenMinAngleCosine;
+    }
+    return true;
+  }
+
   float incircle(FaceHandle f) const {
     HalfedgeHandle h = m_.halfedge_handle(f);
     const Vec3& a = m_.point(m_.to_vertex_handle(h));
@@ -126,7 +144,7 @@ class Subdivider {
 
   int marked_edges(FaceHandle f) const {
     int n = 0;
-    for (auto h : m_.fh_range(f)) n += mesh_.edge_marked(m_.edge_handle(h), edge_mark_) ? 1 : 0;
+    for (auto h : face_halfedges(m_, f)) n += mesh_.edge_marked(m_.edge_handle(h), edge_mark_) ? 1 : 0;
     return n;
   }
 
@@ -140,24 +158,29 @@ class Subdivider {
     edge_mark_ = mesh_.new_mark();
     edges_.clear();
     for (FaceHandle f : red_)
-      for (auto h : m_.fh_range(f)) mark_edge(m_.edge_handle(h));
+      for (auto h : face_halfedges(m_, f)) mark_edge(m_.edge_handle(h));
     queue_.clear();
     auto enqueue_neighbours = [&](FaceHandle f) {
       const float size = incircle(f);
-      for (auto h : m_.fh_range(f)) {
+      for (auto h : face_halfedges(m_, f)) {
         const FaceHandle g = m_.opposite_face_handle(h);
         if (g.is_valid() && !is_red(g)) queue_.push_back({g, size});
       }
     };
     for (FaceHandle f : red_) enqueue_neighbours(f);
+    // note: promotions for shape alone stop at a cap, so a band of poor faces cannot carry
+    // the refinement far from the brush
+    const std::size_t promotion_cap = 2 * red_.size() + 64;
     while (!queue_.empty()) {
       const auto [g, splitter_size] = queue_.back();
       queue_.pop_back();
       if (is_red(g)) continue;
-      if (marked_edges(g) < 2 && incircle(g) <= kGradingRatio * splitter_size) continue;
+      if (marked_edges(g) < 2 && incircle(g) <= kGradingRatio * splitter_size &&
+          (promoted_.size() >= promotion_cap || halving_keeps_shape(g)))
+        continue;
       set_red(g);
       promoted_.push_back(g);
-      for (auto h : m_.fh_range(g)) mark_edge(m_.edge_handle(h));
+      for (auto h : face_halfedges(m_, g)) mark_edge(m_.edge_handle(h));
       enqueue_neighbours(g);
     }
   }

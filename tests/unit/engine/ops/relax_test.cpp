@@ -47,7 +47,7 @@ TEST(Relax, SphereVerticesStayOnTheSphere) {
   FaceSet d = all_faces(am);
   RelaxOptions o;
   o.iterations = 20;
-  const RelaxStats s = relax(am, d, o);
+  const RelaxStats s = relax(am, d, 10.0f, o);
   EXPECT_EQ(s.vertices_moved, 20u * 2562u);
   // tolerance: the tangential step is second order in the edge length (~0.077): < 2e-3
   for (auto v : am.mesh().vertices()) ASSERT_NEAR(am.mesh().point(v).norm(), 1.0f, 2e-3f);
@@ -65,7 +65,7 @@ TEST(Relax, PlaneStaysFlatAndBorderStays) {
   AdaptiveMesh am(std::move(m));
   const TriMesh before = am.mesh();
   FaceSet d = all_faces(am);
-  relax(am, d, RelaxOptions{});
+  relax(am, d, 10.0f, RelaxOptions{});
   for (auto v : am.mesh().vertices()) {
     ASSERT_EQ(am.mesh().point(v)[2], 0.0f);
     if (am.mesh().is_boundary(v)) {
@@ -81,7 +81,8 @@ TEST(Relax, OnlyInteriorVerticesOfTheDomainMove) {
   select_sculpt_domain(am, Vec3(0, 0, 1), 0.2f, d);
   std::vector<VertexHandle> inner;
   interior_vertices(am, d, inner);
-  relax(am, d, RelaxOptions{});
+  std::sort(inner.begin(), inner.end());
+  relax(am, d, 10.0f, RelaxOptions{});
   std::size_t moved = 0;
   for (auto v : am.mesh().vertices()) {
     const bool is_inner = std::binary_search(inner.begin(), inner.end(), v);
@@ -91,6 +92,38 @@ TEST(Relax, OnlyInteriorVerticesOfTheDomainMove) {
     moved += am.mesh().point(v) != before.point(v) ? 1 : 0;
   }
   EXPECT_GT(moved, 0u);
+}
+
+// Relaxation never grows a face past the detail size: a face within it stays within it.
+TEST(Relax, NeverUndoesTheLevelOfDetail) {
+  TriMesh m = make_icosphere(4);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(-0.02f, 0.02f);
+  for (auto v : m.vertices()) {
+    Vec3 p = m.point(v) + Vec3(u(rng), u(rng), u(rng));
+    m.set_point(v, p / p.norm());
+  }
+  AdaptiveMesh am(std::move(m));
+  // a detail size just above most faces: the jittered big ones exceed it, the rest do not
+  const float detail = 0.085f, t = incircle_threshold(detail);
+  std::vector<bool> within(am.mesh().n_faces());
+  for (auto f : am.mesh().faces()) {
+    Vec3 p[3];
+    int i = 0;
+    for (auto v : am.mesh().fv_range(f)) p[i++] = am.mesh().point(v);
+    within[static_cast<std::size_t>(f.idx())] = incircle_radius(p[0], p[1], p[2]) <= t;
+  }
+  FaceSet d = all_faces(am);
+  RelaxOptions o;
+  o.iterations = 10;
+  EXPECT_GT(relax(am, d, detail, o).vertices_moved, 1000u);
+  for (auto f : am.mesh().faces()) {
+    if (!within[static_cast<std::size_t>(f.idx())]) continue;
+    Vec3 p[3];
+    int i = 0;
+    for (auto v : am.mesh().fv_range(f)) p[i++] = am.mesh().point(v);
+    ASSERT_LE(incircle_radius(p[0], p[1], p[2]), t) << f.idx();
+  }
 }
 
 }  // namespace
