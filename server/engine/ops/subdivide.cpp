@@ -168,15 +168,16 @@ class Subdivider {
       }
     };
     for (FaceHandle f : red_) enqueue_neighbours(f);
-    // note: promotions for shape alone stop at a cap, so a band of poor faces cannot carry
-    // the refinement far from the brush
+    // note: promotions for grading or shape stop at a cap (the face is halved instead), so
+    // they cannot carry the refinement far from the brush; those for conformity never do
     const std::size_t promotion_cap = 2 * red_.size() + 64;
     while (!queue_.empty()) {
       const auto [g, splitter_size] = queue_.back();
       queue_.pop_back();
       if (is_red(g)) continue;
-      if (marked_edges(g) < 2 && incircle(g) <= kGradingRatio * splitter_size &&
-          (promoted_.size() >= promotion_cap || halving_keeps_shape(g)))
+      if (marked_edges(g) < 2 &&
+          (promoted_.size() >= promotion_cap ||
+           (incircle(g) <= kGradingRatio * splitter_size && halving_keeps_shape(g))))
         continue;
       set_red(g);
       promoted_.push_back(g);

@@ -123,9 +123,9 @@ TEST(Subdivide, BudgetStopsAndLaterCallsConverge) {
     FaceSet d;
     select_sculpt_domain(am, c, 0.2f, d);
     s = subdivide(am, d, c, 0.2f, 0.01f, o);
-    // the budget, plus the closure promotions it forces (those for shape alone are capped
-    // at twice the budget plus 64)
-    ASSERT_LE(s.faces_split, 3 * 50u + 64u);
+    // the budget, plus the closure promotions it forces (those for grading and shape are
+    // capped at twice the budget plus 64, those for conformity are few)
+    ASSERT_LE(s.faces_split, 4 * 50u + 64u);
     ASSERT_TRUE(mesh_is_valid(am, 2, true));
   } while (!s.converged && ++calls < 500);
   EXPECT_TRUE(s.converged);
