@@ -148,25 +148,25 @@ void add_stats(SubdivideStats& into, const SubdivideStats& s) {
 // to a regular valence.
 void Pipeline::absorb_closure(AdaptiveMesh& mesh, FaceSet& domain) {
   const TriMesh& m = mesh.mesh();
-  for (FaceHandle f : closure_)
+  for (FaceHandle f : changed_)
     if (!m.status(f).deleted()) domain.insert(mesh, f);
-  for (FaceHandle f : closure_) {
+  for (FaceHandle f : changed_) {
     if (m.status(f).deleted()) continue;
     for (VertexHandle v : face_vertices(m, f)) {
       if (valence(m, v) <= options_.domain.pole_valence) continue;
       for (FaceHandle g : faces_around(m, v)) domain.insert(mesh, g);
     }
   }
-  closure_.clear();
+  changed_.clear();
 }
 
 // Steps 5-6 and the extensions, over one domain.
 void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere,
                       float detail, DabResult& result) {
   auto t = Clock::now();
-  closure_.clear();
+  changed_.clear();
   add_stats(result.subdivide, subdivide(mesh, domain, sphere.center, sphere.radius_world, detail,
-                                        options_.subdivide, &closure_));
+                                        options_.subdivide, &changed_));
   result.times.subdivide_ms += ms_since(t);
   if (options_.decimate_enabled) {
     result.decimate.edges_collapsed += decimate(mesh, domain, detail, options_.decimate).edges_collapsed;
@@ -184,20 +184,22 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
   result.times.relax_ms += ms_since(t);
 
   // ... then split what relaxation stretched a hair past the threshold, so every face
-  // under the stroke meets the detail size, and clean up after that pass's closure with
-  // operators that may not grow a face past it
+  // under the stroke meets the detail size, and flip around that pass's changes with flips
+  // that may not grow a face past it
   SubdivideOptions conform = options_.subdivide;
   conform.max_passes = 1;
   const SubdivideStats fix = subdivide(mesh, domain, sphere.center, sphere.radius_world, detail,
-                                       conform, &closure_);
+                                       conform, &changed_);
   add_stats(result.subdivide, fix);
   result.times.subdivide_ms += ms_since(t);
-  if (fix.faces_split == 0) return;
-  absorb_closure(mesh, domain);
-  if (options_.flip_enabled) {
-    result.flip.edges_flipped += flip_edges(mesh, domain, detail, options_.flip).edges_flipped;
-    result.times.flip_ms += ms_since(t);
-  }
+  if (fix.faces_split == 0 || !options_.flip_enabled) return;
+  // note: a fresh set (the domain is not needed after this): only the changed faces
+  domain.reset(mesh);
+  for (FaceHandle f : changed_)
+    if (!mesh.mesh().status(f).deleted()) domain.insert(mesh, f);
+  changed_.clear();
+  result.flip.edges_flipped += flip_edges(mesh, domain, detail, options_.flip).edges_flipped;
+  result.times.flip_ms += ms_since(t);
 }
 
 void Pipeline::finish_stroke(AdaptiveMesh& mesh, const BrushSettings& brush, StrokeState& stroke) {

@@ -93,7 +93,7 @@ class Pipeline {
   PipelineOptions options_;
   // scratch reused across dabs so the per-dab path does not allocate
   FaceSet sculpt_domain_, domain_;
-  std::vector<FaceHandle> closure_;
+  std::vector<FaceHandle> changed_;  // faces the last subdivide call split or created
 };
 
 }  // namespace sculpt::engine

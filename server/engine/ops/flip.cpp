@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
 #include "engine/mesh/geometry.h"
@@ -40,15 +41,46 @@ bool flip_keeps_shape(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot)
   return new_cos <= std::max(old_cos, kMinAngleCosine);
 }
 
+// Cosine of the smallest angle of each face, computed once per flip pass (a face is seen
+// from each of its three edges); a flipped face's entry is dropped.
+class ShapeCache {
+ public:
+  explicit ShapeCache(const TriMesh& m) : m_(m), mark_(++counter_) {
+    if (stamp_.size() < m.n_faces()) {
+      stamp_.resize(m.n_faces() * 2, 0);
+      cosine_.resize(m.n_faces() * 2);
+    }
+  }
+  float min_angle_cosine_of(FaceHandle f) {
+    const auto i = static_cast<std::size_t>(f.idx());
+    if (stamp_[i] == mark_) return cosine_[i];
+    const FaceVertices v = face_vertices(m_, f);
+    stamp_[i] = mark_;
+    return cosine_[i] = min_angle_cosine(m_.point(v.v[0]), m_.point(v.v[1]), m_.point(v.v[2]));
+  }
+  void forget(FaceHandle f) { stamp_[static_cast<std::size_t>(f.idx())] = 0; }
+
+ private:
+  const TriMesh& m_;
+  std::uint32_t mark_;
+  static thread_local std::vector<std::uint32_t> stamp_;
+  static thread_local std::vector<float> cosine_;
+  static thread_local std::uint32_t counter_;
+};
+thread_local std::vector<std::uint32_t> ShapeCache::stamp_;
+thread_local std::vector<float> ShapeCache::cosine_;
+thread_local std::uint32_t ShapeCache::counter_ = 0;
+
 // The pair's smallest angle is below 25 degrees and the flip raises it by a margin (a
 // cosine 0.01 lower, about two degrees there).
-bool opens_sliver(const TriMesh& m, HalfedgeHandle h) {
+bool opens_sliver(const TriMesh& m, HalfedgeHandle h, ShapeCache& shapes) {
   const HalfedgeHandle o = m.opposite_halfedge_handle(h);
+  const float old_cos = std::max(shapes.min_angle_cosine_of(m.face_handle(h)),
+                                 shapes.min_angle_cosine_of(m.face_handle(o)));
+  if (old_cos <= kMinAngleCosine) return false;
   const Vec3 a = m.point(m.to_vertex_handle(h)), b = m.point(m.to_vertex_handle(o));
   const Vec3 c = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
   const Vec3 d = m.point(m.to_vertex_handle(m.next_halfedge_handle(o)));
-  const float old_cos = std::max(min_angle_cosine(b, a, c), min_angle_cosine(a, b, d));
-  if (old_cos <= kMinAngleCosine) return false;
   const float new_cos = std::max(min_angle_cosine(c, d, a), min_angle_cosine(d, c, b));
   return new_cos < old_cos - 0.01f;
 }
@@ -74,8 +106,9 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
         if (g.is_valid() && domain.contains(mesh, g)) edges.push_back(e);
       }
     }
-    std::sort(edges.begin(), edges.end());
+    // note: domain order is deterministic, so the edges need no sort
     std::size_t flipped = 0;
+    ShapeCache shapes(m);
     for (EdgeHandle e : edges) {
       if (m.status(e).deleted() || m.is_boundary(e)) continue;
       const HalfedgeHandle h = m.halfedge_handle(e, 0), o = m.halfedge_handle(e, 1);
@@ -93,13 +126,16 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
       // making a pole or a valence below 4
       if (after >= before) {
         if (val_c + 1 > 8 || val_d + 1 > 8 || val_a - 1 < 4 || val_b - 1 < 4) continue;
-        if (!opens_sliver(m, h)) continue;
+        if (!opens_sliver(m, h, shapes)) continue;
       }
       if (!flip_keeps_shape(mesh, h, options.min_normal_dot)) continue;
       if (incircle_radius(m.point(c), m.point(d), m.point(a)) > threshold ||
           incircle_radius(m.point(d), m.point(c), m.point(b)) > threshold)
         continue;
-      if (mesh.flip_edge(e)) ++flipped;
+      if (!mesh.flip_edge(e)) continue;
+      ++flipped;
+      shapes.forget(m.face_handle(h));
+      shapes.forget(m.face_handle(o));
     }
     stats.edges_flipped += flipped;
     if (flipped == 0) break;

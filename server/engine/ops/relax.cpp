@@ -8,6 +8,8 @@ namespace sculpt::engine {
 
 namespace {
 
+constexpr float kSettled2 = 1e-6f;  // (1e-3)^2
+
 // Every face around `v`, with `v` at `p`, has an incircle radius within `threshold` or no
 // larger than it had.
 bool keeps_detail(const TriMesh& m, VertexHandle v, const Vec3& p, float threshold) {
@@ -40,10 +42,12 @@ RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
       const VertexHandle v = vertices[i];
       const Vec3 p = m.point(v);
       Vec3 centroid(0.0f), normal(0.0f);
+      float spread2 = 0.0f;  // summed squared distance to the ring
       int n = 0;
       for (auto h : outgoing(m, v)) {
         const Vec3 q = m.point(m.to_vertex_handle(h));
         centroid += q;
+        spread2 += (q - p).sqrnorm();
         ++n;
         const Vec3 r = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
         normal += OpenMesh::cross(q - p, r - p);
@@ -59,7 +63,11 @@ RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
         normal /= len;
         delta -= normal * OpenMesh::dot(normal, delta);  // tangential part only
       }
-      targets[i] = p + delta * options.strength;
+      // note: a settled vertex (step under a thousandth of its ring's size) stays put; it
+      // would cost a guarded move, a journal entry and a normal update for nothing
+      const Vec3 step = delta * options.strength;
+      const bool settled = step.sqrnorm() * static_cast<float>(n) < kSettled2 * spread2;
+      targets[i] = settled ? p : p + step;
     }
     for (std::size_t i = 0; i < vertices.size(); ++i) {
       const VertexHandle v = vertices[i];

@@ -24,8 +24,8 @@ const float kGreenMinAngleCosine = std::cos(12.0f * 3.14159265f / 180.0f);
 class Subdivider {
  public:
   Subdivider(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center, float radius, float detail,
-             const SubdivideOptions& options, std::vector<FaceHandle>* closure)
-      : closure_(closure),
+             const SubdivideOptions& options, std::vector<FaceHandle>* changed)
+      : changed_(changed),
         mesh_(mesh),
         m_(mesh.mesh()),
         domain_(domain),
@@ -230,9 +230,9 @@ class Subdivider {
         if (!r.new_faces[k].is_valid()) continue;
         if (is_red(r.parent_faces[k])) set_red(r.new_faces[k]);
         children_.push_back(r.new_faces[k]);
-        if (closure_ && !domain_.contains(mesh_, r.parent_faces[k])) {
-          closure_->push_back(r.parent_faces[k]);
-          closure_->push_back(r.new_faces[k]);
+        if (changed_) {
+          changed_->push_back(r.parent_faces[k]);
+          changed_->push_back(r.new_faces[k]);
         }
         connections_.push_back(r.connection_edges[k]);
       }
@@ -277,7 +277,7 @@ class Subdivider {
     promoted_.clear();
   }
 
-  std::vector<FaceHandle>* closure_;
+  std::vector<FaceHandle>* changed_;
   AdaptiveMesh& mesh_;
   const TriMesh& m_;
   FaceSet& domain_;
@@ -307,8 +307,8 @@ thread_local std::uint32_t Subdivider::red_counter_ = 0;
 
 SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center, float radius,
                          float detail, const SubdivideOptions& options,
-                         std::vector<FaceHandle>* closure) {
-  return Subdivider(mesh, domain, center, radius, detail, options, closure).run();
+                         std::vector<FaceHandle>* changed) {
+  return Subdivider(mesh, domain, center, radius, detail, options, changed).run();
 }
 
 }  // namespace sculpt::engine

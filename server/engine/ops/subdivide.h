@@ -29,10 +29,11 @@ struct SubdivideStats {
 // Splits the faces of `domain` that exceed `detail`, then the children that still exceed
 // it while they meet the ball (center, radius), up to the budgets. New faces inside the
 // domain are appended to it.
-// When `closure` is given, the faces outside the domain that the conforming closure split
-// (both halves) are appended to it: the ring the relaxation may smooth next.
+// When `changed` is given, every face the call split or created is appended to it, those
+// of the conforming closure outside the domain included (the ring the relaxation may
+// smooth next).
 SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center,
                          float radius, float detail, const SubdivideOptions& options,
-                         std::vector<FaceHandle>* closure = nullptr);
+                         std::vector<FaceHandle>* changed = nullptr);
 
 }  // namespace sculpt::engine
