@@ -48,7 +48,9 @@ TEST(Relax, SphereVerticesStayOnTheSphere) {
   RelaxOptions o;
   o.iterations = 20;
   const RelaxStats s = relax(am, d, 10.0f, o);
-  EXPECT_EQ(s.vertices_moved, 20u * 2562u);
+  // every vertex moves at first; settled ones stop moving in later iterations
+  EXPECT_GE(s.vertices_moved, 2562u);
+  EXPECT_LT(s.vertices_moved, 20u * 2562u);
   // tolerance: the tangential step is second order in the edge length (~0.077): < 2e-3
   for (auto v : am.mesh().vertices()) ASSERT_NEAR(am.mesh().point(v).norm(), 1.0f, 2e-3f);
   EXPECT_GT(worst_min_angle(am.mesh()), angle_before);
