@@ -22,6 +22,9 @@ if(SCULPT_SANITIZE)
   # note: assertions stay on in sanitizer builds (STYLE.md, errors layer 1)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined -UNDEBUG)
   add_link_options(-fsanitize=address,undefined)
+  # note: GCC 12 reports -Wmaybe-uninitialized false positives inside OpenMesh's
+  # PropertyT::push_back only when instrumenting; they are not ours to fix
+  add_compile_options(-Wno-maybe-uninitialized)
 endif()
 
 find_package(OpenMesh REQUIRED)          # targets OpenMeshCore, OpenMeshTools (no namespace)
