@@ -118,12 +118,14 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
     result.spheres.push_back(BrushSphere{c, radius});
     stroke.previous_center[copy] = c;
     stroke.previous_normal[copy] = n;
+    // note: per copy, so a mirrored copy overlapping this one reads current normals
+    t = Clock::now();
+    mesh.refresh_normals();
+    result.times.normals_ms += ms_since(t);
   }
   ++stroke.dabs;
 
   t = Clock::now();
-  mesh.refresh_normals();
-  result.times.normals_ms += ms_since(t);
   mesh.rebalance_chunks();
   result.times.chunks_ms += ms_since(t);
   result.total_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
