@@ -31,6 +31,11 @@ AdaptiveMesh::AdaptiveMesh(TriMesh mesh, ChunkOptions options)
   mesh_.add_property(vertex_journal_prop_);
   mesh_.add_property(edge_journal_prop_);
   mesh_.add_property(face_journal_prop_);
+  // note: headroom, so the first dabs do not copy every array of a big mesh when OpenMesh
+  // grows them from exactly full (a 60 ms first dab at 1.3M faces)
+  mesh_.reserve(mesh_.n_vertices() + mesh_.n_vertices() / 4 + 4096,
+                mesh_.n_edges() + mesh_.n_edges() / 4 + 12288,
+                mesh_.n_faces() + mesh_.n_faces() / 4 + 8192);
   for (auto f : mesh_.faces()) {
     mesh_.property(chunk_prop_, f) = kNoChunk;
     mesh_.property(face_mark_prop_, f) = 0;
@@ -716,12 +721,7 @@ void AdaptiveMesh::faces_in_sphere(const Vec3& center, float radius,
   chunks_.for_each_in_sphere(center, radius, [&](ChunkId id) {
     for (FaceHandle f : chunks_.at(id).faces) {
       if (mesh_.status(f).deleted()) continue;
-      HalfedgeHandle h = mesh_.halfedge_handle(f);
-      const Vec3& a = mesh_.point(mesh_.to_vertex_handle(h));
-      h = mesh_.next_halfedge_handle(h);
-      const Vec3& b = mesh_.point(mesh_.to_vertex_handle(h));
-      h = mesh_.next_halfedge_handle(h);
-      const Vec3& c = mesh_.point(mesh_.to_vertex_handle(h));
+      const auto [a, b, c] = face_points(mesh_, f).p;
       // cheap reject first: the triangle's box against the ball's box
       bool apart = false;
       for (int i = 0; i < 3 && !apart; ++i)
@@ -739,12 +739,7 @@ std::optional<RayHit> AdaptiveMesh::pick(const Vec3& origin, const Vec3& directi
                           [&](ChunkId id, float) {
     for (FaceHandle f : chunks_.at(id).faces) {
       if (mesh_.status(f).deleted()) continue;
-      HalfedgeHandle h = mesh_.halfedge_handle(f);
-      const Vec3& a = mesh_.point(mesh_.to_vertex_handle(h));
-      h = mesh_.next_halfedge_handle(h);
-      const Vec3& b = mesh_.point(mesh_.to_vertex_handle(h));
-      h = mesh_.next_halfedge_handle(h);
-      const Vec3& c = mesh_.point(mesh_.to_vertex_handle(h));
+      const auto [a, b, c] = face_points(mesh_, f).p;
       const float t = ray_triangle(origin, direction, a, b, c);
       if (t < 0.0f) continue;
       // note: ties broken by face index so the pick does not depend on traversal order

@@ -151,4 +151,13 @@ inline FaceVertices face_vertices(const TriMesh& m, FaceHandle f) {
   return {{m.to_vertex_handle(hs.h[0]), m.to_vertex_handle(hs.h[1]), m.to_vertex_handle(hs.h[2])}};
 }
 
+// The corner positions of face `f`, in its orientation.
+struct FacePoints {
+  Vec3 p[3];
+};
+inline FacePoints face_points(const TriMesh& m, FaceHandle f) {
+  const FaceVertices v = face_vertices(m, f);
+  return {{m.point(v.v[0]), m.point(v.v[1]), m.point(v.v[2])}};
+}
+
 }  // namespace sculpt::engine

@@ -70,12 +70,7 @@ class Subdivider {
 
  private:
   bool exceeds(FaceHandle f) const {
-    HalfedgeHandle h = m_.halfedge_handle(f);
-    const Vec3& a = m_.point(m_.to_vertex_handle(h));
-    h = m_.next_halfedge_handle(h);
-    const Vec3& b = m_.point(m_.to_vertex_handle(h));
-    h = m_.next_halfedge_handle(h);
-    const Vec3& c = m_.point(m_.to_vertex_handle(h));
+    const auto [a, b, c] = face_points(m_, f).p;
     // incircle radius 2A / P > t, without the division
     const float perimeter = (b - a).norm() + (c - b).norm() + (a - c).norm();
     return area_vector(a, b, c).norm() > threshold_ * perimeter;
@@ -95,22 +90,12 @@ class Subdivider {
   }
 
   float incircle(FaceHandle f) const {
-    HalfedgeHandle h = m_.halfedge_handle(f);
-    const Vec3& a = m_.point(m_.to_vertex_handle(h));
-    h = m_.next_halfedge_handle(h);
-    const Vec3& b = m_.point(m_.to_vertex_handle(h));
-    h = m_.next_halfedge_handle(h);
-    const Vec3& c = m_.point(m_.to_vertex_handle(h));
+    const auto [a, b, c] = face_points(m_, f).p;
     return incircle_radius(a, b, c);
   }
 
   bool meets_ball(FaceHandle f) const {
-    HalfedgeHandle h = m_.halfedge_handle(f);
-    const Vec3& a = m_.point(m_.to_vertex_handle(h));
-    h = m_.next_halfedge_handle(h);
-    const Vec3& b = m_.point(m_.to_vertex_handle(h));
-    h = m_.next_halfedge_handle(h);
-    const Vec3& c = m_.point(m_.to_vertex_handle(h));
+    const auto [a, b, c] = face_points(m_, f).p;
     return triangle_intersects_sphere(a, b, c, center_, radius_);
   }
 
