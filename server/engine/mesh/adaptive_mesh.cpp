@@ -22,39 +22,39 @@ struct AdaptiveMesh::Journal {
 // ---------------------------------------------------------------------------------------
 
 AdaptiveMesh::AdaptiveMesh(TriMesh mesh, ChunkOptions options)
-    : mesh_(std::move(mesh)), chunk_options_(options) {
-  mesh_.add_property(chunk_prop_);
-  mesh_.add_property(face_mark_prop_);
-  mesh_.add_property(vertex_mark_prop_);
-  mesh_.add_property(edge_mark_prop_);
-  mesh_.add_property(stale_prop_);
-  mesh_.add_property(vertex_journal_prop_);
-  mesh_.add_property(edge_journal_prop_);
-  mesh_.add_property(face_journal_prop_);
+    : mesh_(std::make_unique<TriMesh>(std::move(mesh))), chunk_options_(options) {
+  mesh_->add_property(chunk_prop_);
+  mesh_->add_property(face_mark_prop_);
+  mesh_->add_property(vertex_mark_prop_);
+  mesh_->add_property(edge_mark_prop_);
+  mesh_->add_property(stale_prop_);
+  mesh_->add_property(vertex_journal_prop_);
+  mesh_->add_property(edge_journal_prop_);
+  mesh_->add_property(face_journal_prop_);
   // note: headroom, so the first dabs do not copy every array of a big mesh when OpenMesh
   // grows them from exactly full (a 60 ms first dab at 1.3M faces)
-  mesh_.reserve(mesh_.n_vertices() + mesh_.n_vertices() / 4 + 4096,
-                mesh_.n_edges() + mesh_.n_edges() / 4 + 12288,
-                mesh_.n_faces() + mesh_.n_faces() / 4 + 8192);
-  for (auto f : mesh_.faces()) {
-    mesh_.property(chunk_prop_, f) = kNoChunk;
-    mesh_.property(face_mark_prop_, f) = 0;
-    mesh_.property(face_journal_prop_, f) = 0;
+  mesh_->reserve(mesh_->n_vertices() + mesh_->n_vertices() / 4 + 4096,
+                mesh_->n_edges() + mesh_->n_edges() / 4 + 12288,
+                mesh_->n_faces() + mesh_->n_faces() / 4 + 8192);
+  for (auto f : mesh_->faces()) {
+    mesh_->property(chunk_prop_, f) = kNoChunk;
+    mesh_->property(face_mark_prop_, f) = 0;
+    mesh_->property(face_journal_prop_, f) = 0;
   }
-  for (auto v : mesh_.vertices()) {
-    mesh_.property(vertex_mark_prop_, v) = 0;
-    mesh_.property(stale_prop_, v) = 0;
-    mesh_.property(vertex_journal_prop_, v) = 0;
-    mesh_.set_normal(v, compute_vertex_normal(v));
+  for (auto v : mesh_->vertices()) {
+    mesh_->property(vertex_mark_prop_, v) = 0;
+    mesh_->property(stale_prop_, v) = 0;
+    mesh_->property(vertex_journal_prop_, v) = 0;
+    mesh_->set_normal(v, compute_vertex_normal(v));
   }
-  for (auto e : mesh_.edges()) {
-    mesh_.property(edge_mark_prop_, e) = 0;
-    mesh_.property(edge_journal_prop_, e) = 0;
+  for (auto e : mesh_->edges()) {
+    mesh_->property(edge_mark_prop_, e) = 0;
+    mesh_->property(edge_journal_prop_, e) = 0;
   }
   n_live_faces_ = 0;
-  for (auto f : mesh_.faces()) (void)f, ++n_live_faces_;
+  for (auto f : mesh_->faces()) (void)f, ++n_live_faces_;
   n_live_vertices_ = 0;
-  for (auto v : mesh_.vertices()) (void)v, ++n_live_vertices_;
+  for (auto v : mesh_->vertices()) (void)v, ++n_live_vertices_;
   build_chunks();
 }
 
@@ -71,12 +71,12 @@ void AdaptiveMesh::build_chunks() {
   };
   std::vector<Item> items;
   items.reserve(n_live_faces_);
-  for (auto f : mesh_.faces()) {
-    auto h = mesh_.halfedge_handle(f);
-    const Vec3 a = mesh_.point(mesh_.to_vertex_handle(h));
-    h = mesh_.next_halfedge_handle(h);
-    const Vec3 b = mesh_.point(mesh_.to_vertex_handle(h));
-    const Vec3 c = mesh_.point(mesh_.from_vertex_handle(mesh_.halfedge_handle(f)));
+  for (auto f : mesh_->faces()) {
+    auto h = mesh_->halfedge_handle(f);
+    const Vec3 a = mesh_->point(mesh_->to_vertex_handle(h));
+    h = mesh_->next_halfedge_handle(h);
+    const Vec3 b = mesh_->point(mesh_->to_vertex_handle(h));
+    const Vec3 c = mesh_->point(mesh_->from_vertex_handle(mesh_->halfedge_handle(f)));
     items.push_back({f, (a + b + c) / 3.0f});
   }
   const std::size_t leaf = std::max<std::size_t>(1, chunk_options_.max_faces / 2);
@@ -117,13 +117,13 @@ void AdaptiveMesh::build_chunks() {
     }
     std::sort(faces.begin(), faces.end());
     const ChunkId id = chunks_.create(faces, faces.size(), bounds);
-    for (FaceHandle f : faces) mesh_.property(chunk_prop_, f) = id;
+    for (FaceHandle f : faces) mesh_->property(chunk_prop_, f) = id;
   }
 }
 
 Aabb AdaptiveMesh::face_bounds(FaceHandle f) const {
   Aabb box;
-  for (auto v : face_vertices(mesh_, f)) box.expand(mesh_.point(v));
+  for (auto v : face_vertices(*mesh_, f)) box.expand(mesh_->point(v));
   return box;
 }
 
@@ -132,30 +132,30 @@ Aabb AdaptiveMesh::face_bounds(FaceHandle f) const {
 
 void AdaptiveMesh::record_vertex(VertexHandle v) {
   if (!edit_ || static_cast<std::size_t>(v.idx()) >= edit_->record->before.n_vertices) return;
-  auto& stamp = mesh_.property(vertex_journal_prop_, v);
+  auto& stamp = mesh_->property(vertex_journal_prop_, v);
   if (stamp == journal_mark_) return;
   stamp = journal_mark_;
   edit_->record->before.vertices.push_back(
-      {v.idx(), mesh_.vertex(v), mesh_.point(v), mesh_.normal(v), mesh_.status(v).bits()});
+      {v.idx(), mesh_->vertex(v), mesh_->point(v), mesh_->normal(v), mesh_->status(v).bits()});
 }
 
 void AdaptiveMesh::record_edge(EdgeHandle e) {
   if (!edit_ || static_cast<std::size_t>(e.idx()) >= edit_->record->before.n_edges) return;
-  auto& stamp = mesh_.property(edge_journal_prop_, e);
+  auto& stamp = mesh_->property(edge_journal_prop_, e);
   if (stamp == journal_mark_) return;
   stamp = journal_mark_;
-  edit_->record->before.edges.push_back({e.idx(), mesh_.edge(e), mesh_.status(e).bits(),
-                                         mesh_.status(mesh_.halfedge_handle(e, 0)).bits(),
-                                         mesh_.status(mesh_.halfedge_handle(e, 1)).bits()});
+  edit_->record->before.edges.push_back({e.idx(), mesh_->edge(e), mesh_->status(e).bits(),
+                                         mesh_->status(mesh_->halfedge_handle(e, 0)).bits(),
+                                         mesh_->status(mesh_->halfedge_handle(e, 1)).bits()});
 }
 
 void AdaptiveMesh::record_face(FaceHandle f) {
   if (!edit_ || static_cast<std::size_t>(f.idx()) >= edit_->record->before.n_faces) return;
-  auto& stamp = mesh_.property(face_journal_prop_, f);
+  auto& stamp = mesh_->property(face_journal_prop_, f);
   if (stamp == journal_mark_) return;
   stamp = journal_mark_;
   edit_->record->before.faces.push_back(
-      {f.idx(), mesh_.face(f), mesh_.status(f).bits(), mesh_.property(chunk_prop_, f)});
+      {f.idx(), mesh_->face(f), mesh_->status(f).bits(), mesh_->property(chunk_prop_, f)});
 }
 
 void AdaptiveMesh::record_chunk(ChunkId id) {
@@ -171,13 +171,13 @@ void AdaptiveMesh::record_chunk(ChunkId id) {
 void AdaptiveMesh::record_vertex_star(VertexHandle v) {
   if (!edit_) return;
   record_vertex(v);
-  for (auto h : outgoing(mesh_, v)) {
-    record_vertex(mesh_.to_vertex_handle(h));
-    record_edge(mesh_.edge_handle(h));
-    const FaceHandle f = mesh_.face_handle(h);
+  for (auto h : outgoing(*mesh_, v)) {
+    record_vertex(mesh_->to_vertex_handle(h));
+    record_edge(mesh_->edge_handle(h));
+    const FaceHandle f = mesh_->face_handle(h);
     if (!f.is_valid()) continue;
     record_face(f);
-    for (auto fh : face_halfedges(mesh_, f)) record_edge(mesh_.edge_handle(fh));
+    for (auto fh : face_halfedges(*mesh_, f)) record_edge(mesh_->edge_handle(fh));
   }
 }
 
@@ -186,9 +186,9 @@ void AdaptiveMesh::begin_edit() {
   edit_ = std::make_unique<Journal>();
   ++journal_mark_;
   Images& b = edit_->record->before;
-  b.n_vertices = mesh_.n_vertices();
-  b.n_edges = mesh_.n_edges();
-  b.n_faces = mesh_.n_faces();
+  b.n_vertices = mesh_->n_vertices();
+  b.n_edges = mesh_->n_edges();
+  b.n_faces = mesh_->n_faces();
   b.n_live_faces = n_live_faces_;
   b.n_live_vertices = n_live_vertices_;
 }
@@ -231,24 +231,24 @@ void AdaptiveMesh::undo_edit(EditRecord& record) {
   if (!record.has_after) {
     // capture the state the edit left, for redo: the same elements, plus everything it appended
     after = Images{};
-    after.n_vertices = mesh_.n_vertices();
-    after.n_edges = mesh_.n_edges();
-    after.n_faces = mesh_.n_faces();
+    after.n_vertices = mesh_->n_vertices();
+    after.n_edges = mesh_->n_edges();
+    after.n_faces = mesh_->n_faces();
     after.n_live_faces = n_live_faces_;
     after.n_live_vertices = n_live_vertices_;
     auto vimg = [&](int i) {
       const VertexHandle v(i);
-      return VertexImage{i, mesh_.vertex(v), mesh_.point(v), mesh_.normal(v), mesh_.status(v).bits()};
+      return VertexImage{i, mesh_->vertex(v), mesh_->point(v), mesh_->normal(v), mesh_->status(v).bits()};
     };
     auto eimg = [&](int i) {
       const EdgeHandle e(i);
-      return EdgeImage{i, mesh_.edge(e), mesh_.status(e).bits(),
-                       mesh_.status(mesh_.halfedge_handle(e, 0)).bits(),
-                       mesh_.status(mesh_.halfedge_handle(e, 1)).bits()};
+      return EdgeImage{i, mesh_->edge(e), mesh_->status(e).bits(),
+                       mesh_->status(mesh_->halfedge_handle(e, 0)).bits(),
+                       mesh_->status(mesh_->halfedge_handle(e, 1)).bits()};
     };
     auto fimg = [&](int i) {
       const FaceHandle f(i);
-      return FaceImage{i, mesh_.face(f), mesh_.status(f).bits(), mesh_.property(chunk_prop_, f)};
+      return FaceImage{i, mesh_->face(f), mesh_->status(f).bits(), mesh_->property(chunk_prop_, f)};
     };
     for (const auto& im : before.vertices) after.vertices.push_back(vimg(im.idx));
     for (auto i = before.n_vertices; i < after.n_vertices; ++i) after.vertices.push_back(vimg(static_cast<int>(i)));
@@ -262,14 +262,14 @@ void AdaptiveMesh::undo_edit(EditRecord& record) {
     }
     record.has_after = true;
   }
-  mesh_.resize(before.n_vertices, before.n_edges, before.n_faces);
-  for (const auto& im : before.vertices) write_vertex(mesh_, im);
-  for (const auto& im : before.edges) write_edge(mesh_, im);
+  mesh_->resize(before.n_vertices, before.n_edges, before.n_faces);
+  for (const auto& im : before.vertices) write_vertex(*mesh_, im);
+  for (const auto& im : before.edges) write_edge(*mesh_, im);
   for (const auto& im : before.faces) {
     const FaceHandle f(im.idx);
-    mesh_.face(f) = im.item;
-    mesh_.status(f).set_bits(im.status);
-    mesh_.property(chunk_prop_, f) = im.chunk;
+    mesh_->face(f) = im.item;
+    mesh_->status(f).set_bits(im.status);
+    mesh_->property(chunk_prop_, f) = im.chunk;
   }
   for (const auto& im : before.chunks) {
     chunks_.restore(im.id, im.alive, im.faces, im.live_faces, im.bounds);
@@ -284,31 +284,31 @@ void AdaptiveMesh::undo_edit(EditRecord& record) {
 void AdaptiveMesh::redo_edit(EditRecord& record) {
   assert(!edit_ && record.has_after);
   const Images& after = record.after;
-  mesh_.resize(after.n_vertices, after.n_edges, after.n_faces);
+  mesh_->resize(after.n_vertices, after.n_edges, after.n_faces);
   // note: appended elements get fresh scratch properties; zero them so stamps stay valid
   for (auto i = record.before.n_vertices; i < after.n_vertices; ++i) {
     const VertexHandle v(static_cast<int>(i));
-    mesh_.property(vertex_mark_prop_, v) = 0;
-    mesh_.property(stale_prop_, v) = 0;
-    mesh_.property(vertex_journal_prop_, v) = 0;
+    mesh_->property(vertex_mark_prop_, v) = 0;
+    mesh_->property(stale_prop_, v) = 0;
+    mesh_->property(vertex_journal_prop_, v) = 0;
   }
   for (auto i = record.before.n_edges; i < after.n_edges; ++i) {
     const EdgeHandle e(static_cast<int>(i));
-    mesh_.property(edge_mark_prop_, e) = 0;
-    mesh_.property(edge_journal_prop_, e) = 0;
+    mesh_->property(edge_mark_prop_, e) = 0;
+    mesh_->property(edge_journal_prop_, e) = 0;
   }
   for (auto i = record.before.n_faces; i < after.n_faces; ++i) {
     const FaceHandle f(static_cast<int>(i));
-    mesh_.property(face_mark_prop_, f) = 0;
-    mesh_.property(face_journal_prop_, f) = 0;
+    mesh_->property(face_mark_prop_, f) = 0;
+    mesh_->property(face_journal_prop_, f) = 0;
   }
-  for (const auto& im : after.vertices) write_vertex(mesh_, im);
-  for (const auto& im : after.edges) write_edge(mesh_, im);
+  for (const auto& im : after.vertices) write_vertex(*mesh_, im);
+  for (const auto& im : after.edges) write_edge(*mesh_, im);
   for (const auto& im : after.faces) {
     const FaceHandle f(im.idx);
-    mesh_.face(f) = im.item;
-    mesh_.status(f).set_bits(im.status);
-    mesh_.property(chunk_prop_, f) = im.chunk;
+    mesh_->face(f) = im.item;
+    mesh_->status(f).set_bits(im.status);
+    mesh_->property(chunk_prop_, f) = im.chunk;
   }
   for (const auto& im : after.chunks) {
     chunks_.restore(im.id, im.alive, im.faces, im.live_faces, im.bounds);
@@ -339,20 +339,20 @@ void AdaptiveMesh::mark_dirty(ChunkId id) {
 // chunks of its faces are dirty and must contain it.
 void AdaptiveMesh::touch_vertex(VertexHandle v) {
   auto stale = [this](VertexHandle u) {
-    auto& s = mesh_.property(stale_prop_, u);
+    auto& s = mesh_->property(stale_prop_, u);
     if (s == stale_mark_) return;
     s = stale_mark_;
     stale_normals_.push_back(u);
   };
   stale(v);
   Aabb point_box;
-  point_box.expand(mesh_.point(v));
+  point_box.expand(mesh_->point(v));
   ChunkId done = kNoChunk;  // note: a vertex's faces are nearly always in one chunk
-  for (auto h : outgoing(mesh_, v)) {
-    stale(mesh_.to_vertex_handle(h));
-    const FaceHandle f = mesh_.face_handle(h);
+  for (auto h : outgoing(*mesh_, v)) {
+    stale(mesh_->to_vertex_handle(h));
+    const FaceHandle f = mesh_->face_handle(h);
     if (!f.is_valid()) continue;
-    const ChunkId id = mesh_.property(chunk_prop_, f);
+    const ChunkId id = mesh_->property(chunk_prop_, f);
     if (id == done) continue;
     done = id;
     Chunk& c = chunks_.at(id);
@@ -366,7 +366,7 @@ void AdaptiveMesh::touch_vertex(VertexHandle v) {
 
 void AdaptiveMesh::add_face_to_chunk(FaceHandle f, ChunkId id) {
   record_chunk(id);
-  mesh_.property(chunk_prop_, f) = id;
+  mesh_->property(chunk_prop_, f) = id;
   Chunk& c = chunks_.at(id);
   c.faces.push_back(f);
   ++c.live_faces;
@@ -378,36 +378,36 @@ void AdaptiveMesh::add_face_to_chunk(FaceHandle f, ChunkId id) {
 // the gateway
 
 SplitResult AdaptiveMesh::split_edge(EdgeHandle e, const Vec3& p) {
-  assert(!mesh_.status(e).deleted());
-  const HalfedgeHandle h0 = mesh_.halfedge_handle(e, 0), o0 = mesh_.halfedge_handle(e, 1);
-  const FaceHandle f0 = mesh_.face_handle(h0), f3 = mesh_.face_handle(o0);
-  const VertexHandle v1 = f0.is_valid() ? mesh_.to_vertex_handle(mesh_.next_halfedge_handle(h0))
+  assert(!mesh_->status(e).deleted());
+  const HalfedgeHandle h0 = mesh_->halfedge_handle(e, 0), o0 = mesh_->halfedge_handle(e, 1);
+  const FaceHandle f0 = mesh_->face_handle(h0), f3 = mesh_->face_handle(o0);
+  const VertexHandle v1 = f0.is_valid() ? mesh_->to_vertex_handle(mesh_->next_halfedge_handle(h0))
                                         : VertexHandle();
-  const VertexHandle v3 = f3.is_valid() ? mesh_.to_vertex_handle(mesh_.next_halfedge_handle(o0))
+  const VertexHandle v3 = f3.is_valid() ? mesh_->to_vertex_handle(mesh_->next_halfedge_handle(o0))
                                         : VertexHandle();
   if (edit_) {
     record_edge(e);
     for (HalfedgeHandle h : {h0, o0}) {
-      record_vertex(mesh_.to_vertex_handle(h));
-      record_edge(mesh_.edge_handle(mesh_.next_halfedge_handle(h)));
-      record_edge(mesh_.edge_handle(mesh_.prev_halfedge_handle(h)));
-      if (mesh_.face_handle(h).is_valid()) record_face(mesh_.face_handle(h));
+      record_vertex(mesh_->to_vertex_handle(h));
+      record_edge(mesh_->edge_handle(mesh_->next_halfedge_handle(h)));
+      record_edge(mesh_->edge_handle(mesh_->prev_halfedge_handle(h)));
+      if (mesh_->face_handle(h).is_valid()) record_face(mesh_->face_handle(h));
     }
     if (v1.is_valid()) record_vertex(v1);
     if (v3.is_valid()) record_vertex(v3);
   }
 
-  const auto first_new_face = static_cast<int>(mesh_.n_faces());
-  const VertexHandle vh = mesh_.add_vertex(p);
-  mesh_.set_normal(vh, Vec3(0.0f));
-  mesh_.property(vertex_mark_prop_, vh) = 0;
-  mesh_.property(stale_prop_, vh) = 0;
-  mesh_.property(vertex_journal_prop_, vh) = 0;
-  const auto first_new_edge = static_cast<int>(mesh_.n_edges());
-  mesh_.split(e, vh);
-  for (auto i = first_new_edge; i < static_cast<int>(mesh_.n_edges()); ++i) {
-    mesh_.property(edge_mark_prop_, EdgeHandle(i)) = 0;
-    mesh_.property(edge_journal_prop_, EdgeHandle(i)) = 0;
+  const auto first_new_face = static_cast<int>(mesh_->n_faces());
+  const VertexHandle vh = mesh_->add_vertex(p);
+  mesh_->set_normal(vh, Vec3(0.0f));
+  mesh_->property(vertex_mark_prop_, vh) = 0;
+  mesh_->property(stale_prop_, vh) = 0;
+  mesh_->property(vertex_journal_prop_, vh) = 0;
+  const auto first_new_edge = static_cast<int>(mesh_->n_edges());
+  mesh_->split(e, vh);
+  for (auto i = first_new_edge; i < static_cast<int>(mesh_->n_edges()); ++i) {
+    mesh_->property(edge_mark_prop_, EdgeHandle(i)) = 0;
+    mesh_->property(edge_journal_prop_, EdgeHandle(i)) = 0;
   }
 
   SplitResult result;
@@ -418,13 +418,13 @@ SplitResult AdaptiveMesh::split_edge(EdgeHandle e, const Vec3& p) {
   for (const auto& [parent, opposite] : {std::pair{f0, v1}, std::pair{f3, v3}}) {
     if (!parent.is_valid()) continue;
     const FaceHandle child(next_face++);
-    mesh_.property(face_mark_prop_, child) = mesh_.property(face_mark_prop_, parent);
-    mesh_.property(face_journal_prop_, child) = 0;
-    add_face_to_chunk(child, mesh_.property(chunk_prop_, parent));
+    mesh_->property(face_mark_prop_, child) = mesh_->property(face_mark_prop_, parent);
+    mesh_->property(face_journal_prop_, child) = 0;
+    add_face_to_chunk(child, mesh_->property(chunk_prop_, parent));
     ++n_live_faces_;
     result.parent_faces[slot] = parent;
     result.new_faces[slot] = child;
-    result.connection_edges[slot] = mesh_.edge_handle(mesh_.find_halfedge(vh, opposite));
+    result.connection_edges[slot] = mesh_->edge_handle(mesh_->find_halfedge(vh, opposite));
     ++slot;
   }
   ++n_live_vertices_;
@@ -433,65 +433,65 @@ SplitResult AdaptiveMesh::split_edge(EdgeHandle e, const Vec3& p) {
 }
 
 bool AdaptiveMesh::is_collapse_ok(HalfedgeHandle h) const {
-  const EdgeHandle e = mesh_.edge_handle(h);
-  if (mesh_.status(e).deleted() || mesh_.is_boundary(e)) return false;
-  const VertexHandle v0 = mesh_.from_vertex_handle(h), v1 = mesh_.to_vertex_handle(h);
-  if (mesh_.is_boundary(v0) || mesh_.is_boundary(v1)) return false;
-  const VertexHandle vl = mesh_.to_vertex_handle(mesh_.next_halfedge_handle(h));
+  const EdgeHandle e = mesh_->edge_handle(h);
+  if (mesh_->status(e).deleted() || mesh_->is_boundary(e)) return false;
+  const VertexHandle v0 = mesh_->from_vertex_handle(h), v1 = mesh_->to_vertex_handle(h);
+  if (mesh_->is_boundary(v0) || mesh_->is_boundary(v1)) return false;
+  const VertexHandle vl = mesh_->to_vertex_handle(mesh_->next_halfedge_handle(h));
   const VertexHandle vr =
-      mesh_.to_vertex_handle(mesh_.next_halfedge_handle(mesh_.opposite_halfedge_handle(h)));
+      mesh_->to_vertex_handle(mesh_->next_halfedge_handle(mesh_->opposite_halfedge_handle(h)));
   if (vl == vr) return false;
   // the link condition: v0 and v1 share exactly the neighbours vl and vr
   ring_scratch_.clear();
-  for (auto v : neighbours(mesh_, v0)) ring_scratch_.push_back(v);
-  for (auto v : neighbours(mesh_, v1)) {
+  for (auto v : neighbours(*mesh_, v0)) ring_scratch_.push_back(v);
+  for (auto v : neighbours(*mesh_, v1)) {
     if (v == vl || v == vr) continue;
     if (std::find(ring_scratch_.begin(), ring_scratch_.end(), v) != ring_scratch_.end()) return false;
   }
   // no vertex may drop below valence 3 (that would leave a doubled face)
-  if (valence(mesh_, vl) <= 3 || valence(mesh_, vr) <= 3) return false;
-  if (valence(mesh_, v0) + valence(mesh_, v1) < 7) return false;
+  if (valence(*mesh_, vl) <= 3 || valence(*mesh_, vr) <= 3) return false;
+  if (valence(*mesh_, v0) + valence(*mesh_, v1) < 7) return false;
   return true;
 }
 
 bool AdaptiveMesh::collapse_edge(HalfedgeHandle h, const Vec3& p) {
   if (!is_collapse_ok(h)) return false;
-  const VertexHandle v0 = mesh_.from_vertex_handle(h), v1 = mesh_.to_vertex_handle(h);
-  const FaceHandle fl = mesh_.face_handle(h);
-  const FaceHandle fr = mesh_.face_handle(mesh_.opposite_halfedge_handle(h));
+  const VertexHandle v0 = mesh_->from_vertex_handle(h), v1 = mesh_->to_vertex_handle(h);
+  const FaceHandle fl = mesh_->face_handle(h);
+  const FaceHandle fr = mesh_->face_handle(mesh_->opposite_halfedge_handle(h));
   record_vertex_star(v0);
   record_vertex_star(v1);
   for (FaceHandle f : {fl, fr}) {
-    const ChunkId id = mesh_.property(chunk_prop_, f);
+    const ChunkId id = mesh_->property(chunk_prop_, f);
     record_chunk(id);
     --chunks_.at(id).live_faces;
     mark_dirty(id);
   }
-  mesh_.collapse(h);
+  mesh_->collapse(h);
   n_live_faces_ -= 2;
   --n_live_vertices_;
-  mesh_.set_point(v1, p);
+  mesh_->set_point(v1, p);
   touch_vertex(v1);
   return true;
 }
 
 bool AdaptiveMesh::flip_edge(EdgeHandle e) {
-  if (mesh_.is_boundary(e) || !mesh_.is_flip_ok(e)) return false;
-  const HalfedgeHandle h0 = mesh_.halfedge_handle(e, 0), h1 = mesh_.halfedge_handle(e, 1);
-  const FaceHandle fa = mesh_.face_handle(h0), fb = mesh_.face_handle(h1);
-  VertexHandle corners[4] = {mesh_.to_vertex_handle(h0), mesh_.to_vertex_handle(h1),
-                             mesh_.to_vertex_handle(mesh_.next_halfedge_handle(h0)),
-                             mesh_.to_vertex_handle(mesh_.next_halfedge_handle(h1))};
+  if (mesh_->is_boundary(e) || !mesh_->is_flip_ok(e)) return false;
+  const HalfedgeHandle h0 = mesh_->halfedge_handle(e, 0), h1 = mesh_->halfedge_handle(e, 1);
+  const FaceHandle fa = mesh_->face_handle(h0), fb = mesh_->face_handle(h1);
+  VertexHandle corners[4] = {mesh_->to_vertex_handle(h0), mesh_->to_vertex_handle(h1),
+                             mesh_->to_vertex_handle(mesh_->next_halfedge_handle(h0)),
+                             mesh_->to_vertex_handle(mesh_->next_halfedge_handle(h1))};
   if (edit_) {
     for (FaceHandle f : {fa, fb}) {
       record_face(f);
-      for (auto fh : face_halfedges(mesh_, f)) record_edge(mesh_.edge_handle(fh));
+      for (auto fh : face_halfedges(*mesh_, f)) record_edge(mesh_->edge_handle(fh));
     }
     for (VertexHandle v : corners) record_vertex(v);
   }
-  mesh_.flip(e);
+  mesh_->flip(e);
   for (FaceHandle f : {fa, fb}) {
-    const ChunkId id = mesh_.property(chunk_prop_, f);
+    const ChunkId id = mesh_->property(chunk_prop_, f);
     const Aabb box = face_bounds(f);
     if (!chunks_.at(id).bounds.contains(box)) {
       record_chunk(id);
@@ -505,7 +505,7 @@ bool AdaptiveMesh::flip_edge(EdgeHandle e) {
 
 void AdaptiveMesh::move_vertex(VertexHandle v, const Vec3& p) {
   record_vertex(v);
-  mesh_.set_point(v, p);
+  mesh_->set_point(v, p);
   touch_vertex(v);
 }
 
@@ -514,23 +514,23 @@ bool AdaptiveMesh::move_keeps_surface(VertexHandle v, const Vec3& p) const {
   constexpr float kFoldDot = -0.5f;         // cosine of 120 degrees
   Vec3 first(0.0f), previous(0.0f);
   bool has_previous = false;
-  for (auto h : outgoing(mesh_, v)) {
-    if (!mesh_.face_handle(h).is_valid()) {
+  for (auto h : outgoing(*mesh_, v)) {
+    if (!mesh_->face_handle(h).is_valid()) {
       has_previous = false;
       continue;
     }
-    const HalfedgeHandle link = mesh_.next_halfedge_handle(h);
-    const Vec3 a = mesh_.point(mesh_.to_vertex_handle(h));
-    const Vec3 b = mesh_.point(mesh_.to_vertex_handle(link));
+    const HalfedgeHandle link = mesh_->next_halfedge_handle(h);
+    const Vec3 a = mesh_->point(mesh_->to_vertex_handle(h));
+    const Vec3 b = mesh_->point(mesh_->to_vertex_handle(link));
     const Vec3 n = OpenMesh::cross(a - p, b - p);
     const float longest2 = std::max({(a - p).sqrnorm(), (b - p).sqrnorm(), (b - a).sqrnorm()});
     const float len = n.norm();
     if (len <= kMinHeightRatio * longest2) return false;
     // against the face across the link edge, which does not contain v
-    const FaceHandle g = mesh_.opposite_face_handle(link);
+    const FaceHandle g = mesh_->opposite_face_handle(link);
     if (g.is_valid()) {
-      const HalfedgeHandle gh = mesh_.opposite_halfedge_handle(link);
-      const Vec3 c = mesh_.point(mesh_.to_vertex_handle(mesh_.next_halfedge_handle(gh)));
+      const HalfedgeHandle gh = mesh_->opposite_halfedge_handle(link);
+      const Vec3 c = mesh_->point(mesh_->to_vertex_handle(mesh_->next_halfedge_handle(gh)));
       const Vec3 ng = area_vector(b, a, c);
       if (OpenMesh::dot(n, ng) < kFoldDot * len * ng.norm()) return false;
     }
@@ -549,11 +549,11 @@ bool AdaptiveMesh::move_keeps_surface(VertexHandle v, const Vec3& p) const {
 bool AdaptiveMesh::flip_keeps_surface(EdgeHandle e) const {
   constexpr float kMinHeightRatio = 1e-4f;
   constexpr float kFoldDot = -0.5f;
-  const HalfedgeHandle h = mesh_.halfedge_handle(e, 0), o = mesh_.halfedge_handle(e, 1);
-  const Vec3 a = mesh_.point(mesh_.to_vertex_handle(h)), b = mesh_.point(mesh_.to_vertex_handle(o));
-  const HalfedgeHandle a1 = mesh_.next_halfedge_handle(h), a2 = mesh_.next_halfedge_handle(a1);
-  const HalfedgeHandle b1 = mesh_.next_halfedge_handle(o), b2 = mesh_.next_halfedge_handle(b1);
-  const Vec3 c = mesh_.point(mesh_.to_vertex_handle(a1)), d = mesh_.point(mesh_.to_vertex_handle(b1));
+  const HalfedgeHandle h = mesh_->halfedge_handle(e, 0), o = mesh_->halfedge_handle(e, 1);
+  const Vec3 a = mesh_->point(mesh_->to_vertex_handle(h)), b = mesh_->point(mesh_->to_vertex_handle(o));
+  const HalfedgeHandle a1 = mesh_->next_halfedge_handle(h), a2 = mesh_->next_halfedge_handle(a1);
+  const HalfedgeHandle b1 = mesh_->next_halfedge_handle(o), b2 = mesh_->next_halfedge_handle(b1);
+  const Vec3 c = mesh_->point(mesh_->to_vertex_handle(a1)), d = mesh_->point(mesh_->to_vertex_handle(b1));
   // the flip makes (c, d, a) from edges d->a, a->c and (d, c, b) from c->b, b->d
   const Vec3 n1 = area_vector(c, d, a), n2 = area_vector(d, c, b);
   const float l1 = n1.norm(), l2 = n2.norm(), cd2 = (d - c).sqrnorm();
@@ -561,18 +561,18 @@ bool AdaptiveMesh::flip_keeps_surface(EdgeHandle e) const {
   if (l2 <= kMinHeightRatio * std::max({cd2, (b - c).sqrnorm(), (b - d).sqrnorm()})) return false;
   if (OpenMesh::dot(n1, n2) < kFoldDot * l1 * l2) return false;
   auto folds = [&](HalfedgeHandle outer, const Vec3& n, float l) {
-    const HalfedgeHandle gh = mesh_.opposite_halfedge_handle(outer);
-    if (!mesh_.face_handle(gh).is_valid()) return false;
-    const Vec3 ng = area_vector(mesh_.point(mesh_.from_vertex_handle(gh)),
-                                mesh_.point(mesh_.to_vertex_handle(gh)),
-                                mesh_.point(mesh_.to_vertex_handle(mesh_.next_halfedge_handle(gh))));
+    const HalfedgeHandle gh = mesh_->opposite_halfedge_handle(outer);
+    if (!mesh_->face_handle(gh).is_valid()) return false;
+    const Vec3 ng = area_vector(mesh_->point(mesh_->from_vertex_handle(gh)),
+                                mesh_->point(mesh_->to_vertex_handle(gh)),
+                                mesh_->point(mesh_->to_vertex_handle(mesh_->next_halfedge_handle(gh))));
     return OpenMesh::dot(n, ng) < kFoldDot * l * ng.norm();
   };
   return !(folds(a1, n1, l1) || folds(b2, n1, l1) || folds(a2, n2, l2) || folds(b1, n2, l2));
 }
 
 bool AdaptiveMesh::move_vertex_guarded(VertexHandle v, const Vec3& p) {
-  const Vec3 from = mesh_.point(v);
+  const Vec3 from = mesh_->point(v);
   Vec3 step = p - from;
   for (int attempt = 0; attempt < 3; ++attempt, step *= 0.5f) {
     const Vec3 target = from + step;
@@ -585,12 +585,12 @@ bool AdaptiveMesh::move_vertex_guarded(VertexHandle v, const Vec3& p) {
 }
 
 Vec3 AdaptiveMesh::compute_vertex_normal(VertexHandle v) const {
-  const Vec3 p = mesh_.point(v);
+  const Vec3 p = mesh_->point(v);
   Vec3 n(0.0f);
-  for (auto h : outgoing(mesh_, v)) {
-    if (!mesh_.face_handle(h).is_valid()) continue;
-    const Vec3 a = mesh_.point(mesh_.to_vertex_handle(h));
-    const Vec3 b = mesh_.point(mesh_.to_vertex_handle(mesh_.next_halfedge_handle(h)));
+  for (auto h : outgoing(*mesh_, v)) {
+    if (!mesh_->face_handle(h).is_valid()) continue;
+    const Vec3 a = mesh_->point(mesh_->to_vertex_handle(h));
+    const Vec3 b = mesh_->point(mesh_->to_vertex_handle(mesh_->next_halfedge_handle(h)));
     n += OpenMesh::cross(a - p, b - p);
   }
   const float len = n.norm();
@@ -599,12 +599,12 @@ Vec3 AdaptiveMesh::compute_vertex_normal(VertexHandle v) const {
 
 void AdaptiveMesh::refresh_normals() {
   for (VertexHandle v : stale_normals_) {
-    if (mesh_.status(v).deleted()) continue;
+    if (mesh_->status(v).deleted()) continue;
     const Vec3 n = compute_vertex_normal(v);
-    if (n == mesh_.normal(v)) continue;
+    if (n == mesh_->normal(v)) continue;
     record_vertex(v);
-    mesh_.set_normal(v, n);
-    for (auto f : faces_around(mesh_, v)) mark_dirty(mesh_.property(chunk_prop_, f));
+    mesh_->set_normal(v, n);
+    for (auto f : faces_around(*mesh_, v)) mark_dirty(mesh_->property(chunk_prop_, f));
   }
   stale_normals_.clear();
   ++stale_mark_;
@@ -630,7 +630,7 @@ void AdaptiveMesh::rebalance_chunks() {
       // drop deleted members so queries do not walk them
       record_chunk(id);
       Chunk& m = chunks_.at(id);
-      std::erase_if(m.faces, [this](FaceHandle f) { return mesh_.status(f).deleted(); });
+      std::erase_if(m.faces, [this](FaceHandle f) { return mesh_->status(f).deleted(); });
     }
   }
 }
@@ -644,9 +644,9 @@ void AdaptiveMesh::split_chunk(ChunkId id) {
   std::vector<Item> items;
   Aabb centroids;
   for (FaceHandle f : chunks_.at(id).faces) {
-    if (mesh_.status(f).deleted()) continue;
+    if (mesh_->status(f).deleted()) continue;
     Vec3 c(0.0f);
-    for (auto v : face_vertices(mesh_, f)) c += mesh_.point(v);
+    for (auto v : face_vertices(*mesh_, f)) c += mesh_->point(v);
     c /= 3.0f;
     centroids.expand(c);
     items.push_back({f, c});
@@ -677,7 +677,7 @@ void AdaptiveMesh::split_chunk(ChunkId id) {
   }
   for (FaceHandle f : move) {
     record_face(f);
-    mesh_.property(chunk_prop_, f) = fresh;
+    mesh_->property(chunk_prop_, f) = fresh;
   }
   mark_dirty(id);
   mark_dirty(fresh);
@@ -699,9 +699,9 @@ void AdaptiveMesh::merge_chunk(ChunkId id) {
   Chunk& dst = chunks_.at(target);
   Aabb box = dst.bounds;
   for (FaceHandle f : chunks_.at(id).faces) {
-    if (mesh_.status(f).deleted()) continue;
+    if (mesh_->status(f).deleted()) continue;
     record_face(f);
-    mesh_.property(chunk_prop_, f) = target;
+    mesh_->property(chunk_prop_, f) = target;
     dst.faces.push_back(f);
     ++dst.live_faces;
     box.expand(face_bounds(f));
@@ -720,8 +720,8 @@ void AdaptiveMesh::faces_in_sphere(const Vec3& center, float radius,
   const std::size_t first = out.size();
   chunks_.for_each_in_sphere(center, radius, [&](ChunkId id) {
     for (FaceHandle f : chunks_.at(id).faces) {
-      if (mesh_.status(f).deleted()) continue;
-      const auto [a, b, c] = face_points(mesh_, f).p;
+      if (mesh_->status(f).deleted()) continue;
+      const auto [a, b, c] = face_points(*mesh_, f).p;
       // cheap reject first: the triangle's box against the ball's box
       bool apart = false;
       for (int i = 0; i < 3 && !apart; ++i)
@@ -738,8 +738,8 @@ std::optional<RayHit> AdaptiveMesh::pick(const Vec3& origin, const Vec3& directi
   chunks_.for_each_on_ray(origin, direction, std::numeric_limits<float>::max(),
                           [&](ChunkId id, float) {
     for (FaceHandle f : chunks_.at(id).faces) {
-      if (mesh_.status(f).deleted()) continue;
-      const auto [a, b, c] = face_points(mesh_, f).p;
+      if (mesh_->status(f).deleted()) continue;
+      const auto [a, b, c] = face_points(*mesh_, f).p;
       const float t = ray_triangle(origin, direction, a, b, c);
       if (t < 0.0f) continue;
       // note: ties broken by face index so the pick does not depend on traversal order
@@ -777,11 +777,11 @@ ChunkChanges AdaptiveMesh::drain_dirty() {
 
 void AdaptiveMesh::compact() {
   assert(!edit_);
-  mesh_.garbage_collection();
+  mesh_->garbage_collection();
   for (ChunkId id = 0; id < static_cast<ChunkId>(chunks_.id_count()); ++id) {
     if (chunks_.is_alive(id)) chunks_.at(id).faces.clear();
   }
-  for (auto f : mesh_.faces()) chunks_.at(mesh_.property(chunk_prop_, f)).faces.push_back(f);
+  for (auto f : mesh_->faces()) chunks_.at(mesh_->property(chunk_prop_, f)).faces.push_back(f);
   for (ChunkId id = 0; id < static_cast<ChunkId>(chunks_.id_count()); ++id) {
     if (chunks_.is_alive(id)) chunks_.at(id).live_faces = chunks_.at(id).faces.size();
   }
@@ -812,16 +812,16 @@ std::uint64_t AdaptiveMesh::fingerprint() const {
   Hasher hs;
   hs.value(n_live_vertices_);
   hs.value(n_live_faces_);
-  for (auto v : mesh_.vertices()) {
+  for (auto v : mesh_->vertices()) {
     hs.value(v.idx());
-    const Vec3 p = mesh_.point(v), n = mesh_.normal(v);
+    const Vec3 p = mesh_->point(v), n = mesh_->normal(v);
     hs.bytes(p.data(), sizeof(float) * 3);
     hs.bytes(n.data(), sizeof(float) * 3);
   }
-  for (auto f : mesh_.faces()) {
+  for (auto f : mesh_->faces()) {
     hs.value(f.idx());
-    for (auto v : mesh_.fv_range(f)) hs.value(v.idx());
-    hs.value(mesh_.property(chunk_prop_, f));
+    for (auto v : mesh_->fv_range(f)) hs.value(v.idx());
+    hs.value(mesh_->property(chunk_prop_, f));
   }
   return hs.h;
 }
@@ -829,16 +829,16 @@ std::uint64_t AdaptiveMesh::fingerprint() const {
 TriMesh AdaptiveMesh::export_mesh() const {
   TriMesh out;
   out.reserve(n_live_vertices_, n_live_faces_ * 3 / 2, n_live_faces_);
-  std::vector<int> remap(mesh_.n_vertices(), -1);
-  for (auto v : mesh_.vertices()) {
-    const VertexHandle nv = out.add_vertex(mesh_.point(v));
-    out.set_normal(nv, mesh_.normal(v));
+  std::vector<int> remap(mesh_->n_vertices(), -1);
+  for (auto v : mesh_->vertices()) {
+    const VertexHandle nv = out.add_vertex(mesh_->point(v));
+    out.set_normal(nv, mesh_->normal(v));
     remap[static_cast<std::size_t>(v.idx())] = nv.idx();
   }
-  for (auto f : mesh_.faces()) {
+  for (auto f : mesh_->faces()) {
     VertexHandle vs[3];
     int i = 0;
-    for (auto v : mesh_.fv_range(f)) vs[i++] = VertexHandle(remap[static_cast<std::size_t>(v.idx())]);
+    for (auto v : mesh_->fv_range(f)) vs[i++] = VertexHandle(remap[static_cast<std::size_t>(v.idx())]);
     out.add_face(vs[0], vs[1], vs[2]);
   }
   return out;

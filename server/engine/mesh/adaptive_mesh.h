@@ -61,13 +61,13 @@ class AdaptiveMesh {
   AdaptiveMesh& operator=(AdaptiveMesh&&) noexcept;
   ~AdaptiveMesh();
 
-  const TriMesh& mesh() const { return mesh_; }
+  const TriMesh& mesh() const { return *mesh_; }
   const ChunkIndex& chunks() const { return chunks_; }
   const ChunkOptions& chunk_options() const { return chunk_options_; }
 
   std::size_t n_live_faces() const { return n_live_faces_; }
   std::size_t n_live_vertices() const { return n_live_vertices_; }
-  ChunkId chunk_of(FaceHandle f) const { return mesh_.property(chunk_prop_, f); }
+  ChunkId chunk_of(FaceHandle f) const { return mesh_->property(chunk_prop_, f); }
 
   // --- the gateway -------------------------------------------------------------------
   // Splits edge `e` at `p`: +1 vertex, +1 face per non-boundary side. The new faces join
@@ -124,17 +124,17 @@ class AdaptiveMesh {
   // A fresh mark value; elements carry one mark each, so a set is "elements whose mark
   // equals m". New faces made by split_edge inherit their parent's face mark.
   std::uint32_t new_mark() { return ++mark_counter_; }
-  void set_face_mark(FaceHandle f, std::uint32_t m) { mesh_.property(face_mark_prop_, f) = m; }
+  void set_face_mark(FaceHandle f, std::uint32_t m) { mesh_->property(face_mark_prop_, f) = m; }
   bool face_marked(FaceHandle f, std::uint32_t m) const {
-    return mesh_.property(face_mark_prop_, f) == m;
+    return mesh_->property(face_mark_prop_, f) == m;
   }
-  void set_vertex_mark(VertexHandle v, std::uint32_t m) { mesh_.property(vertex_mark_prop_, v) = m; }
+  void set_vertex_mark(VertexHandle v, std::uint32_t m) { mesh_->property(vertex_mark_prop_, v) = m; }
   bool vertex_marked(VertexHandle v, std::uint32_t m) const {
-    return mesh_.property(vertex_mark_prop_, v) == m;
+    return mesh_->property(vertex_mark_prop_, v) == m;
   }
-  void set_edge_mark(EdgeHandle e, std::uint32_t m) { mesh_.property(edge_mark_prop_, e) = m; }
+  void set_edge_mark(EdgeHandle e, std::uint32_t m) { mesh_->property(edge_mark_prop_, e) = m; }
   bool edge_marked(EdgeHandle e, std::uint32_t m) const {
-    return mesh_.property(edge_mark_prop_, e) == m;
+    return mesh_->property(edge_mark_prop_, e) == m;
   }
 
   // --- dirty chunks ------------------------------------------------------------------
@@ -159,7 +159,7 @@ class AdaptiveMesh {
   // Removes deleted elements (OpenMesh garbage_collection), renumbering every handle.
   // Callers must drop any history first.
   void compact();
-  std::size_t n_deleted_faces() const { return mesh_.n_faces() - n_live_faces_; }
+  std::size_t n_deleted_faces() const { return mesh_->n_faces() - n_live_faces_; }
 
   // A 64-bit hash of the live mesh in handle order: connectivity, positions, normals and
   // chunk membership. Equal fingerprints mean bit-identical meshes.
@@ -185,7 +185,9 @@ class AdaptiveMesh {
   void build_chunks();
   Aabb face_bounds(FaceHandle f) const;
 
-  TriMesh mesh_;
+  // note: on the heap, because OpenMesh's TriMesh has no move constructor (its "move" is a
+  // deep copy that also drops the reserved headroom); moving an AdaptiveMesh moves a pointer
+  std::unique_ptr<TriMesh> mesh_;
   ChunkOptions chunk_options_;
   ChunkIndex chunks_;
   OpenMesh::FPropHandleT<ChunkId> chunk_prop_;
