@@ -31,6 +31,7 @@ AdaptiveMesh::AdaptiveMesh(TriMesh mesh, ChunkOptions options)
   mesh_->add_property(vertex_journal_prop_);
   mesh_->add_property(edge_journal_prop_);
   mesh_->add_property(face_journal_prop_);
+  mesh_->add_property(vertex_slot_prop_);
   // note: headroom, so the first dabs do not copy every array of a big mesh when OpenMesh
   // grows them from exactly full (a 60 ms first dab at 1.3M faces)
   mesh_->reserve(mesh_->n_vertices() + mesh_->n_vertices() / 4 + 4096,
@@ -757,6 +758,31 @@ std::optional<RayHit> AdaptiveMesh::pick(const Vec3& origin, const Vec3& directi
 }
 
 // ---------------------------------------------------------------------------------------
+
+void AdaptiveMesh::chunk_geometry(ChunkId id, ChunkGeometry& out) {
+  const Chunk& c = chunks_.at(id);
+  out.id = id;
+  out.version = c.version;
+  out.positions.clear();
+  out.normals.clear();
+  out.vertex_ids.clear();
+  out.indices.clear();
+  const std::uint32_t listed = new_mark();
+  for (FaceHandle f : c.faces) {
+    if (mesh_->status(f).deleted()) continue;
+    for (VertexHandle v : face_vertices(*mesh_, f)) {
+      if (!vertex_marked(v, listed)) {
+        set_vertex_mark(v, listed);
+        mesh_->property(vertex_slot_prop_, v) = static_cast<std::uint32_t>(out.vertex_ids.size());
+        out.vertex_ids.push_back(static_cast<std::uint32_t>(v.idx()));
+        const Vec3 p = mesh_->point(v), n = mesh_->normal(v);
+        out.positions.insert(out.positions.end(), {p[0], p[1], p[2]});
+        out.normals.insert(out.normals.end(), {n[0], n[1], n[2]});
+      }
+      out.indices.push_back(mesh_->property(vertex_slot_prop_, v));
+    }
+  }
+}
 
 ChunkChanges AdaptiveMesh::drain_dirty() {
   ChunkChanges changes;

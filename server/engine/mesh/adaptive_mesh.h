@@ -49,6 +49,17 @@ struct ChunkChanges {
   std::vector<ChunkId> removed;  // chunks that no longer exist
 };
 
+// The geometry of one chunk as flat arrays, for the codec: each live face's corners index
+// the chunk's own vertex list (a vertex shared with another chunk is listed in both).
+struct ChunkGeometry {
+  ChunkId id = kNoChunk;
+  std::uint64_t version = 0;
+  std::vector<float> positions;           // xyz per vertex
+  std::vector<float> normals;             // xyz per vertex (unit)
+  std::vector<std::uint32_t> vertex_ids;  // the vertex's handle index (stable until compact())
+  std::vector<std::uint32_t> indices;     // 3 per face, in the face's orientation
+};
+
 // Before- and after-images of everything one edit touched (see AdaptiveMesh::begin_edit).
 struct EditRecord;
 
@@ -143,6 +154,10 @@ class AdaptiveMesh {
   ChunkChanges drain_dirty();
   bool has_dirty() const { return !dirty_chunks_.empty(); }
 
+  // Fills `out` with the live faces of alive chunk `id`, vertices in first-use order. Cost
+  // follows the chunk's size. Uses the scratch vertex marks.
+  void chunk_geometry(ChunkId id, ChunkGeometry& out);
+
   // --- edits (history) ---------------------------------------------------------------
   // Opens an edit: from now until end_edit every element the gateway touches has its
   // before-image recorded (once). Edits do not nest.
@@ -194,6 +209,7 @@ class AdaptiveMesh {
   OpenMesh::FPropHandleT<std::uint32_t> face_mark_prop_;
   OpenMesh::VPropHandleT<std::uint32_t> vertex_mark_prop_;
   OpenMesh::EPropHandleT<std::uint32_t> edge_mark_prop_;
+  OpenMesh::VPropHandleT<std::uint32_t> vertex_slot_prop_;  // scratch for chunk_geometry
   std::uint32_t mark_counter_ = 0;
   std::size_t n_live_faces_ = 0, n_live_vertices_ = 0;
 

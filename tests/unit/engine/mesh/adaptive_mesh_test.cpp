@@ -254,3 +254,31 @@ TEST(AdaptiveMesh, CompactKeepsTheLiveMesh) {
 
 }  // namespace
 }  // namespace sculpt::engine
+
+namespace sculpt::engine {
+namespace {
+
+// Every live face appears in exactly one chunk's geometry, with its corners' positions.
+TEST(AdaptiveMesh, ChunkGeometryListsEveryFaceOnce) {
+  AdaptiveMesh am(make_icosphere(5));
+  std::size_t faces = 0;
+  ChunkGeometry g;
+  for (ChunkId id = 0; id < static_cast<ChunkId>(am.chunks().id_count()); ++id) {
+    if (!am.chunks().is_alive(id)) continue;
+    am.chunk_geometry(id, g);
+    ASSERT_EQ(g.id, id);
+    ASSERT_EQ(g.indices.size() % 3, 0u);
+    ASSERT_EQ(g.positions.size(), 3 * g.vertex_ids.size());
+    ASSERT_EQ(g.normals.size(), g.positions.size());
+    faces += g.indices.size() / 3;
+    for (std::size_t i = 0; i < g.vertex_ids.size(); ++i) {
+      const Vec3 p = am.mesh().point(VertexHandle(static_cast<int>(g.vertex_ids[i])));
+      ASSERT_EQ(Vec3(g.positions[3 * i], g.positions[3 * i + 1], g.positions[3 * i + 2]), p);
+    }
+    for (std::uint32_t index : g.indices) ASSERT_LT(index, g.vertex_ids.size());
+  }
+  EXPECT_EQ(faces, am.n_live_faces());
+}
+
+}  // namespace
+}  // namespace sculpt::engine
