@@ -31,6 +31,7 @@ find_package(OpenMesh REQUIRED)          # targets OpenMeshCore, OpenMeshTools (
 find_package(Protobuf REQUIRED)          # CMake's FindProtobuf: protobuf::libprotobuf, protobuf::protoc
 find_package(gRPC CONFIG REQUIRED)       # gRPC::grpc++, gRPC::grpc_cpp_plugin
 find_package(Threads REQUIRED)
+find_package(SQLite3 REQUIRED)           # CMake's FindSQLite3: SQLite::SQLite3 (Debian libsqlite3-dev)
 
 add_subdirectory(proto)
 add_subdirectory(server)
