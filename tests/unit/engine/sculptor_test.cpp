@@ -250,7 +250,8 @@ TEST(Sculptor, BadInputIsRejectedAndChangesNothing) {
 }
 
 // Seeded random dabs, every tool, radius and detail, on the awkward shelf; the invariant
-// check runs after every dab. SCULPT_RANDOM_DABS scales the count (default 1000 each).
+// check runs after every dab. SCULPT_RANDOM_DABS scales the count (default 1000 each);
+// SCULPT_RANDOM_SEED explores other seeds.
 struct Shape {
   const char* name;
   TriMesh (*make)();
@@ -266,7 +267,8 @@ TEST_P(RandomStrokes, InvariantsHoldAfterEveryDab) {
   const Shape& shape = GetParam();
   int dabs = 1000;
   if (const char* env = std::getenv("SCULPT_RANDOM_DABS")) dabs = std::atoi(env);
-  const unsigned seed = 12345u + static_cast<unsigned>(shape.euler + 7);
+  unsigned seed = 12345u + static_cast<unsigned>(shape.euler + 7);
+  if (const char* env = std::getenv("SCULPT_RANDOM_SEED")) seed = static_cast<unsigned>(std::atoi(env));
   SCOPED_TRACE(std::string(shape.name) + " seed " + std::to_string(seed));
   std::mt19937 rng(seed);
   Sculptor s{AdaptiveMesh(shape.make())};
