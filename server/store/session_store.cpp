@@ -26,7 +26,16 @@ std::int64_t now_ms() {
       .count();
 }
 
-std::string in_quotes(std::string_view id) { return "'" + std::string(id) + "'"; }
+// note: built by append, not `"'" + std::string(id) + "'"`: GCC 12 reports a bogus -Wrestrict
+// on the latter at -O2
+std::string in_quotes(std::string_view id) {
+  std::string out;
+  out.reserve(id.size() + 2);
+  out.push_back('\'');
+  out.append(id);
+  out.push_back('\'');
+  return out;
+}
 
 // Validates a session id for a message; only valid ids are ever echoed back verbatim.
 Status check_id(std::string_view id) {
@@ -251,7 +260,11 @@ std::unique_ptr<SessionStore> SessionStore::open(const std::string& data_dir, st
   sqlite3_busy_timeout(db, 5000);
 
   std::unique_ptr<SessionStore> store(new SessionStore(db, path));
-  auto fail_with = [&](const Status& s) { return fail("store: '" + path + "': " + s.message()); };
+  auto fail_with = [&](const Status& s) {
+    std::string_view m = s.message();
+    if (m.starts_with("store: ")) m.remove_prefix(7);
+    return fail("store: '" + path + "': " + std::string(m));
+  };
 
   // a foreign database is refused before anything is written into it
   std::int64_t app_id = 0;

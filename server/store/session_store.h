@@ -36,11 +36,16 @@
 // Durability: `PRAGMA synchronous=FULL`. Every write method commits its own transaction and
 // SQLite fsyncs the WAL before the commit returns, so an event is durable (survives a
 // process kill *and* a power loss or kernel panic) once append_event()/append_events()
-// returns ok: the caller may acknowledge it then. The cost is one fsync per commit (see
-// the report in the issue notes for the measured figure; on SSDs typically 0.1-2 ms, more
-// on spinning disks). That is why append_events() exists: a session batches a tick's
-// events into one transaction and pays one fsync for all of them. (`synchronous=NORMAL`
-// would survive a process kill but could lose the last commits on power loss.)
+// returns ok: the caller may acknowledge it then. The cost is one fdatasync of the WAL per
+// commit: measured on the development VM (ext4 on virtio, 1000 appends), a 200-byte
+// append_event takes 0.28-0.34 ms median and a 10-event append_events 0.23-0.26 ms in all,
+// but ~4 ms for either while the disk is busy with other work (p90 is ~4 ms under load);
+// a spinning disk or a network volume costs several ms per commit. That is why append_events()
+// exists: a session batches a tick's events into one transaction and pays one fsync for
+// all of them. (`synchronous=NORMAL` would skip that fsync and still survive a process
+// kill, but could lose the last commits on power loss; we do not trade that away.)
+// Reproduce the figures with
+//   sculpt_unit_tests --gtest_also_run_disabled_tests --gtest_filter='*DurableAppendCost*'
 //
 // Errors: store-local typed errors (`sculpt::store::Status`, same shape as
 // `sculpt::engine::Status`) so the store does not depend on the engine library; net/ maps
@@ -64,6 +69,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 struct sqlite3;
