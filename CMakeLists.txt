@@ -28,6 +28,7 @@ if(SCULPT_SANITIZE)
 endif()
 
 find_package(OpenMesh REQUIRED)          # targets OpenMeshCore, OpenMeshTools (no namespace)
+find_package(draco CONFIG REQUIRED)      # draco::draco (shared library, headers in /usr/include)
 find_package(Protobuf REQUIRED)          # CMake's FindProtobuf: protobuf::libprotobuf, protobuf::protoc
 find_package(gRPC CONFIG REQUIRED)       # gRPC::grpc++, gRPC::grpc_cpp_plugin
 find_package(Threads REQUIRED)

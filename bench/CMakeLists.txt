@@ -2,3 +2,6 @@ add_executable(sculpt_bench engine_bench.cpp)
 target_link_libraries(sculpt_bench PRIVATE sculpt_replay benchmark::benchmark)
 target_compile_definitions(sculpt_bench PRIVATE
   SCULPT_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
+
+add_executable(sculpt_codec_bench codec_bench.cpp)
+target_link_libraries(sculpt_codec_bench PRIVATE sculpt_codec benchmark::benchmark)  # own BENCHMARK_MAIN

@@ -19,6 +19,13 @@ target_include_directories(sculpt_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_engine PUBLIC OpenMeshCore)
 target_compile_definitions(sculpt_engine PUBLIC _USE_MATH_DEFINES)
 
+# codec: dirty chunks <-> Draco bytes; depends on Draco only (the client reuses the decoder
+# and never links the engine). Draco is PRIVATE: no codec header includes it.
+add_library(sculpt_codec STATIC
+  codec/chunk_codec.cpp)
+target_include_directories(sculpt_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sculpt_codec PRIVATE draco::draco)
+
 # replay: stroke files (proto3 JSON Lines) -> engine events, and the offline runner.
 add_library(sculpt_replay STATIC
   replay/stroke_file.cpp

@@ -9,7 +9,8 @@
 // - every triangle, with its orientation; positions within max_position_error(grid) of the
 //   input (POSITION uses the grid's explicit quantization, so a vertex shared by two chunks
 //   decodes to bit-identical floats in both); normals within the octahedral quantization of
-//   normal_bits (about 3e-3 at 10 bits, unit inputs).
+//   normal_bits (worst measured 3.7e-3 at 10 bits over all directions,
+//   about two octahedral grid spacings 2 / (2^bits - 2); decoded normals are unit length).
 // - NOT the vertex order nor the triangle order: edgebreaker (speeds 0-9) renumbers both.
 //   Compare decoded chunks with geometry_checksum, never by index.
 // - NOT necessarily the point count: edgebreaker drops vertices no triangle uses and splits
@@ -44,17 +45,18 @@ inline constexpr std::size_t kMaxEncodedChunkBytes = std::size_t{1} << 26;  // 6
 
 // One chunk's geometry as the server hands it to the codec.
 struct ChunkData {
-  std::uint32_t chunk_id = 0;      // not encoded (see the top of this header)
-  std::uint64_t version = 0;       // not encoded
-  std::vector<float> positions;    // xyz per vertex, world units, inside the grid
-  std::vector<float> normals;      // xyz per vertex, unit length (zero encodes as +x)
+  std::uint32_t chunk_id = 0;          // not encoded (see the top of this header)
+  std::uint64_t version = 0;           // not encoded
+  std::vector<float> positions;        // xyz per vertex, world units, inside the grid
+  std::vector<float> normals;          // xyz per vertex, unit length (zero encodes as +x)
   std::vector<std::uint32_t> indices;  // 3 per triangle, counter-clockwise, into the vertices
 };
 
 struct EncodeOptions {
   // Draco speed, 0 (smallest, slowest) to 10 (fastest). 0-9 select edgebreaker, 10 the
   // sequential coder (keeps vertex order, about 3.7x bigger). 7 is the measured default for
-  // live deltas: about 11x smaller than raw, 0.15 us per triangle to encode (deps.md section 4).
+  // live deltas: 10-16x smaller than raw, 0.15-0.3 us per triangle to encode
+  // (notes/deps.md section 4, bench/codec_bench.cpp).
   int speed = 7;
 };
 
@@ -103,8 +105,8 @@ class ChunkEncoder {
 
 // One-shot form of ChunkEncoder(grid, options).encode(chunk, out_bytes, error); builds the
 // encoder configuration for this call only (a few small option maps).
-bool encode_chunk(const ChunkData& chunk, const QuantizationGrid& grid, const EncodeOptions& options,
-                  std::string& out_bytes, std::string* error);
+bool encode_chunk(const ChunkData& chunk, const QuantizationGrid& grid,
+                  const EncodeOptions& options, std::string& out_bytes, std::string* error);
 
 // Decodes one chunk from untrusted bytes. On success replaces `out` and returns true. Returns
 // false, with `out` unchanged and a message in *error, for anything that is not a chunk this
@@ -113,24 +115,28 @@ bool encode_chunk(const ChunkData& chunk, const QuantizationGrid& grid, const En
 // a header or a decoded mesh that counts more than kMaxChunkPoints points or kMaxChunkFaces
 // faces (checked before Draco allocates); no triangles; a missing or malformed POSITION or
 // NORMAL attribute (float32, 3 components); an index out of range; a non-finite value.
+// Stateless: safe to call from several threads at once.
 bool decode_chunk(std::string_view bytes, DecodedChunk& out, std::string* error);
 
 // A 64-bit checksum of a decoded chunk's triangles that does not depend on vertex order,
 // triangle order or which corner a triangle starts at, but does on orientation.
 // Each triangle is three corners of six 32-bit words (the bit patterns of the position and
-// normal floats); it is rotated to its lexicographically smallest rotation (orientation
-// kept), the triangles are sorted, and the triangle count and all words are hashed with
-// 64-bit FNV-1a (little-endian bytes, so every platform agrees). Point count is not hashed
-// (see "NOT necessarily the point count" above). Any change of a decoded bit changes the
-// triangle it belongs to, so a vertex moved by more than one quantization step changes the
-// checksum (up to 2^-64 collisions). The server hashes its own encoded-then-decoded chunks,
-// the client its decoded mirror: equal when the mirror holds the server's bytes.
-// Precondition: indices in range (true of anything decode_chunk returns); triangles with an
-// index out of range are skipped.
+// normal floats). It is rotated to its lexicographically smallest rotation (orientation
+// kept) and hashed to 64 bits (FNV-1a over 64-bit words, then the splitmix64 finalizer);
+// the chunk checksum mixes the sum mod 2^64 of the triangle hashes with the triangle count.
+// O(triangles), no allocation; the same value on every platform (it hashes values, not
+// memory). Point count is not hashed (see "NOT necessarily the point count" above). Any
+// change of a decoded bit changes its triangle's hash, so a vertex moved by more than one
+// quantization step changes the checksum (up to 2^-64 collisions; this is a consistency
+// check, not a defence against crafted collisions). The server hashes its own
+// encoded-then-decoded chunks, the client its decoded mirror: equal when the mirror holds
+// the server's bytes. Triangles with an index out of range are skipped (decode_chunk never
+// returns one).
 std::uint64_t geometry_checksum(const DecodedChunk& chunk);
 
-// A checksum of a whole mirror from each chunk's geometry_checksum: FNV-1a over (chunk id,
-// checksum) pairs in increasing chunk id order (a std::map iterates in that order).
+// A checksum of a whole mirror from each chunk's geometry_checksum: FNV-1a over 64-bit
+// words, (chunk id, checksum) per chunk in increasing chunk id order (a std::map iterates
+// in that order), then mixed with the chunk count.
 std::uint64_t mirror_checksum(const std::map<std::uint32_t, std::uint64_t>& checksum_by_chunk);
 // The same, hashing each chunk first: equal to the overload above fed geometry_checksum.
 std::uint64_t mirror_checksum(const std::map<std::uint32_t, DecodedChunk>& chunks);

@@ -33,7 +33,7 @@ struct QuantizationGrid {
 inline constexpr int kMinPositionBits = 1;
 inline constexpr int kMaxPositionBits = 30;  // Draco's limit
 inline constexpr int kMinNormalBits = 2;
-inline constexpr int kMaxNormalBits = 30;    // Draco's limit
+inline constexpr int kMaxNormalBits = 30;  // Draco's limit
 
 // True when the grid can be used for encoding: finite origin, finite range > 0, bits within
 // the limits above.
