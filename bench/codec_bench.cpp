@@ -109,7 +109,9 @@ void BM_Encode(benchmark::State& state) {
   set_counters(state, bytes.size());
 }
 
-void BM_Decode(benchmark::State& state) {
+// Decodes the fixture's bytes at speed range(0), then `after(decoded)`, each iteration.
+template <class After>
+void decode_loop(benchmark::State& state, After&& after) {
   const Fixture& f = fixture();
   EncodeOptions options;
   options.speed = static_cast<int>(state.range(0));
@@ -124,30 +126,18 @@ void BM_Decode(benchmark::State& state) {
       state.SkipWithError(error.c_str());
       break;
     }
-    benchmark::DoNotOptimize(out.positions.data());
+    after(out);
   }
   set_counters(state, bytes.size());
 }
 
+void BM_Decode(benchmark::State& state) {
+  decode_loop(state, [](const DecodedChunk& out) { benchmark::DoNotOptimize(out.positions.data()); });
+}
+
 // The server's checksum path per dirty chunk: decode its own bytes, then hash.
 void BM_DecodeAndChecksum(benchmark::State& state) {
-  const Fixture& f = fixture();
-  EncodeOptions options;
-  options.speed = static_cast<int>(state.range(0));
-  std::string bytes, error;
-  if (!encode_chunk(f.chunk, f.grid, options, bytes, &error)) {
-    state.SkipWithError(error.c_str());
-    return;
-  }
-  DecodedChunk out;
-  for (auto _ : state) {
-    if (!decode_chunk(bytes, out, &error)) {
-      state.SkipWithError(error.c_str());
-      break;
-    }
-    benchmark::DoNotOptimize(geometry_checksum(out));
-  }
-  set_counters(state, bytes.size());
+  decode_loop(state, [](const DecodedChunk& out) { benchmark::DoNotOptimize(geometry_checksum(out)); });
 }
 
 BENCHMARK(BM_Encode)->Arg(7)->Arg(10)->Unit(benchmark::kMicrosecond);

@@ -33,16 +33,22 @@ float worst_min_angle(const TriMesh& m) {
   return worst;
 }
 
-TEST(Relax, SphereVerticesStayOnTheSphere) {
-  // jitter an icosphere tangentially, then relax: the shape must not shrink
-  TriMesh m = make_icosphere(4);
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> u(-0.01f, 0.01f);
+// An icosphere whose vertices are moved by up to `amplitude` per axis and put back on the
+// unit sphere: the same shape with uneven triangles.
+TriMesh jittered_icosphere(int level, float amplitude, unsigned seed) {
+  TriMesh m = make_icosphere(level);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-amplitude, amplitude);
   for (auto v : m.vertices()) {
     Vec3 p = m.point(v) + Vec3(u(rng), u(rng), u(rng));
     m.set_point(v, p / p.norm());
   }
-  AdaptiveMesh am(std::move(m));
+  return m;
+}
+
+TEST(Relax, SphereVerticesStayOnTheSphere) {
+  // jitter an icosphere tangentially, then relax: the shape must not shrink
+  AdaptiveMesh am(jittered_icosphere(4, 0.01f, 3));
   const float angle_before = worst_min_angle(am.mesh());
   FaceSet d = all_faces(am);
   RelaxOptions o;
@@ -98,14 +104,7 @@ TEST(Relax, OnlyInteriorVerticesOfTheDomainMove) {
 
 // Relaxation never grows a face past the detail size: a face within it stays within it.
 TEST(Relax, NeverUndoesTheLevelOfDetail) {
-  TriMesh m = make_icosphere(4);
-  std::mt19937 rng(11);
-  std::uniform_real_distribution<float> u(-0.02f, 0.02f);
-  for (auto v : m.vertices()) {
-    Vec3 p = m.point(v) + Vec3(u(rng), u(rng), u(rng));
-    m.set_point(v, p / p.norm());
-  }
-  AdaptiveMesh am(std::move(m));
+  AdaptiveMesh am(jittered_icosphere(4, 0.02f, 11));
   // a detail size just above most faces: the jittered big ones exceed it, the rest do not
   const float detail = 0.085f, t = incircle_threshold(detail);
   std::vector<bool> within(am.mesh().n_faces());
