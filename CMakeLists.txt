@@ -36,6 +36,7 @@ find_package(SQLite3 REQUIRED)           # CMake's FindSQLite3: SQLite::SQLite3 
 
 add_subdirectory(proto)
 add_subdirectory(server)
+add_subdirectory(client)
 
 if(SCULPT_BUILD_TESTS)
   find_package(GTest CONFIG REQUIRED)

@@ -5,3 +5,6 @@ target_compile_definitions(sculpt_bench PRIVATE
 
 add_executable(sculpt_codec_bench codec_bench.cpp)
 target_link_libraries(sculpt_codec_bench PRIVATE sculpt_codec benchmark::benchmark)  # own BENCHMARK_MAIN
+
+add_executable(sculpt_delta_bench delta_bench.cpp)
+target_link_libraries(sculpt_delta_bench PRIVATE sculpt_engine sculpt_codec benchmark::benchmark)

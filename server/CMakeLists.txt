@@ -22,7 +22,8 @@ target_compile_definitions(sculpt_engine PUBLIC _USE_MATH_DEFINES)
 # codec: dirty chunks <-> Draco bytes; depends on Draco only (the client reuses the decoder
 # and never links the engine). Draco is PRIVATE: no codec header includes it.
 add_library(sculpt_codec STATIC
-  codec/chunk_codec.cpp)
+  codec/chunk_codec.cpp
+  codec/mesh_codec.cpp)
 target_include_directories(sculpt_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_codec PRIVATE draco::draco)
 
@@ -41,5 +42,25 @@ add_library(sculpt_store STATIC
 target_include_directories(sculpt_store PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_store PUBLIC SQLite::SQLite3)
 
+
+# telemetry: structured log lines and Prometheus metrics; used by session and net.
+file(GLOB TELEMETRY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/telemetry/*.cpp)
+add_library(sculpt_telemetry STATIC ${TELEMETRY_SOURCES})
+target_include_directories(sculpt_telemetry PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sculpt_telemetry PUBLIC Threads::Threads)
+
+# session: the live sessions (one strand each on a thread pool), their subscribers and
+# persistence; net -> session -> engine, codec, store.
+file(GLOB SESSION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/session/*.cpp)
+add_library(sculpt_session STATIC ${SESSION_SOURCES})
+target_include_directories(sculpt_session PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sculpt_session PUBLIC sculpt_replay sculpt_codec sculpt_store sculpt_telemetry)
+
+# net: the gRPC service and the HTTP endpoint (metrics) over the sessions.
+file(GLOB NET_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/net/*.cpp)
+add_library(sculpt_net STATIC ${NET_SOURCES})
+target_include_directories(sculpt_net PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sculpt_net PUBLIC sculpt_session sculpt_telemetry)
+
 add_executable(sculpt-server main.cpp)
-target_link_libraries(sculpt-server PRIVATE sculpt_replay)
+target_link_libraries(sculpt-server PRIVATE sculpt_replay sculpt_net)

@@ -1,26 +1,47 @@
 // sculpt-server: the sculpting service, and its offline runner.
 //
+//   sculpt-server [serve] [--bind ADDR] [--grpc-port N] [--http-port N] [--data-dir DIR] ...
 //   sculpt-server replay --base SPEC [--base SPEC ...] --strokes FILE [--out FILE] [--stats]
 //   sculpt-server --help
 //
-// Exit codes: 0 success, 1 the result could not be written, 2 bad usage or bad input.
+// Exit codes: 0 success (serve: stopped by SIGTERM or SIGINT), 1 the result could not be
+// written / the server could not start, 2 bad usage or bad input.
 
 #include <google/protobuf/stubs/common.h>
+#include <signal.h>
 
+#include <charconv>
 #include <iostream>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "net/server.h"
 #include "replay/replay.h"
+#include "telemetry/log.h"
 
 namespace {
 
 constexpr std::string_view kUsage =
     "usage:\n"
+    "  sculpt-server [serve] [OPTIONS]\n"
     "  sculpt-server replay --base SPEC [--base SPEC ...] --strokes FILE [--out FILE] [--stats]\n"
-    "  sculpt-server serve      (not built yet)\n"
     "  sculpt-server --help\n"
+    "\n"
+    "serve runs the sculpting service (docs/server.md) until SIGTERM or SIGINT:\n"
+    "  --bind ADDR                 listen address (default 127.0.0.1; 0.0.0.0 for all)\n"
+    "  --grpc-port N               gRPC port (default 50051; 0 picks a free one)\n"
+    "  --http-port N               HTTP port for /metrics and /healthz (default 8080; 0: free)\n"
+    "  --data-dir DIR              the SQLite database of sessions (default ./sculpt-data)\n"
+    "  --tick-hz N                 delta flushes per second per session (default 60)\n"
+    "  --threads N                 session worker threads (default: one per core)\n"
+    "  --max-sessions N            (default 64)\n"
+    "  --max-faces N               faces per session (default 5000000)\n"
+    "  --max-upload-bytes N        uploaded base mesh size (default 67108864)\n"
+    "  --max-events-per-second N   per client (default 1000, burst of the same size)\n"
+    "  --snapshot-every N          events between checkpoints (default 20000)\n"
+    "  --position-bits N           quantization of delta positions, 14..24 (default 14)\n"
+    "  --log-level LEVEL           debug, info, warn or error (default info)\n"
     "\n"
     "replay applies a stroke file (JSON Lines of sculpt.v1.StrokeEvent, see\n"
     "docs/stroke-files.md) to a base mesh and prints a JSON report on stdout.\n"
@@ -89,16 +110,131 @@ int replay_main(const std::vector<std::string_view>& args) {
   return sculpt::replay::run_replay(options, std::cout, std::cerr);
 }
 
+// "--flag VALUE" or "--flag=VALUE" at args[i]; advances i past the value.
+struct FlagReader {
+  explicit FlagReader(const std::vector<std::string_view>& a) : args(a) {}
+  const std::vector<std::string_view>& args;
+  std::size_t i = 0;
+  std::string_view flag;
+  std::string_view inline_value;
+  bool has_inline = false;
+
+  bool next() {
+    if (i >= args.size()) return false;
+    flag = args[i];
+    has_inline = false;
+    if (flag.starts_with("--")) {
+      if (const std::size_t eq = flag.find('='); eq != std::string_view::npos) {
+        inline_value = flag.substr(eq + 1);
+        flag = flag.substr(0, eq);
+        has_inline = true;
+      }
+    }
+    return true;
+  }
+  bool value(std::string& out) {
+    if (has_inline) {
+      out = std::string(inline_value);
+      return true;
+    }
+    if (i + 1 >= args.size()) return false;
+    out = std::string(args[++i]);
+    return true;
+  }
+  template <class T>
+  bool number(T& out, T min, T max) {
+    std::string text;
+    if (!value(text)) return false;
+    T v{};
+    const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+    if (ec != std::errc() || end != text.data() + text.size() || v < min || v > max) return false;
+    out = v;
+    return true;
+  }
+};
+
+int serve_main(const std::vector<std::string_view>& args) {
+  sculpt::net::ServeOptions o;
+  FlagReader r(args);
+  for (; r.next(); ++r.i) {
+    const std::string_view f = r.flag;
+    bool ok = true;
+    std::string text;
+    if (f == "--help" || f == "-h") {
+      std::cout << kUsage;
+      return 0;
+    } else if (f == "--bind") {
+      ok = r.value(o.bind_address) && !o.bind_address.empty();
+    } else if (f == "--grpc-port") {
+      ok = r.number<std::uint16_t>(o.grpc_port, 0, 65535);
+    } else if (f == "--http-port") {
+      ok = r.number<std::uint16_t>(o.http_port, 0, 65535);
+    } else if (f == "--data-dir") {
+      ok = r.value(o.registry.data_dir) && !o.registry.data_dir.empty();
+    } else if (f == "--tick-hz") {
+      ok = r.number<double>(o.registry.tick_hz, 1.0, 1000.0);
+    } else if (f == "--threads") {
+      ok = r.number<std::size_t>(o.registry.threads, 1, 256);
+    } else if (f == "--max-sessions") {
+      ok = r.number<std::size_t>(o.registry.max_sessions, 1, 1'000'000);
+    } else if (f == "--max-faces") {
+      ok = r.number<std::size_t>(o.registry.session.max_faces, 1, 100'000'000);
+    } else if (f == "--max-upload-bytes") {
+      ok = r.number<std::size_t>(o.registry.max_upload_bytes, 1, std::size_t{1} << 30);
+    } else if (f == "--max-events-per-second") {
+      ok = r.number<double>(o.registry.session.max_events_per_second, 1.0, 1e6);
+    } else if (f == "--snapshot-every") {
+      ok = r.number<std::uint64_t>(o.registry.session.snapshot_every, 1, UINT64_MAX);
+    } else if (f == "--position-bits") {
+      ok = r.number<int>(o.registry.session.position_bits, 14, 24);
+    } else if (f == "--log-level") {
+      ok = r.value(text);
+      if (ok) {
+        if (text == "debug") sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kDebug);
+        else if (text == "info") sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kInfo);
+        else if (text == "warn") sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kWarn);
+        else if (text == "error") sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kError);
+        else ok = false;
+      }
+    } else {
+      return usage_error("unknown serve option '" + std::string(args[r.i]) + "'");
+    }
+    if (!ok) return usage_error("bad or missing value for " + std::string(f));
+  }
+
+  // note: block the stop signals before any thread starts, so every thread inherits the
+  // mask and only sigwait() below receives them
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGTERM);
+  sigaddset(&stop_signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+  signal(SIGPIPE, SIG_IGN);
+
+  std::string error;
+  auto server = sculpt::net::SculptServer::start(o, &error);
+  if (!server) {
+    sculpt::telemetry::log(sculpt::telemetry::Level::kError, "cannot start", {{"error", error}});
+    return 1;
+  }
+  int sig = 0;
+  sigwait(&stop_signals, &sig);
+  sculpt::telemetry::log(sculpt::telemetry::Level::kInfo, "signal",
+                         {{"signal", sig == SIGTERM ? "SIGTERM" : "SIGINT"}});
+  server->shutdown();
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   GOOGLE_PROTOBUF_VERIFY_VERSION;
   const std::vector<std::string_view> args(argv + 1, argv + argc);
   int rc = 2;
-  if (args.empty() || args[0] == "serve") {
-    std::cerr << "sculpt-server: the network server is not built yet; use 'sculpt-server "
-                 "replay' (see --help)\n";
-    rc = 2;
+  if (args.empty() || (args[0].starts_with("--") && args[0] != "--help")) {
+    rc = serve_main(args);
+  } else if (args[0] == "serve") {
+    rc = serve_main({args.begin() + 1, args.end()});
   } else if (args[0] == "--help" || args[0] == "-h" || args[0] == "help") {
     std::cout << kUsage;
     rc = 0;

@@ -5,7 +5,7 @@ file(GLOB SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/
 add_executable(sculpt_unit_tests ${UNIT_TEST_SOURCES} ${SUPPORT_SOURCES})
 target_include_directories(sculpt_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_unit_tests PRIVATE sculpt_replay sculpt_codec GTest::gtest_main GTest::gmock)
-target_link_libraries(sculpt_unit_tests PRIVATE sculpt_store)
+target_link_libraries(sculpt_unit_tests PRIVATE sculpt_store sculpt_session sculpt_net sculpt_client)
 target_compile_definitions(sculpt_unit_tests PRIVATE
   SCULPT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(sculpt_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
@@ -24,3 +24,18 @@ add_test(NAME cli.replay_examples
           -DMODE=examples
           -P ${CMAKE_CURRENT_SOURCE_DIR}/integration/replay_cli.cmake)
 set_tests_properties(cli.replay_examples PROPERTIES TIMEOUT 300)
+
+# Across processes: the real sculpt-server binary on loopback ports, driven through the
+# C++ gRPC stubs and the client library.
+file(GLOB INTEGRATION_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/integration/*.cpp)
+if(INTEGRATION_TEST_SOURCES)
+  add_executable(sculpt_integration_tests ${INTEGRATION_TEST_SOURCES})
+  target_include_directories(sculpt_integration_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(sculpt_integration_tests PRIVATE sculpt_client sculpt_replay GTest::gtest_main)
+  target_compile_definitions(sculpt_integration_tests PRIVATE
+    SCULPT_SERVER_BINARY="$<TARGET_FILE:sculpt-server>"
+    SCULPT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  add_dependencies(sculpt_integration_tests sculpt-server)
+  gtest_discover_tests(sculpt_integration_tests TEST_PREFIX "integration." DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT 300)
+endif()

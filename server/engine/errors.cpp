@@ -14,6 +14,10 @@ const char* error_code_name(ErrorCode code) {
       return "NOT_FOUND";
     case ErrorCode::kResourceExhausted:
       return "RESOURCE_EXHAUSTED";
+    case ErrorCode::kUnavailable:
+      return "UNAVAILABLE";
+    case ErrorCode::kInternal:
+      return "INTERNAL";
   }
   return "UNKNOWN";
 }

@@ -14,6 +14,9 @@ enum class ErrorCode {
   kFailedPrecondition,  // a dab outside a begun stroke, undo during a stroke
   kNotFound,            // unknown file
   kResourceExhausted,   // a mesh beyond the face limit
+  // not raised by the engine; the session layer (which reuses this type) needs them
+  kUnavailable,         // the server is shutting down; an event that could not be persisted
+  kInternal,            // the store failed
 };
 
 class Status {
@@ -40,6 +43,9 @@ inline Status not_found(std::string m) { return {ErrorCode::kNotFound, std::move
 inline Status resource_exhausted(std::string m) {
   return {ErrorCode::kResourceExhausted, std::move(m)};
 }
+
+inline Status unavailable(std::string m) { return {ErrorCode::kUnavailable, std::move(m)}; }
+inline Status internal_error(std::string m) { return {ErrorCode::kInternal, std::move(m)}; }
 
 const char* error_code_name(ErrorCode code);
 

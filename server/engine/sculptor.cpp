@@ -60,7 +60,7 @@ Status Sculptor::validate(const BrushSettings& b) const {
   return Status::ok();
 }
 
-Status Sculptor::validate(const Dab& d) const {
+Status Sculptor::validate(const Dab& d, const BrushSettings& brush) const {
   if (!finite(d.position) || !finite(d.direction))
     return invalid_argument("dab position and direction must be finite");
   if (d.direction.sqrnorm() <= 0.0f)
@@ -70,44 +70,52 @@ Status Sculptor::validate(const Dab& d) const {
     return invalid_argument("pressure must be in [0, 1], got " + str(d.pressure));
   if (!std::isfinite(d.pixel_size_world) || d.pixel_size_world < 0.0f)
     return invalid_argument("pixel size must be finite and >= 0");
-  if (brush_.detail_mode == DetailMode::kRelative) {
+  if (brush.detail_mode == DetailMode::kRelative) {
     if (d.pixel_size_world <= 0.0f)
       return invalid_argument("relative detail needs the dab's pixel size (> 0)");
-    if (brush_.detail_size * d.pixel_size_world < brush_.radius_world * kMinDetailPerRadius)
+    if (brush.detail_size * d.pixel_size_world < brush.radius_world * kMinDetailPerRadius)
       return invalid_argument("relative detail resolves finer than radius/500");
   }
   return Status::ok();
 }
 
-Status Sculptor::begin_stroke(const BrushSettings& brush) {
-  if (in_stroke_) return failed_precondition("a stroke is already open");
+std::vector<StrokeKey> Sculptor::open_strokes() const {
+  std::vector<StrokeKey> keys;
+  for (const auto& [key, stroke] : open_) keys.push_back(key);
+  return keys;
+}
+
+Status Sculptor::begin_stroke(const BrushSettings& brush, StrokeKey key) {
+  if (open_.count(key)) return failed_precondition("a stroke is already open");
   if (Status s = validate(brush); !s) return s;
-  brush_ = brush;
-  stroke_ = StrokeState{};
-  in_stroke_ = true;
-  mesh_.begin_edit();
+  if (open_.empty()) mesh_.begin_edit();
+  open_.emplace(key, OpenStroke{brush, StrokeState{}});
   return Status::ok();
 }
 
-Status Sculptor::dab(const Dab& d, DabResult* result) {
-  if (!in_stroke_) return failed_precondition("dab outside a stroke");
-  if (Status s = validate(d); !s) return s;
+Status Sculptor::dab(const Dab& d, DabResult* result, StrokeKey key) {
+  const auto it = open_.find(key);
+  if (it == open_.end()) return failed_precondition("dab outside a stroke");
+  OpenStroke& stroke = it->second;
+  if (Status s = validate(d, stroke.brush); !s) return s;
   if (mesh_.n_live_faces() > options_.max_faces)
     return resource_exhausted("mesh has " + std::to_string(mesh_.n_live_faces()) +
                               " faces, above the limit of " + std::to_string(options_.max_faces));
   DabResult local;
-  pipeline_.apply(mesh_, brush_, d, stroke_, result ? *result : local);
+  pipeline_.apply(mesh_, stroke.brush, d, stroke.state, result ? *result : local);
   return Status::ok();
 }
 
-Status Sculptor::end_stroke() {
-  if (!in_stroke_) return failed_precondition("no open stroke to end");
-  pipeline_.finish_stroke(mesh_, brush_, stroke_);
-  in_stroke_ = false;
+Status Sculptor::end_stroke(StrokeKey key) {
+  const auto it = open_.find(key);
+  if (it == open_.end()) return failed_precondition("no open stroke to end");
+  pipeline_.finish_stroke(mesh_, it->second.brush, it->second.state);
+  open_.erase(it);
+  if (!open_.empty()) return Status::ok();  // the shared undo step stays open
   auto record = mesh_.end_edit();
   if (!record->is_noop()) history_->push(std::move(record));
   // note: compaction renumbers handles, so it drops history; it runs only when deleted
-  // elements outnumber live ones, at a stroke boundary, deterministically
+  // elements outnumber live ones, with no stroke open, deterministically
   if (mesh_.n_deleted_faces() > std::max<std::size_t>(mesh_.n_live_faces(), 100000)) {
     history_->clear();
     mesh_.compact();
@@ -116,13 +124,13 @@ Status Sculptor::end_stroke() {
 }
 
 Status Sculptor::undo() {
-  if (in_stroke_) return failed_precondition("cannot undo during a stroke");
+  if (in_stroke()) return failed_precondition("cannot undo while a stroke is open");
   if (!history_->undo(mesh_)) return failed_precondition("nothing to undo");
   return Status::ok();
 }
 
 Status Sculptor::redo() {
-  if (in_stroke_) return failed_precondition("cannot redo during a stroke");
+  if (in_stroke()) return failed_precondition("cannot redo while a stroke is open");
   if (!history_->redo(mesh_)) return failed_precondition("nothing to redo");
   return Status::ok();
 }

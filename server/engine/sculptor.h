@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <vector>
 
@@ -16,6 +17,10 @@
 namespace sculpt::engine {
 
 class History;
+
+// Which open stroke an event belongs to: several strokes (one per participant of a session)
+// may be open at once. Offline tools use the default key 0.
+using StrokeKey = std::uint64_t;
 
 struct SculptorOptions {
   PipelineOptions pipeline;
@@ -30,24 +35,27 @@ class Sculptor {
   Sculptor(Sculptor&&) noexcept;
   Sculptor& operator=(Sculptor&&) noexcept;
 
-  // Starts a stroke with `brush`. Fails (changing nothing) on invalid settings or while a
-  // stroke is already open.
-  Status begin_stroke(const BrushSettings& brush);
+  // Starts stroke `key` with `brush`. Fails (changing nothing) on invalid settings or while
+  // stroke `key` is already open. Strokes with other keys may be open at the same time: they
+  // share one undo step, which closes when the last open stroke ends.
+  Status begin_stroke(const BrushSettings& brush, StrokeKey key = 0);
 
-  // Applies one dab of the open stroke through the pipeline (paper section 3.1). Fails,
-  // changing nothing, on invalid input or outside a stroke. A ray that misses the mesh is
-  // not an error: `result->applied` is false and nothing changes.
-  Status dab(const Dab& dab, DabResult* result = nullptr);
+  // Applies one dab of open stroke `key` through the pipeline (paper section 3.1). Fails,
+  // changing nothing, on invalid input or when `key` has no open stroke. A ray that misses
+  // the mesh is not an error: `result->applied` is false and nothing changes.
+  Status dab(const Dab& dab, DabResult* result = nullptr, StrokeKey key = 0);
 
-  // Closes the open stroke; it becomes one undo step.
-  Status end_stroke();
+  // Closes stroke `key`; when no other stroke is open, the step becomes one undo step.
+  Status end_stroke(StrokeKey key = 0);
 
-  // Undo / redo whole strokes, restoring the mesh bit-identically. Fail outside a stroke
-  // boundary or with nothing to undo / redo.
+  // Undo / redo whole steps (session-wide, whoever stroked), restoring the mesh
+  // bit-identically. Fail while any stroke is open or with nothing to undo / redo.
   Status undo();
   Status redo();
 
-  bool in_stroke() const { return in_stroke_; }
+  bool in_stroke() const { return !open_.empty(); }
+  bool in_stroke(StrokeKey key) const { return open_.count(key) != 0; }
+  std::vector<StrokeKey> open_strokes() const;
   std::size_t undo_depth() const;
   std::size_t redo_depth() const;
   std::size_t history_bytes() const;
@@ -57,16 +65,19 @@ class Sculptor {
   const SculptorOptions& options() const { return options_; }
 
  private:
+  struct OpenStroke {
+    BrushSettings brush;
+    StrokeState state;
+  };
+
   Status validate(const BrushSettings& brush) const;
-  Status validate(const Dab& dab) const;
+  Status validate(const Dab& dab, const BrushSettings& brush) const;
 
   AdaptiveMesh mesh_;
   SculptorOptions options_;
   Pipeline pipeline_;
   std::unique_ptr<History> history_;
-  BrushSettings brush_;
-  bool in_stroke_ = false;
-  StrokeState stroke_;
+  std::map<StrokeKey, OpenStroke> open_;  // ordered: iteration is deterministic
 };
 
 }  // namespace sculpt::engine

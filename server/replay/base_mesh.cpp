@@ -168,4 +168,31 @@ engine::Status build_base_mesh(const std::vector<std::string>& specs, engine::Tr
   return engine::Status::ok();
 }
 
+engine::Status build_primitive_mesh(std::string_view spec, std::size_t max_faces,
+                                    engine::TriMesh& out) {
+  const std::string_view name = spec.substr(0, spec.find_first_of(":@"));
+  if (!is_primitive_name(name))
+    return bad_spec(spec, "not a primitive (expected icosphere:N, cube, plane or torus, each "
+                          "with an optional @x,y,z)");
+  if (name == "icosphere" && spec.size() > name.size() && spec[name.size()] == ':') {
+    // refuse before building: icosphere:9 alone is 5 million faces
+    std::string_view arg = spec.substr(name.size() + 1);
+    arg = arg.substr(0, arg.find('@'));
+    int level = -1;
+    if (parse_int(arg, level) && level >= 0 && level <= kMaxBaseIcosphereLevel &&
+        (std::size_t{20} << (2 * level)) > max_faces)
+      return {engine::ErrorCode::kResourceExhausted,
+              "base '" + std::string(spec) + "' has " + std::to_string(std::size_t{20} << (2 * level)) +
+                  " faces, above the limit of " + std::to_string(max_faces)};
+  }
+  engine::TriMesh mesh;
+  if (auto s = append_base(spec, mesh); !s) return s;
+  if (mesh.n_faces() > max_faces)
+    return {engine::ErrorCode::kResourceExhausted,
+            "base '" + std::string(spec) + "' has " + std::to_string(mesh.n_faces()) +
+                " faces, above the limit of " + std::to_string(max_faces)};
+  out = std::move(mesh);
+  return engine::Status::ok();
+}
+
 }  // namespace sculpt::replay

@@ -31,6 +31,12 @@ engine::Status append_base(std::string_view spec, engine::TriMesh& mesh);
 // Replaces `out` with the union of the components of `specs` (at least one).
 engine::Status build_base_mesh(const std::vector<std::string>& specs, engine::TriMesh& out);
 
+// The mesh of one primitive spec (never a file: for specs that come over the network),
+// built exactly as build_base_mesh({spec}) builds it. kResourceExhausted when it would have
+// more than `max_faces` faces (an icosphere is refused before it is built).
+engine::Status build_primitive_mesh(std::string_view spec, std::size_t max_faces,
+                                    engine::TriMesh& out);
+
 // Appends every live vertex and face of `src` to `dst`, translated by `offset`.
 void append_mesh(const engine::TriMesh& src, const engine::Vec3& offset, engine::TriMesh& dst);
 

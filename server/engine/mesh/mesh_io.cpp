@@ -1,10 +1,9 @@
-// note: OpenMesh wants its IO header before the mesh type header
 #include "engine/mesh/mesh_io.h"
 
-#include <OpenMesh/Core/IO/MeshIO.hh>
 #include <algorithm>
 #include <array>
 #include <bit>
+#include <cassert>
 #include <cctype>
 #include <cerrno>
 #include <charconv>
@@ -13,7 +12,6 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
-#include <mutex>
 #include <string_view>
 #include <system_error>
 #include <utility>
@@ -33,6 +31,20 @@ std::string lowercase_extension(const std::string& path) {
   if (!ext.empty()) ext.erase(0, 1);
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return ext;
+}
+
+// the format of a file, by its extension
+Status format_of(const std::string& path, MeshFormat& format) {
+  const std::string ext = lowercase_extension(path);
+  if (ext == "obj")
+    format = MeshFormat::kObj;
+  else if (ext == "ply")
+    format = MeshFormat::kPly;
+  else if (ext == "off")
+    format = MeshFormat::kOff;
+  else
+    return invalid_argument(path + ": unsupported mesh format '." + ext + "' (obj, ply, off)");
+  return Status::ok();
 }
 
 // prefixes a status message with where it happened ("cube.obj:12: ...")
@@ -133,9 +145,12 @@ class MeshSink {
     return Status::ok();
   }
 
-  // Builds the OpenMesh mesh: drops unused vertices, adds faces in file order, then checks
-  // the manifold invariants OpenMesh's add_face does not enforce.
-  Status build(TriMesh& out) const {
+  enum class Unused { kRemove, kReject };
+
+  // Builds the OpenMesh mesh: drops unused vertices (or, with Unused::kReject, refuses
+  // them), adds faces in file order, then checks the manifold invariants OpenMesh's
+  // add_face does not enforce.
+  Status build(TriMesh& out, Unused unused = Unused::kRemove) const {
     if (triangles_.empty()) return invalid_argument("no faces");
     const auto nv = static_cast<std::uint32_t>(points_.size());
     for (std::size_t t = 0; t < triangles_.size(); ++t) {
@@ -155,8 +170,12 @@ class MeshSink {
     for (const auto& t : triangles_)
       for (const std::uint32_t v : t) remap[v] = 0;
     std::uint32_t n_used = 0;
-    for (std::uint32_t& r : remap)
-      if (r != kUnused) r = n_used++;
+    for (std::uint32_t v = 0; v < nv; ++v) {
+      if (remap[v] != kUnused)
+        remap[v] = n_used++;
+      else if (unused == Unused::kReject)
+        return invalid_argument("vertex " + std::to_string(v) + " is used by no face");
+    }
 
     TriMesh mesh;
     mesh.reserve(n_used, n_used + triangles_.size(), triangles_.size());
@@ -810,10 +829,128 @@ Status load_file(const std::string& path, const MeshLimits& limits, std::string&
   return Status::ok();
 }
 
-// OpenMesh's writers are singletons with mutable state
-std::mutex& openmesh_io_mutex() {
-  static std::mutex m;
-  return m;
+// --- writers ----------------------------------------------------------------------------
+
+Status check_compacted(const TriMesh& mesh) {
+  for (const auto v : mesh.all_vertices())
+    if (mesh.status(v).deleted())
+      return failed_precondition("mesh has deleted elements; compact it first");
+  for (const auto f : mesh.all_faces())
+    if (mesh.status(f).deleted())
+      return failed_precondition("mesh has deleted elements; compact it first");
+  return Status::ok();
+}
+
+// Appends `x` as printf's "%.9g" does (which is what OpenMesh's writers get from an ostream
+// at precision 9): the shortest form with 9 significant digits, enough for any float.
+void append_float(std::string& out, float x) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof(buf), x, std::chars_format::general, 9);
+  out.append(buf, r.ptr);
+}
+
+void append_uint(std::string& out, std::uint64_t x) {
+  char buf[24];
+  const auto r = std::to_chars(buf, buf + sizeof(buf), x);
+  out.append(buf, r.ptr);
+}
+
+template <class T>
+void append_le(std::string& out, T value) {
+  static_assert(std::endian::native == std::endian::little);
+  char bytes[sizeof(T)];
+  std::memcpy(bytes, &value, sizeof(T));
+  out.append(bytes, sizeof(T));
+}
+
+void write_obj(const TriMesh& mesh, std::string& out) {
+  out += "# ";
+  append_uint(out, mesh.n_vertices());
+  out += " vertices, ";
+  append_uint(out, mesh.n_faces());
+  out += " faces\n";
+  for (const auto v : mesh.vertices()) {
+    const Vec3& p = mesh.point(v);
+    out += 'v';
+    for (int c = 0; c < 3; ++c) {
+      out += ' ';
+      append_float(out, p[c]);
+    }
+    out += '\n';
+  }
+  for (const auto f : mesh.faces()) {
+    out += 'f';
+    for (const VertexHandle v : face_vertices(mesh, f)) {
+      out += ' ';
+      append_uint(out, static_cast<std::uint64_t>(v.idx()) + 1);
+    }
+    out += '\n';
+  }
+}
+
+void write_off(const TriMesh& mesh, std::string& out) {
+  out += "OFF\n";
+  append_uint(out, mesh.n_vertices());
+  out += ' ';
+  append_uint(out, mesh.n_faces());
+  out += " 0\n";
+  for (const auto v : mesh.vertices()) {
+    const Vec3& p = mesh.point(v);
+    for (int c = 0; c < 3; ++c) {
+      if (c > 0) out += ' ';
+      append_float(out, p[c]);
+    }
+    out += '\n';
+  }
+  for (const auto f : mesh.faces()) {
+    out += '3';
+    for (const VertexHandle v : face_vertices(mesh, f)) {
+      out += ' ';
+      append_uint(out, static_cast<std::uint64_t>(v.idx()));
+    }
+    out += '\n';
+  }
+}
+
+void write_ply(const TriMesh& mesh, std::string& out) {
+  out += "ply\nformat binary_little_endian 1.0\nelement vertex ";
+  append_uint(out, mesh.n_vertices());
+  out += "\nproperty float x\nproperty float y\nproperty float z\nelement face ";
+  append_uint(out, mesh.n_faces());
+  out += "\nproperty list uchar int vertex_indices\nend_header\n";
+  out.reserve(out.size() + 12 * mesh.n_vertices() + 13 * mesh.n_faces());
+  for (const auto v : mesh.vertices()) {
+    const Vec3& p = mesh.point(v);
+    for (int c = 0; c < 3; ++c) append_le(out, p[c]);
+  }
+  for (const auto f : mesh.faces()) {
+    append_le(out, std::uint8_t{3});
+    for (const VertexHandle v : face_vertices(mesh, f)) append_le(out, std::int32_t{v.idx()});
+  }
+}
+
+// --- snapshots --------------------------------------------------------------------------
+
+constexpr std::string_view kSnapshotMagic = "SCLPMSH1";
+constexpr std::size_t kSnapshotHeaderBytes = 8 + 4 + 4;
+constexpr std::size_t kSnapshotChecksumBytes = 8;
+constexpr std::string_view kSnapshot = "mesh snapshot";
+
+std::uint64_t fnv1a64(std::string_view bytes) {
+  std::uint64_t h = 14695981039346656037ull;
+  for (const char c : bytes) {
+    h ^= static_cast<unsigned char>(c);
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+template <class T>
+T load_le(const char* p) {
+  static_assert(std::endian::native == std::endian::little);
+  T value;
+  std::memcpy(&value, p, sizeof(T));
+  return value;
 }
 
 }  // namespace
@@ -821,51 +958,190 @@ std::mutex& openmesh_io_mutex() {
 Status read_mesh(const std::string& path, TriMesh& out, const MeshLimits& limits) {
   std::string bytes;
   if (Status s = load_file(path, limits, bytes); !s) return s;
-  const std::string ext = lowercase_extension(path);
+  MeshFormat format;
+  if (Status s = format_of(path, format); !s) return s;
+  return read_mesh_data(bytes, format, path, out, limits);
+}
+
+Status read_mesh_data(std::string_view bytes, MeshFormat format, const std::string& name,
+                      TriMesh& out, const MeshLimits& limits) {
+  if (bytes.size() > limits.max_file_bytes)
+    return resource_exhausted(name + ": " + std::to_string(bytes.size()) +
+                              " bytes, more than the limit " +
+                              std::to_string(limits.max_file_bytes));
   MeshSink sink(limits);
   Status s;
-  if (ext == "obj")
-    s = read_obj(bytes, path, sink);
-  else if (ext == "off")
-    s = read_off(bytes, path, limits, sink);
-  else if (ext == "ply")
-    s = read_ply(bytes, path, limits, sink);
-  else
-    return invalid_argument(path + ": unsupported mesh format '." + ext + "' (obj, ply, off)");
+  switch (format) {
+    case MeshFormat::kObj:
+      s = read_obj(bytes, name, sink);
+      break;
+    case MeshFormat::kOff:
+      s = read_off(bytes, name, limits, sink);
+      break;
+    case MeshFormat::kPly:
+      s = read_ply(bytes, name, limits, sink);
+      break;
+    default:
+      return invalid_argument(name + ": unknown mesh format " +
+                              std::to_string(static_cast<int>(format)));
+  }
   if (!s) return s;
   // note: a face limit hit is detected while reading; the build only reports topology
-  if (Status b = sink.build(out); !b) return at(path, b);
+  if (Status b = sink.build(out); !b) return at(name, b);
+  return Status::ok();
+}
+
+Status build_mesh(std::span<const float> positions_xyz, std::span<const std::uint32_t> indices,
+                  const std::string& name, TriMesh& out, const MeshLimits& limits) {
+  if (positions_xyz.size() % 3 != 0)
+    return invalid_argument(name + ": " + std::to_string(positions_xyz.size()) +
+                            " position values, not a multiple of 3");
+  if (indices.size() % 3 != 0)
+    return invalid_argument(name + ": " + std::to_string(indices.size()) +
+                            " indices, not a multiple of 3");
+  const std::size_t n_vertices = positions_xyz.size() / 3, n_faces = indices.size() / 3;
+  if (n_vertices > limits.max_vertices)
+    return resource_exhausted(name + ": " + std::to_string(n_vertices) +
+                              " vertices, more than the limit " +
+                              std::to_string(limits.max_vertices));
+  if (n_faces > limits.max_faces)
+    return resource_exhausted(name + ": " + std::to_string(n_faces) +
+                              " faces, more than the limit " + std::to_string(limits.max_faces));
+  MeshSink sink(limits);
+  sink.reserve(n_vertices, n_faces);
+  for (std::size_t v = 0; v < n_vertices; ++v) {
+    const Vec3 p(positions_xyz[3 * v], positions_xyz[3 * v + 1], positions_xyz[3 * v + 2]);
+    if (Status s = sink.add_vertex(p); !s) return at(name + ": vertex " + std::to_string(v), s);
+  }
+  std::vector<std::int64_t> face(3);
+  for (std::size_t f = 0; f < n_faces; ++f) {
+    for (int k = 0; k < 3; ++k) face[k] = indices[3 * f + k];
+    if (Status s = sink.add_face(face); !s) return at(name + ": face " + std::to_string(f), s);
+  }
+  // note: indices >= the vertex count are reported by the build ("face F: vertex index ...")
+  if (Status b = sink.build(out); !b) return at(name, b);
   return Status::ok();
 }
 
 Status write_mesh(const std::string& path, const TriMesh& mesh) {
-  const std::string ext = lowercase_extension(path);
-  if (ext != "obj" && ext != "ply" && ext != "off")
-    return invalid_argument(path + ": unsupported mesh format '." + ext + "' (obj, ply, off)");
-  for (const auto v : mesh.all_vertices())
-    if (mesh.status(v).deleted())
-      return failed_precondition(path + ": mesh has deleted elements; compact it first");
-  for (const auto f : mesh.all_faces())
-    if (mesh.status(f).deleted())
-      return failed_precondition(path + ": mesh has deleted elements; compact it first");
+  MeshFormat format;
+  if (Status s = format_of(path, format); !s) return s;
+  std::string bytes;
+  if (Status s = write_mesh_data(mesh, format, bytes); !s) return at(path, s);
 
   std::ofstream file(path, std::ios::binary | std::ios::trunc);
   if (!file) return not_found("cannot open " + path + " for writing: " + std::strerror(errno));
-  OpenMesh::IO::Options options;
-  if (ext == "ply") options += OpenMesh::IO::Options::Binary;  // little-endian unless MSB
-  bool ok = false;
-  {
-    std::lock_guard<std::mutex> lock(openmesh_io_mutex());
-    OpenMesh::IO::ExporterT<TriMesh> exporter(mesh);
-    // note: 9 significant digits make every float round-trip through text exactly
-    ok = OpenMesh::IO::IOManager().write(file, "." + ext, exporter, options, 9);
-  }
+  file.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
   file.close();
-  if (!ok || !file) {
+  if (!file) {
     std::error_code ec;
     fs::remove(path, ec);
     return invalid_argument("cannot write " + path);
   }
+  return Status::ok();
+}
+
+Status write_mesh_data(const TriMesh& mesh, MeshFormat format, std::string& out) {
+  if (Status s = check_compacted(mesh); !s) return s;
+  std::string bytes;
+  switch (format) {
+    case MeshFormat::kObj:
+      write_obj(mesh, bytes);
+      break;
+    case MeshFormat::kPly:
+      write_ply(mesh, bytes);
+      break;
+    case MeshFormat::kOff:
+      write_off(mesh, bytes);
+      break;
+    default:
+      return invalid_argument("unknown mesh format " + std::to_string(static_cast<int>(format)));
+  }
+  out = std::move(bytes);
+  return Status::ok();
+}
+
+std::string encode_mesh_snapshot(const TriMesh& mesh) {
+  assert(check_compacted(mesh).is_ok());
+  // note: deleted elements (a broken precondition) are skipped and the rest renumbered, as
+  // export_mesh() does, so the bytes always describe a well-formed mesh
+  std::vector<std::uint32_t> remap(mesh.n_vertices());
+  std::uint32_t n_vertices = 0, n_faces = 0;
+  for (const auto v : mesh.vertices()) remap[static_cast<std::size_t>(v.idx())] = n_vertices++;
+  for (const auto f : mesh.faces()) (void)f, ++n_faces;
+
+  std::string out;
+  out.reserve(kSnapshotHeaderBytes + 12 * std::size_t{n_vertices} + 12 * std::size_t{n_faces} +
+              kSnapshotChecksumBytes);
+  out.append(kSnapshotMagic);
+  append_le(out, n_vertices);
+  append_le(out, n_faces);
+  for (const auto v : mesh.vertices()) {
+    const Vec3& p = mesh.point(v);
+    for (int c = 0; c < 3; ++c) append_le(out, p[c]);
+  }
+  // note: corners from the face's halfedge, in order: add_face(a, b, c) sets the face's
+  // halfedge to c -> a, so decoding reproduces halfedge_handle(f)
+  for (const auto f : mesh.faces())
+    for (const VertexHandle v : face_vertices(mesh, f))
+      append_le(out, remap[static_cast<std::size_t>(v.idx())]);
+  append_le(out, fnv1a64(out));
+  return out;
+}
+
+Status decode_mesh_snapshot(std::string_view bytes, TriMesh& out, const MeshLimits& limits) {
+  const std::string where(kSnapshot);
+  if (bytes.size() < kSnapshotHeaderBytes + kSnapshotChecksumBytes)
+    return invalid_argument(
+        where + ": truncated (" + std::to_string(bytes.size()) + " bytes, fewer than the " +
+        std::to_string(kSnapshotHeaderBytes + kSnapshotChecksumBytes) + " of an empty snapshot)");
+  if (bytes.substr(0, kSnapshotMagic.size()) != kSnapshotMagic)
+    return invalid_argument(where + ": bad magic (not a SCLPMSH1 mesh snapshot)");
+  const auto n_vertices = load_le<std::uint32_t>(bytes.data() + 8);
+  const auto n_faces = load_le<std::uint32_t>(bytes.data() + 12);
+  if (n_vertices > limits.max_vertices)
+    return invalid_argument(where + ": declares " + std::to_string(n_vertices) +
+                            " vertices, more than the limit " +
+                            std::to_string(limits.max_vertices));
+  if (n_faces > limits.max_faces)
+    return invalid_argument(where + ": declares " + std::to_string(n_faces) +
+                            " faces, more than the limit " + std::to_string(limits.max_faces));
+  // note: 64-bit arithmetic; counts below 2^32 cannot overflow it
+  const std::uint64_t expected = kSnapshotHeaderBytes + std::uint64_t{12} * n_vertices +
+                                 std::uint64_t{12} * n_faces + kSnapshotChecksumBytes;
+  if (bytes.size() < expected)
+    return invalid_argument(where + ": truncated (" + std::to_string(bytes.size()) + " of the " +
+                            std::to_string(expected) + " bytes " + std::to_string(n_vertices) +
+                            " vertices and " + std::to_string(n_faces) + " faces take)");
+  if (bytes.size() > expected)
+    return invalid_argument(where + ": " + std::to_string(bytes.size() - expected) +
+                            " unexpected bytes after the checksum");
+  const std::size_t body = bytes.size() - kSnapshotChecksumBytes;
+  const auto stored = load_le<std::uint64_t>(bytes.data() + body);
+  if (const std::uint64_t computed = fnv1a64(bytes.substr(0, body)); computed != stored)
+    return invalid_argument(where + ": checksum mismatch (corrupt data)");
+
+  MeshSink sink(limits);
+  sink.reserve(n_vertices, n_faces);
+  const char* p = bytes.data() + kSnapshotHeaderBytes;
+  for (std::uint32_t v = 0; v < n_vertices; ++v, p += 12) {
+    const Vec3 point(load_le<float>(p), load_le<float>(p + 4), load_le<float>(p + 8));
+    if (Status s = sink.add_vertex(point); !s)
+      return at(where + ": vertex " + std::to_string(v), s);
+  }
+  std::vector<std::int64_t> face(3);
+  for (std::uint32_t f = 0; f < n_faces; ++f, p += 12) {
+    for (int k = 0; k < 3; ++k) {
+      face[k] = load_le<std::uint32_t>(p + 4 * k);
+      if (face[k] >= n_vertices)
+        return invalid_argument(where + ": face " + std::to_string(f) + ": vertex index " +
+                                std::to_string(face[k]) + " out of range (" +
+                                std::to_string(n_vertices) + " vertices)");
+    }
+    if (Status s = sink.add_face(face); !s) return at(where + ": face " + std::to_string(f), s);
+  }
+  // note: every vertex must be used: removing one would renumber the rest
+  if (Status b = sink.build(out, MeshSink::Unused::kReject); !b) return at(where, b);
   return Status::ok();
 }
 

@@ -102,6 +102,51 @@ TEST(Sculptor, UndoRedoRestoreBitIdentically) {
   EXPECT_EQ(s.redo_depth(), 0u);
 }
 
+// Two participants stroke at once: a Draw on top and a Grab on the side, dabs interleaved.
+// Both apply, the mesh stays valid after every dab, the overlapping strokes form one undo
+// step that restores the base exactly, and the same interleaving is deterministic.
+TEST(Sculptor, OverlappingStrokesOfTwoKeysShareOneUndoStep) {
+  auto run = [](Sculptor& s) {
+    BrushSettings grab = standard_brush();
+    grab.tool = BrushTool::kGrab;
+    grab.radius_world = 0.3f;
+    ASSERT_TRUE(s.begin_stroke(standard_brush(), 1).is_ok());
+    ASSERT_TRUE(s.begin_stroke(grab, 2).is_ok());
+    EXPECT_FALSE(s.begin_stroke(grab, 2).is_ok());  // key 2 is already open
+    for (int i = 0; i < 40; ++i) {
+      ASSERT_TRUE(s.dab(standard_dab(i), nullptr, 1).is_ok());
+      const Vec3 p(1.0f + 0.005f * static_cast<float>(i), 0.0f, 0.0f);
+      ASSERT_TRUE(s.dab(point_dab(p, Vec3(1, 0, 0)), nullptr, 2).is_ok());
+      ASSERT_TRUE(mesh_is_valid(s.mesh(), 2, true)) << "after dab pair " << i;
+    }
+    ASSERT_TRUE(s.end_stroke(1).is_ok());
+    EXPECT_TRUE(s.in_stroke());
+    EXPECT_FALSE(s.undo().is_ok());  // key 2 is still open
+    EXPECT_EQ(s.open_strokes(), std::vector<StrokeKey>{2});
+    ASSERT_TRUE(s.end_stroke(2).is_ok());
+    EXPECT_FALSE(s.in_stroke());
+  };
+  Sculptor a{AdaptiveMesh(make_icosphere(3))};
+  const auto base = a.mesh().fingerprint();
+  run(a);
+  EXPECT_TRUE(mesh_is_valid(a.mesh(), 2, true));
+  // the grab moved the side outward; the draw raised the top
+  const auto side = a.mesh().pick(Vec3(3, 0, 0), Vec3(-1, 0, 0));
+  ASSERT_TRUE(side.has_value());
+  EXPECT_GT(side->point[0], 1.05f);
+  Sculptor b{AdaptiveMesh(make_icosphere(3))};
+  run(b);
+  EXPECT_EQ(a.mesh().fingerprint(), b.mesh().fingerprint());
+  EXPECT_EQ(a.undo_depth(), 1u);
+  const auto stroked = a.mesh().fingerprint();
+  ASSERT_TRUE(a.undo().is_ok());
+  EXPECT_EQ(a.mesh().fingerprint(), base);
+  ASSERT_TRUE(a.redo().is_ok());
+  EXPECT_EQ(a.mesh().fingerprint(), stroked);
+  EXPECT_FALSE(a.dab(standard_dab(0), nullptr, 1).is_ok());  // key 1 was ended
+  EXPECT_FALSE(a.end_stroke(7).is_ok());
+}
+
 TEST(Sculptor, HistoryBudgetDropsTheOldestStrokes) {
   SculptorOptions o;
   o.history_budget_bytes = 1;  // everything but the newest stroke is over budget

@@ -1,0 +1,353 @@
+#include "lib/session_client.h"
+
+#include <utility>
+
+namespace sculpt::client {
+
+namespace v1 = sculpt::v1;
+using std::chrono::milliseconds;
+using Clock = std::chrono::steady_clock;
+
+std::shared_ptr<grpc::Channel> make_channel(const std::string& target,
+                                            const ChannelOptions& options) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(options.max_receive_message_bytes);
+  if (options.own_connection) args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  if (options.stream_window_bytes > 0) {
+    args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, options.stream_window_bytes);
+  }
+  if (!options.bdp_probe) args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+}
+
+const char* status_code_name(grpc::StatusCode code) {
+  switch (code) {
+    case grpc::StatusCode::OK: return "OK";
+    case grpc::StatusCode::CANCELLED: return "CANCELLED";
+    case grpc::StatusCode::UNKNOWN: return "UNKNOWN";
+    case grpc::StatusCode::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
+    case grpc::StatusCode::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
+    case grpc::StatusCode::NOT_FOUND: return "NOT_FOUND";
+    case grpc::StatusCode::ALREADY_EXISTS: return "ALREADY_EXISTS";
+    case grpc::StatusCode::PERMISSION_DENIED: return "PERMISSION_DENIED";
+    case grpc::StatusCode::RESOURCE_EXHAUSTED: return "RESOURCE_EXHAUSTED";
+    case grpc::StatusCode::FAILED_PRECONDITION: return "FAILED_PRECONDITION";
+    case grpc::StatusCode::ABORTED: return "ABORTED";
+    case grpc::StatusCode::OUT_OF_RANGE: return "OUT_OF_RANGE";
+    case grpc::StatusCode::UNIMPLEMENTED: return "UNIMPLEMENTED";
+    case grpc::StatusCode::INTERNAL: return "INTERNAL";
+    case grpc::StatusCode::UNAVAILABLE: return "UNAVAILABLE";
+    case grpc::StatusCode::DATA_LOSS: return "DATA_LOSS";
+    case grpc::StatusCode::UNAUTHENTICATED: return "UNAUTHENTICATED";
+    default: return "UNKNOWN_CODE";
+  }
+}
+
+// --- MessageQueue ---------------------------------------------------------------------------
+
+namespace detail {
+
+void MessageQueue::push(v1::ServerMessage message) {
+  const std::size_t bytes = message.ByteSizeLong();
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    messages_.push_back(Received{std::move(message), Clock::now()});
+    ++received_count_;
+    received_bytes_ += bytes;
+  }
+  cv_.notify_all();
+}
+
+void MessageQueue::close(grpc::Status status) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (closed_) return;
+    closed_ = true;
+    status_ = std::move(status);
+  }
+  cv_.notify_all();
+}
+
+std::optional<Received> MessageQueue::pop(milliseconds timeout) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  cv_.wait_for(lock, timeout, [&] { return !messages_.empty() || closed_; });
+  if (messages_.empty()) return std::nullopt;
+  Received r = std::move(messages_.front());
+  messages_.pop_front();
+  return r;
+}
+
+bool MessageQueue::wait_closed(milliseconds timeout) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  return cv_.wait_for(lock, timeout, [&] { return closed_; });
+}
+
+bool MessageQueue::closed() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return closed_;
+}
+
+std::optional<grpc::Status> MessageQueue::status() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!closed_) return std::nullopt;
+  return status_;
+}
+
+std::size_t MessageQueue::size() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return messages_.size();
+}
+
+std::uint64_t MessageQueue::received_count() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return received_count_;
+}
+
+std::uint64_t MessageQueue::received_bytes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return received_bytes_;
+}
+
+// --- StreamBase -----------------------------------------------------------------------------
+
+StreamBase::StreamBase(const StreamOptions& options) {
+  if (options.deadline.count() > 0) {
+    context_.set_deadline(std::chrono::system_clock::now() + options.deadline);
+  }
+  context_.set_wait_for_ready(options.wait_for_ready);
+}
+
+StreamBase::~StreamBase() {
+  // note: the derived destructor has stopped the reader (it reads the derived stream)
+}
+
+std::optional<v1::ServerMessage> StreamBase::next(milliseconds timeout) {
+  std::optional<Received> r = queue_.pop(timeout);
+  if (!r) return std::nullopt;
+  return std::move(r->message);
+}
+
+std::optional<Received> StreamBase::next_timed(milliseconds timeout) { return queue_.pop(timeout); }
+
+void StreamBase::cancel() {
+  context_.TryCancel();
+  resume_reading();
+}
+
+void StreamBase::pause_reading() {
+  std::lock_guard<std::mutex> lock(pause_mutex_);
+  paused_ = true;
+}
+
+void StreamBase::resume_reading() {
+  {
+    std::lock_guard<std::mutex> lock(pause_mutex_);
+    paused_ = false;
+  }
+  pause_cv_.notify_all();
+}
+
+void StreamBase::wait_while_paused() {
+  std::unique_lock<std::mutex> lock(pause_mutex_);
+  pause_cv_.wait(lock, [&] { return !paused_ || stopping_; });
+}
+
+template <class ReadFn, class FinishFn>
+void StreamBase::start_reader(ReadFn read, FinishFn finish) {
+  reader_ = std::thread([this, read = std::move(read), finish = std::move(finish)]() mutable {
+    for (;;) {
+      wait_while_paused();
+      v1::ServerMessage message;
+      if (!read(message)) break;
+      queue_.push(std::move(message));
+    }
+    // note: Finish only after Read returned false (gRPC sync API contract)
+    queue_.close(finish());
+  });
+}
+
+void StreamBase::stop_reader(milliseconds timeout) {
+  {
+    std::lock_guard<std::mutex> lock(pause_mutex_);
+    stopping_ = true;
+  }
+  pause_cv_.notify_all();
+  if (!queue_.wait_closed(timeout)) {
+    context_.TryCancel();
+    // note: after TryCancel the pending Read returns false promptly; this wait is a backstop
+    queue_.wait_closed(std::chrono::seconds(30));
+  }
+  if (reader_.joinable()) reader_.join();
+}
+
+}  // namespace detail
+
+// --- JoinStream -----------------------------------------------------------------------------
+
+JoinStream::JoinStream(v1::Sculpt::Stub& stub, const StreamOptions& options)
+    : StreamBase(options) {
+  stream_ = stub.Join(&context_);
+  start_reader([this](v1::ServerMessage& m) { return stream_->Read(&m); },
+               [this] { return stream_->Finish(); });
+}
+
+JoinStream::~JoinStream() {
+  if (!ended()) context_.TryCancel();
+  stop_reader(std::chrono::seconds(5));
+}
+
+bool JoinStream::send(const v1::ClientMessage& message) {
+  std::lock_guard<std::mutex> lock(write_mutex_);
+  if (writes_done_ || write_failed_) return false;
+  if (!stream_->Write(message)) {
+    write_failed_ = true;
+    return false;
+  }
+  return true;
+}
+
+bool JoinStream::send_event(const v1::StrokeEvent& event, std::uint64_t client_seq) {
+  v1::ClientMessage m;
+  *m.mutable_event() = event;
+  m.set_client_seq(client_seq);
+  return send(m);
+}
+
+bool JoinStream::send_cursor(const v1::Vec3& position, std::uint64_t client_seq) {
+  v1::ClientMessage m;
+  *m.mutable_cursor()->mutable_position() = position;
+  m.set_client_seq(client_seq);
+  return send(m);
+}
+
+bool JoinStream::send_hello(const v1::Hello& hello) {
+  v1::ClientMessage m;
+  *m.mutable_hello() = hello;
+  return send(m);
+}
+
+grpc::Status JoinStream::finish(milliseconds timeout) {
+  if (final_status_) return *final_status_;
+  {
+    std::lock_guard<std::mutex> lock(write_mutex_);
+    if (!writes_done_ && !write_failed_) stream_->WritesDone();
+    writes_done_ = true;
+  }
+  resume_reading();
+  stop_reader(timeout);
+  final_status_ = status().value_or(grpc::Status(grpc::StatusCode::UNKNOWN, "stream not ended"));
+  return *final_status_;
+}
+
+// --- WatchStream ----------------------------------------------------------------------------
+
+WatchStream::WatchStream(v1::Sculpt::Stub& stub, const v1::WatchRequest& request,
+                         const StreamOptions& options)
+    : StreamBase(options) {
+  stream_ = stub.Watch(&context_, request);
+  start_reader([this](v1::ServerMessage& m) { return stream_->Read(&m); },
+               [this] { return stream_->Finish(); });
+}
+
+WatchStream::~WatchStream() {
+  if (!ended()) context_.TryCancel();
+  stop_reader(std::chrono::seconds(5));
+}
+
+grpc::Status WatchStream::finish(milliseconds timeout) {
+  if (final_status_) return *final_status_;
+  resume_reading();
+  stop_reader(timeout);
+  final_status_ = status().value_or(grpc::Status(grpc::StatusCode::UNKNOWN, "stream not ended"));
+  return *final_status_;
+}
+
+// --- SessionClient --------------------------------------------------------------------------
+
+namespace {
+
+void set_deadline(grpc::ClientContext& context, milliseconds deadline) {
+  context.set_deadline(std::chrono::system_clock::now() + deadline);
+}
+
+}  // namespace
+
+SessionClient::SessionClient(std::shared_ptr<grpc::Channel> channel)
+    : channel_(std::move(channel)), stub_(v1::Sculpt::NewStub(channel_)) {}
+
+SessionClient SessionClient::connect(const std::string& target, const ChannelOptions& options) {
+  return SessionClient(make_channel(target, options));
+}
+
+bool SessionClient::wait_connected(milliseconds timeout) {
+  return channel_->WaitForConnected(std::chrono::system_clock::now() + timeout);
+}
+
+CallResult<v1::SessionInfo> SessionClient::create_session(const v1::CreateSessionRequest& request,
+                                                          milliseconds deadline) {
+  grpc::ClientContext context;
+  set_deadline(context, deadline);
+  CallResult<v1::SessionInfo> r;
+  r.status = stub_->CreateSession(&context, request, &r.value);
+  return r;
+}
+
+CallResult<v1::SessionInfo> SessionClient::create_session(const std::string& name,
+                                                          const std::string& primitive,
+                                                          milliseconds deadline) {
+  v1::CreateSessionRequest request;
+  request.set_name(name);
+  request.mutable_base()->set_primitive(primitive);
+  return create_session(request, deadline);
+}
+
+CallResult<v1::ListSessionsResponse> SessionClient::list_sessions(milliseconds deadline) {
+  grpc::ClientContext context;
+  set_deadline(context, deadline);
+  CallResult<v1::ListSessionsResponse> r;
+  r.status = stub_->ListSessions(&context, v1::ListSessionsRequest(), &r.value);
+  return r;
+}
+
+CallResult<v1::SessionInfo> SessionClient::get_session(const std::string& session_id,
+                                                       milliseconds deadline) {
+  grpc::ClientContext context;
+  set_deadline(context, deadline);
+  v1::GetSessionRequest request;
+  request.set_session_id(session_id);
+  CallResult<v1::SessionInfo> r;
+  r.status = stub_->GetSession(&context, request, &r.value);
+  return r;
+}
+
+CallResult<v1::ExportResponse> SessionClient::export_mesh(const std::string& session_id,
+                                                          v1::UploadedMesh::Format format,
+                                                          milliseconds deadline) {
+  grpc::ClientContext context;
+  set_deadline(context, deadline);
+  v1::ExportRequest request;
+  request.set_session_id(session_id);
+  request.set_format(format);
+  CallResult<v1::ExportResponse> r;
+  r.status = stub_->Export(&context, request, &r.value);
+  return r;
+}
+
+std::unique_ptr<JoinStream> SessionClient::join(const v1::Hello& hello,
+                                                const StreamOptions& options) {
+  std::unique_ptr<JoinStream> stream = open_join(options);
+  // note: a failed send shows as the stream's final status; nothing more to do here
+  stream->send_hello(hello);
+  return stream;
+}
+
+std::unique_ptr<JoinStream> SessionClient::open_join(const StreamOptions& options) {
+  return std::unique_ptr<JoinStream>(new JoinStream(*stub_, options));
+}
+
+std::unique_ptr<WatchStream> SessionClient::watch(const v1::WatchRequest& request,
+                                                  const StreamOptions& options) {
+  return std::unique_ptr<WatchStream>(new WatchStream(*stub_, request, options));
+}
+
+}  // namespace sculpt::client

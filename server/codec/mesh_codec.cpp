@@ -1,0 +1,381 @@
+#include "codec/mesh_codec.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <limits>
+#include <memory>
+#include <new>
+#include <unordered_map>
+#include <utility>
+
+#include "codec/quantization.h"
+
+// note: Draco's headers live under /usr/include (a system directory), so the project's
+// -Wall -Wextra -Wshadow -Werror does not apply to them; push/pop keeps it that way if they
+// are ever found elsewhere
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wshadow"
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#pragma GCC diagnostic ignored "-Wsign-compare"
+#include <draco/compression/config/compression_shared.h>
+#include <draco/compression/decode.h>
+#include <draco/compression/encode.h>
+#include <draco/core/decoder_buffer.h>
+#include <draco/core/encoder_buffer.h>
+#include <draco/mesh/mesh.h>
+#pragma GCC diagnostic pop
+
+namespace sculpt::codec {
+namespace {
+
+void set_error(std::string* error, std::string message) {
+  if (error) *error = std::move(message);
+}
+
+// --- the header check ------------------------------------------------------------------
+//
+// note: the same fields chunk_codec.cpp's check_header reads (bitstream 2.2; Draco sizes its
+// tables from these counts before reading the data they describe), against the caller's
+// face limit instead of the chunk limits. That helper is private to chunk_codec.cpp.
+
+constexpr std::size_t kHeaderBytes = 11;  // "DRACO", major, minor, type, method, flags (u16)
+
+class HeaderReader {
+ public:
+  explicit HeaderReader(std::string_view bytes) : bytes_(bytes) {}
+
+  bool u8(std::uint8_t& v) {
+    if (pos_ >= bytes_.size()) return false;
+    v = static_cast<std::uint8_t>(bytes_[pos_++]);
+    return true;
+  }
+  // Draco's varint (draco/core/varint_decoding.h): 7 bits per byte, low first, at most 5.
+  bool varint(std::uint32_t& v) {
+    std::uint64_t value = 0;
+    for (int shift = 0; shift < 35; shift += 7) {
+      std::uint8_t byte;
+      if (!u8(byte)) return false;
+      value |= static_cast<std::uint64_t>(byte & 0x7f) << shift;
+      if ((byte & 0x80) == 0) {
+        if (value > 0xffffffffu) return false;
+        v = static_cast<std::uint32_t>(value);
+        return true;
+      }
+    }
+    return false;
+  }
+  void skip(std::size_t n) { pos_ = std::min(bytes_.size(), pos_ + n); }
+
+ private:
+  std::string_view bytes_;
+  std::size_t pos_ = 0;
+};
+
+bool check_header(std::string_view bytes, std::size_t max_faces, std::string* error) {
+  if (bytes.size() < kHeaderBytes || bytes.substr(0, 5) != "DRACO") {
+    set_error(error, "not a Draco buffer (missing the DRACO header)");
+    return false;
+  }
+  const auto major = static_cast<std::uint8_t>(bytes[5]);
+  const auto minor = static_cast<std::uint8_t>(bytes[6]);
+  const auto type = static_cast<std::uint8_t>(bytes[7]);
+  const auto method = static_cast<std::uint8_t>(bytes[8]);
+  const std::uint16_t flags = static_cast<std::uint16_t>(
+      static_cast<std::uint8_t>(bytes[9]) | (static_cast<std::uint8_t>(bytes[10]) << 8));
+  // note: the type first: Draco writes point clouds as bitstream 2.3, meshes as 2.2
+  if (type == draco::POINT_CLOUD) {
+    set_error(error, "Draco buffer is a point cloud, not a triangular mesh");
+    return false;
+  }
+  if (type != draco::TRIANGULAR_MESH) {
+    set_error(error,
+              "Draco buffer is not a triangular mesh (geometry type " + std::to_string(type) + ")");
+    return false;
+  }
+  if (major != draco::kDracoMeshBitstreamVersionMajor ||
+      minor != draco::kDracoMeshBitstreamVersionMinor) {
+    set_error(error, "unsupported Draco bitstream version " + std::to_string(major) + "." +
+                         std::to_string(minor) + " (meshes are read as 2.2)");
+    return false;
+  }
+  if (flags != 0) {
+    set_error(error, "Draco buffer has header flags " + std::to_string(flags) +
+                         " (metadata is not supported; encode without it)");
+    return false;
+  }
+
+  HeaderReader r(bytes);
+  r.skip(kHeaderBytes);
+  std::uint32_t num_faces = 0;
+  std::uint64_t num_points = 0;
+  if (method == draco::MESH_SEQUENTIAL_ENCODING) {
+    std::uint32_t points = 0;
+    if (!r.varint(num_faces) || !r.varint(points)) {
+      set_error(error, "truncated Draco connectivity header");
+      return false;
+    }
+    num_points = points;
+  } else if (method == draco::MESH_EDGEBREAKER_ENCODING) {
+    std::uint8_t traversal = 0, num_attribute_data = 0;
+    std::uint32_t encoded_vertices = 0, encoded_symbols = 0, split_symbols = 0;
+    if (!r.u8(traversal) || !r.varint(encoded_vertices) || !r.varint(num_faces) ||
+        !r.u8(num_attribute_data) || !r.varint(encoded_symbols) || !r.varint(split_symbols)) {
+      set_error(error, "truncated Draco connectivity header");
+      return false;
+    }
+    // note: split symbols each add a temporary vertex before deduplication
+    num_points = std::uint64_t{encoded_vertices} + split_symbols;
+  } else {
+    set_error(error, "unknown Draco mesh encoding method " + std::to_string(method));
+    return false;
+  }
+  if (num_faces == 0) {
+    set_error(error, "Draco mesh has no triangles");
+    return false;
+  }
+  // a triangle mesh uses at most 3 points per triangle
+  const std::uint64_t max_points = max_faces > std::numeric_limits<std::uint64_t>::max() / 3
+                                       ? ~std::uint64_t{0}
+                                       : std::uint64_t{3} * max_faces;
+  if (num_faces > max_faces || num_points > max_points) {
+    set_error(error, "Draco header counts " + std::to_string(num_faces) + " faces and " +
+                         std::to_string(num_points) + " points, over the limit of " +
+                         std::to_string(max_faces) + " faces, " + std::to_string(max_points) +
+                         " points");
+    return false;
+  }
+  return true;
+}
+
+// --- welding -----------------------------------------------------------------------------
+
+using PositionBits = std::array<std::uint32_t, 3>;
+
+struct PositionBitsHash {
+  std::size_t operator()(const PositionBits& p) const {
+    // splitmix64's finalizer over the three words
+    std::uint64_t z = p[0] | (std::uint64_t{p[1]} << 32);
+    z ^= std::uint64_t{p[2]} * 0x9e3779b97f4a7c15ull;
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+    return static_cast<std::size_t>(z ^ (z >> 31));
+  }
+};
+
+bool decode_unchecked(std::string_view bytes, std::size_t max_faces,
+                      std::vector<float>& positions_xyz, std::vector<std::uint32_t>& indices,
+                      std::string* error) {
+  draco::DecoderBuffer buffer;
+  buffer.Init(bytes.data(), bytes.size());
+  draco::Decoder decoder;
+  auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
+  if (!decoded.ok()) {
+    set_error(error, std::string("Draco decode failed: ") + decoded.status().error_msg_string());
+    return false;
+  }
+  const std::unique_ptr<draco::Mesh> mesh = std::move(decoded).value();
+  if (mesh == nullptr) {
+    set_error(error, "Draco decode returned no mesh");
+    return false;
+  }
+  const std::size_t n_points = mesh->num_points();
+  const std::size_t n_faces = mesh->num_faces();
+  if (n_faces == 0) {
+    set_error(error, "decoded mesh has no triangles");
+    return false;
+  }
+  if (n_faces > max_faces) {
+    set_error(error, "decoded mesh has " + std::to_string(n_faces) + " faces, over the limit of " +
+                         std::to_string(max_faces));
+    return false;
+  }
+  const draco::PointAttribute* attr = mesh->GetNamedAttribute(draco::GeometryAttribute::POSITION);
+  if (attr == nullptr) {
+    set_error(error, "decoded mesh has no POSITION attribute");
+    return false;
+  }
+  if (attr->data_type() != draco::DT_FLOAT32 || attr->num_components() != 3) {
+    set_error(error, "decoded POSITION attribute is not float32 x3");
+    return false;
+  }
+  if (!attr->is_mapping_identity() && attr->indices_map_size() < n_points) {
+    set_error(error, "decoded POSITION attribute maps too few points");
+    return false;
+  }
+
+  // weld: one vertex per distinct position (bit pattern), in first-use order over the
+  // triangles; note: lookups only, the map's order is never iterated
+  constexpr std::uint32_t kNone = ~std::uint32_t{0};
+  std::vector<std::uint32_t> vertex_of_value(attr->size(), kNone);
+  std::unordered_map<PositionBits, std::uint32_t, PositionBitsHash> vertex_of_position;
+  std::vector<float> positions;
+  std::vector<std::uint32_t> triangles;
+  triangles.reserve(3 * n_faces);
+  const auto vertex_of_point = [&](std::uint32_t point, std::uint32_t& vertex) {
+    if (point >= n_points) {
+      set_error(error, "decoded triangle index " + std::to_string(point) + " >= point count " +
+                           std::to_string(n_points));
+      return false;
+    }
+    const draco::AttributeValueIndex avi = attr->mapped_index(draco::PointIndex(point));
+    if (avi.value() >= vertex_of_value.size()) {
+      set_error(error, "decoded POSITION attribute index out of range");
+      return false;
+    }
+    std::uint32_t& cached = vertex_of_value[avi.value()];
+    if (cached == kNone) {
+      std::array<float, 3> p;
+      // note: GetValue with an output array checks the read against the buffer size
+      if (!attr->GetValue<float, 3>(avi, &p)) {
+        set_error(error, "decoded POSITION attribute index out of range");
+        return false;
+      }
+      if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
+        set_error(error, "decoded POSITION attribute has a non-finite value");
+        return false;
+      }
+      PositionBits key;
+      std::memcpy(key.data(), p.data(), sizeof(key));
+      const auto [it, added] =
+          vertex_of_position.try_emplace(key, static_cast<std::uint32_t>(positions.size() / 3));
+      if (added) positions.insert(positions.end(), p.begin(), p.end());
+      cached = it->second;
+    }
+    vertex = cached;
+    return true;
+  };
+  for (std::size_t f = 0; f < n_faces; ++f) {
+    const draco::Mesh::Face& face = mesh->face(draco::FaceIndex(static_cast<std::uint32_t>(f)));
+    std::uint32_t v[3];
+    for (int k = 0; k < 3; ++k)
+      if (!vertex_of_point(face[k].value(), v[k])) return false;
+    // a triangle welded onto a repeated vertex has collapsed: drop it
+    if (v[0] == v[1] || v[1] == v[2] || v[0] == v[2]) continue;
+    triangles.insert(triangles.end(), {v[0], v[1], v[2]});
+  }
+  if (triangles.empty()) {
+    set_error(error, "decoded mesh has no triangles with three distinct positions");
+    return false;
+  }
+  positions_xyz = std::move(positions);
+  indices = std::move(triangles);
+  return true;
+}
+
+}  // namespace
+
+bool decode_mesh(std::string_view bytes, std::vector<float>& positions_xyz,
+                 std::vector<std::uint32_t>& indices, std::size_t max_faces, std::string* error) {
+  if (bytes.empty()) {
+    set_error(error, "empty mesh buffer");
+    return false;
+  }
+  if (!check_header(bytes, max_faces, error)) return false;
+  try {
+    // note: decode_unchecked fills its outputs only at its (non-throwing) end
+    return decode_unchecked(bytes, max_faces, positions_xyz, indices, error);
+  } catch (const std::bad_alloc&) {
+    set_error(error, "out of memory while decoding a mesh");
+    return false;
+  } catch (const std::exception& e) {
+    // note: e.g. std::length_error from a vector sized by a corrupt count
+    set_error(error, std::string("Draco decode threw: ") + e.what());
+    return false;
+  }
+}
+
+bool encode_mesh(std::span<const float> positions_xyz, std::span<const std::uint32_t> indices,
+                 int position_bits, std::string& out, std::string* error) {
+  // validate everything up front: a rejected mesh leaves `out` as it was
+  if (position_bits < kMinPositionBits || position_bits > kMaxPositionBits) {
+    set_error(error, "position bits " + std::to_string(position_bits) + " outside [" +
+                         std::to_string(kMinPositionBits) + ", " +
+                         std::to_string(kMaxPositionBits) + "]");
+    return false;
+  }
+  if (positions_xyz.size() % 3 != 0) {
+    set_error(error,
+              "positions size " + std::to_string(positions_xyz.size()) + " is not a multiple of 3");
+    return false;
+  }
+  if (indices.size() % 3 != 0) {
+    set_error(error, "indices size " + std::to_string(indices.size()) + " is not a multiple of 3");
+    return false;
+  }
+  const std::size_t n_points = positions_xyz.size() / 3;
+  const std::size_t n_faces = indices.size() / 3;
+  if (n_faces == 0 || n_points == 0) {
+    set_error(error, "mesh has no triangles");
+    return false;
+  }
+  constexpr std::size_t kMaxCount = std::numeric_limits<std::uint32_t>::max();
+  if (n_points > kMaxCount || n_faces > kMaxCount) {
+    set_error(error, "mesh has " + std::to_string(n_faces) + " faces and " +
+                         std::to_string(n_points) + " vertices, more than Draco indexes");
+    return false;
+  }
+  for (std::size_t f = 0; f < n_faces; ++f) {
+    const std::uint32_t a = indices[3 * f], b = indices[3 * f + 1], c = indices[3 * f + 2];
+    if (a >= n_points || b >= n_points || c >= n_points) {
+      set_error(error, "triangle " + std::to_string(f) + " has an index >= vertex count " +
+                           std::to_string(n_points));
+      return false;
+    }
+    if (a == b || b == c || a == c) {
+      set_error(error, "triangle " + std::to_string(f) + " repeats a vertex index");
+      return false;
+    }
+  }
+  for (std::size_t i = 0; i < positions_xyz.size(); ++i) {
+    if (!std::isfinite(positions_xyz[i])) {
+      set_error(error, "vertex " + std::to_string(i / 3) + " has a non-finite position");
+      return false;
+    }
+  }
+
+  try {
+    // one point per vertex, identity-mapped POSITION
+    draco::Mesh mesh;
+    mesh.set_num_points(static_cast<std::uint32_t>(n_points));
+    draco::GeometryAttribute ga;
+    ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
+            3 * sizeof(float), 0);
+    const int pos_id = mesh.AddAttribute(ga, true, static_cast<std::uint32_t>(n_points));
+    if (pos_id < 0) {
+      set_error(error, "Draco could not add the POSITION attribute");
+      return false;
+    }
+    mesh.attribute(pos_id)->buffer()->Write(0, positions_xyz.data(),
+                                            positions_xyz.size() * sizeof(float));
+    mesh.SetNumFaces(n_faces);
+    for (std::size_t f = 0; f < n_faces; ++f) {
+      mesh.SetFace(draco::FaceIndex(static_cast<std::uint32_t>(f)),
+                   {draco::PointIndex(indices[3 * f]), draco::PointIndex(indices[3 * f + 1]),
+                    draco::PointIndex(indices[3 * f + 2])});
+    }
+
+    draco::Encoder encoder;
+    encoder.SetSpeedOptions(kMeshEncodeSpeed, kMeshEncodeSpeed);
+    // note: no explicit origin and range: Draco quantizes on the attribute's own bounding box
+    encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, position_bits);
+    draco::EncoderBuffer buffer;
+    const draco::Status status = encoder.EncodeMeshToBuffer(mesh, &buffer);
+    if (!status.ok()) {
+      set_error(error, std::string("Draco encode failed: ") + status.error_msg_string());
+      return false;
+    }
+    out.assign(buffer.data(), buffer.size());
+    return true;
+  } catch (const std::bad_alloc&) {
+    set_error(error, "out of memory while encoding a mesh");
+    return false;
+  } catch (const std::exception& e) {
+    set_error(error, std::string("Draco encode threw: ") + e.what());
+    return false;
+  }
+}
+
+}  // namespace sculpt::codec

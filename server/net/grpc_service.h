@@ -1,0 +1,51 @@
+#pragma once
+// The gRPC service `sculpt.v1.Sculpt` over the session registry (proto/sculpt/v1/sculpt.proto).
+//
+// Callback API: no thread per stream. A Join or Watch stream writes one message at a time;
+// when a write completes it takes whatever the participant's Outbox holds by then, so a
+// slow reader gets coalesced updates and never holds up the session (session/outbox.h).
+// Every request is validated here or in the session; errors are statuses with a message
+// (INVALID_ARGUMENT, NOT_FOUND, RESOURCE_EXHAUSTED, FAILED_PRECONDITION, UNAVAILABLE).
+
+#include <grpcpp/grpcpp.h>
+
+#include "sculpt/v1/sculpt.grpc.pb.h"
+#include "session/registry.h"
+#include "telemetry/metrics.h"
+
+namespace sculpt::net {
+
+inline constexpr std::size_t kMaxDisplayNameBytes = 64;
+
+// engine/session error -> gRPC status.
+grpc::Status to_grpc(const engine::Status& status);
+
+class SculptService final : public v1::Sculpt::CallbackService {
+ public:
+  SculptService(session::SessionRegistry& registry, telemetry::Registry* metrics);
+
+  grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* context,
+                                          const v1::CreateSessionRequest* request,
+                                          v1::SessionInfo* response) override;
+  grpc::ServerUnaryReactor* ListSessions(grpc::CallbackServerContext* context,
+                                         const v1::ListSessionsRequest* request,
+                                         v1::ListSessionsResponse* response) override;
+  grpc::ServerUnaryReactor* GetSession(grpc::CallbackServerContext* context,
+                                       const v1::GetSessionRequest* request,
+                                       v1::SessionInfo* response) override;
+  grpc::ServerUnaryReactor* Export(grpc::CallbackServerContext* context,
+                                   const v1::ExportRequest* request,
+                                   v1::ExportResponse* response) override;
+  grpc::ServerBidiReactor<v1::ClientMessage, v1::ServerMessage>* Join(
+      grpc::CallbackServerContext* context) override;
+  grpc::ServerWriteReactor<v1::ServerMessage>* Watch(grpc::CallbackServerContext* context,
+                                                     const v1::WatchRequest* request) override;
+
+  struct Metrics;
+
+ private:
+  session::SessionRegistry& registry_;
+  std::shared_ptr<Metrics> metrics_;  // null without a telemetry registry
+};
+
+}  // namespace sculpt::net

@@ -1,0 +1,394 @@
+#include "net/http_server.h"
+
+#include <array>
+#include <boost/asio/dispatch.hpp>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <exception>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "telemetry/log.h"
+
+namespace sculpt::net {
+namespace {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+using tcp = asio::ip::tcp;
+using telemetry::Level;
+using telemetry::log;
+
+constexpr std::string_view kServerName = "sculpt-server";
+constexpr std::string_view kDefaultContentType = "text/plain; charset=utf-8";
+// after an error answer: how long to read and discard what the peer still sends, so that
+// closing with unread bytes (which resets the connection) cannot destroy the answer in flight
+constexpr std::chrono::milliseconds kLinger{2000};
+constexpr std::chrono::milliseconds kAcceptRetry{100};
+
+struct Shared {
+  HttpHandler handler;
+  HttpServerOptions options;
+};
+
+std::string endpoint_text(const std::string& address, std::uint16_t port) {
+  if (address.find(':') != std::string::npos) {
+    return "[" + address + "]:" + std::to_string(port);
+  }
+  return address + ":" + std::to_string(port);
+}
+
+// note: Beast 1.74 speaks boost::string_view
+beast::string_view beast_view(std::string_view s) { return {s.data(), s.size()}; }
+
+bool is_header_safe(std::string_view name, std::string_view value) {
+  if (name.empty()) return false;
+  for (const char c : name) {
+    const auto u = static_cast<unsigned char>(c);
+    if (u <= 0x20 || u >= 0x7f || c == ':') return false;
+  }
+  return value.find_first_of("\r\n") == std::string_view::npos &&
+         value.find('\0') == std::string_view::npos;
+}
+
+HttpResponse plain(int status, std::string body) {
+  HttpResponse res;
+  res.status = status;
+  res.body = std::move(body);
+  return res;
+}
+
+// One accepted connection: read a request, answer it, repeat while keep-alive holds.
+// Owned by its pending operation's handler (shared_from_this); every member is touched only
+// on the connection's strand.
+class Connection : public std::enable_shared_from_this<Connection> {
+ public:
+  Connection(tcp::socket socket, std::shared_ptr<const Shared> shared)
+      : stream_(std::move(socket)), shared_(std::move(shared)) {}
+
+  void start() {
+    asio::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->read_request(); });
+  }
+
+  // From any thread: closes the socket on the strand; pending operations end aborted.
+  void close() {
+    asio::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->shut(); });
+  }
+
+ private:
+  void read_request() {
+    if (closed_) return;
+    parser_.emplace();
+    parser_->body_limit(static_cast<std::uint64_t>(shared_->options.max_request_bytes));
+    parser_->header_limit(shared_->options.max_header_bytes);
+    stream_.expires_after(shared_->options.read_timeout);
+    http::async_read(stream_, buffer_, *parser_,
+                     beast::bind_front_handler(&Connection::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t /*bytes*/) {
+    if (ec) {
+      // note: end_of_stream is the peer closing between requests; timeouts and socket
+      // errors leave nobody to answer; every other parser error is the peer's mistake
+      if (ec == http::error::end_of_stream ||
+          ec.category() != http::make_error_code(http::error::end_of_stream).category()) {
+        shut();
+        return;
+      }
+      if (ec == http::error::body_limit) {
+        answer_error(413, "request body too large\n");
+      } else if (ec == http::error::header_limit) {
+        answer_error(431, "request header too large\n");
+      } else {
+        answer_error(400, "bad request: " + ec.message() + "\n");
+      }
+      return;
+    }
+    http::request<http::string_body> req = parser_->release();
+
+    // note: the WebSocket upgrade (browser client) goes here, before the handler:
+    // if (beast::websocket::is_upgrade(req)) { hand stream_ and req over; return; }
+
+    const bool head = req.method() == http::verb::head;
+    HttpRequest request;
+    request.method = head ? std::string("GET") : std::string(req.method_string());
+    request.target = std::string(req.target());
+    request.body = std::move(req.body());
+
+    HttpResponse answer = call_handler(request);
+    send(std::move(answer), req.version(), req.keep_alive(), head);
+  }
+
+  HttpResponse call_handler(const HttpRequest& request) {
+    try {
+      HttpResponse answer = shared_->handler(request);
+      if (answer.status < 100 || answer.status > 599) {
+        log(Level::kError, "http handler returned a bad status",
+            {{"target", request.target}, {"status", answer.status}});
+        return plain(500, "internal server error\n");
+      }
+      return answer;
+    } catch (const std::exception& e) {
+      log(Level::kError, "http handler threw",
+          {{"method", request.method}, {"target", request.target}, {"error", e.what()}});
+    } catch (...) {
+      log(Level::kError, "http handler threw",
+          {{"method", request.method}, {"target", request.target}, {"error", "unknown"}});
+    }
+    return plain(500, "internal server error\n");
+  }
+
+  void answer_error(int status, std::string body) {
+    send(plain(status, std::move(body)), 11, /*keep_alive=*/false, /*head=*/false);
+  }
+
+  void send(HttpResponse answer, unsigned version, bool keep_alive, bool head) {
+    res_ = http::response<http::string_body>{};
+    res_.version(version);
+    res_.result(static_cast<unsigned>(answer.status));
+    res_.set(http::field::server, beast_view(kServerName));
+    res_.set(http::field::content_type,
+             beast_view(answer.content_type.empty() ? kDefaultContentType : answer.content_type));
+    for (auto& [name, value] : answer.headers) {
+      // note: a CR or LF from a handler would split the header block (response splitting)
+      if (!is_header_safe(name, value)) {
+        log(Level::kError, "http handler returned a bad header", {{"name", name}});
+        continue;
+      }
+      res_.set(name, value);
+    }
+    // 1xx, 204 and 304 carry no body (Beast refuses to frame one)
+    const unsigned code = res_.result_int();
+    if (code < 200 || code == 204 || code == 304) answer.body.clear();
+    const std::size_t body_size = answer.body.size();
+    res_.body() = std::move(answer.body);
+    res_.keep_alive(keep_alive);
+    res_.prepare_payload();
+    if (head) {
+      res_.body().clear();
+      if (code >= 200 && code != 204 && code != 304) res_.content_length(body_size);
+    }
+    const bool close_after = !res_.keep_alive();
+    stream_.expires_after(shared_->options.write_timeout);
+    http::async_write(stream_, res_,
+                      [self = shared_from_this(), close_after](beast::error_code ec, std::size_t) {
+                        self->on_write(close_after, ec);
+                      });
+  }
+
+  void on_write(bool close_after, beast::error_code ec) {
+    if (ec) {
+      shut();
+      return;
+    }
+    if (close_after) {
+      linger();
+      return;
+    }
+    read_request();
+  }
+
+  // Half-closes, then reads and discards until the peer closes or kLinger passes.
+  void linger() {
+    if (closed_) return;
+    beast::error_code ignored;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+    stream_.expires_after(kLinger);
+    drain();
+  }
+
+  void drain() {
+    stream_.async_read_some(asio::buffer(drain_buffer_),
+                            [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                              if (ec) {
+                                self->shut();
+                                return;
+                              }
+                              self->drain();
+                            });
+  }
+
+  void shut() {
+    if (closed_) return;
+    closed_ = true;
+    beast::error_code ignored;
+    stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+    stream_.close();
+  }
+
+  beast::tcp_stream stream_;
+  std::shared_ptr<const Shared> shared_;
+  beast::flat_buffer buffer_;
+  std::optional<http::request_parser<http::string_body>> parser_;
+  http::response<http::string_body> res_;  // the answer being written
+  std::array<char, 4096> drain_buffer_{};
+  bool closed_ = false;
+};
+
+}  // namespace
+
+std::string_view HttpRequest::path() const {
+  const std::string_view t = target;
+  return t.substr(0, t.find('?'));
+}
+
+std::string_view HttpRequest::query() const {
+  const std::string_view t = target;
+  const std::size_t q = t.find('?');
+  return q == std::string_view::npos ? std::string_view() : t.substr(q + 1);
+}
+
+void HttpRouter::add(std::string method, std::string path, HttpHandler handler) {
+  routes_[std::move(path)][std::move(method)] = std::move(handler);
+}
+
+HttpResponse HttpRouter::operator()(const HttpRequest& request) const {
+  const auto route = routes_.find(request.path());
+  if (route == routes_.end()) return plain(404, "not found\n");
+  const auto method = route->second.find(request.method);
+  if (method == route->second.end()) {
+    HttpResponse res = plain(405, "method not allowed\n");
+    std::string allow;
+    for (const auto& [name, handler] : route->second) {
+      if (!allow.empty()) allow += ", ";
+      allow += name;
+      if (name == "GET") allow += ", HEAD";
+    }
+    res.headers.emplace_back("Allow", std::move(allow));
+    return res;
+  }
+  return method->second(request);
+}
+
+struct HttpServer::Impl {
+  // note: declared first, destroyed last: every socket, timer and pending handler belongs to it
+  asio::io_context ioc;
+  tcp::acceptor acceptor{asio::make_strand(ioc)};
+  asio::steady_timer accept_retry{acceptor.get_executor()};
+  std::shared_ptr<const Shared> shared;
+  std::uint16_t port = 0;
+  std::vector<std::thread> threads;
+
+  std::mutex mutex;  // guards stopping and connections
+  bool stopping = false;
+  std::vector<std::weak_ptr<Connection>> connections;
+
+  std::mutex stop_mutex;  // serializes stop()
+  bool stopped = false;
+
+  explicit Impl(int io_threads) : ioc(io_threads) {}
+
+  bool is_stopping() {
+    std::lock_guard lock(mutex);
+    return stopping;
+  }
+
+  // runs on the acceptor's strand
+  void accept() {
+    acceptor.async_accept(asio::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
+      if (ec) {
+        if (ec == asio::error::operation_aborted || is_stopping()) return;
+        // note: EMFILE and friends: back off instead of spinning on a failing accept
+        log(Level::kWarn, "http accept failed", {{"error", ec.message()}});
+        accept_retry.expires_after(kAcceptRetry);
+        accept_retry.async_wait([this](beast::error_code wait_ec) {
+          if (!wait_ec && !is_stopping()) accept();
+        });
+        return;
+      }
+      // note: small answers (and, later, WebSocket frames) must not wait for Nagle + delayed ACK
+      beast::error_code ignored;
+      socket.set_option(tcp::no_delay(true), ignored);
+      auto connection = std::make_shared<Connection>(std::move(socket), shared);
+      {
+        std::lock_guard lock(mutex);
+        if (stopping) return;  // the socket closes with `connection`
+        std::erase_if(connections, [](const auto& weak) { return weak.expired(); });
+        connections.push_back(connection);
+      }
+      connection->start();
+      accept();
+    });
+  }
+};
+
+HttpServer::HttpServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+HttpServer::~HttpServer() { stop(); }
+
+std::unique_ptr<HttpServer> HttpServer::start(const std::string& bind_address, std::uint16_t port,
+                                              HttpHandler handler, std::string* error,
+                                              const HttpServerOptions& options) {
+  const auto fail = [&](const std::string& why) -> std::unique_ptr<HttpServer> {
+    if (error) *error = "http: cannot listen on " + endpoint_text(bind_address, port) + ": " + why;
+    return nullptr;
+  };
+  if (!handler) return fail("no handler");
+  if (options.io_threads < 1) return fail("io_threads must be >= 1");
+
+  auto impl = std::make_unique<Impl>(options.io_threads);
+  impl->shared = std::make_shared<const Shared>(Shared{std::move(handler), options});
+
+  // note: numeric addresses only (and "localhost"): no DNS lookup at startup
+  beast::error_code ec;
+  const asio::ip::address address = asio::ip::make_address(
+      bind_address == "localhost" ? std::string("127.0.0.1") : bind_address, ec);
+  if (ec) return fail("not an IP address");
+  const tcp::endpoint endpoint(address, port);
+
+  tcp::acceptor& acceptor = impl->acceptor;
+  acceptor.open(endpoint.protocol(), ec);
+  if (ec) return fail(ec.message());
+  // note: lets a restarted server bind while old connections sit in TIME_WAIT; on Linux it
+  // does not let two servers listen on one port
+  acceptor.set_option(asio::socket_base::reuse_address(true), ec);
+  if (ec) return fail(ec.message());
+  acceptor.bind(endpoint, ec);
+  if (ec) return fail(ec.message());
+  acceptor.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) return fail(ec.message());
+  impl->port = acceptor.local_endpoint(ec).port();
+  if (ec) return fail(ec.message());
+
+  Impl* raw = impl.get();
+  asio::dispatch(acceptor.get_executor(), [raw] { raw->accept(); });
+  for (int i = 0; i < options.io_threads; ++i) {
+    raw->threads.emplace_back([raw] { raw->ioc.run(); });
+  }
+  return std::unique_ptr<HttpServer>(new HttpServer(std::move(impl)));
+}
+
+std::uint16_t HttpServer::port() const { return impl_->port; }
+
+void HttpServer::stop() {
+  std::lock_guard stop_lock(impl_->stop_mutex);
+  if (impl_->stopped) return;
+  std::vector<std::weak_ptr<Connection>> connections;
+  {
+    std::lock_guard lock(impl_->mutex);
+    impl_->stopping = true;
+    connections.swap(impl_->connections);
+  }
+  Impl* raw = impl_.get();
+  asio::post(raw->acceptor.get_executor(), [raw] {
+    beast::error_code ignored;
+    raw->acceptor.close(ignored);
+    raw->accept_retry.cancel();
+  });
+  for (const auto& weak : connections) {
+    if (const auto connection = weak.lock()) connection->close();
+  }
+  // run() returns once the aborted operations have finished: nothing schedules more
+  for (std::thread& t : raw->threads) t.join();
+  raw->threads.clear();
+  impl_->stopped = true;
+}
+
+}  // namespace sculpt::net

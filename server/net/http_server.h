@@ -1,0 +1,131 @@
+#pragma once
+// HttpServer: the small HTTP/1.1 endpoint of sculpt-server (GET /metrics, GET /healthz now;
+// the browser client's WebSocket and static files later), on Boost.Beast.
+//
+//   HttpRouter router;
+//   router.add("GET", "/metrics", [&](const HttpRequest&) {
+//     return HttpResponse{200, std::string(telemetry::kPrometheusContentType), registry.render()};
+//   });
+//   std::string error;
+//   auto http = HttpServer::start("127.0.0.1", 8080, router, &error);
+//   if (!http) { ... error says why ... }
+//   ...
+//   http->stop();
+//
+// Connections: HTTP/1.1 keep-alive (HTTP/1.0 closes after each response unless asked),
+// requests on one connection answered in order. Each connection runs on its own strand of
+// `io_threads` threads, so one connection's requests never run concurrently, but different
+// connections' may: the handler must be thread-safe when io_threads > 1. The handler runs
+// on an io thread: it must not block (it holds up every connection on that thread) and must
+// not call stop().
+//
+// What the server answers itself, without calling the handler (and then closes):
+//   400  a malformed request (bad request line, header or chunk encoding)
+//   413  a body larger than `max_request_bytes` (Content-Length checked before reading)
+//   431  a header block larger than `max_header_bytes`
+// A handler that throws gets 500 (logged; the connection stays usable); a handler status
+// outside 100..599 becomes 500. A request that takes longer than `read_timeout` to arrive,
+// counted from the end of the previous response, idle keep-alive time included, has its
+// connection closed without an answer, so idle sockets cannot pile up.
+//
+// HEAD: the handler sees method "GET" and the server sends the headers of its answer
+// (Content-Length included) without the body.
+//
+// Later (the browser client's issue): a WebSocket upgrade is checked in the connection's
+// request step, before the handler is called; the connection then hands its stream and the
+// upgrade request to a WebSocket session (one more route kind here), and plain requests keep
+// going through HttpHandler.
+//
+// Thread-safety: start(), port() and stop() may be called from any thread but not from
+// a handler; stop() is idempotent and may race with itself.
+
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace sculpt::net {
+
+struct HttpRequest {
+  std::string method;  // "GET", "POST", ... as sent (a HEAD request arrives as "GET")
+  std::string target;  // path and query as sent: "/metrics?x=1"
+  std::string body;
+
+  // The target before '?': "/metrics".
+  std::string_view path() const;
+  // The target after '?' (empty when there is none): "x=1".
+  std::string_view query() const;
+};
+
+struct HttpResponse {
+  int status = 200;
+  std::string content_type;  // empty: "text/plain; charset=utf-8"
+  std::string body;
+  // More headers, e.g. {"Cache-Control", "no-store"}; Content-Length, Content-Type, Server
+  // and Connection are the server's. A header whose name is not a token or whose value holds
+  // CR, LF or NUL is dropped (and logged): no response splitting.
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+using HttpHandler = std::function<HttpResponse(const HttpRequest&)>;
+
+// Routes by exact path and method: 404 for an unknown path, 405 (with an Allow header) for a
+// known path and another method. A HEAD request matches the GET route. Add every route
+// before the router is handed to a server; after that operator() is thread-safe. Copyable,
+// so it converts to an HttpHandler.
+class HttpRouter {
+ public:
+  // Replaces any handler of the same method and path. `method` is upper case ("GET").
+  void add(std::string method, std::string path, HttpHandler handler);
+
+  HttpResponse operator()(const HttpRequest& request) const;
+
+ private:
+  std::map<std::string, std::map<std::string, HttpHandler>, std::less<>> routes_;  // path -> method
+};
+
+struct HttpServerOptions {
+  int io_threads = 1;                               // >= 1
+  std::size_t max_request_bytes = 1 << 20;          // body limit (1 MiB); larger -> 413
+  std::uint32_t max_header_bytes = 16 << 10;        // request line + headers; larger -> 431
+  std::chrono::milliseconds read_timeout{30'000};   // a whole request, idle time included
+  std::chrono::milliseconds write_timeout{30'000};  // a whole response
+};
+
+class HttpServer {
+ public:
+  // Binds `bind_address` (a numeric IPv4 or IPv6 address: "127.0.0.1", "0.0.0.0", "::";
+  // or "localhost", meaning 127.0.0.1; no DNS lookup) on
+  // `port` (0: any free port; see port()) and starts serving with `handler` on its own io
+  // threads. On failure (bad address, port in use, no permission) returns null and, if
+  // `error` is not null, sets *error to one line naming the address and the reason.
+  static std::unique_ptr<HttpServer> start(const std::string& bind_address, std::uint16_t port,
+                                           HttpHandler handler, std::string* error,
+                                           const HttpServerOptions& options = {});
+
+  // Stops and joins (see stop()).
+  ~HttpServer();
+  HttpServer(const HttpServer&) = delete;
+  HttpServer& operator=(const HttpServer&) = delete;
+
+  // The port actually bound.
+  std::uint16_t port() const;
+
+  // Stops accepting, closes every connection (a request whose handler is running finishes
+  // first; its answer is dropped) and joins the io threads. Idempotent. Returns promptly
+  // unless a handler is blocked.
+  void stop();
+
+ private:
+  struct Impl;
+  explicit HttpServer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace sculpt::net

@@ -1,0 +1,41 @@
+#pragma once
+// SculptServer: the whole service of `sculpt-server serve` in one object: the session
+// registry (restored from the data dir), the gRPC service on one port and the HTTP endpoint
+// (/metrics in the Prometheus text format, /healthz) on another.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "session/registry.h"
+
+namespace sculpt::net {
+
+struct ServeOptions {
+  std::string bind_address = "127.0.0.1";
+  std::uint16_t grpc_port = 50051;  // 0: any free port
+  std::uint16_t http_port = 8080;   // 0: any free port
+  session::RegistryOptions registry;
+};
+
+class SculptServer {
+ public:
+  // Restores the sessions, then listens. Null with *error set on failure (store, ports).
+  static std::unique_ptr<SculptServer> start(const ServeOptions& options, std::string* error);
+  ~SculptServer();
+
+  std::uint16_t grpc_port() const;
+  std::uint16_t http_port() const;
+
+  // SIGTERM: refuse new work, flush and checkpoint every session, end every stream with
+  // UNAVAILABLE, then stop both listeners. Idempotent.
+  void shutdown();
+
+  struct Impl;
+
+ private:
+  explicit SculptServer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace sculpt::net

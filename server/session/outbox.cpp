@@ -1,0 +1,191 @@
+#include "session/outbox.h"
+
+namespace sculpt::session {
+
+void Outbox::push_joined(const v1::Joined& joined) {
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return;
+    joined_ = joined;
+    has_joined_ = true;
+  }
+  wake();
+}
+
+void Outbox::push_snapshot(std::shared_ptr<const v1::Snapshot> snapshot) {
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return;
+    snapshot_ = std::move(snapshot);
+    updates_.clear();
+    removed_.clear();
+    has_delta_ = false;
+  }
+  wake();
+}
+
+void Outbox::push_changes(std::uint64_t seq, const std::vector<EncodedChunk>& updates,
+                          const std::vector<std::uint32_t>& removed,
+                          const std::vector<std::uint64_t>& own_dabs) {
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return;
+    for (const EncodedChunk& c : updates) {
+      updates_[c.id] = c;
+      removed_.erase(c.id);
+    }
+    for (std::uint32_t id : removed) {
+      updates_.erase(id);
+      removed_.insert(id);
+    }
+    for (std::uint64_t d : own_dabs) dabs_.push_back(d);
+    while (dabs_.size() > limits_.max_dabs) {
+      dabs_.pop_front();
+      ++dropped_;
+    }
+    delta_seq_ = std::max(delta_seq_, seq);
+    has_delta_ = true;
+  }
+  wake();
+}
+
+void Outbox::push_ack(std::uint64_t seq, std::uint64_t client_seq) {
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return;
+    v1::Ack& ack = acks_.emplace_back();
+    ack.set_seq(seq);
+    ack.set_client_seq(client_seq);
+    while (acks_.size() > limits_.max_acks) {
+      acks_.pop_front();
+      ++dropped_;
+    }
+  }
+  wake();
+}
+
+void Outbox::push_error(int grpc_code, const std::string& message, std::uint64_t client_seq) {
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return;
+    v1::EventError& e = errors_.emplace_back();
+    e.set_code(grpc_code);
+    e.set_message(message);
+    e.set_client_seq(client_seq);
+    while (errors_.size() > limits_.max_errors) {
+      errors_.pop_front();
+      ++dropped_;
+    }
+  }
+  wake();
+}
+
+void Outbox::push_presence(std::shared_ptr<const v1::Presence> presence) {
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return;
+    presence_ = std::move(presence);
+  }
+  wake();
+}
+
+void Outbox::close(int grpc_code, std::string message) {
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return;
+    closed_ = true;
+    close_code_ = grpc_code;
+    close_message_ = std::move(message);
+  }
+  wake();
+}
+
+void Outbox::set_wake(std::function<void()> wake) {
+  {
+    std::lock_guard lock(wake_mutex_);
+    wake_ = std::move(wake);
+  }
+  this->wake();  // whatever was pushed before the connection was ready
+}
+
+void Outbox::clear_wake() {
+  std::lock_guard lock(wake_mutex_);
+  wake_ = nullptr;
+}
+
+void Outbox::wake() {
+  std::lock_guard lock(wake_mutex_);
+  if (wake_) wake_();
+}
+
+bool Outbox::empty_locked() const {
+  return !has_joined_ && !snapshot_ && !has_delta_ && acks_.empty() && errors_.empty() &&
+         !presence_;
+}
+
+bool Outbox::take(std::vector<v1::ServerMessage>& out) {
+  std::lock_guard lock(mutex_);
+  if (empty_locked()) return false;
+  if (has_joined_) {
+    *out.emplace_back().mutable_joined() = joined_;
+    has_joined_ = false;
+  }
+  if (snapshot_) {
+    *out.emplace_back().mutable_snapshot() = *snapshot_;
+    snapshot_.reset();
+  }
+  if (has_delta_) {
+    v1::Delta* d = out.emplace_back().mutable_delta();
+    d->set_seq(delta_seq_);
+    for (const auto& [id, c] : updates_) {
+      v1::ChunkUpdate* u = d->add_updates();
+      u->set_chunk_id(c.id);
+      u->set_version(c.version);
+      u->set_draco(*c.draco);
+    }
+    for (std::uint32_t id : removed_) d->add_removed_chunks(id);
+    for (std::uint64_t dab : dabs_) d->add_dabs(dab);
+    updates_.clear();
+    removed_.clear();
+    dabs_.clear();
+    has_delta_ = false;
+  }
+  for (v1::Ack& a : acks_) *out.emplace_back().mutable_ack() = std::move(a);
+  acks_.clear();
+  for (v1::EventError& e : errors_) *out.emplace_back().mutable_error() = std::move(e);
+  errors_.clear();
+  if (presence_) {
+    *out.emplace_back().mutable_presence() = *presence_;
+    presence_.reset();
+  }
+  return true;
+}
+
+bool Outbox::finished(int* grpc_code, std::string* message) const {
+  std::lock_guard lock(mutex_);
+  if (!closed_ || !empty_locked()) return false;
+  if (grpc_code) *grpc_code = close_code_;
+  if (message) *message = close_message_;
+  return true;
+}
+
+bool Outbox::closed() const {
+  std::lock_guard lock(mutex_);
+  return closed_;
+}
+
+std::size_t Outbox::pending_chunk_bytes() const {
+  std::lock_guard lock(mutex_);
+  std::size_t bytes = 0;
+  for (const auto& [id, c] : updates_) bytes += c.draco->size();
+  if (snapshot_)
+    for (const v1::ChunkUpdate& u : snapshot_->chunks()) bytes += u.draco().size();
+  return bytes;
+}
+
+std::uint64_t Outbox::dropped() const {
+  std::lock_guard lock(mutex_);
+  return dropped_;
+}
+
+}  // namespace sculpt::session

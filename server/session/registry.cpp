@@ -1,0 +1,214 @@
+#include "session/registry.h"
+
+#include <chrono>
+#include <future>
+#include <random>
+
+#include "codec/mesh_codec.h"
+#include "engine/mesh/mesh_io.h"
+#include "replay/base_mesh.h"
+#include "telemetry/log.h"
+
+namespace sculpt::session {
+namespace {
+
+using telemetry::Level;
+using telemetry::log;
+
+std::size_t pool_threads(std::size_t requested) {
+  if (requested > 0) return requested;
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
+// 16 characters of [A-Za-z0-9]: 95 bits, unguessable enough to share as a link.
+std::string new_session_id() {
+  static constexpr char kAlphabet[] =
+      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789";
+  thread_local std::mt19937_64 rng{std::random_device{}()};
+  std::uniform_int_distribution<int> pick(0, 61);
+  std::string id(16, 'x');
+  for (char& c : id) c = kAlphabet[pick(rng)];
+  return id;
+}
+
+}  // namespace
+
+SessionRegistry::SessionRegistry(const RegistryOptions& options, telemetry::Registry* metrics)
+    : options_(options),
+      metrics_(metrics ? std::make_unique<SessionMetrics>(*metrics) : nullptr),
+      pool_(pool_threads(options.threads)) {
+  if (metrics) {
+    metrics->gauge_fn("sculpt_sessions", "Live sessions",
+                      [this] { return static_cast<double>(size()); });
+  }
+}
+
+std::unique_ptr<SessionRegistry> SessionRegistry::open(const RegistryOptions& options,
+                                                       telemetry::Registry* metrics,
+                                                       std::string* error) {
+  std::unique_ptr<SessionRegistry> r(new SessionRegistry(options, metrics));
+  r->store_ = store::SessionStore::open(options.data_dir, error);
+  if (!r->store_) return nullptr;
+  std::vector<store::SessionInfo> stored;
+  if (store::Status s = r->store_->list_sessions(&stored); !s) {
+    if (error) *error = s.message();
+    return nullptr;
+  }
+  for (const store::SessionInfo& info : stored) {
+    if (info.closed) continue;
+    std::shared_ptr<Session> session;
+    if (engine::Status s = Session::restore(info.id, *r->store_, r->pool_, options.session,
+                                            r->metrics_.get(), &session);
+        !s) {
+      if (error) *error = "cannot restore session " + info.id + ": " + s.message();
+      return nullptr;
+    }
+    r->sessions_[info.id] = std::move(session);
+  }
+  r->ticker_ = std::thread([raw = r.get()] { raw->run_ticker(); });
+  return r;
+}
+
+SessionRegistry::~SessionRegistry() {
+  shutdown();
+  if (ticker_.joinable()) ticker_.join();
+}
+
+engine::Status SessionRegistry::build_base(const v1::BaseMesh& base, engine::TriMesh& out) const {
+  const std::size_t max_faces = options_.session.max_faces;
+  engine::MeshLimits limits;
+  limits.max_faces = max_faces;
+  limits.max_file_bytes = options_.max_upload_bytes;
+  switch (base.source_case()) {
+    case v1::BaseMesh::kPrimitive:
+      return replay::build_primitive_mesh(base.primitive(), max_faces, out);
+    case v1::BaseMesh::kUpload: {
+      const v1::UploadedMesh& up = base.upload();
+      if (up.data().size() > options_.max_upload_bytes)
+        return engine::resource_exhausted("upload of " + std::to_string(up.data().size()) +
+                                          " bytes is above the limit of " +
+                                          std::to_string(options_.max_upload_bytes));
+      switch (up.format()) {
+        case v1::UploadedMesh::FORMAT_OBJ:
+          return engine::read_mesh_data(up.data(), engine::MeshFormat::kObj, "upload", out, limits);
+        case v1::UploadedMesh::FORMAT_PLY:
+          return engine::read_mesh_data(up.data(), engine::MeshFormat::kPly, "upload", out, limits);
+        case v1::UploadedMesh::FORMAT_DRACO: {
+          std::vector<float> positions;
+          std::vector<std::uint32_t> indices;
+          std::string error;
+          if (!codec::decode_mesh(up.data(), positions, indices, max_faces, &error))
+            return engine::invalid_argument("upload: " + error);
+          return engine::build_mesh(positions, indices, "upload", out, limits);
+        }
+        default:
+          return engine::invalid_argument("upload format must be OBJ, PLY or DRACO, got " +
+                                          std::to_string(up.format()));
+      }
+    }
+    case v1::BaseMesh::SOURCE_NOT_SET:
+      break;
+  }
+  return engine::invalid_argument("base must be a primitive spec or an upload");
+}
+
+engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
+                                       v1::SessionInfo* out) {
+  if (stopping_) return engine::unavailable("server shutting down");
+  if (request.name().empty() || request.name().size() > options_.max_name_bytes)
+    return engine::invalid_argument("session name must be 1.." +
+                                    std::to_string(options_.max_name_bytes) + " bytes, got " +
+                                    std::to_string(request.name().size()));
+  if (size() >= options_.max_sessions)
+    return engine::resource_exhausted("the server holds its maximum of " +
+                                      std::to_string(options_.max_sessions) + " sessions");
+  engine::TriMesh base;
+  if (engine::Status s = build_base(request.base(), base); !s) return s;
+  std::shared_ptr<Session> session;
+  const std::string id = new_session_id();
+  if (engine::Status s = Session::create(id, request.name(), std::move(base), *store_, pool_,
+                                         options_.session, metrics_.get(), &session);
+      !s)
+    return s;
+  {
+    std::lock_guard lock(mutex_);
+    if (sessions_.size() >= options_.max_sessions) {
+      store_->delete_session(id);
+      return engine::resource_exhausted("the server holds its maximum of " +
+                                        std::to_string(options_.max_sessions) + " sessions");
+    }
+    sessions_[id] = session;
+  }
+  const SessionSummary s = session->summary();
+  out->set_session_id(s.id);
+  out->set_name(s.name);
+  out->set_created_at_ms(s.created_at_ms);
+  out->set_seq(s.seq);
+  out->set_faces(s.faces);
+  out->set_participants(s.participants);
+  log(Level::kInfo, "session created", {{"session", id}, {"faces", s.faces}});
+  return engine::Status::ok();
+}
+
+std::shared_ptr<Session> SessionRegistry::find(const std::string& id) const {
+  std::lock_guard lock(mutex_);
+  const auto it = sessions_.find(id);
+  return it == sessions_.end() ? nullptr : it->second;
+}
+
+std::vector<SessionSummary> SessionRegistry::list() const {
+  std::lock_guard lock(mutex_);
+  std::vector<SessionSummary> all;
+  for (const auto& [id, s] : sessions_) all.push_back(s->summary());
+  std::sort(all.begin(), all.end(), [](const SessionSummary& a, const SessionSummary& b) {
+    return a.created_at_ms != b.created_at_ms ? a.created_at_ms < b.created_at_ms : a.id < b.id;
+  });
+  return all;
+}
+
+std::size_t SessionRegistry::size() const {
+  std::lock_guard lock(mutex_);
+  return sessions_.size();
+}
+
+void SessionRegistry::run_ticker() {
+  const auto period = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(1.0 / std::max(options_.tick_hz, 1.0)));
+  auto next = Clock::now() + period;
+  std::unique_lock lock(ticker_mutex_);
+  while (!stopping_) {
+    ticker_wake_.wait_until(lock, next, [&] { return stopping_.load(); });
+    if (stopping_) break;
+    next += period;
+    if (next < Clock::now()) next = Clock::now() + period;  // fell behind: do not burst
+    std::vector<std::shared_ptr<Session>> all;
+    {
+      std::lock_guard sessions_lock(mutex_);
+      for (const auto& [id, s] : sessions_) all.push_back(s);
+    }
+    for (const auto& s : all) s->tick();
+  }
+}
+
+void SessionRegistry::shutdown() {
+  if (stopping_.exchange(true)) return;
+  {
+    std::lock_guard lock(ticker_mutex_);
+  }
+  ticker_wake_.notify_all();
+  std::vector<std::shared_ptr<Session>> all;
+  {
+    std::lock_guard lock(mutex_);
+    for (const auto& [id, s] : sessions_) all.push_back(s);
+  }
+  std::vector<std::future<void>> done;
+  for (const auto& s : all) {
+    auto promise = std::make_shared<std::promise<void>>();
+    done.push_back(promise->get_future());
+    s->shutdown([promise] { promise->set_value(); });
+  }
+  for (auto& f : done) f.wait();
+  log(Level::kInfo, "sessions flushed", {{"sessions", all.size()}});
+}
+
+}  // namespace sculpt::session

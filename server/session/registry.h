@@ -1,0 +1,74 @@
+#pragma once
+// SessionRegistry: every live session of the server, the store they persist to, the
+// thread pool their strands run on, and the ticker that flushes them (DESIGN.md, "Layout":
+// session/). net/ calls it; it never calls net/.
+
+#include <atomic>
+#include <condition_variable>
+#include <cstddef>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "engine/errors.h"
+#include "session/session.h"
+#include "session/session_metrics.h"
+#include "session/thread_pool.h"
+#include "sculpt/v1/sculpt.pb.h"
+#include "store/session_store.h"
+#include "telemetry/metrics.h"
+
+namespace sculpt::session {
+
+struct RegistryOptions {
+  std::string data_dir = "sculpt-data";
+  std::size_t threads = 0;            // 0: one per core
+  double tick_hz = 60.0;              // flushes per second per session
+  std::size_t max_sessions = 64;
+  std::size_t max_upload_bytes = std::size_t{64} << 20;
+  std::size_t max_name_bytes = 256;
+  SessionOptions session;
+};
+
+class SessionRegistry {
+ public:
+  // Opens the store in options.data_dir and restores every open session in it. Null with
+  // *error set when the store cannot be opened or a session cannot be restored.
+  static std::unique_ptr<SessionRegistry> open(const RegistryOptions& options,
+                                               telemetry::Registry* metrics, std::string* error);
+  ~SessionRegistry();  // shutdown() if not done
+
+  // CreateSession: validates the name and base (a primitive spec, or an upload within the
+  // size and face limits), builds the mesh and stores it. Changes nothing on error.
+  engine::Status create(const v1::CreateSessionRequest& request, v1::SessionInfo* out);
+  std::shared_ptr<Session> find(const std::string& id) const;
+  std::vector<SessionSummary> list() const;
+  std::size_t size() const;
+  bool accepting() const { return !stopping_; }
+
+  // Flushes and checkpoints every session and closes every stream with UNAVAILABLE;
+  // returns when every session has done so. Further calls do nothing.
+  void shutdown();
+
+ private:
+  explicit SessionRegistry(const RegistryOptions& options, telemetry::Registry* metrics);
+  void run_ticker();
+  engine::Status build_base(const v1::BaseMesh& base, engine::TriMesh& out) const;
+
+  const RegistryOptions options_;
+  std::unique_ptr<SessionMetrics> metrics_;
+  std::unique_ptr<store::SessionStore> store_;
+  ThreadPool pool_;
+  mutable std::mutex mutex_;
+  std::map<std::string, std::shared_ptr<Session>> sessions_;
+  std::atomic<bool> stopping_{false};
+  std::mutex ticker_mutex_;
+  std::condition_variable ticker_wake_;
+  std::thread ticker_;
+};
+
+}  // namespace sculpt::session

@@ -1,0 +1,744 @@
+#include "session/session.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "codec/mesh_codec.h"
+#include "engine/mesh/mesh_io.h"
+#include "replay/stroke_file.h"
+#include "telemetry/log.h"
+
+namespace sculpt::session {
+namespace {
+
+using telemetry::Level;
+using telemetry::log;
+
+constexpr std::size_t kMaxRemovalsKept = 4096;  // older removals: a resume gets a snapshot
+
+std::int64_t now_ms() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+double seconds_since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+bool finite(const v1::Vec3& v) {
+  return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z());
+}
+
+constexpr const char* kBaseKind = "mesh";  // the base is stored as exact mesh bytes
+
+}  // namespace
+
+int grpc_code(engine::ErrorCode code) {
+  switch (code) {
+    case engine::ErrorCode::kOk:
+      return 0;
+    case engine::ErrorCode::kInvalidArgument:
+      return 3;
+    case engine::ErrorCode::kNotFound:
+      return 5;
+    case engine::ErrorCode::kResourceExhausted:
+      return 8;
+    case engine::ErrorCode::kFailedPrecondition:
+      return 9;
+    case engine::ErrorCode::kInternal:
+      return 13;
+    case engine::ErrorCode::kUnavailable:
+      return 14;
+  }
+  return 2;  // UNKNOWN
+}
+
+// --- Participant ------------------------------------------------------------------------
+
+Participant::Participant(std::uint32_t id, std::string display_name, bool viewer,
+                         double events_per_second)
+    : id_(id),
+      display_name_(std::move(display_name)),
+      viewer_(viewer),
+      rate_(events_per_second),
+      tokens_(events_per_second),
+      last_refill_(Clock::now()) {}
+
+bool Participant::take_token(Clock::time_point now) {
+  const double elapsed = std::chrono::duration<double>(now - last_refill_).count();
+  last_refill_ = now;
+  tokens_ = std::min(rate_, tokens_ + elapsed * rate_);
+  if (tokens_ < 1.0) return false;
+  tokens_ -= 1.0;
+  return true;
+}
+
+// --- construction -------------------------------------------------------------------------
+
+Session::Session(std::string id, std::string name, std::int64_t created_at_ms,
+                 store::SessionStore& store, ThreadPool& pool, const SessionOptions& options,
+                 SessionMetrics* metrics)
+    : id_(std::move(id)),
+      name_(std::move(name)),
+      created_at_ms_(created_at_ms),
+      store_(store),
+      options_(options),
+      metrics_(metrics),
+      strand_(Strand::create(pool)) {
+  summary_.id = id_;
+  summary_.name = name_;
+  summary_.created_at_ms = created_at_ms_;
+}
+
+Session::~Session() = default;
+
+namespace {
+
+engine::SculptorOptions sculptor_options(const SessionOptions& o) {
+  engine::SculptorOptions s;
+  s.max_faces = o.max_faces;
+  return s;
+}
+
+engine::Status from_store(const store::Status& s) {
+  switch (s.code()) {
+    case store::StoreCode::kOk:
+      return engine::Status::ok();
+    case store::StoreCode::kInvalidArgument:
+      return engine::invalid_argument(s.message());
+    case store::StoreCode::kNotFound:
+      return engine::not_found(s.message());
+    case store::StoreCode::kResourceExhausted:
+      return engine::resource_exhausted(s.message());
+    case store::StoreCode::kAlreadyExists:
+    case store::StoreCode::kFailedPrecondition:
+    case store::StoreCode::kInternal:
+      break;
+  }
+  return engine::internal_error(s.message());
+}
+
+// The mesh a session continues on: rebuilt from the bytes it stored, so that a restart
+// from those bytes gives the same AdaptiveMesh, handle for handle.
+engine::Status mesh_from_bytes(std::string_view bytes, std::size_t max_faces,
+                               std::optional<engine::Sculptor>& out, const SessionOptions& o) {
+  engine::TriMesh mesh;
+  engine::MeshLimits limits;
+  limits.max_faces = std::max<std::size_t>(max_faces, 1);
+  if (engine::Status s = engine::decode_mesh_snapshot(bytes, mesh, limits); !s) return s;
+  out.emplace(engine::AdaptiveMesh(std::move(mesh)), sculptor_options(o));
+  return engine::Status::ok();
+}
+
+codec::QuantizationGrid grid_for(const engine::AdaptiveMesh& mesh, const SessionOptions& o) {
+  const engine::Aabb box = mesh.chunks().bounds();
+  const float lo[3] = {box.min[0], box.min[1], box.min[2]};
+  const float hi[3] = {box.max[0], box.max[1], box.max[2]};
+  return codec::grid_for_bounds(lo, hi, 2.0f, 1e-3f, o.position_bits, o.normal_bits);
+}
+
+}  // namespace
+
+engine::Status Session::create(const std::string& id, const std::string& name,
+                               engine::TriMesh base, store::SessionStore& store, ThreadPool& pool,
+                               const SessionOptions& options, SessionMetrics* metrics,
+                               std::shared_ptr<Session>* out) {
+  const std::string bytes = engine::encode_mesh_snapshot(base);
+  if (store::Status s = store.create_session(id, name, kBaseKind, bytes); !s) return from_store(s);
+  std::shared_ptr<Session> session(
+      new Session(id, name, now_ms(), store, pool, options, metrics));
+  if (engine::Status s = session->load_from_store(); !s) {
+    store.delete_session(id);
+    return s;
+  }
+  *out = std::move(session);
+  return engine::Status::ok();
+}
+
+engine::Status Session::restore(const std::string& id, store::SessionStore& store,
+                                ThreadPool& pool, const SessionOptions& options,
+                                SessionMetrics* metrics, std::shared_ptr<Session>* out) {
+  store::StoredSession stored;
+  if (store::Status s = store.load_session(id, &stored); !s) return from_store(s);
+  std::shared_ptr<Session> session(new Session(id, stored.info.name, stored.info.created_at_ms,
+                                               store, pool, options, metrics));
+  if (engine::Status s = session->load_from_store(); !s) return s;
+  *out = std::move(session);
+  return engine::Status::ok();
+}
+
+// Newest loadable checkpoint (else the base), then the log after it, then the ends of the
+// strokes the log leaves open. Runs before the session is shared, or on its strand.
+engine::Status Session::load_from_store() {
+  const auto started = Clock::now();
+  store::StoredSession stored;
+  if (store::Status s = store_.load_session(id_, &stored); !s) return from_store(s);
+  if (stored.base_kind != kBaseKind)
+    return engine::internal_error("session " + id_ + " has an unknown base kind '" +
+                                  stored.base_kind + "'");
+  std::uint64_t from_seq = 0;
+  std::optional<engine::Sculptor> sculptor;
+  std::int64_t max_seq = INT64_MAX;
+  for (int attempt = 0; attempt < store::kSnapshotsKept && !sculptor; ++attempt) {
+    std::optional<store::Snapshot> snap;
+    if (store::Status s = store_.latest_snapshot(id_, &snap, max_seq); !s) return from_store(s);
+    if (!snap) break;
+    if (engine::Status s = mesh_from_bytes(snap->payload, SIZE_MAX, sculptor, options_); !s) {
+      log(Level::kWarn, "checkpoint unreadable, trying an older one",
+          {{"session", id_}, {"seq", snap->seq}, {"error", s.message()}});
+      max_seq = snap->seq - 1;
+      continue;
+    }
+    from_seq = static_cast<std::uint64_t>(snap->seq);
+  }
+  if (!sculptor) {
+    if (engine::Status s = mesh_from_bytes(stored.base, SIZE_MAX, sculptor, options_); !s)
+      return engine::internal_error("session " + id_ + ": base unreadable: " + s.message());
+  }
+  sculptor_ = std::move(sculptor);
+  checkpoint_seq_ = from_seq;
+  seq_ = from_seq;
+
+  std::uint32_t max_key = 0;
+  std::size_t replayed = 0;
+  engine::Status failed;
+  const store::Status read = store_.read_events(
+      id_, static_cast<std::int64_t>(from_seq), [&](std::int64_t seq, std::string_view payload) {
+        v1::LoggedEvent logged;
+        if (!logged.ParseFromArray(payload.data(), static_cast<int>(payload.size()))) {
+          failed = engine::internal_error("event " + std::to_string(seq) + " is unreadable");
+          return false;
+        }
+        // note: every logged event was applied once; it applies again the same way
+        if (engine::Status s = apply_event(logged.participant_id(), logged.event()); !s)
+          log(Level::kWarn, "logged event no longer applies",
+              {{"session", id_}, {"seq", seq}, {"error", s.message()}});
+        max_key = std::max(max_key, logged.participant_id());
+        seq_ = static_cast<std::uint64_t>(seq);
+        ++replayed;
+        return true;
+      });
+  if (!read) return from_store(read);
+  if (!failed) return failed;
+  next_participant_id_ = max_key + 1;
+
+  // strokes whose participants are gone: end them, as leave() would have
+  for (engine::StrokeKey key : sculptor_->open_strokes()) {
+    end_stroke_of(static_cast<std::uint32_t>(key));
+  }
+  if (!pending_log_.empty()) {
+    if (store::Status s = store_.append_events(id_, static_cast<std::int64_t>(seq_ - pending_log_.size() + 1), pending_log_); !s)
+      return from_store(s);
+    pending_log_.clear();
+  }
+  pending_acks_.clear();
+  pending_dab_arrivals_.clear();
+  published_seq_ = seq_;
+  sculptor_->mesh().drain_dirty();
+  grid_ = grid_for(sculptor_->mesh(), options_);
+  reencode_all();
+  update_summary();
+  if (replayed > 0 || from_seq > 0)
+    log(Level::kInfo, "session restored",
+        {{"session", id_}, {"checkpoint_seq", from_seq}, {"replayed", replayed},
+         {"seq", seq_}, {"faces", sculptor_->mesh().n_live_faces()},
+         {"ms", seconds_since(started) * 1e3}});
+  return engine::Status::ok();
+}
+
+// --- public API ---------------------------------------------------------------------------
+
+SessionSummary Session::summary() const {
+  std::lock_guard lock(summary_mutex_);
+  return summary_;
+}
+
+std::shared_ptr<Participant> Session::join(const std::string& display_name,
+                                           std::uint64_t resume_after_seq, bool viewer) {
+  if (closing_) return nullptr;
+  const std::uint32_t id = viewer ? 0 : next_participant_id_++;
+  auto p = std::make_shared<Participant>(id, display_name, viewer, options_.max_events_per_second);
+  if (metrics_) metrics_->participants.inc();
+  strand_->post([self = shared_from_this(), p, resume_after_seq] {
+    self->welcome(p, resume_after_seq);
+  });
+  return p;
+}
+
+void Session::leave(const std::shared_ptr<Participant>& participant) {
+  if (metrics_) metrics_->participants.dec();
+  strand_->post([self = shared_from_this(), participant] {
+    if (participant->viewer()) {
+      std::erase(self->viewers_, participant);
+    } else {
+      if (self->sculptor_->in_stroke(participant->id())) self->end_stroke_of(participant->id());
+      self->participants_.erase(participant->id());
+      self->presence_dirty_ = true;
+      self->work_pending_ = true;
+    }
+    participant->outbox().close(0, "left");
+    self->update_summary();
+  });
+}
+
+void Session::submit(const std::shared_ptr<Participant>& participant,
+                     const v1::ClientMessage& message) {
+  const Clock::time_point arrival = Clock::now();
+  if (!participant->take_token(arrival)) {
+    if (metrics_) metrics_->events_refused.inc();
+    participant->outbox().push_error(
+        grpc_code(engine::ErrorCode::kResourceExhausted),
+        "more than " + std::to_string(static_cast<long long>(options_.max_events_per_second)) +
+            " messages per second; this one was dropped",
+        message.client_seq());
+    return;
+  }
+  strand_->post([self = shared_from_this(), participant, message, arrival] {
+    self->handle(participant, message, arrival);
+  });
+}
+
+void Session::tick() {
+  if (!work_pending_ || tick_posted_.exchange(true)) return;
+  strand_->post([self = shared_from_this()] {
+    self->tick_posted_ = false;
+    self->flush();
+  });
+}
+
+void Session::describe(std::function<void(v1::SessionInfo)> done) {
+  strand_->post([self = shared_from_this(), done = std::move(done)] {
+    self->flush();
+    v1::SessionInfo info;
+    const SessionSummary s = self->summary();
+    info.set_session_id(s.id);
+    info.set_name(s.name);
+    info.set_created_at_ms(s.created_at_ms);
+    info.set_seq(self->published_seq_);
+    info.set_faces(static_cast<std::uint32_t>(self->sculptor_->mesh().n_live_faces()));
+    info.set_participants(static_cast<std::uint32_t>(self->participants_.size()));
+    info.set_mesh_fingerprint(self->sculptor_->mesh().fingerprint());
+    info.set_mirror_checksum(self->mirror_checksum());
+    done(std::move(info));
+  });
+}
+
+void Session::export_mesh(v1::UploadedMesh::Format format,
+                          std::function<void(engine::Status, v1::ExportResponse)> done) {
+  strand_->post([self = shared_from_this(), format, done = std::move(done)] {
+    self->flush();
+    v1::ExportResponse response;
+    response.set_seq(self->published_seq_);
+    const engine::TriMesh mesh = self->sculptor_->mesh().export_mesh();
+    std::string bytes;
+    engine::Status status;
+    switch (format) {
+      case v1::UploadedMesh::FORMAT_OBJ:
+        status = engine::write_mesh_data(mesh, engine::MeshFormat::kObj, bytes);
+        break;
+      case v1::UploadedMesh::FORMAT_PLY:
+        status = engine::write_mesh_data(mesh, engine::MeshFormat::kPly, bytes);
+        break;
+      case v1::UploadedMesh::FORMAT_DRACO: {
+        std::vector<float> positions;
+        std::vector<std::uint32_t> indices;
+        positions.reserve(mesh.n_vertices() * 3);
+        for (auto v : mesh.vertices())
+          for (int k = 0; k < 3; ++k) positions.push_back(mesh.point(v)[k]);
+        indices.reserve(mesh.n_faces() * 3);
+        for (auto f : mesh.faces())
+          for (auto v : engine::face_vertices(mesh, f))
+            indices.push_back(static_cast<std::uint32_t>(v.idx()));
+        std::string error;
+        if (!codec::encode_mesh(positions, indices, self->options_.position_bits, bytes, &error))
+          status = engine::internal_error("draco export failed: " + error);
+        break;
+      }
+      default:
+        status = engine::invalid_argument("unknown export format " + std::to_string(format));
+    }
+    if (status) response.set_data(std::move(bytes));
+    done(std::move(status), std::move(response));
+  });
+}
+
+void Session::shutdown(std::function<void()> done) {
+  closing_ = true;
+  strand_->post([self = shared_from_this(), done = std::move(done)] {
+    self->flush();
+    self->shut_down_ = true;
+    for (const auto& p : self->recipients())
+      p->outbox().close(grpc_code(engine::ErrorCode::kUnavailable), "server shutting down");
+    done();
+  });
+}
+
+// --- the strand ---------------------------------------------------------------------------
+
+std::vector<std::shared_ptr<Participant>> Session::recipients() const {
+  std::vector<std::shared_ptr<Participant>> all;
+  all.reserve(participants_.size() + viewers_.size());
+  for (const auto& [id, p] : participants_) all.push_back(p);
+  all.insert(all.end(), viewers_.begin(), viewers_.end());
+  return all;
+}
+
+void Session::welcome(const std::shared_ptr<Participant>& p, std::uint64_t resume_after_seq) {
+  if (shut_down_) {
+    p->outbox().close(grpc_code(engine::ErrorCode::kUnavailable), "server shutting down");
+    return;
+  }
+  flush();  // the newcomer starts from the published state, with nothing in flight
+  if (p->viewer()) {
+    viewers_.push_back(p);
+  } else {
+    participants_[p->id()] = p;
+    presence_dirty_ = true;
+  }
+  update_summary();
+  v1::Joined joined;
+  joined.set_participant_id(p->id());
+  v1::SessionInfo* info = joined.mutable_session();
+  const SessionSummary s = summary();
+  info->set_session_id(s.id);
+  info->set_name(s.name);
+  info->set_created_at_ms(s.created_at_ms);
+  info->set_seq(published_seq_);
+  info->set_faces(s.faces);
+  info->set_participants(s.participants);
+  p->outbox().push_joined(joined);
+
+  if (resume_after_seq > 0 && resume_after_seq >= resume_floor_ &&
+      resume_after_seq <= published_seq_) {
+    std::vector<EncodedChunk> updates;
+    for (const auto& [id, c] : chunks_)
+      if (c.changed_seq > resume_after_seq)
+        updates.push_back({static_cast<std::uint32_t>(id), c.version, c.draco});
+    std::vector<std::uint32_t> removed;
+    for (const auto& [seq, id] : removals_)
+      if (seq > resume_after_seq && !chunks_.count(id)) removed.push_back(static_cast<std::uint32_t>(id));
+    p->outbox().push_changes(published_seq_, updates, removed, {});
+  } else {
+    p->outbox().push_snapshot(make_snapshot());
+    if (metrics_) metrics_->snapshots_sent.inc();
+  }
+  send_presence();
+}
+
+void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMessage& message,
+                     Clock::time_point arrival) {
+  if (shut_down_) {
+    p->outbox().push_error(grpc_code(engine::ErrorCode::kUnavailable), "server shutting down",
+                           message.client_seq());
+    return;
+  }
+  const auto refuse = [&](const engine::Status& s) {
+    if (metrics_) metrics_->events_refused.inc();
+    p->outbox().push_error(grpc_code(s.code()), s.message(), message.client_seq());
+  };
+  switch (message.message_case()) {
+    case v1::ClientMessage::kCursor: {
+      const v1::Cursor& c = message.cursor();
+      if (c.has_position() && !finite(c.position()))
+        return refuse(engine::invalid_argument("cursor position must be finite"));
+      if (c.has_position())
+        p->cursor_ = c.position();
+      else
+        p->cursor_.reset();
+      presence_dirty_ = true;
+      work_pending_ = true;
+      return;
+    }
+    case v1::ClientMessage::kEvent:
+      break;
+    case v1::ClientMessage::kHello:
+      return refuse(engine::invalid_argument("hello may only be the first message"));
+    default:
+      return refuse(engine::invalid_argument("empty client message"));
+  }
+  const v1::StrokeEvent& event = message.event();
+  const auto t0 = Clock::now();
+  if (engine::Status s = apply_event(p->id(), event); !s) return refuse(s);
+  if (event.has_dab()) {
+    if (metrics_) {
+      metrics_->dab_apply_seconds.observe(seconds_since(t0));
+      metrics_->dabs_applied.inc();
+    }
+    p->tick_dabs_.push_back(event.dab().client_seq());
+    pending_dab_arrivals_.push_back(arrival);
+  }
+  record(p->id(), event);
+  pending_acks_.push_back({p, seq_, message.client_seq()});
+}
+
+engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& event) {
+  engine::Sculptor& s = *sculptor_;
+  switch (event.event_case()) {
+    case v1::StrokeEvent::kBegin: {
+      engine::BrushSettings brush;
+      if (engine::Status st = replay::to_engine(event.begin().brush(), brush); !st) return st;
+      return s.begin_stroke(brush, key);
+    }
+    case v1::StrokeEvent::kDab: {
+      engine::Dab dab;
+      if (engine::Status st = replay::to_engine(event.dab(), dab); !st) return st;
+      return s.dab(dab, nullptr, key);
+    }
+    case v1::StrokeEvent::kEnd:
+      return s.end_stroke(key);
+    case v1::StrokeEvent::kUndo:
+      return s.undo();
+    case v1::StrokeEvent::kRedo:
+      return s.redo();
+    case v1::StrokeEvent::EVENT_NOT_SET:
+      break;
+  }
+  return engine::invalid_argument("stroke event has no begin, dab, end, undo or redo");
+}
+
+void Session::record(std::uint32_t key, const v1::StrokeEvent& event) {
+  v1::LoggedEvent logged;
+  logged.set_participant_id(key);
+  *logged.mutable_event() = event;
+  pending_log_.push_back(logged.SerializeAsString());
+  ++seq_;
+  work_pending_ = true;
+  if (metrics_) metrics_->events_applied.inc();
+}
+
+void Session::end_stroke_of(std::uint32_t key) {
+  v1::StrokeEvent end;
+  end.mutable_end();
+  if (apply_event(key, end)) record(key, end);
+}
+
+void Session::flush() {
+  work_pending_ = false;
+  if (shut_down_) return;
+  if (!pending_log_.empty()) {
+    const auto t0 = Clock::now();
+    const store::Status s = store_.append_events(
+        id_, static_cast<std::int64_t>(published_seq_ + 1), pending_log_);
+    if (metrics_) metrics_->store_append_seconds.observe(seconds_since(t0));
+    if (!s) return reload_after_store_failure(from_store(s));
+    pending_log_.clear();
+  }
+  for (const PendingAck& a : pending_acks_) a.participant->outbox().push_ack(a.seq, a.client_seq);
+  pending_acks_.clear();
+  if (seq_ != published_seq_ || sculptor_->mesh().has_dirty()) publish_changes();
+  if (metrics_)
+    for (const Clock::time_point t : pending_dab_arrivals_)
+      metrics_->dab_to_publish_seconds.observe(seconds_since(t));
+  pending_dab_arrivals_.clear();
+  if (presence_dirty_) send_presence();
+  update_summary();
+  maybe_checkpoint();
+}
+
+bool Session::encode(engine::ChunkId id, ChunkState& state, bool* outside_grid) {
+  engine::ChunkGeometry g;
+  sculptor_->mesh().chunk_geometry(id, g);
+  if (g.indices.empty()) return false;
+  for (std::size_t i = 0; i < g.positions.size(); i += 3) {
+    if (!codec::contains(grid_, g.positions[i], g.positions[i + 1], g.positions[i + 2])) {
+      *outside_grid = true;
+      return false;
+    }
+  }
+  codec::ChunkData data;
+  data.chunk_id = static_cast<std::uint32_t>(id);
+  data.positions = std::move(g.positions);
+  data.normals = std::move(g.normals);
+  data.indices = std::move(g.indices);
+  auto bytes = std::make_shared<std::string>();
+  std::string error;
+  const auto t0 = Clock::now();
+  if (!encoder_->encode(data, *bytes, &error)) {
+    log(Level::kError, "chunk encode failed", {{"session", id_}, {"chunk", id}, {"error", error}});
+    return false;
+  }
+  if (metrics_) {
+    metrics_->chunk_encode_seconds.observe(seconds_since(t0));
+    metrics_->chunks_encoded.inc();
+    metrics_->chunk_bytes_encoded.add(static_cast<std::uint64_t>(bytes->size()));
+  }
+  state.version = ++version_counter_;
+  state.draco = std::move(bytes);
+  state.changed_seq = seq_;
+  state.checksum.reset();
+  return true;
+}
+
+void Session::publish_changes() {
+  const engine::ChunkChanges changes = sculptor_->mesh().drain_dirty();
+  std::vector<EncodedChunk> updates;
+  std::vector<std::uint32_t> removed;
+  for (const engine::ChunkId id : changes.updated) {
+    ChunkState state;
+    bool outside = false;
+    if (encode(id, state, &outside)) {
+      chunks_[id] = state;
+      updates.push_back({static_cast<std::uint32_t>(id), state.version, state.draco});
+      continue;
+    }
+    if (outside) {  // the mesh left its grid: a new grid, every chunk again, a snapshot
+      grid_ = grid_for(sculptor_->mesh(), options_);
+      published_seq_ = seq_;  // the snapshot below is of the mesh at seq_
+      if (metrics_) metrics_->regrids.inc();
+      log(Level::kInfo, "session re-gridded",
+          {{"session", id_}, {"seq", seq_}, {"range", static_cast<double>(grid_.range)}});
+      reencode_all();
+      for (const auto& p : recipients()) {
+        p->outbox().push_changes(seq_, {}, {}, p->tick_dabs_);
+        p->tick_dabs_.clear();
+      }
+      published_seq_ = seq_;
+      return;
+    }
+    // an alive chunk without faces is not a mesh: for a mirror it is gone
+    if (chunks_.erase(id)) {
+      removed.push_back(static_cast<std::uint32_t>(id));
+      removals_.emplace_back(seq_, id);
+    }
+  }
+  for (const engine::ChunkId id : changes.removed) {
+    if (chunks_.erase(id)) {
+      removed.push_back(static_cast<std::uint32_t>(id));
+      removals_.emplace_back(seq_, id);
+    }
+  }
+  while (removals_.size() > kMaxRemovalsKept) {
+    resume_floor_ = std::max(resume_floor_, removals_.front().first);
+    removals_.pop_front();
+  }
+  for (const auto& p : recipients()) {
+    p->outbox().push_changes(seq_, updates, removed, p->tick_dabs_);
+    p->tick_dabs_.clear();
+  }
+  published_seq_ = seq_;
+}
+
+void Session::reencode_all() {
+  encoder_.emplace(grid_, codec::EncodeOptions{options_.encode_speed});
+  chunks_.clear();
+  removals_.clear();
+  const engine::ChunkIndex& index = sculptor_->mesh().chunks();
+  for (std::size_t i = 0; i < index.id_count(); ++i) {
+    const auto id = static_cast<engine::ChunkId>(i);
+    if (!index.is_alive(id)) continue;
+    ChunkState state;
+    bool outside = false;
+    if (encode(id, state, &outside)) chunks_[id] = state;
+    if (outside) {  // cannot happen with a grid made for these bounds; widen and retry
+      log(Level::kError, "chunk outside a fresh grid", {{"session", id_}, {"chunk", id}});
+    }
+  }
+  sculptor_->mesh().drain_dirty();
+  resume_floor_ = seq_;
+  const auto all = recipients();
+  if (!all.empty()) {
+    const auto snapshot = make_snapshot();
+    for (const auto& p : all) p->outbox().push_snapshot(snapshot);
+    if (metrics_) metrics_->snapshots_sent.add(static_cast<std::uint64_t>(all.size()));
+  }
+}
+
+std::uint64_t Session::mirror_checksum() {
+  std::map<std::uint32_t, std::uint64_t> sums;
+  for (auto& [id, c] : chunks_) {
+    if (!c.checksum) {
+      codec::DecodedChunk decoded;
+      std::string error;
+      if (!codec::decode_chunk(*c.draco, decoded, &error)) {
+        log(Level::kError, "own chunk does not decode", {{"session", id_}, {"error", error}});
+        c.checksum = 0;
+      } else {
+        c.checksum = codec::geometry_checksum(decoded);
+      }
+    }
+    sums[static_cast<std::uint32_t>(id)] = *c.checksum;
+  }
+  return codec::mirror_checksum(sums);
+}
+
+std::shared_ptr<const v1::Snapshot> Session::make_snapshot() {
+  auto snapshot = std::make_shared<v1::Snapshot>();
+  snapshot->set_seq(published_seq_);
+  v1::QuantizationGrid* g = snapshot->mutable_grid();
+  g->mutable_origin()->set_x(grid_.origin[0]);
+  g->mutable_origin()->set_y(grid_.origin[1]);
+  g->mutable_origin()->set_z(grid_.origin[2]);
+  g->set_range(grid_.range);
+  g->set_position_bits(static_cast<std::uint32_t>(grid_.position_bits));
+  g->set_normal_bits(static_cast<std::uint32_t>(grid_.normal_bits));
+  for (const auto& [id, c] : chunks_) {
+    v1::ChunkUpdate* u = snapshot->add_chunks();
+    u->set_chunk_id(static_cast<std::uint32_t>(id));
+    u->set_version(c.version);
+    u->set_draco(*c.draco);
+  }
+  snapshot->set_mirror_checksum(mirror_checksum());
+  return snapshot;
+}
+
+void Session::maybe_checkpoint() {
+  if (sculptor_->in_stroke() || seq_ - checkpoint_seq_ < options_.snapshot_every) return;
+  if (!pending_log_.empty()) return;  // only what is durable may be checkpointed
+  const auto t0 = Clock::now();
+  const std::string bytes = engine::encode_mesh_snapshot(sculptor_->mesh().export_mesh());
+  if (store::Status s = store_.put_snapshot(id_, static_cast<std::int64_t>(seq_), bytes); !s) {
+    log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
+    return;
+  }
+  checkpoint_seq_ = seq_;
+  if (metrics_) metrics_->checkpoints.inc();
+  // continue on the mesh rebuilt from the stored bytes, exactly as a restart would
+  if (engine::Status s = mesh_from_bytes(bytes, SIZE_MAX, sculptor_, options_); !s) {
+    log(Level::kError, "checkpoint bytes do not load", {{"session", id_}, {"error", s.message()}});
+    return;
+  }
+  reencode_all();
+  log(Level::kInfo, "checkpoint",
+      {{"session", id_}, {"seq", seq_}, {"bytes", bytes.size()},
+       {"ms", seconds_since(t0) * 1e3}});
+}
+
+void Session::reload_after_store_failure(const engine::Status& why) {
+  log(Level::kError, "stroke log append failed; reloading the session from the store",
+      {{"session", id_}, {"error", why.message()}});
+  for (const PendingAck& a : pending_acks_)
+    a.participant->outbox().push_error(grpc_code(engine::ErrorCode::kUnavailable),
+                                       "not persisted: " + why.message(), a.client_seq);
+  pending_acks_.clear();
+  pending_log_.clear();
+  pending_dab_arrivals_.clear();
+  for (const auto& p : recipients()) p->tick_dabs_.clear();
+  if (engine::Status s = load_from_store(); !s) {
+    log(Level::kError, "session reload failed; closing it", {{"session", id_}, {"error", s.message()}});
+    shut_down_ = true;
+    for (const auto& p : recipients())
+      p->outbox().close(grpc_code(engine::ErrorCode::kInternal), "session storage failed");
+  }
+}
+
+void Session::send_presence() {
+  presence_dirty_ = false;
+  auto presence = std::make_shared<v1::Presence>();
+  for (const auto& [id, p] : participants_) {
+    v1::Participant* out = presence->add_participants();
+    out->set_participant_id(id);
+    out->set_display_name(p->display_name());
+    if (p->cursor_) *out->mutable_cursor() = *p->cursor_;
+  }
+  for (const auto& p : recipients()) p->outbox().push_presence(presence);
+}
+
+void Session::update_summary() {
+  std::lock_guard lock(summary_mutex_);
+  summary_.seq = published_seq_;
+  summary_.faces = static_cast<std::uint32_t>(sculptor_->mesh().n_live_faces());
+  summary_.participants = static_cast<std::uint32_t>(participants_.size());
+}
+
+}  // namespace sculpt::session

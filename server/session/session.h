@@ -1,0 +1,219 @@
+#pragma once
+// Session: one live sculpting session (DESIGN.md, "Data flow"). It owns the authoritative
+// mesh (an engine::Sculptor), applies the events of every participant in arrival order on
+// its strand, logs each applied event durably before acknowledging it, and once per tick
+// encodes every chunk that changed (at most once per tick) and hands the delta to every
+// recipient's coalescing Outbox.
+//
+// Order of one tick (flush): append the tick's events to the store in one transaction (one
+// fsync) -> acks -> drain the dirty chunks, encode them on the session grid (re-grid and a
+// full snapshot to everyone when the mesh left it) -> a Delta to every recipient (also when
+// no chunk changed but the seq advanced, so a client can tell it is up to date) ->
+// presence -> a checkpoint when due.
+//
+// Checkpoints: every `snapshot_every` events, at a moment when no stroke is open, the mesh is written to the store as exact bytes and the session continues on
+// the mesh rebuilt from those very bytes. A restart (Session::restore) does the same from
+// the newest checkpoint and replays the log after it, so the restored mesh is bit-identical
+// to the live one. The price: undo history does not reach back past a checkpoint, and every
+// recipient gets a full snapshot (chunk ids are renumbered).
+//
+// Concurrency: the public methods may be called from any thread; they post to the strand.
+// submit() checks the sender's event rate on the calling thread, before posting.
+
+#include <atomic>
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "codec/chunk_codec.h"
+#include "codec/quantization.h"
+#include "engine/errors.h"
+#include "engine/sculptor.h"
+#include "session/outbox.h"
+#include "session/session_metrics.h"
+#include "session/thread_pool.h"
+#include "sculpt/v1/sculpt.pb.h"
+#include "store/session_store.h"
+
+namespace sculpt::session {
+
+using Clock = std::chrono::steady_clock;
+
+struct SessionOptions {
+  std::size_t max_faces = 5'000'000;        // per session; a dab beyond it is refused
+  double max_events_per_second = 1000.0;    // per participant; burst of the same size
+  std::uint64_t snapshot_every = 20'000;    // events between checkpoints
+  int position_bits = 14;                   // the session grid's quantization
+  int normal_bits = 10;
+  int encode_speed = 7;                     // Draco speed for live deltas
+};
+
+// The gRPC status code number for an engine error code (EventError.code, stream statuses).
+int grpc_code(engine::ErrorCode code);
+
+// One participant (or viewer) of a session: identity, outbox and event budget.
+class Participant {
+ public:
+  Participant(std::uint32_t id, std::string display_name, bool viewer, double events_per_second);
+
+  std::uint32_t id() const { return id_; }  // 0 for viewers
+  const std::string& display_name() const { return display_name_; }
+  bool viewer() const { return viewer_; }
+  Outbox& outbox() { return outbox_; }
+
+  // Token bucket (rate per second, burst of the same size). Called by the connection's
+  // reader only.
+  bool take_token(Clock::time_point now);
+
+ private:
+  friend class Session;
+  const std::uint32_t id_;
+  const std::string display_name_;
+  const bool viewer_;
+  Outbox outbox_;
+  const double rate_;
+  double tokens_;
+  Clock::time_point last_refill_;
+  // strand only
+  std::optional<v1::Vec3> cursor_;
+  std::vector<std::uint64_t> tick_dabs_;  // own Dab.client_seq applied this tick
+};
+
+// What ListSessions shows; readable from any thread.
+struct SessionSummary {
+  std::string id;
+  std::string name;
+  std::int64_t created_at_ms = 0;
+  std::uint64_t seq = 0;
+  std::uint32_t faces = 0;
+  std::uint32_t participants = 0;
+};
+
+class Session : public std::enable_shared_from_this<Session> {
+ public:
+  // A new session on `base` (already validated against the face limit). Stores it (the
+  // base as exact mesh bytes) and encodes every chunk. Fails with the store's error.
+  static engine::Status create(const std::string& id, const std::string& name,
+                               engine::TriMesh base, store::SessionStore& store,
+                               ThreadPool& pool, const SessionOptions& options,
+                               SessionMetrics* metrics, std::shared_ptr<Session>* out);
+
+  // A stored session: newest loadable checkpoint (else the base) + the log after it; strokes
+  // left open are ended (and the ends logged).
+  static engine::Status restore(const std::string& id, store::SessionStore& store,
+                                ThreadPool& pool, const SessionOptions& options,
+                                SessionMetrics* metrics, std::shared_ptr<Session>* out);
+
+  ~Session();
+
+  const std::string& id() const { return id_; }
+  SessionSummary summary() const;
+
+  // A new participant (viewer: a watcher, id 0) with a display name. Its outbox gets
+  // Joined, then a Snapshot, or the Delta since `resume_after_seq` when the session can
+  // still give one, then Presence. Returns null when the session is shutting down.
+  std::shared_ptr<Participant> join(const std::string& display_name,
+                                    std::uint64_t resume_after_seq, bool viewer);
+  // The participant is gone: its open stroke is ended, its outbox closed.
+  void leave(const std::shared_ptr<Participant>& participant);
+  // An event or a cursor from `participant`. Refused (an EventError in its outbox,
+  // nothing changed) when invalid, out of order, or beyond its event rate.
+  void submit(const std::shared_ptr<Participant>& participant, const v1::ClientMessage& message);
+
+  // Posts a flush when events, changes or presence are pending (the registry's ticker).
+  void tick();
+
+  // GetSession: flushes, then reports the published state with its mesh fingerprint and
+  // mirror checksum.
+  void describe(std::function<void(v1::SessionInfo)> done);
+  // Export: flushes, then the current mesh in `format`.
+  void export_mesh(v1::UploadedMesh::Format format,
+                   std::function<void(engine::Status, v1::ExportResponse)> done);
+
+  // Flushes (the log is then complete), then closes every outbox with UNAVAILABLE; `done`
+  // runs on the strand when finished. No checkpoint: a restart replays the log since the
+  // last one and so reproduces this very mesh, handle for handle.
+  void shutdown(std::function<void()> done);
+
+ private:
+  struct ChunkState {
+    std::uint64_t version = 0;
+    std::shared_ptr<const std::string> draco;
+    std::uint64_t changed_seq = 0;
+    std::optional<std::uint64_t> checksum;  // of the decoded bytes, computed on demand
+  };
+  struct PendingAck {
+    std::shared_ptr<Participant> participant;
+    std::uint64_t seq;
+    std::uint64_t client_seq;
+  };
+
+  Session(std::string id, std::string name, std::int64_t created_at_ms,
+          store::SessionStore& store, ThreadPool& pool, const SessionOptions& options,
+          SessionMetrics* metrics);
+
+  // --- on the strand ------------------------------------------------------------------
+  void handle(const std::shared_ptr<Participant>& p, const v1::ClientMessage& message,
+              Clock::time_point arrival);
+  engine::Status apply_event(std::uint32_t key, const v1::StrokeEvent& event);
+  void record(std::uint32_t key, const v1::StrokeEvent& event);  // an applied event
+  void flush();
+  void publish_changes();
+  bool encode(engine::ChunkId id, ChunkState& state, bool* outside_grid);
+  void reencode_all();  // new grid or rebuilt mesh: every chunk, then a snapshot to all
+  std::shared_ptr<const v1::Snapshot> make_snapshot();
+  std::uint64_t mirror_checksum();
+  void maybe_checkpoint();
+  void reload_after_store_failure(const engine::Status& why);
+  void send_presence();
+  void welcome(const std::shared_ptr<Participant>& p, std::uint64_t resume_after_seq);
+  void end_stroke_of(std::uint32_t key);
+  void update_summary();
+  std::vector<std::shared_ptr<Participant>> recipients() const;
+  engine::Status load_from_store();  // restore()'s work; also after a store failure
+
+  const std::string id_;
+  const std::string name_;
+  const std::int64_t created_at_ms_;
+  store::SessionStore& store_;
+  const SessionOptions options_;
+  SessionMetrics* const metrics_;  // may be null
+  const std::shared_ptr<Strand> strand_;
+
+  // strand state
+  std::optional<engine::Sculptor> sculptor_;
+  codec::QuantizationGrid grid_;
+  std::optional<codec::ChunkEncoder> encoder_;
+  std::map<engine::ChunkId, ChunkState> chunks_;
+  std::deque<std::pair<std::uint64_t, engine::ChunkId>> removals_;  // (seq, id), bounded
+  std::uint64_t resume_floor_ = 0;  // a resume from an older seq gets a snapshot
+  std::uint64_t seq_ = 0;           // newest applied event
+  std::uint64_t published_seq_ = 0; // newest event durable and sent
+  std::uint64_t checkpoint_seq_ = 0;
+  std::uint64_t version_counter_ = 0;
+  std::vector<std::string> pending_log_;  // LoggedEvent bytes of seqs published_seq_+1..seq_
+  std::vector<PendingAck> pending_acks_;
+  std::vector<Clock::time_point> pending_dab_arrivals_;
+  std::map<std::uint32_t, std::shared_ptr<Participant>> participants_;
+  std::vector<std::shared_ptr<Participant>> viewers_;
+  std::atomic<std::uint32_t> next_participant_id_{1};
+  bool presence_dirty_ = false;
+  bool shut_down_ = false;
+
+  std::atomic<bool> tick_posted_{false};
+  std::atomic<bool> work_pending_{false};
+  std::atomic<bool> closing_{false};
+
+  mutable std::mutex summary_mutex_;
+  SessionSummary summary_;
+};
+
+}  // namespace sculpt::session

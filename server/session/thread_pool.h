@@ -1,0 +1,63 @@
+#pragma once
+// A fixed pool of worker threads and strands on it (DESIGN.md, "Data flow": one strand per
+// session). A strand runs its tasks one at a time, in the order they were posted, on
+// whichever pool thread is free: the events of one session are applied in arrival order
+// while many sessions run in parallel.
+
+#include <condition_variable>
+#include <cstddef>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace sculpt::session {
+
+class ThreadPool {
+ public:
+  using Task = std::function<void()>;
+
+  explicit ThreadPool(std::size_t threads);
+  // Runs every task already posted, then joins the threads.
+  ~ThreadPool();
+  ThreadPool(const ThreadPool&) = delete;
+  ThreadPool& operator=(const ThreadPool&) = delete;
+
+  void post(Task task);
+  std::size_t size() const { return threads_.size(); }
+
+ private:
+  void run();
+
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  std::deque<Task> tasks_;
+  bool stopping_ = false;
+  std::vector<std::thread> threads_;
+};
+
+// Tasks posted to one strand never run concurrently and run in posting order. Cheap: a
+// queue and a flag; it holds no thread. A strand that has run a batch of tasks re-posts
+// itself behind the other strands' work, so one busy session cannot starve the others.
+class Strand : public std::enable_shared_from_this<Strand> {
+ public:
+  static std::shared_ptr<Strand> create(ThreadPool& pool);
+
+  void post(ThreadPool::Task task);
+  // Tasks posted and not yet finished (for tests and metrics).
+  std::size_t pending() const;
+
+ private:
+  explicit Strand(ThreadPool& pool) : pool_(pool) {}
+  void drain();
+
+  static constexpr int kBatch = 64;  // tasks per turn on a pool thread
+  ThreadPool& pool_;
+  mutable std::mutex mutex_;
+  std::deque<ThreadPool::Task> tasks_;
+  bool scheduled_ = false;  // a drain() is posted or running
+};
+
+}  // namespace sculpt::session

@@ -1,0 +1,473 @@
+// The session layer against a real store in a temporary directory: events in arrival
+// order, acks after the log, deltas a mirror can follow to the session's checksum,
+// determinism against the engine alone, restore (log replay and checkpoints), refusals
+// that change nothing, and the bounded outbox of a recipient that never reads.
+
+#include "session/session.h"
+
+#include <google/protobuf/util/json_util.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <future>
+#include <map>
+#include <thread>
+
+#include "codec/chunk_codec.h"
+#include "engine/mesh/primitives.h"
+#include "replay/base_mesh.h"
+#include "replay/stroke_file.h"
+#include "session/registry.h"
+
+namespace sculpt::session {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    char tmpl[] = "/tmp/sculpt-session-test-XXXXXX";
+    path = mkdtemp(tmpl);
+  }
+  ~TempDir() { fs::remove_all(path); }
+};
+
+// A client's copy of the mesh, from snapshots and deltas (what client/ does, minimally).
+struct TestMirror {
+  std::map<std::uint32_t, std::uint64_t> checksums;
+  std::map<std::uint32_t, std::uint64_t> versions;
+  std::uint64_t seq = 0;
+  int snapshots = 0;
+  std::vector<v1::Ack> acks;
+  std::vector<v1::EventError> errors;
+  std::vector<std::uint64_t> dabs;
+  std::optional<v1::Presence> presence;
+  std::optional<v1::Joined> joined;
+
+  void put(const v1::ChunkUpdate& u) {
+    codec::DecodedChunk decoded;
+    std::string error;
+    ASSERT_TRUE(codec::decode_chunk(u.draco(), decoded, &error)) << error;
+    checksums[u.chunk_id()] = codec::geometry_checksum(decoded);
+    if (versions.count(u.chunk_id())) {
+      EXPECT_GT(u.version(), versions[u.chunk_id()]) << "chunk versions only grow";
+    }
+    versions[u.chunk_id()] = u.version();
+  }
+  void apply(const v1::ServerMessage& m) {
+    switch (m.message_case()) {
+      case v1::ServerMessage::kSnapshot:
+        checksums.clear();
+        versions.clear();
+        for (const auto& c : m.snapshot().chunks()) put(c);
+        seq = m.snapshot().seq();
+        ++snapshots;
+        EXPECT_EQ(codec::mirror_checksum(checksums), m.snapshot().mirror_checksum());
+        break;
+      case v1::ServerMessage::kDelta:
+        for (const auto& c : m.delta().updates()) put(c);
+        for (std::uint32_t id : m.delta().removed_chunks()) {
+          checksums.erase(id);
+          versions.erase(id);
+        }
+        EXPECT_GE(m.delta().seq(), seq);
+        seq = m.delta().seq();
+        dabs.insert(dabs.end(), m.delta().dabs().begin(), m.delta().dabs().end());
+        break;
+      case v1::ServerMessage::kAck:
+        acks.push_back(m.ack());
+        break;
+      case v1::ServerMessage::kError:
+        errors.push_back(m.error());
+        break;
+      case v1::ServerMessage::kPresence:
+        presence = m.presence();
+        break;
+      case v1::ServerMessage::kJoined:
+        joined = m.joined();
+        break;
+      default:
+        ADD_FAILURE() << "empty server message";
+    }
+  }
+  void drain(Participant& p) {
+    std::vector<v1::ServerMessage> batch;
+    while (p.outbox().take(batch)) {
+      for (const auto& m : batch) apply(m);
+      batch.clear();
+    }
+  }
+  std::uint64_t checksum() const { return codec::mirror_checksum(checksums); }
+};
+
+v1::SessionInfo describe(Session& s) {
+  std::promise<v1::SessionInfo> p;
+  s.describe([&](v1::SessionInfo info) { p.set_value(std::move(info)); });
+  return p.get_future().get();
+}
+
+// Parses without validating (the bad-input cases must reach the session).
+v1::ClientMessage event_message(const std::string& json, std::uint64_t client_seq) {
+  v1::ClientMessage m;
+  EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(json, m.mutable_event()).ok()) << json;
+  m.set_client_seq(client_seq);
+  return m;
+}
+
+std::string begin_json(float radius = 0.15f) {
+  return R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":)" + std::to_string(radius) +
+         R"(,"strength":0.5,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})";
+}
+
+// A dab on the unit sphere at longitude `i` degrees-ish, latitude `lat`.
+std::string dab_json(int i, float lat = 0.3f, std::uint64_t client_seq = 0) {
+  const float lon = 0.05f * static_cast<float>(i);
+  const float x = std::cos(lat) * std::cos(lon), y = std::cos(lat) * std::sin(lon),
+              z = std::sin(lat);
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                R"({"dab":{"point":{"position":{"x":%.6f,"y":%.6f,"z":%.6f},)"
+                R"("normal":{"x":%.6f,"y":%.6f,"z":%.6f}},"clientSeq":"%llu"}})",
+                x, y, z, x, y, z, static_cast<unsigned long long>(client_seq));
+  return buf;
+}
+
+RegistryOptions registry_options(const fs::path& dir) {
+  RegistryOptions o;
+  o.data_dir = dir.string();
+  o.threads = 2;
+  o.tick_hz = 200;
+  return o;
+}
+
+std::shared_ptr<Session> create_session(SessionRegistry& r, const std::string& primitive) {
+  v1::CreateSessionRequest req;
+  req.set_name("test");
+  req.mutable_base()->set_primitive(primitive);
+  v1::SessionInfo info;
+  const engine::Status s = r.create(req, &info);
+  EXPECT_TRUE(s.is_ok()) << s.message();
+  return r.find(info.session_id());
+}
+
+// The engine alone, fed the same events with the same stroke key.
+std::uint64_t offline_fingerprint(const std::string& primitive,
+                                  const std::vector<std::string>& events, std::uint32_t key) {
+  engine::TriMesh base;
+  EXPECT_TRUE(replay::build_primitive_mesh(primitive, 1u << 24, base).is_ok());
+  engine::Sculptor s{engine::AdaptiveMesh(std::move(base))};
+  for (const std::string& json : events) {
+    v1::StrokeEvent e;
+    EXPECT_TRUE(replay::parse_stroke_line(json, e).is_ok());
+    if (e.has_begin()) {
+      engine::BrushSettings b;
+      EXPECT_TRUE(replay::to_engine(e.begin().brush(), b).is_ok());
+      EXPECT_TRUE(s.begin_stroke(b, key).is_ok());
+    } else if (e.has_dab()) {
+      engine::Dab d;
+      EXPECT_TRUE(replay::to_engine(e.dab(), d).is_ok());
+      EXPECT_TRUE(s.dab(d, nullptr, key).is_ok());
+    } else if (e.has_end()) {
+      EXPECT_TRUE(s.end_stroke(key).is_ok());
+    } else if (e.has_undo()) {
+      EXPECT_TRUE(s.undo().is_ok());
+    }
+  }
+  return s.mesh().fingerprint();
+}
+
+std::vector<std::string> stroke_events(int dabs, float lat = 0.3f) {
+  std::vector<std::string> ev{begin_json()};
+  for (int i = 0; i < dabs; ++i) ev.push_back(dab_json(i, lat, static_cast<std::uint64_t>(i + 1)));
+  ev.push_back(R"({"end":{}})");
+  return ev;
+}
+
+TEST(Session, EventsAreAckedInOrderAndTheMirrorMatchesTheSession) {
+  TempDir dir;
+  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  ASSERT_TRUE(registry);
+  auto session = create_session(*registry, "icosphere:3");
+  ASSERT_TRUE(session);
+  auto p = session->join("ana", 0, false);
+  const auto events = stroke_events(40);
+  for (std::size_t i = 0; i < events.size(); ++i)
+    session->submit(p, event_message(events[i], 100 + i));
+  const v1::SessionInfo info = describe(*session);
+  TestMirror mirror;
+  mirror.drain(*p);
+  ASSERT_TRUE(mirror.joined.has_value());
+  EXPECT_EQ(mirror.joined->participant_id(), 1u);
+  EXPECT_EQ(mirror.snapshots, 1);
+  EXPECT_TRUE(mirror.errors.empty());
+  ASSERT_EQ(mirror.acks.size(), events.size());
+  for (std::size_t i = 0; i < events.size(); ++i) {
+    EXPECT_EQ(mirror.acks[i].seq(), i + 1);
+    EXPECT_EQ(mirror.acks[i].client_seq(), 100 + i);
+  }
+  EXPECT_EQ(info.seq(), events.size());
+  EXPECT_EQ(mirror.seq, info.seq());
+  EXPECT_EQ(mirror.checksum(), info.mirror_checksum());
+  EXPECT_GT(info.faces(), 1280u);  // refined under the stroke
+  // every own dab is named in some delta, once
+  std::vector<std::uint64_t> expected;
+  for (int i = 0; i < 40; ++i) expected.push_back(static_cast<std::uint64_t>(i + 1));
+  EXPECT_EQ(mirror.dabs, expected);
+  ASSERT_TRUE(mirror.presence.has_value());
+  ASSERT_EQ(mirror.presence->participants_size(), 1);
+  EXPECT_EQ(mirror.presence->participants(0).display_name(), "ana");
+  // the engine alone, same events, same stroke key: the same mesh, bit for bit
+  EXPECT_EQ(info.mesh_fingerprint(), offline_fingerprint("icosphere:3", events, 1));
+}
+
+TEST(Session, RefusedEventsChangeNothingAndSayWhy) {
+  TempDir dir;
+  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto session = create_session(*registry, "icosphere:2");
+  auto p = session->join("bo", 0, false);
+  const v1::SessionInfo before = describe(*session);
+  const std::vector<std::pair<std::string, int>> bad = {
+      {dab_json(0), 9},                                                   // dab before begin
+      {R"({"end":{}})", 9},                                               // end without begin
+      {R"({"undo":{}})", 9},                                              // nothing to undo
+      {R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})", 3},
+      {R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":1e9,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})", 3},
+      {R"({"begin":{"brush":{"tool":99,"radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})", 3},
+  };
+  for (std::size_t i = 0; i < bad.size(); ++i) session->submit(p, event_message(bad[i].first, i + 1));
+  v1::ClientMessage nan_cursor;
+  nan_cursor.mutable_cursor()->mutable_position()->set_x(NAN);
+  nan_cursor.set_client_seq(50);
+  session->submit(p, nan_cursor);
+  v1::ClientMessage empty;
+  empty.set_client_seq(51);
+  session->submit(p, empty);
+  const v1::SessionInfo after = describe(*session);
+  TestMirror mirror;
+  mirror.drain(*p);
+  EXPECT_TRUE(mirror.acks.empty());
+  ASSERT_EQ(mirror.errors.size(), bad.size() + 2);
+  for (std::size_t i = 0; i < bad.size(); ++i) {
+    EXPECT_EQ(mirror.errors[i].code(), bad[i].second) << bad[i].first;
+    EXPECT_EQ(mirror.errors[i].client_seq(), i + 1);
+    EXPECT_FALSE(mirror.errors[i].message().empty());
+  }
+  EXPECT_EQ(mirror.errors[bad.size()].code(), 3);
+  EXPECT_EQ(mirror.errors[bad.size() + 1].code(), 3);
+  EXPECT_EQ(after.seq(), 0u);
+  EXPECT_EQ(after.mesh_fingerprint(), before.mesh_fingerprint());
+  EXPECT_EQ(after.mirror_checksum(), before.mirror_checksum());
+}
+
+TEST(Session, AFloodBeyondTheEventRateIsRefused) {
+  TempDir dir;
+  RegistryOptions o = registry_options(dir.path);
+  o.session.max_events_per_second = 20;
+  auto registry = SessionRegistry::open(o, nullptr, nullptr);
+  auto session = create_session(*registry, "icosphere:2");
+  auto p = session->join("flood", 0, false);
+  session->submit(p, event_message(begin_json(), 1));
+  for (int i = 0; i < 200; ++i) session->submit(p, event_message(dab_json(i), 2 + i));
+  describe(*session);
+  TestMirror mirror;
+  mirror.drain(*p);
+  // the burst (20) passes; the rest within these few milliseconds is refused
+  EXPECT_GE(mirror.acks.size(), 20u);
+  EXPECT_LT(mirror.acks.size(), 40u);
+  ASSERT_GT(mirror.errors.size(), 150u);
+  for (const auto& e : mirror.errors) EXPECT_EQ(e.code(), 8);
+}
+
+TEST(Session, TwoParticipantsStrokeAtOnceAndBothMirrorsMatch) {
+  TempDir dir;
+  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto session = create_session(*registry, "icosphere:3");
+  auto a = session->join("a", 0, false);
+  auto b = session->join("b", 0, false);
+  const auto ea = stroke_events(30, 0.4f), eb = stroke_events(30, -0.5f);
+  for (std::size_t i = 0; i < ea.size(); ++i) {
+    session->submit(a, event_message(ea[i], i + 1));
+    session->submit(b, event_message(eb[i], i + 1));
+  }
+  const v1::SessionInfo info = describe(*session);
+  TestMirror ma, mb;
+  ma.drain(*a);
+  mb.drain(*b);
+  EXPECT_EQ(info.seq(), ea.size() + eb.size());
+  EXPECT_EQ(ma.acks.size(), ea.size());
+  EXPECT_EQ(mb.acks.size(), eb.size());
+  EXPECT_TRUE(ma.errors.empty());
+  EXPECT_TRUE(mb.errors.empty());
+  EXPECT_EQ(ma.checksum(), info.mirror_checksum());
+  EXPECT_EQ(mb.checksum(), info.mirror_checksum());
+  EXPECT_EQ(ma.dabs.size(), 30u);  // each names only its own dabs
+  EXPECT_EQ(mb.dabs.size(), 30u);
+  ASSERT_TRUE(ma.presence.has_value());
+  EXPECT_EQ(ma.presence->participants_size(), 2);
+}
+
+TEST(Session, ALateJoinerAndAResumeConvergeToTheSameChecksum) {
+  TempDir dir;
+  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto session = create_session(*registry, "icosphere:3");
+  auto a = session->join("a", 0, false);
+  for (const auto& e : stroke_events(20)) session->submit(a, event_message(e, 0));
+  describe(*session);
+  TestMirror ma;
+  ma.drain(*a);
+  const std::uint64_t resume_at = ma.seq;
+  session->leave(a);
+  // more strokes while `a` is away, by someone else
+  auto b = session->join("b", 0, false);
+  for (const auto& e : stroke_events(20, -0.3f)) session->submit(b, event_message(e, 0));
+  describe(*session);
+  // a late joiner: snapshot only
+  auto late = session->join("late", 0, false);
+  // `a` comes back and resumes: a delta, no snapshot
+  auto back = session->join("a", resume_at, false);
+  const v1::SessionInfo info = describe(*session);
+  TestMirror ml;
+  ml.drain(*late);
+  EXPECT_EQ(ml.snapshots, 1);
+  EXPECT_EQ(ml.checksum(), info.mirror_checksum());
+  const int snapshots_before = ma.snapshots;
+  ma.drain(*back);
+  EXPECT_EQ(ma.snapshots, snapshots_before);
+  EXPECT_EQ(ma.seq, info.seq());
+  EXPECT_EQ(ma.checksum(), info.mirror_checksum());
+}
+
+TEST(Session, ARecipientThatNeverReadsHoldsAtMostOneUpdatePerChunk) {
+  TempDir dir;
+  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto session = create_session(*registry, "icosphere:3");
+  auto stalled = session->join("stalled", 0, false);
+  auto active = session->join("active", 0, false);
+  TestMirror ma;
+  std::size_t max_pending = 0;
+  for (int round = 0; round < 8; ++round) {
+    for (const auto& e : stroke_events(15, 0.2f * static_cast<float>(round % 3)))
+      session->submit(active, event_message(e, 0));
+    const v1::SessionInfo info = describe(*session);
+    ma.drain(*active);
+    EXPECT_EQ(ma.checksum(), info.mirror_checksum());
+    max_pending = std::max(max_pending, stalled->outbox().pending_chunk_bytes());
+  }
+  // bound: one snapshot (the join) + one update per chunk; the mesh's encoded size,
+  // measured from the active mirror's newest state, times two
+  const v1::SessionInfo info = describe(*session);
+  auto fresh = session->join("fresh", 0, false);
+  describe(*session);
+  const std::size_t mesh_bytes = fresh->outbox().pending_chunk_bytes();
+  EXPECT_LE(stalled->outbox().pending_chunk_bytes(), 2 * mesh_bytes);
+  EXPECT_LE(max_pending, 3 * mesh_bytes);
+  // and once it reads, it converges
+  TestMirror ms;
+  ms.drain(*stalled);
+  EXPECT_EQ(ms.checksum(), info.mirror_checksum());
+}
+
+TEST(Session, RestartReplaysTheLogBitIdentically) {
+  TempDir dir;
+  std::string id;
+  v1::SessionInfo live;
+  std::vector<std::string> events = stroke_events(25);
+  events.push_back(begin_json());  // left open: the restart ends it
+  events.push_back(dab_json(3, -0.2f));
+  {
+    auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+    auto session = create_session(*registry, "icosphere:3");
+    id = session->id();
+    auto p = session->join("a", 0, false);
+    for (const auto& e : events) session->submit(p, event_message(e, 0));
+    live = describe(*session);
+    EXPECT_EQ(live.seq(), events.size());
+    // no shutdown(): the registry is dropped as a crash would leave the store (the log
+    // is durable at every ack; nothing else is written on the way out but a checkpoint)
+  }
+  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  ASSERT_TRUE(registry);
+  auto session = registry->find(id);
+  ASSERT_TRUE(session);
+  const v1::SessionInfo restored = describe(*session);
+  events.push_back(R"({"end":{}})");
+  EXPECT_EQ(restored.mesh_fingerprint(), offline_fingerprint("icosphere:3", events, 1));
+}
+
+TEST(Session, CheckpointsKeepLiveAndRestoredSessionsIdentical) {
+  TempDir dir;
+  RegistryOptions o = registry_options(dir.path);
+  o.session.snapshot_every = 30;
+  std::string id;
+  v1::SessionInfo live;
+  {
+    auto registry = SessionRegistry::open(o, nullptr, nullptr);
+    auto session = create_session(*registry, "icosphere:3");
+    id = session->id();
+    auto p = session->join("a", 0, false);
+    TestMirror m;
+    for (int s = 0; s < 4; ++s) {
+      for (const auto& e : stroke_events(20, -0.6f + 0.4f * static_cast<float>(s)))
+        session->submit(p, event_message(e, 0));
+      const v1::SessionInfo info = describe(*session);
+      m.drain(*p);
+      EXPECT_EQ(m.checksum(), info.mirror_checksum()) << "after stroke " << s;
+    }
+    EXPECT_GE(m.snapshots, 2);  // the join, then a checkpoint's rebuild
+    for (const auto& e : stroke_events(5, 0.9f)) session->submit(p, event_message(e, 0));
+    live = describe(*session);
+  }
+  auto registry = SessionRegistry::open(o, nullptr, nullptr);
+  const v1::SessionInfo restored = describe(*registry->find(id));
+  EXPECT_EQ(restored.seq(), live.seq());
+  EXPECT_EQ(restored.mesh_fingerprint(), live.mesh_fingerprint());
+}
+
+TEST(Session, CreateRefusesBadBasesAndCreatesNothing) {
+  TempDir dir;
+  RegistryOptions o = registry_options(dir.path);
+  o.session.max_faces = 100'000;
+  o.max_upload_bytes = 1000;
+  auto registry = SessionRegistry::open(o, nullptr, nullptr);
+  const auto create = [&](const v1::CreateSessionRequest& r) {
+    v1::SessionInfo info;
+    return registry->create(r, &info).code();
+  };
+  v1::CreateSessionRequest r;
+  r.set_name("x");
+  r.mutable_base()->set_primitive("sphere:3");
+  EXPECT_EQ(create(r), engine::ErrorCode::kInvalidArgument);
+  r.mutable_base()->set_primitive("/etc/passwd");
+  EXPECT_EQ(create(r), engine::ErrorCode::kInvalidArgument);
+  r.mutable_base()->set_primitive("icosphere:7");  // 327,680 faces
+  EXPECT_EQ(create(r), engine::ErrorCode::kResourceExhausted);
+  r.mutable_base()->mutable_upload()->set_format(v1::UploadedMesh::FORMAT_OBJ);
+  r.mutable_base()->mutable_upload()->set_data("v 0 0 0\nv 1 0 0\nf 1 2 3\n");
+  EXPECT_EQ(create(r), engine::ErrorCode::kInvalidArgument);
+  r.mutable_base()->mutable_upload()->set_data(std::string(2000, ' '));
+  EXPECT_EQ(create(r), engine::ErrorCode::kResourceExhausted);
+  r.mutable_base()->mutable_upload()->set_format(v1::UploadedMesh::FORMAT_UNSPECIFIED);
+  r.mutable_base()->mutable_upload()->set_data("v 0 0 0\n");
+  EXPECT_EQ(create(r), engine::ErrorCode::kInvalidArgument);
+  r.clear_base();
+  EXPECT_EQ(create(r), engine::ErrorCode::kInvalidArgument);
+  r.set_name("");
+  r.mutable_base()->set_primitive("cube");
+  EXPECT_EQ(create(r), engine::ErrorCode::kInvalidArgument);
+  r.set_name(std::string(257, 'n'));
+  EXPECT_EQ(create(r), engine::ErrorCode::kInvalidArgument);
+  EXPECT_EQ(registry->size(), 0u);
+  // a good upload works
+  r.set_name("tetra");
+  r.mutable_base()->mutable_upload()->set_format(v1::UploadedMesh::FORMAT_OBJ);
+  r.mutable_base()->mutable_upload()->set_data(
+      "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
+  v1::SessionInfo info;
+  const engine::Status s = registry->create(r, &info);
+  EXPECT_TRUE(s.is_ok()) << s.message();
+  EXPECT_EQ(info.faces(), 4u);
+}
+
+}  // namespace
+}  // namespace sculpt::session
