@@ -26,6 +26,7 @@ constexpr std::string_view kUsage =
     "usage:\n"
     "  sculpt-server [serve] [OPTIONS]\n"
     "  sculpt-server replay --base SPEC [--base SPEC ...] --strokes FILE [--out FILE] [--stats]\n"
+    "                       [--checkpoint-every N]\n"
     "  sculpt-server --help\n"
     "\n"
     "serve runs the sculpting service (docs/server.md) until SIGTERM or SIGINT:\n"
@@ -51,6 +52,8 @@ constexpr std::string_view kUsage =
     "  --strokes FILE  the stroke file\n"
     "  --out FILE      write the result mesh (.obj, .ply or .off)\n"
     "  --stats         add per-operator times, operator counts and stroked-region quality\n"
+    "  --checkpoint-every N  rebase the mesh where serve --snapshot-every N checkpoints a\n"
+    "                  session, to reproduce that session's mesh bit for bit\n"
     "\n"
     "exit status: 0 ok, 1 the result could not be written, 2 bad usage or bad input\n";
 
@@ -96,6 +99,13 @@ int replay_main(const std::vector<std::string_view>& args) {
       have_strokes = true;
     } else if (flag == "--out") {
       if (!take_value(options.out_path)) return usage_error("--out needs a FILE");
+    } else if (flag == "--checkpoint-every") {
+      std::string text;
+      if (!take_value(text)) return usage_error("--checkpoint-every needs N");
+      const auto [end, ec] =
+          std::from_chars(text.data(), text.data() + text.size(), options.checkpoint_every);
+      if (ec != std::errc() || end != text.data() + text.size())
+        return usage_error("--checkpoint-every needs a whole number, got '" + text + "'");
     } else if (flag == "--stats") {
       if (has_inline) return usage_error("--stats takes no value");
       options.stats = true;

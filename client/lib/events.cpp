@@ -29,8 +29,8 @@ v1::StrokeEvent make_begin(const v1::BrushSettings& brush, std::uint64_t stroke_
   return e;
 }
 
-v1::StrokeEvent make_dab(const v1::Vec3& position, const v1::Vec3& normal,
-                         std::uint64_t client_seq, float pressure) {
+v1::StrokeEvent make_dab(const v1::Vec3& position, const v1::Vec3& normal, std::uint64_t client_seq,
+                         float pressure) {
   v1::StrokeEvent e;
   v1::Dab* dab = e.mutable_dab();
   *dab->mutable_point()->mutable_position() = position;

@@ -112,10 +112,10 @@ bool Mirror::apply(const sculpt::v1::Delta& delta, std::string* error) {
       set_error(error, where + ": chunk " + std::to_string(id) + " both updated and removed");
       return false;
     }
-    if (const auto held = chunks_.find(id); held != chunks_.end() &&
-                                            update.version() <= held->second.version) {
-      set_error(error, where + ": stale chunk version: chunk " + std::to_string(id) +
-                           " version " + std::to_string(update.version()) +
+    if (const auto held = chunks_.find(id);
+        held != chunks_.end() && update.version() <= held->second.version) {
+      set_error(error, where + ": stale chunk version: chunk " + std::to_string(id) + " version " +
+                           std::to_string(update.version()) +
                            " is not newer than the held version " +
                            std::to_string(held->second.version));
       return false;

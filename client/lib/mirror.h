@@ -29,9 +29,10 @@ namespace sculpt::client {
 
 // One held chunk.
 struct MirrorChunk {
-  std::uint64_t version = 0;      // ChunkUpdate.version of the bytes it was decoded from
-  codec::DecodedChunk geometry;   // as decode_chunk returned it (point and triangle order are Draco's)
-  std::uint64_t checksum = 0;     // codec::geometry_checksum(geometry)
+  std::uint64_t version = 0;  // ChunkUpdate.version of the bytes it was decoded from
+  codec::DecodedChunk
+      geometry;                // as decode_chunk returned it (point and triangle order are Draco's)
+  std::uint64_t checksum = 0;  // codec::geometry_checksum(geometry)
   std::size_t encoded_bytes = 0;  // size of the Draco bytes (for statistics)
 };
 

@@ -18,6 +18,8 @@
 // Every blocking call is bounded: unary calls by their deadline, next() by its timeout,
 // finish() by its timeout, the streams by an optional overall deadline.
 
+#include <grpcpp/grpcpp.h>
+
 #include <chrono>
 #include <condition_variable>
 #include <cstddef>
@@ -28,8 +30,6 @@
 #include <optional>
 #include <string>
 #include <thread>
-
-#include <grpcpp/grpcpp.h>
 
 #include "sculpt/v1/sculpt.grpc.pb.h"
 #include "sculpt/v1/sculpt.pb.h"

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "engine/history.h"
+#include "engine/mesh/mesh_io.h"
 
 namespace sculpt::engine {
 namespace {
@@ -120,6 +121,18 @@ Status Sculptor::end_stroke(StrokeKey key) {
     history_->clear();
     mesh_.compact();
   }
+  return Status::ok();
+}
+
+Status Sculptor::rebase(std::string* bytes) {
+  if (in_stroke()) return failed_precondition("cannot rebase while a stroke is open");
+  std::string snapshot = encode_mesh_snapshot(mesh_.export_mesh());
+  TriMesh rebuilt;
+  if (Status s = decode_mesh_snapshot(snapshot, rebuilt, MeshLimits{SIZE_MAX, SIZE_MAX, UINT64_MAX}); !s)
+    return s;
+  const ChunkOptions chunk_options = mesh_.chunk_options();
+  *this = Sculptor(AdaptiveMesh(std::move(rebuilt), chunk_options), std::move(options_));
+  if (bytes) *bytes = std::move(snapshot);
   return Status::ok();
 }
 

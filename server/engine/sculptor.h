@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "engine/brush.h"
@@ -52,6 +53,13 @@ class Sculptor {
   // bit-identically. Fail while any stroke is open or with nothing to undo / redo.
   Status undo();
   Status redo();
+
+  // Rebuilds the mesh from its exact snapshot bytes (mesh_io.h: encode_mesh_snapshot of
+  // export_mesh()) and starts afresh from them: deleted elements gone, handles and chunks
+  // renumbered, history dropped. This is the state a restart from those bytes reaches, so a
+  // server that checkpoints this way and a restart from its checkpoint stay bit-identical.
+  // Fails (changing nothing) while a stroke is open. `bytes` receives the snapshot.
+  Status rebase(std::string* bytes = nullptr);
 
   bool in_stroke() const { return !open_.empty(); }
   bool in_stroke(StrokeKey key) const { return open_.count(key) != 0; }

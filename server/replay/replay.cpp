@@ -301,6 +301,17 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
     }
   };
 
+  // the serve loop's checkpoint rule (session.h), on the count of applied events
+  std::uint64_t applied_events = 0, rebased_at = 0;
+  const auto after_event = [&]() -> engine::Status {
+    ++applied_events;
+    if (options.checkpoint_every == 0 || sculptor.in_stroke() ||
+        applied_events - rebased_at < options.checkpoint_every)
+      return engine::Status::ok();
+    rebased_at = applied_events;
+    return sculptor.rebase();
+  };
+
   for (const StrokeFileEvent& ev : strokes.events) {
     const v1::StrokeEvent& e = ev.event;
     switch (e.event_case()) {
@@ -350,11 +361,13 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
       case v1::StrokeEvent::EVENT_NOT_SET:
         break;  // rejected by the reader
     }
+    if (auto s = after_event(); !s) return fail(ev.line, s);
   }
   if (sculptor.in_stroke()) {
     err << strokes.path << ":" << current.line
         << ": warning: stroke is not ended by the end of the file; ending it\n";
     if (auto s = close_stroke(); !s) return fail(current.line, s);
+    if (auto s = after_event(); !s) return fail(current.line, s);
   }
 
   // result: the exported mesh is written and checked

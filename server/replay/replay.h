@@ -2,6 +2,7 @@
 // The offline runner behind `sculpt-server replay`: base mesh + stroke file -> engine ->
 // result mesh and a JSON report (docs/stroke-files.md lists its fields).
 
+#include <cstdint>
 #include <iosfwd>
 #include <string>
 #include <vector>
@@ -13,6 +14,10 @@ struct ReplayOptions {
   std::string strokes_path;        // --strokes: the stroke file (stroke_file.h)
   std::string out_path;            // --out: result mesh (OBJ/PLY/OFF by extension); empty: none
   bool stats = false;              // --stats: add operators_ms, counts and stroked_region
+  // --checkpoint-every N: rebase (engine::Sculptor::rebase) after the first event that leaves
+  // no stroke open N or more events after the previous rebase, as `sculpt-server serve
+  // --snapshot-every N` checkpoints a session; 0: never
+  std::uint64_t checkpoint_every = 0;
 };
 
 // Builds the base mesh, applies every event of the stroke file in order through

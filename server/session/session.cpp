@@ -217,6 +217,8 @@ engine::Status Session::load_from_store() {
         max_key = std::max(max_key, logged.participant_id());
         seq_ = static_cast<std::uint64_t>(seq);
         ++replayed;
+        // the live session checkpointed here; the crash came before its checkpoint was stored
+        if (checkpoint_due()) rebase();
         return true;
       });
   if (!read) return from_store(read);
@@ -232,6 +234,15 @@ engine::Status Session::load_from_store() {
       return from_store(s);
     pending_log_.clear();
   }
+  if (checkpoint_due()) rebase();
+  // the newest rebuild's bytes are the checkpoint a further restart starts from
+  if (checkpoint_seq_ > from_seq) {
+    if (store::Status s = store_.put_snapshot(id_, static_cast<std::int64_t>(checkpoint_seq_),
+                                              checkpoint_bytes_);
+        !s)
+      log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
+  }
+  checkpoint_bytes_.clear();
   pending_acks_.clear();
   pending_dab_arrivals_.clear();
   published_seq_ = seq_;
@@ -275,7 +286,7 @@ void Session::leave(const std::shared_ptr<Participant>& participant) {
       if (self->sculptor_->in_stroke(participant->id())) self->end_stroke_of(participant->id());
       self->participants_.erase(participant->id());
       self->presence_dirty_ = true;
-      self->work_pending_ = true;
+      self->flush();  // the end is logged (and a due checkpoint taken) before anything else
     }
     participant->outbox().close(0, "left");
     self->update_summary();
@@ -470,6 +481,10 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   }
   record(p->id(), event);
   pending_acks_.push_back({p, seq_, message.client_seq()});
+  // note: checkpoint points depend on the event sequence only (never on tick timing), so a
+  // replay of the same events checkpoints at the same seqs: `sculpt-server replay
+  // --checkpoint-every N` reproduces this session bit for bit
+  if (checkpoint_due()) flush();
 }
 
 engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& event) {
@@ -682,26 +697,35 @@ std::shared_ptr<const v1::Snapshot> Session::make_snapshot() {
   return snapshot;
 }
 
-void Session::maybe_checkpoint() {
-  if (sculptor_->in_stroke() || seq_ - checkpoint_seq_ < options_.snapshot_every) return;
-  if (!pending_log_.empty()) return;  // only what is durable may be checkpointed
-  const auto t0 = Clock::now();
-  const std::string bytes = engine::encode_mesh_snapshot(sculptor_->mesh().export_mesh());
-  if (store::Status s = store_.put_snapshot(id_, static_cast<std::int64_t>(seq_), bytes); !s) {
-    log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
+bool Session::checkpoint_due() const {
+  return !sculptor_->in_stroke() && seq_ - checkpoint_seq_ >= options_.snapshot_every;
+}
+
+void Session::rebase() {
+  if (engine::Status s = sculptor_->rebase(&checkpoint_bytes_); !s) {
+    log(Level::kError, "rebase failed", {{"session", id_}, {"error", s.message()}});
     return;
   }
   checkpoint_seq_ = seq_;
-  if (metrics_) metrics_->checkpoints.inc();
-  // continue on the mesh rebuilt from the stored bytes, exactly as a restart would
-  if (engine::Status s = mesh_from_bytes(bytes, SIZE_MAX, sculptor_, options_); !s) {
-    log(Level::kError, "checkpoint bytes do not load", {{"session", id_}, {"error", s.message()}});
-    return;
+}
+
+void Session::maybe_checkpoint() {
+  if (!checkpoint_due() || !pending_log_.empty()) return;  // only what is durable
+  const auto t0 = Clock::now();
+  rebase();
+  if (checkpoint_seq_ != seq_) return;
+  if (store::Status s = store_.put_snapshot(id_, static_cast<std::int64_t>(seq_), checkpoint_bytes_);
+      !s) {
+    // the session goes on from the rebuilt mesh anyway; a restart replays the log instead
+    log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
+  } else if (metrics_) {
+    metrics_->checkpoints.inc();
   }
-  reencode_all();
   log(Level::kInfo, "checkpoint",
-      {{"session", id_}, {"seq", seq_}, {"bytes", bytes.size()},
+      {{"session", id_}, {"seq", seq_}, {"bytes", checkpoint_bytes_.size()},
        {"ms", seconds_since(t0) * 1e3}});
+  checkpoint_bytes_.clear();
+  reencode_all();  // chunk ids were renumbered: everyone gets a snapshot
 }
 
 void Session::reload_after_store_failure(const engine::Status& why) {

@@ -11,11 +11,14 @@
 // no chunk changed but the seq advanced, so a client can tell it is up to date) ->
 // presence -> a checkpoint when due.
 //
-// Checkpoints: every `snapshot_every` events, at a moment when no stroke is open, the mesh is written to the store as exact bytes and the session continues on
-// the mesh rebuilt from those very bytes. A restart (Session::restore) does the same from
-// the newest checkpoint and replays the log after it, so the restored mesh is bit-identical
-// to the live one. The price: undo history does not reach back past a checkpoint, and every
-// recipient gets a full snapshot (chunk ids are renumbered).
+// Checkpoints: after the first event that leaves no stroke open at least `snapshot_every`
+// events after the previous checkpoint (a rule on the event sequence alone, never on tick
+// timing), the session rebases (engine::Sculptor::rebase: the mesh rebuilt from its exact
+// bytes) and stores those bytes. A restart (Session::restore) loads the newest checkpoint
+// and replays the log after it, rebasing where the rule says, so the restored mesh is
+// bit-identical to the live one, and `sculpt-server replay --checkpoint-every N` of the
+// same events gives it too. The price: undo history does not reach back past a
+// checkpoint, and every recipient gets a full snapshot (chunk ids are renumbered).
 //
 // Concurrency: the public methods may be called from any thread; they post to the strand.
 // submit() checks the sender's event rate on the calling thread, before posting.
@@ -171,6 +174,8 @@ class Session : public std::enable_shared_from_this<Session> {
   void reencode_all();  // new grid or rebuilt mesh: every chunk, then a snapshot to all
   std::shared_ptr<const v1::Snapshot> make_snapshot();
   std::uint64_t mirror_checksum();
+  bool checkpoint_due() const;
+  void rebase();  // the engine's rebase, at seq_: the next checkpoint's bytes
   void maybe_checkpoint();
   void reload_after_store_failure(const engine::Status& why);
   void send_presence();
@@ -198,6 +203,7 @@ class Session : public std::enable_shared_from_this<Session> {
   std::uint64_t seq_ = 0;           // newest applied event
   std::uint64_t published_seq_ = 0; // newest event durable and sent
   std::uint64_t checkpoint_seq_ = 0;
+  std::string checkpoint_bytes_;  // of the rebase at checkpoint_seq_, until stored
   std::uint64_t version_counter_ = 0;
   std::vector<std::string> pending_log_;  // LoggedEvent bytes of seqs published_seq_+1..seq_
   std::vector<PendingAck> pending_acks_;

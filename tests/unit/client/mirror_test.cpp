@@ -35,7 +35,9 @@ codec::ChunkData make_patch(std::uint32_t id, float x0, int n, float bump, int r
       c.normals.insert(c.normals.end(), {0.0f, 0.0f, 1.0f});
     }
   }
-  const auto v = [&](int i, int j) { return static_cast<std::uint32_t>((j - row_begin) * (n + 1) + i); };
+  const auto v = [&](int i, int j) {
+    return static_cast<std::uint32_t>((j - row_begin) * (n + 1) + i);
+  };
   for (int j = row_begin; j < row_end; ++j) {
     for (int i = 0; i < n; ++i) {
       c.indices.insert(c.indices.end(), {v(i, j), v(i + 1, j), v(i + 1, j + 1)});
@@ -252,7 +254,7 @@ TEST(ClientMirror, StaleChunkVersionIsRejectedAndMirrorUnchanged) {
   std::string error;
   // why: the first update is good; the whole delta must still be refused, none of it applied
   const v1::ChunkUpdate good = encode(make_patch(0, 0.0f, 4, 0.07f, 0, 2), 30);
-  const v1::ChunkUpdate same = encode(make_patch(7, 2.0f, 3, 0.04f), 3);   // equal version
+  const v1::ChunkUpdate same = encode(make_patch(7, 2.0f, 3, 0.04f), 3);         // equal version
   const v1::ChunkUpdate older = encode(make_patch(1, 0.0f, 4, 0.04f, 2, 4), 1);  // older
   for (const v1::ChunkUpdate& stale : {same, older}) {
     EXPECT_FALSE(m.apply(make_delta(11, {good, stale}, {5}), &error));

@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "engine/mesh/geometry.h"
+#include "engine/mesh/mesh_io.h"
 #include "engine/mesh/primitives.h"
 #include "support/sculpt_support.h"
 
@@ -145,6 +146,38 @@ TEST(Sculptor, OverlappingStrokesOfTwoKeysShareOneUndoStep) {
   EXPECT_EQ(a.mesh().fingerprint(), stroked);
   EXPECT_FALSE(a.dab(standard_dab(0), nullptr, 1).is_ok());  // key 1 was ended
   EXPECT_FALSE(a.end_stroke(7).is_ok());
+}
+
+// rebase() reaches exactly the state a restart from the snapshot bytes reaches, and the
+// mesh is the same surface: same face count, same exported positions.
+TEST(Sculptor, RebaseIsTheStateARestartFromItsBytesReaches) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  run_standard_stroke(s);
+  const TriMesh before = s.mesh().export_mesh();
+  ASSERT_TRUE(s.begin_stroke(standard_brush(), 4).is_ok());
+  EXPECT_FALSE(s.rebase().is_ok());  // not while a stroke is open
+  ASSERT_TRUE(s.end_stroke(4).is_ok());
+  std::string bytes;
+  ASSERT_TRUE(s.rebase(&bytes).is_ok());
+  EXPECT_EQ(s.undo_depth(), 0u);
+  EXPECT_EQ(s.mesh().n_deleted_faces(), 0u);
+  TriMesh restarted;
+  ASSERT_TRUE(decode_mesh_snapshot(bytes, restarted).is_ok());
+  EXPECT_EQ(AdaptiveMesh(std::move(restarted)).fingerprint(), s.mesh().fingerprint());
+  const TriMesh after = s.mesh().export_mesh();
+  ASSERT_EQ(after.n_vertices(), before.n_vertices());
+  ASSERT_EQ(after.n_faces(), before.n_faces());
+  for (auto v : after.vertices()) EXPECT_EQ(after.point(v), before.point(v));
+  // and it goes on sculpting like the restarted one
+  Sculptor r{[&] {
+    TriMesh t;
+    EXPECT_TRUE(decode_mesh_snapshot(bytes, t).is_ok());
+    return AdaptiveMesh(std::move(t));
+  }()};
+  run_standard_stroke(s);
+  run_standard_stroke(r);
+  EXPECT_EQ(s.mesh().fingerprint(), r.mesh().fingerprint());
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
 }
 
 TEST(Sculptor, HistoryBudgetDropsTheOldestStrokes) {
