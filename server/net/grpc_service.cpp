@@ -145,8 +145,10 @@ void connect(const std::shared_ptr<Pump<Reactor>>& pump,
 // participant's outbox out.
 class JoinReactor final : public grpc::ServerBidiReactor<v1::ClientMessage, v1::ServerMessage> {
  public:
-  JoinReactor(session::SessionRegistry& registry, std::shared_ptr<SculptService::Metrics> metrics)
-      : registry_(registry), metrics_(std::move(metrics)) {
+  JoinReactor(session::SessionRegistry& registry, std::shared_ptr<SculptService::Metrics> metrics,
+              std::shared_ptr<std::atomic<int>> open_streams)
+      : registry_(registry), metrics_(std::move(metrics)), open_streams_(std::move(open_streams)) {
+    ++*open_streams_;
     if (metrics_) metrics_->streams.inc();
     StartRead(&in_);
   }
@@ -185,6 +187,7 @@ class JoinReactor final : public grpc::ServerBidiReactor<v1::ClientMessage, v1::
       participant_->outbox().clear_wake();
     }
     leave();
+    --*open_streams_;
     delete this;
   }
 
@@ -235,6 +238,7 @@ class JoinReactor final : public grpc::ServerBidiReactor<v1::ClientMessage, v1::
 
   session::SessionRegistry& registry_;
   const std::shared_ptr<SculptService::Metrics> metrics_;
+  const std::shared_ptr<std::atomic<int>> open_streams_;
   v1::ClientMessage in_;
   std::shared_ptr<Session> session_;
   std::shared_ptr<Participant> participant_;
@@ -248,8 +252,10 @@ class JoinReactor final : public grpc::ServerBidiReactor<v1::ClientMessage, v1::
 class WatchReactor final : public grpc::ServerWriteReactor<v1::ServerMessage> {
  public:
   WatchReactor(session::SessionRegistry& registry, const v1::WatchRequest& request,
-               std::shared_ptr<SculptService::Metrics> metrics)
-      : metrics_(std::move(metrics)) {
+               std::shared_ptr<SculptService::Metrics> metrics,
+               std::shared_ptr<std::atomic<int>> open_streams)
+      : metrics_(std::move(metrics)), open_streams_(std::move(open_streams)) {
+    ++*open_streams_;
     if (metrics_) metrics_->streams.inc();
     if (!registry.accepting()) {
       Finish(shutting_down());
@@ -283,6 +289,7 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ServerMessage> {
       participant_->outbox().clear_wake();
       leave();
     }
+    --*open_streams_;
     delete this;
   }
 
@@ -295,6 +302,7 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ServerMessage> {
   }
 
   const std::shared_ptr<SculptService::Metrics> metrics_;
+  const std::shared_ptr<std::atomic<int>> open_streams_;
   std::shared_ptr<Session> session_;
   std::shared_ptr<Participant> participant_;
   std::shared_ptr<Pump<WatchReactor>> pump_;
@@ -305,7 +313,11 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ServerMessage> {
 }  // namespace
 
 SculptService::SculptService(session::SessionRegistry& registry, telemetry::Registry* metrics)
-    : registry_(registry), metrics_(metrics ? std::make_shared<Metrics>(*metrics) : nullptr) {}
+    : registry_(registry), metrics_(metrics ? std::make_shared<Metrics>(*metrics) : nullptr) {
+  if (metrics)
+    metrics->gauge_fn("sculpt_streams_open", "Join and Watch streams in progress",
+                      [open = open_streams_] { return static_cast<double>(open->load()); });
+}
 
 grpc::ServerUnaryReactor* SculptService::CreateSession(grpc::CallbackServerContext* context,
                                                        const v1::CreateSessionRequest* request,
@@ -371,12 +383,12 @@ grpc::ServerUnaryReactor* SculptService::Export(grpc::CallbackServerContext* con
 
 grpc::ServerBidiReactor<v1::ClientMessage, v1::ServerMessage>* SculptService::Join(
     grpc::CallbackServerContext*) {
-  return new JoinReactor(registry_, metrics_);
+  return new JoinReactor(registry_, metrics_, open_streams_);
 }
 
 grpc::ServerWriteReactor<v1::ServerMessage>* SculptService::Watch(
     grpc::CallbackServerContext*, const v1::WatchRequest* request) {
-  return new WatchReactor(registry_, *request, metrics_);
+  return new WatchReactor(registry_, *request, metrics_, open_streams_);
 }
 
 }  // namespace sculpt::net

@@ -9,6 +9,9 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
+#include <memory>
+
 #include "sculpt/v1/sculpt.grpc.pb.h"
 #include "session/registry.h"
 #include "telemetry/metrics.h"
@@ -41,11 +44,15 @@ class SculptService final : public v1::Sculpt::CallbackService {
   grpc::ServerWriteReactor<v1::ServerMessage>* Watch(grpc::CallbackServerContext* context,
                                                      const v1::WatchRequest* request) override;
 
+  // Join and Watch streams not yet done (a reactor's OnDone not yet run).
+  int open_streams() const { return open_streams_->load(); }
+
   struct Metrics;
 
  private:
   session::SessionRegistry& registry_;
   std::shared_ptr<Metrics> metrics_;  // null without a telemetry registry
+  std::shared_ptr<std::atomic<int>> open_streams_ = std::make_shared<std::atomic<int>>(0);
 };
 
 }  // namespace sculpt::net

@@ -3,6 +3,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
+#include <thread>
 
 #include "net/grpc_service.h"
 #include "net/http_server.h"
@@ -93,8 +94,13 @@ void SculptServer::shutdown() {
   impl_->shut_down = true;
   log(Level::kInfo, "shutting down");
   impl_->registry->shutdown();  // streams end with UNAVAILABLE once their outboxes drain
-  // the rest (unary calls in flight, streams of clients that stopped reading) get 5 s
-  impl_->grpc_server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  // note: give the streams up to 2 s to deliver what is pending and their status; then
+  // cancel what is left (a client that stopped reading) and unary calls after 0.5 s more
+  const auto streams_deadline = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+  while (impl_->service->open_streams() > 0 && std::chrono::steady_clock::now() < streams_deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  log(Level::kInfo, "streams ended", {{"still_open", impl_->service->open_streams()}});
+  impl_->grpc_server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(500));
   impl_->grpc_server->Wait();
   impl_->http->stop();
   log(Level::kInfo, "stopped");

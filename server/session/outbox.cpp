@@ -2,6 +2,24 @@
 
 namespace sculpt::session {
 
+namespace {
+std::int64_t chunk_bytes(const v1::Snapshot& s) {
+  std::int64_t n = 0;
+  for (const v1::ChunkUpdate& u : s.chunks()) n += static_cast<std::int64_t>(u.draco().size());
+  return n;
+}
+}  // namespace
+
+Outbox::~Outbox() {
+  std::lock_guard lock(mutex_);
+  add_pending_locked(-pending_bytes_);
+}
+
+void Outbox::add_pending_locked(std::int64_t bytes) {
+  pending_bytes_ += bytes;
+  if (pending_gauge_ && bytes != 0) pending_gauge_->add(static_cast<double>(bytes));
+}
+
 void Outbox::push_joined(const v1::Joined& joined) {
   {
     std::lock_guard lock(mutex_);
@@ -16,7 +34,9 @@ void Outbox::push_snapshot(std::shared_ptr<const v1::Snapshot> snapshot) {
   {
     std::lock_guard lock(mutex_);
     if (closed_) return;
+    add_pending_locked(-pending_bytes_);
     snapshot_ = std::move(snapshot);
+    add_pending_locked(chunk_bytes(*snapshot_));
     updates_.clear();
     removed_.clear();
     has_delta_ = false;
@@ -31,11 +51,19 @@ void Outbox::push_changes(std::uint64_t seq, const std::vector<EncodedChunk>& up
     std::lock_guard lock(mutex_);
     if (closed_) return;
     for (const EncodedChunk& c : updates) {
-      updates_[c.id] = c;
+      auto [it, inserted] = updates_.try_emplace(c.id, c);
+      if (!inserted) {
+        add_pending_locked(-static_cast<std::int64_t>(it->second.draco->size()));
+        it->second = c;
+      }
+      add_pending_locked(static_cast<std::int64_t>(c.draco->size()));
       removed_.erase(c.id);
     }
     for (std::uint32_t id : removed) {
-      updates_.erase(id);
+      if (const auto it = updates_.find(id); it != updates_.end()) {
+        add_pending_locked(-static_cast<std::int64_t>(it->second.draco->size()));
+        updates_.erase(it);
+      }
       removed_.insert(id);
     }
     for (std::uint64_t d : own_dabs) dabs_.push_back(d);
@@ -126,6 +154,7 @@ bool Outbox::empty_locked() const {
 bool Outbox::take(std::vector<v1::ServerMessage>& out) {
   std::lock_guard lock(mutex_);
   if (empty_locked()) return false;
+  add_pending_locked(-pending_bytes_);  // from here on the bytes are the connection's
   if (has_joined_) {
     *out.emplace_back().mutable_joined() = joined_;
     has_joined_ = false;
@@ -176,11 +205,7 @@ bool Outbox::closed() const {
 
 std::size_t Outbox::pending_chunk_bytes() const {
   std::lock_guard lock(mutex_);
-  std::size_t bytes = 0;
-  for (const auto& [id, c] : updates_) bytes += c.draco->size();
-  if (snapshot_)
-    for (const v1::ChunkUpdate& u : snapshot_->chunks()) bytes += u.draco().size();
-  return bytes;
+  return static_cast<std::size_t>(pending_bytes_);
 }
 
 std::uint64_t Outbox::dropped() const {

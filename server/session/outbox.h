@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "sculpt/v1/sculpt.pb.h"
+#include "telemetry/metrics.h"
 
 namespace sculpt::session {
 
@@ -42,7 +43,11 @@ struct OutboxLimits {
 
 class Outbox {
  public:
-  explicit Outbox(OutboxLimits limits = {}) : limits_(limits) {}
+  // `pending_bytes` (may be null) is a gauge shared by every outbox of the server: each
+  // outbox adds its pending chunk bytes to it and takes them back when sent or dropped.
+  explicit Outbox(OutboxLimits limits = {}, telemetry::Gauge* pending_bytes = nullptr)
+      : limits_(limits), pending_gauge_(pending_bytes) {}
+  ~Outbox();
 
   // --- producer side (the session's strand) ----------------------------------------
   void push_joined(const v1::Joined& joined);
@@ -81,6 +86,7 @@ class Outbox {
  private:
   void wake();
   bool empty_locked() const;
+  void add_pending_locked(std::int64_t bytes);  // keeps pending_bytes_ and the gauge
 
   const OutboxLimits limits_;
   mutable std::mutex mutex_;
@@ -99,6 +105,8 @@ class Outbox {
   int close_code_ = 0;
   std::string close_message_;
   std::uint64_t dropped_ = 0;
+  std::int64_t pending_bytes_ = 0;  // chunk bytes of snapshot_ and updates_
+  telemetry::Gauge* const pending_gauge_;
 
   std::mutex wake_mutex_;
   std::function<void()> wake_;

@@ -57,10 +57,11 @@ int grpc_code(engine::ErrorCode code) {
 // --- Participant ------------------------------------------------------------------------
 
 Participant::Participant(std::uint32_t id, std::string display_name, bool viewer,
-                         double events_per_second)
+                         double events_per_second, telemetry::Gauge* pending_bytes)
     : id_(id),
       display_name_(std::move(display_name)),
       viewer_(viewer),
+      outbox_(OutboxLimits{}, pending_bytes),
       rate_(events_per_second),
       tokens_(events_per_second),
       last_refill_(Clock::now()) {}
@@ -269,7 +270,8 @@ std::shared_ptr<Participant> Session::join(const std::string& display_name,
                                            std::uint64_t resume_after_seq, bool viewer) {
   if (closing_) return nullptr;
   const std::uint32_t id = viewer ? 0 : next_participant_id_++;
-  auto p = std::make_shared<Participant>(id, display_name, viewer, options_.max_events_per_second);
+  auto p = std::make_shared<Participant>(id, display_name, viewer, options_.max_events_per_second,
+                                         metrics_ ? &metrics_->outbox_pending_bytes : nullptr);
   if (metrics_) metrics_->participants.inc();
   strand_->post([self = shared_from_this(), p, resume_after_seq] {
     self->welcome(p, resume_after_seq);

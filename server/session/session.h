@@ -65,7 +65,8 @@ int grpc_code(engine::ErrorCode code);
 // One participant (or viewer) of a session: identity, outbox and event budget.
 class Participant {
  public:
-  Participant(std::uint32_t id, std::string display_name, bool viewer, double events_per_second);
+  Participant(std::uint32_t id, std::string display_name, bool viewer, double events_per_second,
+              telemetry::Gauge* pending_bytes = nullptr);
 
   std::uint32_t id() const { return id_; }  // 0 for viewers
   const std::string& display_name() const { return display_name_; }

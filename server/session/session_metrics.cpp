@@ -30,6 +30,8 @@ SessionMetrics::SessionMetrics(telemetry::Registry& r)
                                        kSecondsBuckets)),
       chunk_encode_seconds(r.histogram("sculpt_chunk_encode_seconds", "One chunk's Draco encode",
                                        kSecondsBuckets)),
-      participants(r.gauge("sculpt_clients", "Connected participants and viewers")) {}
+      participants(r.gauge("sculpt_clients", "Connected participants and viewers")),
+      outbox_pending_bytes(r.gauge("sculpt_outbox_pending_bytes",
+                                   "Chunk bytes queued for recipients (coalesced), all sessions")) {}
 
 }  // namespace sculpt::session

@@ -20,6 +20,7 @@ struct SessionMetrics {
   telemetry::Histogram& store_append_seconds;    // one tick's log append (one fsync)
   telemetry::Histogram& chunk_encode_seconds;    // one chunk's Draco encode
   telemetry::Gauge& participants;
+  telemetry::Gauge& outbox_pending_bytes;  // chunk bytes queued for recipients, all sessions
 
   explicit SessionMetrics(telemetry::Registry& r);
 };

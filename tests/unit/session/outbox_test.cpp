@@ -1,0 +1,175 @@
+// The coalescing outbox and the strands, on their own.
+
+#include "session/outbox.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <future>
+#include <thread>
+
+#include "session/thread_pool.h"
+
+namespace sculpt::session {
+namespace {
+
+EncodedChunk chunk(std::uint32_t id, std::uint64_t version, std::size_t bytes) {
+  return {id, version, std::make_shared<const std::string>(bytes, static_cast<char>('a' + id))};
+}
+
+TEST(Outbox, KeepsOnlyTheNewestVersionOfAChunkAndCountsItsBytes) {
+  telemetry::Registry registry;
+  telemetry::Gauge& gauge = registry.gauge("pending", "test");
+  Outbox box({}, &gauge);
+  box.push_changes(1, {chunk(1, 1, 100), chunk(2, 2, 50)}, {}, {11});
+  box.push_changes(2, {chunk(1, 3, 120)}, {}, {12});
+  box.push_changes(3, {chunk(1, 4, 130)}, {2}, {});
+  EXPECT_EQ(box.pending_chunk_bytes(), 130u);
+  EXPECT_EQ(gauge.value(), 130.0);
+  std::vector<v1::ServerMessage> out;
+  ASSERT_TRUE(box.take(out));
+  ASSERT_EQ(out.size(), 1u);
+  const v1::Delta& d = out[0].delta();
+  EXPECT_EQ(d.seq(), 3u);
+  ASSERT_EQ(d.updates_size(), 1);
+  EXPECT_EQ(d.updates(0).chunk_id(), 1u);
+  EXPECT_EQ(d.updates(0).version(), 4u);
+  EXPECT_EQ(d.updates(0).draco().size(), 130u);
+  ASSERT_EQ(d.removed_chunks_size(), 1);
+  EXPECT_EQ(d.removed_chunks(0), 2u);
+  EXPECT_EQ(std::vector<std::uint64_t>(d.dabs().begin(), d.dabs().end()),
+            (std::vector<std::uint64_t>{11, 12}));
+  EXPECT_EQ(gauge.value(), 0.0);
+  EXPECT_FALSE(box.take(out));
+}
+
+TEST(Outbox, AnUpdateAfterARemovalRevivesTheChunk) {
+  Outbox box;
+  box.push_changes(1, {}, {5}, {});
+  box.push_changes(2, {chunk(5, 9, 10)}, {}, {});
+  std::vector<v1::ServerMessage> out;
+  ASSERT_TRUE(box.take(out));
+  EXPECT_EQ(out[0].delta().updates_size(), 1);
+  EXPECT_EQ(out[0].delta().removed_chunks_size(), 0);
+}
+
+TEST(Outbox, ASnapshotSupersedesPendingUpdatesAndComesFirst) {
+  telemetry::Registry registry;
+  telemetry::Gauge& gauge = registry.gauge("pending", "test");
+  Outbox box({}, &gauge);
+  box.push_changes(1, {chunk(1, 1, 100)}, {}, {});
+  auto snap = std::make_shared<v1::Snapshot>();
+  snap->set_seq(7);
+  v1::ChunkUpdate* u = snap->add_chunks();
+  u->set_chunk_id(3);
+  u->set_draco(std::string(40, 'x'));
+  box.push_snapshot(snap);
+  EXPECT_EQ(box.pending_chunk_bytes(), 40u);
+  box.push_changes(8, {chunk(3, 2, 30)}, {}, {});
+  box.push_ack(8, 99);
+  EXPECT_EQ(gauge.value(), 70.0);
+  std::vector<v1::ServerMessage> out;
+  ASSERT_TRUE(box.take(out));
+  ASSERT_EQ(out.size(), 3u);
+  EXPECT_TRUE(out[0].has_snapshot());
+  ASSERT_TRUE(out[1].has_delta());
+  EXPECT_EQ(out[1].delta().updates_size(), 1);  // only what came after the snapshot
+  EXPECT_TRUE(out[2].has_ack());
+  EXPECT_EQ(gauge.value(), 0.0);
+}
+
+TEST(Outbox, AcksAndErrorsAreBoundedAndTheOldestDropped) {
+  OutboxLimits limits;
+  limits.max_acks = 3;
+  limits.max_errors = 2;
+  Outbox box(limits);
+  for (int i = 1; i <= 5; ++i) box.push_ack(i, 100 + i);
+  for (int i = 1; i <= 4; ++i) box.push_error(3, "bad", 200 + i);
+  EXPECT_EQ(box.dropped(), 4u);
+  std::vector<v1::ServerMessage> out;
+  ASSERT_TRUE(box.take(out));
+  ASSERT_EQ(out.size(), 5u);
+  EXPECT_EQ(out[0].ack().client_seq(), 103u);
+  EXPECT_EQ(out[2].ack().client_seq(), 105u);
+  EXPECT_EQ(out[3].error().client_seq(), 203u);
+}
+
+TEST(Outbox, FinishedOnlyOnceClosedAndDrainedAndPushesAfterCloseAreIgnored) {
+  Outbox box;
+  std::atomic<int> wakes{0};
+  box.set_wake([&] { ++wakes; });
+  box.push_ack(1, 1);
+  box.close(14, "server shutting down");
+  box.push_ack(2, 2);
+  int code = 0;
+  std::string message;
+  EXPECT_FALSE(box.finished(&code, &message));
+  std::vector<v1::ServerMessage> out;
+  ASSERT_TRUE(box.take(out));
+  EXPECT_EQ(out.size(), 1u);
+  EXPECT_TRUE(box.finished(&code, &message));
+  EXPECT_EQ(code, 14);
+  EXPECT_EQ(message, "server shutting down");
+  EXPECT_GE(wakes.load(), 2);  // set_wake itself, the ack, the close
+  box.clear_wake();
+  const int before = wakes.load();
+  box.push_presence(std::make_shared<v1::Presence>());
+  EXPECT_EQ(wakes.load(), before);
+}
+
+TEST(Strand, RunsTasksInOrderOneAtATimeWhileStrandsRunInParallel) {
+  ThreadPool pool(4);
+  auto a = Strand::create(pool), b = Strand::create(pool);
+  std::vector<int> order_a;
+  std::atomic<int> inside_a{0}, max_inside_a{0};
+  std::atomic<bool> b_ran_while_a_busy{false};
+  std::promise<void> a_started;
+  std::promise<void> release_a;
+  auto release = release_a.get_future().share();
+  a->post([&, release] {
+    a_started.set_value();
+    release.wait();  // a is busy: b must still run
+  });
+  a_started.get_future().wait();
+  std::promise<void> b_done;
+  b->post([&] {
+    b_ran_while_a_busy = true;
+    b_done.set_value();
+  });
+  EXPECT_EQ(b_done.get_future().wait_for(std::chrono::seconds(5)), std::future_status::ready);
+  release_a.set_value();
+  // from several threads; each thread's own posts keep their order
+  std::vector<std::thread> posters;
+  std::mutex m;
+  for (int t = 0; t < 3; ++t) {
+    posters.emplace_back([&, t] {
+      for (int i = 0; i < 200; ++i) {
+        a->post([&, t, i] {
+          const int now = ++inside_a;
+          max_inside_a = std::max(max_inside_a.load(), now);
+          {
+            std::lock_guard lock(m);
+            order_a.push_back(t * 1000 + i);
+          }
+          --inside_a;
+        });
+      }
+    });
+  }
+  for (auto& p : posters) p.join();
+  std::promise<void> drained;
+  a->post([&] { drained.set_value(); });
+  ASSERT_EQ(drained.get_future().wait_for(std::chrono::seconds(10)), std::future_status::ready);
+  EXPECT_TRUE(b_ran_while_a_busy);
+  EXPECT_EQ(max_inside_a.load(), 1);
+  ASSERT_EQ(order_a.size(), 600u);
+  int last[3] = {-1, -1, -1};
+  for (int v : order_a) {
+    const int t = v / 1000, i = v % 1000;
+    EXPECT_GT(i, last[t]);
+    last[t] = i;
+  }
+}
+
+}  // namespace
+}  // namespace sculpt::session
