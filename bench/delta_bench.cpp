@@ -13,7 +13,7 @@
 //     us_per_chunk       encode time per chunk (geometry extraction included)
 //
 // Scenario mode (one run, medians over the stroke's ticks, one line of figures):
-//   sculpt_delta_bench --scenario=standard [--speed=7]
+//   sculpt_delta_bench --scenario=standard [--speed=7] [--max-chunk-faces=2048]
 
 #include <benchmark/benchmark.h>
 
@@ -134,17 +134,18 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-int run_scenario(int speed) {
-  engine::Sculptor s{engine::AdaptiveMesh(engine::make_icosphere(3))};
+int run_scenario(int speed, const engine::ChunkOptions& chunks) {
+  engine::Sculptor s{engine::AdaptiveMesh(engine::make_icosphere(3), chunks)};
   codec::ChunkEncoder encoder(session_grid(s.mesh()), codec::EncodeOptions{speed});
   s.mesh().drain_dirty();
   (void)s.begin_stroke(standard_brush());
-  std::vector<double> chunks, delta, raw, ratio, us_per_chunk;
+  std::vector<double> chunk_counts, delta, raw, ratio, us_per_chunk, tick_ms;
   for (int i = 0; i < 128; ++i) {
     (void)s.dab(standard_dab(i));
     const Tick t = encode_tick(s.mesh(), encoder);
     if (t.chunks == 0) continue;
-    chunks.push_back(static_cast<double>(t.chunks));
+    chunk_counts.push_back(static_cast<double>(t.chunks));
+    tick_ms.push_back(t.seconds * 1e3);
     delta.push_back(static_cast<double>(t.delta_bytes));
     raw.push_back(static_cast<double>(t.raw_bytes));
     ratio.push_back(static_cast<double>(t.raw_bytes) / static_cast<double>(t.delta_bytes));
@@ -152,10 +153,11 @@ int run_scenario(int speed) {
   }
   (void)s.end_stroke();
   std::printf(
-      "standard stroke, one dab per tick, speed %d: %zu ticks; median per tick: %.0f chunks, "
-      "delta %.0f B, raw %.0f B, ratio %.1fx, encode %.0f us/chunk; faces after %zu\n",
-      speed, delta.size(), median(chunks), median(delta), median(raw), median(ratio),
-      median(us_per_chunk), s.mesh().n_live_faces());
+      "standard stroke, one dab per tick, speed %d, chunks of %zu..%zu faces: %zu ticks; median "
+      "per tick: %.0f chunks, delta %.0f B, raw %.0f B, ratio %.1fx, encode %.0f us/chunk "
+      "(%.2f ms/tick); faces after %zu\n",
+      speed, chunks.min_faces, chunks.max_faces, delta.size(), median(chunk_counts), median(delta), median(raw), median(ratio),
+      median(us_per_chunk), median(tick_ms), s.mesh().n_live_faces());
   return 0;
 }
 
@@ -164,12 +166,17 @@ int run_scenario(int speed) {
 int main(int argc, char** argv) {
   int speed = 7;
   bool scenario = false;
+  engine::ChunkOptions chunks;
   for (int i = 1; i < argc; ++i) {
     const std::string_view a = argv[i];
     if (a == "--scenario=standard") scenario = true;
     else if (a.starts_with("--speed=")) speed = std::atoi(argv[i] + 8);
+    else if (a.starts_with("--max-chunk-faces=")) {
+      chunks.max_faces = static_cast<std::size_t>(std::atol(argv[i] + 18));
+      chunks.min_faces = chunks.max_faces / 8;
+    }
   }
-  if (scenario) return run_scenario(speed);
+  if (scenario) return run_scenario(speed, chunks);
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
