@@ -224,7 +224,9 @@ engine::Status Session::load_from_store() {
       });
   if (!read) return from_store(read);
   if (!failed) return failed;
-  next_participant_id_ = max_key + 1;
+  // note: never below an id already handed out (a reload after a store failure keeps the
+  // connected participants, who may not have logged anything yet)
+  next_participant_id_ = std::max(next_participant_id_.load(), max_key + 1);
 
   // strokes whose participants are gone: end them, as leave() would have
   for (engine::StrokeKey key : sculptor_->open_strokes()) {

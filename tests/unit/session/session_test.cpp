@@ -424,6 +424,42 @@ TEST(Session, CheckpointsKeepLiveAndRestoredSessionsIdentical) {
   EXPECT_EQ(restored.mesh_fingerprint(), live.mesh_fingerprint());
 }
 
+// The store refuses an append (here: the session was closed behind the server's back):
+// the tick's events are refused with UNAVAILABLE, not acked, and the session is what the
+// store holds, so nothing that was acked is contradicted and nothing unacked survives.
+TEST(Session, AFailedLogAppendRefusesTheTicksEventsAndReloadsWhatIsDurable) {
+  TempDir dir;
+  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto session = create_session(*registry, "icosphere:3");
+  auto p = session->join("a", 0, false);
+  const auto first = stroke_events(10);
+  for (std::size_t i = 0; i < first.size(); ++i) session->submit(p, event_message(first[i], i + 1));
+  const v1::SessionInfo durable = describe(*session);
+  ASSERT_EQ(durable.seq(), first.size());
+  {
+    std::string error;
+    auto other = store::SessionStore::open(dir.path.string(), &error);
+    ASSERT_TRUE(other) << error;
+    ASSERT_TRUE(other->close_session(session->id()).is_ok());
+  }
+  const auto second = stroke_events(10, -0.4f);
+  for (std::size_t i = 0; i < second.size(); ++i)
+    session->submit(p, event_message(second[i], 100 + i));
+  const v1::SessionInfo after = describe(*session);
+  TestMirror m;
+  m.drain(*p);
+  EXPECT_EQ(m.acks.size(), first.size());
+  for (const auto& a : m.acks) EXPECT_LT(a.client_seq(), 100u);
+  ASSERT_FALSE(m.errors.empty());
+  for (const auto& e : m.errors) {
+    EXPECT_EQ(e.code(), 14) << e.message();
+    EXPECT_GE(e.client_seq(), 100u);
+  }
+  EXPECT_EQ(after.seq(), durable.seq());
+  EXPECT_EQ(after.mesh_fingerprint(), durable.mesh_fingerprint());
+  EXPECT_EQ(m.checksum(), after.mirror_checksum());  // the reload sent a snapshot
+}
+
 TEST(Session, CreateRefusesBadBasesAndCreatesNothing) {
   TempDir dir;
   RegistryOptions o = registry_options(dir.path);
