@@ -424,8 +424,9 @@ void Session::welcome(const std::shared_ptr<Participant>& p, std::uint64_t resum
   info->set_participants(s.participants);
   p->outbox().push_joined(joined);
 
-  if (resume_after_seq > 0 && resume_after_seq >= resume_floor_ &&
-      resume_after_seq <= published_seq_) {
+  // note: strictly after the floor: a mirror at the floor's very seq may hold the chunks
+  // from before the re-grid, checkpoint or restart that renumbered them
+  if (resume_after_seq > resume_floor_ && resume_after_seq <= published_seq_) {
     std::vector<EncodedChunk> updates;
     for (const auto& [id, c] : chunks_)
       if (c.changed_seq > resume_after_seq)

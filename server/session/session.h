@@ -200,7 +200,7 @@ class Session : public std::enable_shared_from_this<Session> {
   std::optional<codec::ChunkEncoder> encoder_;
   std::map<engine::ChunkId, ChunkState> chunks_;
   std::deque<std::pair<std::uint64_t, engine::ChunkId>> removals_;  // (seq, id), bounded
-  std::uint64_t resume_floor_ = 0;  // a resume from an older seq gets a snapshot
+  std::uint64_t resume_floor_ = 0;  // a resume from this seq or older gets a snapshot
   std::uint64_t seq_ = 0;           // newest applied event
   std::uint64_t published_seq_ = 0; // newest event durable and sent
   std::uint64_t checkpoint_seq_ = 0;

@@ -393,6 +393,14 @@ TEST(Session, RestartReplaysTheLogBitIdentically) {
   const v1::SessionInfo restored = describe(*session);
   events.push_back(R"({"end":{}})");
   EXPECT_EQ(restored.mesh_fingerprint(), offline_fingerprint("icosphere:3", events, 1));
+  // a client resuming from the seq it had before the crash gets a snapshot: the restored
+  // session's grid and chunk versions are its own
+  auto back = session->join("a", live.seq(), false);
+  const v1::SessionInfo now = describe(*session);
+  TestMirror m;
+  m.drain(*back);
+  EXPECT_EQ(m.snapshots, 1);
+  EXPECT_EQ(m.checksum(), now.mirror_checksum());
 }
 
 TEST(Session, CheckpointsKeepLiveAndRestoredSessionsIdentical) {
