@@ -17,7 +17,7 @@ using telemetry::log;
 
 std::size_t pool_threads(std::size_t requested) {
   if (requested > 0) return requested;
-  return std::max(1u, std::thread::hardware_concurrency());
+  return 4 * std::max(1u, std::thread::hardware_concurrency());
 }
 
 // 16 characters of [A-Za-z0-9]: 95 bits, unguessable enough to share as a link.
@@ -37,6 +37,8 @@ SessionRegistry::SessionRegistry(const RegistryOptions& options, telemetry::Regi
     : options_(options),
       metrics_(metrics ? std::make_unique<SessionMetrics>(*metrics) : nullptr),
       pool_(pool_threads(options.threads)) {
+  options_.session.tick_period = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(1.0 / std::max(options_.tick_hz, 1.0)));
   if (metrics) {
     metrics->gauge_fn("sculpt_sessions", "Live sessions",
                       [this] { return static_cast<double>(size()); });
@@ -57,7 +59,7 @@ std::unique_ptr<SessionRegistry> SessionRegistry::open(const RegistryOptions& op
   for (const store::SessionInfo& info : stored) {
     if (info.closed) continue;
     std::shared_ptr<Session> session;
-    if (engine::Status s = Session::restore(info.id, *r->store_, r->pool_, options.session,
+    if (engine::Status s = Session::restore(info.id, *r->store_, r->pool_, r->options_.session,
                                             r->metrics_.get(), &session);
         !s) {
       if (error) *error = "cannot restore session " + info.id + ": " + s.message();

@@ -26,7 +26,11 @@ namespace sculpt::session {
 
 struct RegistryOptions {
   std::string data_dir = "sculpt-data";
-  std::size_t threads = 0;            // 0: one per core
+  // 0: four per core. More threads than cores because a tick's log append waits for the
+  // disk (fsync) on its strand's thread: with one thread per core, a few sessions waiting
+  // for the disk would stall every other session (measured: p99 75 ms -> 32 ms at 200
+  // dabs/s over 8 sessions on 2 cores, going from 2 to 8 threads).
+  std::size_t threads = 0;
   double tick_hz = 60.0;              // flushes per second per session
   std::size_t max_sessions = 64;
   std::size_t max_upload_bytes = std::size_t{64} << 20;
@@ -59,7 +63,7 @@ class SessionRegistry {
   void run_ticker();
   engine::Status build_base(const v1::BaseMesh& base, engine::TriMesh& out) const;
 
-  const RegistryOptions options_;
+  RegistryOptions options_;  // session.tick_period filled from tick_hz
   std::unique_ptr<SessionMetrics> metrics_;
   std::unique_ptr<store::SessionStore> store_;
   ThreadPool pool_;

@@ -489,7 +489,7 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   // note: checkpoint points depend on the event sequence only (never on tick timing), so a
   // replay of the same events checkpoints at the same seqs: `sculpt-server replay
   // --checkpoint-every N` reproduces this session bit for bit
-  if (checkpoint_due()) flush();
+  if (checkpoint_due() || Clock::now() - last_flush_ >= options_.tick_period) flush();
 }
 
 engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& event) {
@@ -535,6 +535,7 @@ void Session::end_stroke_of(std::uint32_t key) {
 
 void Session::flush() {
   work_pending_ = false;
+  last_flush_ = Clock::now();
   if (shut_down_) return;
   if (!pending_log_.empty()) {
     const auto t0 = Clock::now();

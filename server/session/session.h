@@ -57,6 +57,9 @@ struct SessionOptions {
   int position_bits = 14;                   // the session grid's quantization
   int normal_bits = 10;
   int encode_speed = 7;                     // Draco speed for live deltas
+  // The ticker flushes every period; a strand busy with a backlog of events also flushes
+  // itself once a period has passed, so acks and deltas keep flowing under overload.
+  std::chrono::steady_clock::duration tick_period = std::chrono::milliseconds(16);
 };
 
 // The gRPC status code number for an engine error code (EventError.code, stream statuses).
@@ -214,6 +217,7 @@ class Session : public std::enable_shared_from_this<Session> {
   std::atomic<std::uint32_t> next_participant_id_{1};
   bool presence_dirty_ = false;
   bool shut_down_ = false;
+  Clock::time_point last_flush_ = Clock::now();
 
   std::atomic<bool> tick_posted_{false};
   std::atomic<bool> work_pending_{false};

@@ -459,8 +459,12 @@ TEST(Session, AFailedLogAppendRefusesTheTicksEventsAndReloadsWhatIsDurable) {
   EXPECT_EQ(m.acks.size(), first.size());
   for (const auto& a : m.acks) EXPECT_LT(a.client_seq(), 100u);
   ASSERT_FALSE(m.errors.empty());
+  // UNAVAILABLE for what was applied but not persisted; once the reload has ended the open
+  // stroke, the rest of its dabs are outside a stroke
+  EXPECT_EQ(m.errors[0].code(), 14) << m.errors[0].message();
+  EXPECT_EQ(m.errors.size(), second.size());
   for (const auto& e : m.errors) {
-    EXPECT_EQ(e.code(), 14) << e.message();
+    EXPECT_TRUE(e.code() == 14 || e.code() == 9) << e.message();
     EXPECT_GE(e.client_seq(), 100u);
   }
   EXPECT_EQ(after.seq(), durable.seq());
