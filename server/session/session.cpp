@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <future>
 
 #include "codec/mesh_codec.h"
 #include "engine/mesh/mesh_io.h"
@@ -86,6 +87,7 @@ Session::Session(std::string id, std::string name, std::int64_t created_at_ms,
       store_(store),
       options_(options),
       metrics_(metrics),
+      pool_(pool),
       strand_(Strand::create(pool)) {
   summary_.id = id_;
   summary_.name = name_;
@@ -557,7 +559,7 @@ void Session::flush() {
   maybe_checkpoint();
 }
 
-bool Session::encode(engine::ChunkId id, ChunkState& state, bool* outside_grid) {
+bool Session::extract(engine::ChunkId id, EncodeJob& job, bool* outside_grid) {
   engine::ChunkGeometry g;
   sculptor_->mesh().chunk_geometry(id, g);
   if (g.indices.empty()) return false;
@@ -567,42 +569,86 @@ bool Session::encode(engine::ChunkId id, ChunkState& state, bool* outside_grid) 
       return false;
     }
   }
-  codec::ChunkData data;
-  data.chunk_id = static_cast<std::uint32_t>(id);
-  data.positions = std::move(g.positions);
-  data.normals = std::move(g.normals);
-  data.indices = std::move(g.indices);
-  auto bytes = std::make_shared<std::string>();
-  std::string error;
-  const auto t0 = Clock::now();
-  if (!encoder_->encode(data, *bytes, &error)) {
-    log(Level::kError, "chunk encode failed", {{"session", id_}, {"chunk", id}, {"error", error}});
-    return false;
+  job.id = id;
+  job.data.chunk_id = static_cast<std::uint32_t>(id);
+  job.data.positions = std::move(g.positions);
+  job.data.normals = std::move(g.normals);
+  job.data.indices = std::move(g.indices);
+  return true;
+}
+
+void Session::encode_range(EncodeJob* begin, EncodeJob* end, codec::ChunkEncoder& encoder) const {
+  for (EncodeJob* job = begin; job != end; ++job) {
+    auto bytes = std::make_shared<std::string>();
+    std::string error;
+    const auto t0 = Clock::now();
+    job->ok = encoder.encode(job->data, *bytes, &error);
+    if (!job->ok) {
+      log(Level::kError, "chunk encode failed",
+          {{"session", id_}, {"chunk", job->id}, {"error", error}});
+      continue;
+    }
+    if (metrics_) {
+      metrics_->chunk_encode_seconds.observe(seconds_since(t0));
+      metrics_->chunks_encoded.inc();
+      metrics_->chunk_bytes_encoded.add(static_cast<std::uint64_t>(bytes->size()));
+    }
+    job->bytes = std::move(bytes);
   }
-  if (metrics_) {
-    metrics_->chunk_encode_seconds.observe(seconds_since(t0));
-    metrics_->chunks_encoded.inc();
-    metrics_->chunk_bytes_encoded.add(static_cast<std::uint64_t>(bytes->size()));
+}
+
+// Encodes the tick's chunks in two halves: one here, one on another pool thread, so a
+// session's encoding is not bound to its strand's core. Never waits on a thread that is not
+// running the work: if no pool thread has picked the first half up by the time this one is
+// done, this thread does it too (so strands waiting on each other cannot deadlock the pool).
+void Session::encode_jobs(std::vector<EncodeJob>& jobs) {
+  const std::size_t n = jobs.size();
+  if (n < 2) {
+    encode_range(jobs.data(), jobs.data() + n, *encoder_);
+    return;
   }
+  struct Handoff {
+    std::atomic<bool> claimed{false};
+    std::promise<void> done;
+  };
+  auto handoff = std::make_shared<Handoff>();
+  std::future<void> done = handoff->done.get_future();
+  EncodeJob* const begin = jobs.data();
+  EncodeJob* const mid = jobs.data() + n / 2;
+  const auto first_half = [this, begin, mid] {
+    codec::ChunkEncoder encoder(grid_, codec::EncodeOptions{options_.encode_speed});
+    encode_range(begin, mid, encoder);
+  };
+  pool_.post([handoff, first_half] {
+    if (handoff->claimed.exchange(true)) return;  // the strand's thread took it
+    first_half();
+    handoff->done.set_value();
+  });
+  encode_range(mid, jobs.data() + n, *encoder_);
+  if (!handoff->claimed.exchange(true)) {
+    first_half();
+  } else {
+    done.wait();
+  }
+}
+
+void Session::commit(const EncodeJob& job, ChunkState& state) {
   state.version = ++version_counter_;
-  state.draco = std::move(bytes);
+  state.draco = job.bytes;
   state.changed_seq = seq_;
   state.checksum.reset();
-  return true;
 }
 
 void Session::publish_changes() {
   const engine::ChunkChanges changes = sculptor_->mesh().drain_dirty();
   std::vector<EncodedChunk> updates;
   std::vector<std::uint32_t> removed;
+  std::vector<EncodeJob> jobs;
+  jobs.reserve(changes.updated.size());
   for (const engine::ChunkId id : changes.updated) {
-    ChunkState state;
     bool outside = false;
-    if (encode(id, state, &outside)) {
-      chunks_[id] = state;
-      updates.push_back({static_cast<std::uint32_t>(id), state.version, state.draco});
-      continue;
-    }
+    if (extract(id, jobs.emplace_back(), &outside)) continue;
+    jobs.pop_back();
     if (outside) {  // the mesh left its grid: a new grid, every chunk again, a snapshot
       grid_ = grid_for(sculptor_->mesh(), options_);
       published_seq_ = seq_;  // the snapshot below is of the mesh at seq_
@@ -622,6 +668,13 @@ void Session::publish_changes() {
       removed.push_back(static_cast<std::uint32_t>(id));
       removals_.emplace_back(seq_, id);
     }
+  }
+  encode_jobs(jobs);
+  for (const EncodeJob& job : jobs) {
+    if (!job.ok) continue;
+    ChunkState& state = chunks_[job.id];
+    commit(job, state);
+    updates.push_back({static_cast<std::uint32_t>(job.id), state.version, state.draco});
   }
   for (const engine::ChunkId id : changes.removed) {
     if (chunks_.erase(id)) {
@@ -645,16 +698,19 @@ void Session::reencode_all() {
   chunks_.clear();
   removals_.clear();
   const engine::ChunkIndex& index = sculptor_->mesh().chunks();
+  std::vector<EncodeJob> jobs;
   for (std::size_t i = 0; i < index.id_count(); ++i) {
     const auto id = static_cast<engine::ChunkId>(i);
     if (!index.is_alive(id)) continue;
-    ChunkState state;
     bool outside = false;
-    if (encode(id, state, &outside)) chunks_[id] = state;
-    if (outside) {  // cannot happen with a grid made for these bounds; widen and retry
-      log(Level::kError, "chunk outside a fresh grid", {{"session", id_}, {"chunk", id}});
-    }
+    if (extract(id, jobs.emplace_back(), &outside)) continue;
+    jobs.pop_back();
+    // note: cannot happen with a grid made for these bounds
+    if (outside) log(Level::kError, "chunk outside a fresh grid", {{"session", id_}, {"chunk", id}});
   }
+  encode_jobs(jobs);
+  for (const EncodeJob& job : jobs)
+    if (job.ok) commit(job, chunks_[job.id]);
   sculptor_->mesh().drain_dirty();
   resume_floor_ = seq_;
   const auto all = recipients();

@@ -174,7 +174,18 @@ class Session : public std::enable_shared_from_this<Session> {
   void record(std::uint32_t key, const v1::StrokeEvent& event);  // an applied event
   void flush();
   void publish_changes();
-  bool encode(engine::ChunkId id, ChunkState& state, bool* outside_grid);
+  struct EncodeJob {
+    engine::ChunkId id = engine::kNoChunk;
+    codec::ChunkData data;
+    std::shared_ptr<const std::string> bytes;
+    bool ok = false;
+  };
+  // One tick's encoding: geometry out of the mesh on the strand (false: no faces, or a
+  // vertex outside the grid), Draco in parallel, then versions assigned in order.
+  bool extract(engine::ChunkId id, EncodeJob& job, bool* outside_grid);
+  void encode_range(EncodeJob* begin, EncodeJob* end, codec::ChunkEncoder& encoder) const;
+  void encode_jobs(std::vector<EncodeJob>& jobs);
+  void commit(const EncodeJob& job, ChunkState& state);
   void reencode_all();  // new grid or rebuilt mesh: every chunk, then a snapshot to all
   std::shared_ptr<const v1::Snapshot> make_snapshot();
   std::uint64_t mirror_checksum();
@@ -195,6 +206,7 @@ class Session : public std::enable_shared_from_this<Session> {
   store::SessionStore& store_;
   const SessionOptions options_;
   SessionMetrics* const metrics_;  // may be null
+  ThreadPool& pool_;
   const std::shared_ptr<Strand> strand_;
 
   // strand state
