@@ -9,7 +9,7 @@ FROM debian:bookworm AS build
 WORKDIR /src
 # note: the install script alone first, so editing sources does not reinstall the toolchain
 COPY scripts/install-deps.sh scripts/install-deps.sh
-RUN bash scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
+RUN SCULPT_NO_WEB=1 bash scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
 COPY . .
 # note: -j with a number: a bare -j starts every compile at once and can exhaust memory
 RUN cmake -S . -B build/release -DCMAKE_BUILD_TYPE=Release \

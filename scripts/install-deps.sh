@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs the Debian packages the project builds with. Idempotent: it installs only what
 # is missing, so a second run costs a dpkg query and nothing else.
+# SCULPT_NO_WEB=1 leaves out the browser client's needs (Chromium for its test, Node.js for
+# its build): the Docker image builds the server only.
 set -euo pipefail
 
 packages=(
@@ -11,6 +13,15 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libboost-dev libsqlite3-dev
 )
+if [ "${SCULPT_NO_WEB:-0}" != 1 ]; then
+  packages+=(chromium)  # the browser test drives Debian's Chromium (tests/e2e)
+  # the page (web/) builds with npm; playwright-core needs Node.js >= 20 (Debian 12 ships 18)
+  if ! command -v npm >/dev/null ||
+     ! node -e 'process.exit(Number(process.versions.node.split(".")[0]) >= 20 ? 0 : 1)' 2>/dev/null; then
+    echo "install-deps: web/ needs Node.js >= 20 with npm (or set SCULPT_NO_WEB=1)" >&2
+    exit 1
+  fi
+fi
 
 missing=()
 for p in "${packages[@]}"; do

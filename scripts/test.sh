@@ -4,6 +4,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
+# the browser client: npm packages from the lockfile, then the page (web/dist)
+(cd web && npm ci --no-audit --no-fund && npm run build)
+export SCULPT_E2E_REQUIRED=1  # in CI the browser test must run, never skip
 jobs=$(nproc)
 
 cmake -S . -B build/release -DCMAKE_BUILD_TYPE=Release -DSCULPT_WERROR=ON

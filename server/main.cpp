@@ -32,10 +32,11 @@ constexpr std::string_view kUsage =
     "serve runs the sculpting service (docs/server.md) until SIGTERM or SIGINT:\n"
     "  --bind ADDR                 listen address (default 127.0.0.1; 0.0.0.0 for all)\n"
     "  --grpc-port N               gRPC port (default 50051; 0 picks a free one)\n"
-    "  --http-port N               HTTP port for /metrics and /healthz (default 8080; 0: free)\n"
+    "  --http-port N               HTTP port: the page, /ws, /metrics (default 8080; 0: free)\n"
+    "  --web-dir DIR               the built web page (default ./web/dist if present)\n"
     "  --data-dir DIR              the SQLite database of sessions (default ./sculpt-data)\n"
     "  --tick-hz N                 delta flushes per second per session (default 60)\n"
-    "  --threads N                 session worker threads (default: one per core)\n"
+    "  --threads N                 session worker threads (default: four per core)\n"
     "  --max-sessions N            (default 64)\n"
     "  --max-faces N               faces per session (default 5000000)\n"
     "  --max-upload-bytes N        uploaded base mesh size (default 67108864)\n"
@@ -179,6 +180,8 @@ int serve_main(const std::vector<std::string_view>& args) {
       ok = r.number<std::uint16_t>(o.grpc_port, 0, 65535);
     } else if (f == "--http-port") {
       ok = r.number<std::uint16_t>(o.http_port, 0, 65535);
+    } else if (f == "--web-dir") {
+      ok = r.value(o.web_dir) && !o.web_dir.empty();
     } else if (f == "--data-dir") {
       ok = r.value(o.registry.data_dir) && !o.registry.data_dir.empty();
     } else if (f == "--tick-hz") {

@@ -39,3 +39,14 @@ if(INTEGRATION_TEST_SOURCES)
   gtest_discover_tests(sculpt_integration_tests TEST_PREFIX "integration." DISCOVERY_TIMEOUT 60
                        PROPERTIES TIMEOUT 300)
 endif()
+
+# The browser client end to end: the real server, the built page (web/dist) and Debian's
+# chromium driven by playwright-core (docs/web.md). Exits 77 (skipped) when chromium or the
+# page is missing, unless SCULPT_E2E_REQUIRED=1 (scripts/test.sh sets it).
+find_program(SCULPT_NODE node)
+if(SCULPT_NODE)
+  add_test(NAME e2e.browser
+    COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/browser_test.mjs
+            --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist)
+  set_tests_properties(e2e.browser PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+endif()

@@ -1,5 +1,6 @@
 #include "net/http_server.h"
 
+#include <algorithm>
 #include <array>
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/io_context.hpp>
@@ -9,11 +10,17 @@
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/websocket/rfc6455.hpp>
+#include <cctype>
 #include <exception>
+#include <fstream>
 #include <mutex>
 #include <optional>
+#include <sstream>
+#include <system_error>
 #include <thread>
 
+#include "net/websocket_accept.h"
 #include "telemetry/log.h"
 
 namespace sculpt::net {
@@ -36,6 +43,10 @@ constexpr std::chrono::milliseconds kAcceptRetry{100};
 struct Shared {
   HttpHandler handler;
   HttpServerOptions options;
+  WebSocketRoutes websockets;
+  // registers an upgraded connection with the server (so stop() can close it); false
+  // when the server is stopping
+  std::function<bool(const std::shared_ptr<WebSocketConnection>&)> adopt;
 };
 
 std::string endpoint_text(const std::string& address, std::uint16_t port) {
@@ -113,14 +124,33 @@ class Connection : public std::enable_shared_from_this<Connection> {
     }
     http::request<http::string_body> req = parser_->release();
 
-    // note: the WebSocket upgrade (browser client) goes here, before the handler:
-    // if (beast::websocket::is_upgrade(req)) { hand stream_ and req over; return; }
+    // note: the WebSocket upgrade comes before the handler: the stream leaves this
+    // connection, which then ends (closed_ keeps close() off the moved-from stream)
+    if (beast::websocket::is_upgrade(req)) {
+      const std::string_view target(req.target().data(), req.target().size());
+      const auto route = shared_->websockets.find(target.substr(0, target.find('?')));
+      if (route == shared_->websockets.end()) {
+        answer_error(404, "no WebSocket endpoint at this path\n");
+        return;
+      }
+      closed_ = true;
+      auto ws = accept_websocket(std::move(stream_), std::move(req), shared_->options.websocket,
+                                 route->second);
+      if (!shared_->adopt(ws)) abort_websocket(ws);
+      return;
+    }
 
     const bool head = req.method() == http::verb::head;
     HttpRequest request;
     request.method = head ? std::string("GET") : std::string(req.method_string());
     request.target = std::string(req.target());
     request.body = std::move(req.body());
+    for (const auto& field : req) {
+      std::string name(field.name_string().data(), field.name_string().size());
+      for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+      request.headers.emplace_back(std::move(name),
+                                   std::string(field.value().data(), field.value().size()));
+    }
 
     HttpResponse answer = call_handler(request);
     send(std::move(answer), req.version(), req.keep_alive(), head);
@@ -245,13 +275,24 @@ std::string_view HttpRequest::query() const {
   return q == std::string_view::npos ? std::string_view() : t.substr(q + 1);
 }
 
+std::string_view HttpRequest::header(std::string_view lower_case_name) const {
+  for (const auto& [name, value] : headers)
+    if (name == lower_case_name) return value;
+  return {};
+}
+
 void HttpRouter::add(std::string method, std::string path, HttpHandler handler) {
   routes_[std::move(path)][std::move(method)] = std::move(handler);
 }
 
+void HttpRouter::set_fallback(HttpHandler handler) { fallback_ = std::move(handler); }
+
 HttpResponse HttpRouter::operator()(const HttpRequest& request) const {
   const auto route = routes_.find(request.path());
-  if (route == routes_.end()) return plain(404, "not found\n");
+  if (route == routes_.end()) {
+    if (fallback_) return fallback_(request);
+    return plain(404, "not found\n");
+  }
   const auto method = route->second.find(request.method);
   if (method == route->second.end()) {
     HttpResponse res = plain(405, "method not allowed\n");
@@ -267,6 +308,130 @@ HttpResponse HttpRouter::operator()(const HttpRequest& request) const {
   return method->second(request);
 }
 
+namespace {
+
+int hex_value(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
+
+// %xx decoded once ('+' stays '+': this is a path, not a form); false on a bad escape
+bool percent_decode(std::string_view in, std::string& out) {
+  out.clear();
+  for (std::size_t i = 0; i < in.size(); ++i) {
+    if (in[i] != '%') {
+      out += in[i];
+      continue;
+    }
+    if (i + 3 > in.size()) return false;
+    const int hi = hex_value(in[i + 1]);
+    const int lo = hex_value(in[i + 2]);
+    if (hi < 0 || lo < 0) return false;
+    out += static_cast<char>(hi * 16 + lo);
+    i += 2;
+  }
+  return true;
+}
+
+bool is_within(const std::filesystem::path& root, const std::filesystem::path& p) {
+  const auto [r, q] = std::mismatch(root.begin(), root.end(), p.begin(), p.end());
+  return r == root.end();
+}
+
+}  // namespace
+
+StaticFiles::StaticFiles(std::filesystem::path root, std::string missing_message)
+    : missing_message_(std::move(missing_message)) {
+  std::error_code ec;
+  root_ = std::filesystem::canonical(root, ec);
+  if (ec) {
+    root_ = std::move(root);
+    if (missing_message_.empty()) missing_message_ = "no web root at " + root_.string() + "\n";
+  }
+}
+
+std::string_view StaticFiles::content_type(std::string_view path) {
+  const std::size_t slash = path.rfind('/');
+  const std::string_view name = slash == std::string_view::npos ? path : path.substr(slash + 1);
+  const std::size_t dot = name.rfind('.');
+  const std::string_view ext =
+      dot == std::string_view::npos ? std::string_view() : name.substr(dot);
+  if (ext == ".html") return "text/html; charset=utf-8";
+  if (ext == ".js" || ext == ".mjs") return "text/javascript; charset=utf-8";
+  if (ext == ".css") return "text/css; charset=utf-8";
+  if (ext == ".wasm") return "application/wasm";
+  if (ext == ".png") return "image/png";
+  if (ext == ".svg") return "image/svg+xml";
+  if (ext == ".json" || ext == ".map") return "application/json";
+  if (ext == ".ico") return "image/x-icon";
+  if (ext == ".txt") return "text/plain; charset=utf-8";
+  return "application/octet-stream";
+}
+
+HttpResponse StaticFiles::operator()(const HttpRequest& request) const {
+  if (!missing_message_.empty()) return plain(404, missing_message_);
+  if (request.method != "GET") {
+    HttpResponse res = plain(405, "method not allowed\n");
+    res.headers.emplace_back("Allow", "GET, HEAD");
+    return res;
+  }
+  std::string path;
+  if (!percent_decode(request.path(), path)) return plain(400, "bad percent escape in the path\n");
+  if (path.empty() || path[0] != '/') return plain(400, "the path must start with '/'\n");
+  if (path == "/") path = "/index.html";
+  // note: decoded once and checked after decoding: "%2e%2e" is "..", "%252e" stays "%2e"
+  std::filesystem::path relative;
+  std::size_t start = 1;
+  while (start <= path.size()) {
+    std::size_t end = path.find('/', start);
+    if (end == std::string::npos) end = path.size();
+    const std::string_view segment(path.data() + start, end - start);
+    if (segment.empty() || segment == "." || segment == ".." ||
+        segment.find('\\') != std::string_view::npos ||
+        segment.find('\0') != std::string_view::npos) {
+      return plain(400, "bad path\n");
+    }
+    relative /= std::string(segment);
+    start = end + 1;
+  }
+  std::error_code ec;
+  // note: canonical() resolves symlinks; what leaves the root is not served
+  const std::filesystem::path file = std::filesystem::canonical(root_ / relative, ec);
+  if (ec || !is_within(root_, file) || !std::filesystem::is_regular_file(file, ec) || ec)
+    return plain(404, "not found\n");
+  const auto size = std::filesystem::file_size(file, ec);
+  if (ec) return plain(404, "not found\n");
+  const auto mtime = std::filesystem::last_write_time(file, ec);
+  if (ec) return plain(404, "not found\n");
+
+  HttpResponse res;
+  res.content_type = std::string(content_type(path));
+  const bool hashed = path.starts_with("/assets/");
+  if (hashed) {
+    res.headers.emplace_back("Cache-Control", "public, max-age=31536000, immutable");
+  } else {
+    std::ostringstream etag;
+    etag << '"' << std::hex << size << '-'
+         << static_cast<unsigned long long>(mtime.time_since_epoch().count()) << '"';
+    res.headers.emplace_back("Cache-Control", "no-cache");
+    res.headers.emplace_back("ETag", etag.str());
+    const std::string_view match = request.header("if-none-match");
+    if (!match.empty() && match.find(etag.str()) != std::string_view::npos) {
+      res.status = 304;
+      return res;
+    }
+  }
+  std::ifstream in(file, std::ios::binary);
+  if (!in) return plain(404, "not found\n");
+  res.body.resize(static_cast<std::size_t>(size));
+  in.read(res.body.data(), static_cast<std::streamsize>(size));
+  res.body.resize(static_cast<std::size_t>(in.gcount()));
+  res.headers.emplace_back("X-Content-Type-Options", "nosniff");
+  return res;
+}
+
 struct HttpServer::Impl {
   // note: declared first, destroyed last: every socket, timer and pending handler belongs to it
   asio::io_context ioc;
@@ -276,9 +441,18 @@ struct HttpServer::Impl {
   std::uint16_t port = 0;
   std::vector<std::thread> threads;
 
-  std::mutex mutex;  // guards stopping and connections
+  std::mutex mutex;  // guards stopping, connections and websockets
   bool stopping = false;
   std::vector<std::weak_ptr<Connection>> connections;
+  std::vector<std::weak_ptr<WebSocketConnection>> websockets;
+
+  bool adopt(const std::shared_ptr<WebSocketConnection>& ws) {
+    std::lock_guard lock(mutex);
+    if (stopping) return false;
+    std::erase_if(websockets, [](const auto& weak) { return weak.expired(); });
+    websockets.push_back(ws);
+    return true;
+  }
 
   std::mutex stop_mutex;  // serializes stop()
   bool stopped = false;
@@ -325,7 +499,8 @@ HttpServer::~HttpServer() { stop(); }
 
 std::unique_ptr<HttpServer> HttpServer::start(const std::string& bind_address, std::uint16_t port,
                                               HttpHandler handler, std::string* error,
-                                              const HttpServerOptions& options) {
+                                              const HttpServerOptions& options,
+                                              WebSocketRoutes websockets) {
   const auto fail = [&](const std::string& why) -> std::unique_ptr<HttpServer> {
     if (error) *error = "http: cannot listen on " + endpoint_text(bind_address, port) + ": " + why;
     return nullptr;
@@ -334,7 +509,10 @@ std::unique_ptr<HttpServer> HttpServer::start(const std::string& bind_address, s
   if (options.io_threads < 1) return fail("io_threads must be >= 1");
 
   auto impl = std::make_unique<Impl>(options.io_threads);
-  impl->shared = std::make_shared<const Shared>(Shared{std::move(handler), options});
+  Impl* raw_impl = impl.get();
+  impl->shared = std::make_shared<const Shared>(Shared{
+      std::move(handler), options, std::move(websockets),
+      [raw_impl](const std::shared_ptr<WebSocketConnection>& ws) { return raw_impl->adopt(ws); }});
 
   // note: numeric addresses only (and "localhost"): no DNS lookup at startup
   beast::error_code ec;
@@ -367,14 +545,16 @@ std::unique_ptr<HttpServer> HttpServer::start(const std::string& bind_address, s
 
 std::uint16_t HttpServer::port() const { return impl_->port; }
 
-void HttpServer::stop() {
+void HttpServer::stop(std::chrono::milliseconds grace) {
   std::lock_guard stop_lock(impl_->stop_mutex);
   if (impl_->stopped) return;
   std::vector<std::weak_ptr<Connection>> connections;
+  std::vector<std::weak_ptr<WebSocketConnection>> websockets;
   {
     std::lock_guard lock(impl_->mutex);
     impl_->stopping = true;
     connections.swap(impl_->connections);
+    websockets.swap(impl_->websockets);
   }
   Impl* raw = impl_.get();
   asio::post(raw->acceptor.get_executor(), [raw] {
@@ -384,6 +564,18 @@ void HttpServer::stop() {
   });
   for (const auto& weak : connections) {
     if (const auto connection = weak.lock()) connection->close();
+  }
+  // WebSockets closing by themselves (e.g. after the registry closed every outbox) get to
+  // finish their close handshake; a WebSocket lives as long as an operation is pending
+  const auto deadline = std::chrono::steady_clock::now() + grace;
+  const auto any_open = [&] {
+    return std::any_of(websockets.begin(), websockets.end(),
+                       [](const auto& weak) { return !weak.expired(); });
+  };
+  while (any_open() && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  for (const auto& weak : websockets) {
+    if (const auto ws = weak.lock()) abort_websocket(ws);
   }
   // run() returns once the aborted operations have finished: nothing schedules more
   for (std::thread& t : raw->threads) t.join();

@@ -1,13 +1,15 @@
 #pragma once
-// HttpServer: the small HTTP/1.1 endpoint of sculpt-server (GET /metrics, GET /healthz now;
-// the browser client's WebSocket and static files later), on Boost.Beast.
+// HttpServer: the HTTP/1.1 endpoint of sculpt-server (GET /metrics, /healthz, the browser
+// client's JSON API and static files) and its WebSocket endpoints, on Boost.Beast.
 //
 //   HttpRouter router;
 //   router.add("GET", "/metrics", [&](const HttpRequest&) {
 //     return HttpResponse{200, std::string(telemetry::kPrometheusContentType), registry.render()};
 //   });
+//   router.set_fallback(StaticFiles("web/dist"));        // every other path: a file
+//   WebSocketRoutes websockets{{"/ws", join_endpoint}};  // net/websocket.h
 //   std::string error;
-//   auto http = HttpServer::start("127.0.0.1", 8080, router, &error);
+//   auto http = HttpServer::start("127.0.0.1", 8080, router, &error, {}, websockets);
 //   if (!http) { ... error says why ... }
 //   ...
 //   http->stop();
@@ -31,10 +33,11 @@
 // HEAD: the handler sees method "GET" and the server sends the headers of its answer
 // (Content-Length included) without the body.
 //
-// Later (the browser client's issue): a WebSocket upgrade is checked in the connection's
-// request step, before the handler is called; the connection then hands its stream and the
-// upgrade request to a WebSocket session (one more route kind here), and plain requests keep
-// going through HttpHandler.
+// WebSocket: a GET with `Upgrade: websocket` whose path is a key of `websockets` is checked
+// in the connection's request step, before the handler: the connection's stream becomes a
+// WebSocket (RFC 6455 handshake by Beast) and, once the handshake is done, that route's
+// WebSocketHandler gets it (net/websocket.h). An upgrade request for any other path gets
+// 404; plain requests keep going through the HttpHandler.
 //
 // Thread-safety: start(), port() and stop() may be called from any thread but not from
 // a handler; stop() is idempotent and may race with itself.
@@ -42,6 +45,7 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <map>
 #include <memory>
@@ -50,17 +54,23 @@
 #include <utility>
 #include <vector>
 
+#include "net/websocket.h"
+
 namespace sculpt::net {
 
 struct HttpRequest {
   std::string method;  // "GET", "POST", ... as sent (a HEAD request arrives as "GET")
   std::string target;  // path and query as sent: "/metrics?x=1"
   std::string body;
+  // Every request header, names lower-cased ("if-none-match"), in arrival order.
+  std::vector<std::pair<std::string, std::string>> headers;
 
   // The target before '?': "/metrics".
   std::string_view path() const;
   // The target after '?' (empty when there is none): "x=1".
   std::string_view query() const;
+  // The first header of that (lower-case) name; empty when there is none.
+  std::string_view header(std::string_view lower_case_name) const;
 };
 
 struct HttpResponse {
@@ -75,19 +85,47 @@ struct HttpResponse {
 
 using HttpHandler = std::function<HttpResponse(const HttpRequest&)>;
 
-// Routes by exact path and method: 404 for an unknown path, 405 (with an Allow header) for a
-// known path and another method. A HEAD request matches the GET route. Add every route
-// before the router is handed to a server; after that operator() is thread-safe. Copyable,
-// so it converts to an HttpHandler.
+// Routes by exact path and method: 405 (with an Allow header) for a known path and another
+// method; an unknown path goes to the fallback (404 without one). A HEAD request matches
+// the GET route. Add every route before the router is handed to a server; after that
+// operator() is thread-safe. Copyable, so it converts to an HttpHandler.
 class HttpRouter {
  public:
   // Replaces any handler of the same method and path. `method` is upper case ("GET").
   void add(std::string method, std::string path, HttpHandler handler);
+  // Answers every request whose path has no route (e.g. StaticFiles).
+  void set_fallback(HttpHandler handler);
 
   HttpResponse operator()(const HttpRequest& request) const;
 
  private:
   std::map<std::string, std::map<std::string, HttpHandler>, std::less<>> routes_;  // path -> method
+  HttpHandler fallback_;
+};
+
+// Serves the regular files under `root` for GET (and HEAD): "/" is "/index.html". The
+// path is percent-decoded once; a decoded path holding "..", ".", an empty segment, a
+// backslash or a NUL is refused with 400; what does not resolve (symlinks included) to a
+// regular file under the root gets 404, as does a directory. Other methods get 405.
+// Content-Type by extension (.html .js .mjs .css .wasm .png .svg .json .ico .txt .map;
+// else application/octet-stream). Caching: files under "/assets/" are taken to carry a
+// content hash in their name (the bundler's) and are cached for a year ("immutable");
+// everything else is "no-cache" with an ETag (size and mtime), and a matching
+// If-None-Match gets 304. Files are read per request (no cache in the server).
+//
+// With `missing_message` set (the root does not exist), every request gets 404 with that
+// message instead. Thread-safe; copyable.
+class StaticFiles {
+ public:
+  explicit StaticFiles(std::filesystem::path root, std::string missing_message = {});
+  HttpResponse operator()(const HttpRequest& request) const;
+
+  // The MIME type answered for `path`'s extension.
+  static std::string_view content_type(std::string_view path);
+
+ private:
+  std::filesystem::path root_;  // canonical
+  std::string missing_message_;
 };
 
 struct HttpServerOptions {
@@ -96,6 +134,7 @@ struct HttpServerOptions {
   std::uint32_t max_header_bytes = 16 << 10;        // request line + headers; larger -> 431
   std::chrono::milliseconds read_timeout{30'000};   // a whole request, idle time included
   std::chrono::milliseconds write_timeout{30'000};  // a whole response
+  WebSocketOptions websocket;                       // every WebSocket route
 };
 
 class HttpServer {
@@ -105,9 +144,11 @@ class HttpServer {
   // `port` (0: any free port; see port()) and starts serving with `handler` on its own io
   // threads. On failure (bad address, port in use, no permission) returns null and, if
   // `error` is not null, sets *error to one line naming the address and the reason.
+  // `websockets`: the WebSocket endpoints by exact path (see above).
   static std::unique_ptr<HttpServer> start(const std::string& bind_address, std::uint16_t port,
                                            HttpHandler handler, std::string* error,
-                                           const HttpServerOptions& options = {});
+                                           const HttpServerOptions& options = {},
+                                           WebSocketRoutes websockets = {});
 
   // Stops and joins (see stop()).
   ~HttpServer();
@@ -117,10 +158,11 @@ class HttpServer {
   // The port actually bound.
   std::uint16_t port() const;
 
-  // Stops accepting, closes every connection (a request whose handler is running finishes
-  // first; its answer is dropped) and joins the io threads. Idempotent. Returns promptly
-  // unless a handler is blocked.
-  void stop();
+  // Stops accepting, closes every HTTP connection (a request whose handler is running
+  // finishes first; its answer is dropped), gives open WebSockets up to `grace` to end by
+  // themselves (their close handshake), closes the rest and joins the io threads.
+  // Idempotent. Returns promptly unless a handler is blocked.
+  void stop(std::chrono::milliseconds grace = std::chrono::milliseconds(0));
 
  private:
   struct Impl;

@@ -1,12 +1,15 @@
 #include "net/server.h"
 
+#include <google/protobuf/util/json_util.h>
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
+#include <filesystem>
 #include <thread>
 
 #include "net/grpc_service.h"
 #include "net/http_server.h"
+#include "net/websocket_join.h"
 #include "telemetry/log.h"
 #include "telemetry/metrics.h"
 
@@ -14,6 +17,123 @@ namespace sculpt::net {
 
 using telemetry::Level;
 using telemetry::log;
+
+namespace {
+
+constexpr const char* kJson = "application/json";
+// the WebSocket route of the browser client
+constexpr const char* kWebSocketPath = "/ws";
+
+std::string json_escape(std::string_view in) {
+  std::string out;
+  for (const char c : in) {
+    const auto u = static_cast<unsigned char>(c);
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (u < 0x20) {
+      static constexpr char kHex[] = "0123456789abcdef";
+      out += "\\u00";
+      out += kHex[u >> 4];
+      out += kHex[u & 15];
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
+HttpResponse json_response(int status, std::string body) {
+  HttpResponse r;
+  r.status = status;
+  r.content_type = kJson;
+  r.body = std::move(body);
+  r.body += '\n';
+  r.headers.emplace_back("Cache-Control", "no-store");
+  return r;
+}
+
+// {"code": <gRPC code number>, "status": "NOT_FOUND", "message": "..."} with the HTTP status
+// of that error
+HttpResponse api_error(const engine::Status& s) {
+  int http = 400;  // INVALID_ARGUMENT, FAILED_PRECONDITION
+  switch (s.code()) {
+    case engine::ErrorCode::kNotFound:
+      http = 404;
+      break;
+    case engine::ErrorCode::kResourceExhausted:
+      http = 429;
+      break;
+    case engine::ErrorCode::kUnavailable:
+      http = 503;
+      break;
+    case engine::ErrorCode::kInternal:
+      http = 500;
+      break;
+    default:
+      break;
+  }
+  return json_response(http, "{\"code\":" + std::to_string(session::grpc_code(s.code())) +
+                                 ",\"status\":\"" + engine::error_code_name(s.code()) +
+                                 "\",\"message\":\"" + json_escape(s.message()) + "\"}");
+}
+
+// The proto3 JSON mapping with the .proto field names, every field printed.
+std::string to_json(const google::protobuf::Message& m) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(m, &out, options);
+  return out;
+}
+
+// GET /api/sessions: ListSessionsResponse as JSON.
+HttpResponse list_sessions(const session::SessionRegistry& registry) {
+  v1::ListSessionsResponse response;
+  for (const session::SessionSummary& s : registry.list()) {
+    v1::SessionInfo* info = response.add_sessions();
+    info->set_session_id(s.id);
+    info->set_name(s.name);
+    info->set_created_at_ms(s.created_at_ms);
+    info->set_seq(s.seq);
+    info->set_faces(s.faces);
+    info->set_participants(s.participants);
+  }
+  return json_response(200, to_json(response));
+}
+
+// POST /api/sessions: a CreateSessionRequest as JSON -> 201 and its SessionInfo.
+HttpResponse create_session(session::SessionRegistry& registry, const HttpRequest& request) {
+  // note: a JSON content type makes a cross-site POST need a CORS preflight, which this
+  // server never grants: another site cannot create sessions through a visitor's browser
+  const std::string_view type = request.header("content-type");
+  if (type.substr(0, type.find(';')) != "application/json") {
+    return json_response(415,
+                         "{\"code\":3,\"status\":\"INVALID_ARGUMENT\",\"message\":"
+                         "\"the body must be application/json\"}");
+  }
+  v1::CreateSessionRequest create;
+  google::protobuf::util::JsonParseOptions options;
+  options.ignore_unknown_fields = false;
+  const auto parsed = google::protobuf::util::JsonStringToMessage(request.body, &create, options);
+  if (!parsed.ok()) {
+    return api_error(engine::invalid_argument(
+        "the body must be a sculpt.v1.CreateSessionRequest in JSON, e.g. "
+        "{\"name\": \"demo\", \"base\": {\"primitive\": \"icosphere:4\"}}: " +
+        std::string(parsed.message().data(), parsed.message().size())));
+  }
+  v1::SessionInfo info;
+  const engine::Status s = registry.create(create, &info);
+  if (!s) {
+    log(Level::kInfo, "create session refused",
+        {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
+    return api_error(s);
+  }
+  return json_response(201, to_json(info));
+}
+
+}  // namespace
 
 struct SculptServer::Impl {
   ServeOptions options;
@@ -61,6 +181,25 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
     return nullptr;
   }
 
+  // the web page: --web-dir, else ./web/dist when it is there
+  std::string web_dir = options.web_dir;
+  std::string missing_page;
+  std::error_code ec;
+  if (!web_dir.empty()) {
+    if (!std::filesystem::is_directory(web_dir, ec)) {
+      if (error) *error = "--web-dir " + web_dir + " is not a directory";
+      impl->grpc_server->Shutdown();
+      impl->registry->shutdown();
+      return nullptr;
+    }
+  } else if (std::filesystem::is_directory("web/dist", ec)) {
+    web_dir = "web/dist";
+  } else {
+    missing_page =
+        "the web page is not built: run `cd web && npm ci && npm run build` in the source "
+        "tree and start the server there, or pass --web-dir DIR\n";
+  }
+
   HttpRouter router;
   telemetry::Registry* metrics = &impl->metrics;
   router.add("GET", "/metrics", [metrics](const HttpRequest&) {
@@ -76,7 +215,21 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
     r.body = registry->accepting() ? "ok\n" : "shutting down\n";
     return r;
   });
-  impl->http = HttpServer::start(options.bind_address, options.http_port, router, error);
+  router.add("GET", "/api/sessions",
+             [registry](const HttpRequest&) { return list_sessions(*registry); });
+  router.add("POST", "/api/sessions",
+             [registry](const HttpRequest& request) { return create_session(*registry, request); });
+  router.set_fallback(StaticFiles(web_dir.empty() ? "web/dist" : web_dir, missing_page));
+
+  HttpServerOptions http_options;
+  // note: two io threads: creating a session (building and encoding its mesh) runs on one
+  http_options.io_threads = 2;
+  // an uploaded base travels base64 in the JSON body: 4/3 of the upload limit, plus slack
+  http_options.max_request_bytes = options.registry.max_upload_bytes / 3 * 4 + (64 << 10);
+  WebSocketRoutes websockets;
+  websockets[kWebSocketPath] = join_endpoint(*impl->registry, &impl->metrics);
+  impl->http = HttpServer::start(options.bind_address, options.http_port, router, error,
+                                 http_options, std::move(websockets));
   if (!impl->http) {
     impl->grpc_server->Shutdown();
     impl->registry->shutdown();
@@ -85,6 +238,7 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
   log(Level::kInfo, "listening",
       {{"grpc", options.bind_address + ":" + std::to_string(impl->grpc_port)},
        {"http", options.bind_address + ":" + std::to_string(impl->http->port())},
+       {"web_dir", web_dir.empty() ? std::string("(none)") : web_dir},
        {"tick_hz", options.registry.tick_hz}});
   return std::unique_ptr<SculptServer>(new SculptServer(std::move(impl)));
 }
@@ -102,7 +256,9 @@ void SculptServer::shutdown() {
   log(Level::kInfo, "streams ended", {{"still_open", impl_->service->open_streams()}});
   impl_->grpc_server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(500));
   impl_->grpc_server->Wait();
-  impl_->http->stop();
+  // the WebSockets closed themselves alongside (1013) once their outboxes drained; those of
+  // clients that stopped reading get 1 s more
+  impl_->http->stop(std::chrono::seconds(1));
   log(Level::kInfo, "stopped");
 }
 

@@ -1,7 +1,9 @@
 #pragma once
 // SculptServer: the whole service of `sculpt-server serve` in one object: the session
 // registry (restored from the data dir), the gRPC service on one port and the HTTP endpoint
-// (/metrics in the Prometheus text format, /healthz) on another.
+// on another: /metrics (Prometheus text format), /healthz, the browser client's JSON API
+// (GET and POST /api/sessions), its WebSocket (GET /ws, net/websocket_join.h) and its
+// static files (docs/web.md).
 
 #include <cstdint>
 #include <memory>
@@ -15,6 +17,10 @@ struct ServeOptions {
   std::string bind_address = "127.0.0.1";
   std::uint16_t grpc_port = 50051;  // 0: any free port
   std::uint16_t http_port = 8080;   // 0: any free port
+  // The built web page (web/dist). Empty: "web/dist" under the current directory if it
+  // exists, else the page's paths answer 404 saying how to build it. A given directory
+  // that does not exist fails start().
+  std::string web_dir;
   session::RegistryOptions registry;
 };
 

@@ -1,0 +1,45 @@
+#pragma once
+// The browser's Join: `GET /ws` upgraded to a WebSocket (docs/web.md) carries exactly the
+// messages of the gRPC Join stream (net/grpc_service.h), driven by the same session code,
+// so a browser participant and a native one are equal.
+//
+// Frames: client -> server one binary message per serialized sculpt.v1.ClientMessage, the
+// first a Hello (exactly like Join); server -> client one binary message per serialized
+// sculpt.v1.ServerMessage: Joined, Snapshot (or the Delta since Hello.resume_after_seq),
+// Presence, then Deltas, Acks, EventErrors and Presence as the session produces them. One
+// write is in flight at a time; when it completes the connection takes whatever the
+// participant's Outbox holds by then, so a slow browser gets coalesced updates and never
+// holds up the session.
+//
+// The end is a close frame whose reason is "<gRPC code number> <CODE_NAME>: <message>"
+// (cut to 123 bytes), with the code ws_close_code() gives:
+//   1000  the outbox finished with OK (the participant left)
+//   1008  INVALID_ARGUMENT and the other caller errors: a first message that is not a
+//         Hello, a bad display name, a malformed ClientMessage, an unknown session
+//         (5 NOT_FOUND)
+//   1003  a text message (only binary messages carry protobuf)
+//   1009  a message above WebSocketOptions::max_message_bytes (sent by Beast)
+//   1011  INTERNAL, UNKNOWN, DATA_LOSS, DEADLINE_EXCEEDED (e.g. the session's storage failed)
+//   1013  UNAVAILABLE: the server is shutting down (try again later)
+// A refused event is not an end: it arrives as an EventError message, as on gRPC.
+
+#include <cstdint>
+#include <string>
+
+#include "net/websocket.h"
+#include "session/registry.h"
+#include "telemetry/metrics.h"
+
+namespace sculpt::net {
+
+// The WebSocket close code for an outbox's closing gRPC status code (see above).
+std::uint16_t ws_close_code(int grpc_code);
+// "5 NOT_FOUND: no session 'x'", cut to a close frame's 123 bytes.
+std::string ws_close_reason(int grpc_code, const std::string& message);
+
+// The endpoint: one Join per accepted WebSocket. `metrics` may be null; with it the
+// connections count in sculpt_streams_total, sculpt_bytes_out_total and
+// sculpt_messages_out_total like gRPC streams. `registry` must outlive the HttpServer.
+WebSocketHandler join_endpoint(session::SessionRegistry& registry, telemetry::Registry* metrics);
+
+}  // namespace sculpt::net

@@ -1,0 +1,375 @@
+// End-to-end: the real sculpt-server and the real page in headless Chromium (Debian's
+// `chromium`, driven by playwright-core from web/node_modules).
+//
+//   node tests/e2e/browser_test.mjs --server build/release/server/sculpt-server \
+//        [--web-dir web/dist] [--chromium /usr/bin/chromium] [--screenshot docs/screenshot.png]
+//
+// 1. start the server on free ports with a temp data dir, create a session over HTTP;
+// 2. page A opens it, reads the face count, drags across the model with the mouse: the
+//    face count grows, every dab comes back in a delta, the canvas pixels change;
+// 3. page B (its own browser context) opens the same session: same seq, same face count,
+//    the same chunk bytes (the page's hash) and a canvas that shows the stroke (close to
+//    A's render, far from the unsculpted one); A sees B among the participants;
+// 4. B strokes, A shows it live; Ctrl+Z in A undoes it in B, Ctrl+Shift+Z redoes it;
+// 5. the server stops: the pages say so, reconnect when it is back, and resume;
+// 6. with --screenshot PNG: a sculpted session for docs/ (PNG and PNG-wireframe.png).
+// Every wait is bounded; the server is stopped (SIGTERM, then SIGKILL) whatever happens.
+//
+// Exit status 0 on success, 1 on a failed check, 2 on bad usage, 77 (ctest's "skipped")
+// when chromium, the built page or web/node_modules is missing, unless
+// SCULPT_E2E_REQUIRED=1 (CI), which makes that 2.
+
+import { spawn } from 'node:child_process';
+import { existsSync, mkdtempSync, rmSync } from 'node:fs';
+import { createRequire } from 'node:module';
+import { tmpdir } from 'node:os';
+import { dirname, join, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const repo = resolve(dirname(fileURLToPath(import.meta.url)), '../..');
+const TOTAL_TIMEOUT_MS = process.argv.includes('--screenshot') ? 360_000 : 200_000;
+const t0 = Date.now();
+
+function arg(name, fallback) {
+  const i = process.argv.indexOf(`--${name}`);
+  if (i >= 0 && i + 1 < process.argv.length) return process.argv[i + 1];
+  return process.env[`SCULPT_E2E_${name.toUpperCase().replace(/-/g, '_')}`] ?? fallback;
+}
+const serverBin = arg('server', '');
+const webDir = resolve(arg('web-dir', join(repo, 'web/dist')));
+const chromiumPath = arg('chromium', '/usr/bin/chromium');
+const screenshot = arg('screenshot', '');
+const headed = process.argv.includes('--headed');
+// note: software GL renders every frame on the CPU: a small window keeps the test quick
+const viewport = screenshot ? { width: 1200, height: 800 } : { width: 960, height: 640 };
+
+function log(msg) {
+  console.log(`[e2e ${((Date.now() - t0) / 1000).toFixed(1)}s] ${msg}`);
+}
+function usage(why) {
+  console.error(`browser_test: ${why}\nusage: node tests/e2e/browser_test.mjs --server PATH [--web-dir DIR] [--chromium PATH] [--screenshot PNG]`);
+  process.exit(2);
+}
+function missing(why) {
+  if (process.env.SCULPT_E2E_REQUIRED === '1') usage(why);
+  console.log(`browser_test: skipped: ${why}`);
+  process.exit(77);
+}
+if (!serverBin || !existsSync(serverBin)) usage(`no server binary at '${serverBin}'`);
+if (!existsSync(join(webDir, 'index.html'))) missing(`no built page in ${webDir}: run \`cd web && npm ci && npm run build\``);
+if (!existsSync(chromiumPath)) missing(`no chromium at ${chromiumPath}: apt-get install chromium`);
+if (!existsSync(join(repo, 'web/node_modules/playwright-core'))) missing('no web/node_modules: run `cd web && npm ci`');
+
+const requireWeb = createRequire(join(repo, 'web/package.json'));
+const { chromium } = requireWeb('playwright-core');
+
+class CheckFailed extends Error {}
+function check(cond, what) {
+  if (!cond) throw new CheckFailed(what);
+  log(`ok: ${what}`);
+}
+
+// --- the server ---------------------------------------------------------------------
+const dataDir = mkdtempSync(join(tmpdir(), 'sculpt-e2e-'));
+let server = null;
+let serverLog = '';
+
+function startServer(httpPort = 0) {
+  serverLog = '';
+  return new Promise((resolveStart, reject) => {
+    server = spawn(serverBin, ['serve', '--bind', '127.0.0.1', '--grpc-port', '0', '--http-port', String(httpPort),
+      '--data-dir', join(dataDir, 'data'), '--web-dir', webDir], { stdio: ['ignore', 'ignore', 'pipe'] });
+    const timer = setTimeout(() => reject(new Error(`server did not listen within 20 s:\n${serverLog}`)), 20_000);
+    server.stderr.setEncoding('utf8');
+    server.stderr.on('data', (chunk) => {
+      serverLog += chunk;
+      const m = serverLog.match(/msg=listening .*http=127\.0\.0\.1:(\d+)/);
+      if (m) {
+        clearTimeout(timer);
+        resolveStart(Number(m[1]));
+      }
+    });
+    server.on('exit', (code, signal) => {
+      clearTimeout(timer);
+      reject(new Error(`server exited (${code ?? signal}) before listening:\n${serverLog}`));
+    });
+  });
+}
+
+// SIGTERM, SIGKILL after 10 s; the exit status (null when it had to be killed).
+async function stopServer() {
+  if (!server) return null;
+  if (server.exitCode !== null || server.signalCode !== null) return server.exitCode;
+  const exited = new Promise((r) => server.once('exit', (code) => r(code)));
+  server.kill('SIGTERM');
+  const timer = setTimeout(() => server.kill('SIGKILL'), 10_000);
+  const code = await exited;
+  clearTimeout(timer);
+  return code;
+}
+
+// --- page helpers -------------------------------------------------------------------
+async function waitFor(page, fn, arg, what, timeout = 20_000) {
+  try {
+    await page.waitForFunction(fn, arg, { timeout, polling: 100 });
+  } catch (err) {
+    const state = await page.evaluate(() => window.sculptTest && ({
+      faces: sculptTest.faces(), seq: sculptTest.seq(), state: sculptTest.state(),
+      pending: sculptTest.pendingDabs(), error: sculptTest.lastError() })).catch(() => null);
+    throw new CheckFailed(`timed out (${timeout} ms) waiting for ${what}; page: ${JSON.stringify(state)}`);
+  }
+}
+
+// The WebGL canvas (drawing buffer preserved) averaged down to 160x100 grey levels.
+function pixels(page) {
+  return page.evaluate(() => {
+    const src = document.querySelector('#view');
+    const c = document.createElement('canvas');
+    c.width = 160;
+    c.height = 100;
+    const g = c.getContext('2d');
+    g.drawImage(src, 0, 0, c.width, c.height);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    const out = new Array(c.width * c.height);
+    for (let i = 0; i < out.length; ++i) out[i] = (d[4 * i] + d[4 * i + 1] + d[4 * i + 2]) / 3;
+    return out;
+  });
+}
+
+// Share of cells whose grey level differs by more than 6 (of 255).
+function difference(a, b) {
+  let n = 0;
+  for (let i = 0; i < a.length; ++i) if (Math.abs(a[i] - b[i]) > 6) n += 1;
+  return n / a.length;
+}
+
+async function stats(page) {
+  return page.evaluate(() => ({
+    faces: sculptTest.faces(), seq: sculptTest.seq(), hash: sculptTest.hash(),
+    domFaces: Number(document.querySelector('#faces').textContent),
+  }));
+}
+
+// A left-button drag across the model, from and to fractions of its screen radius.
+async function drag(page, from, to, steps = 40) {
+  const p = await page.evaluate(() => {
+    const [x, y, z] = sculptTest.target();
+    const c = sculptTest.project(x, y, z);
+    const r = sculptTest.project(x + sculptTest.scale(), y, z);
+    return { cx: c.x, cy: c.y, r: Math.hypot(r.x - c.x, r.y - c.y) };
+  });
+  const at = ([fx, fy]) => [p.cx + fx * p.r, p.cy + fy * p.r];
+  const [x0, y0] = at(from);
+  const [x1, y1] = at(to);
+  await page.mouse.move(x0, y0);
+  await page.mouse.down();
+  for (let i = 1; i <= steps; ++i) {
+    await page.mouse.move(x0 + ((x1 - x0) * i) / steps, y0 + ((y1 - y0) * i) / steps);
+    await page.waitForTimeout(15);
+  }
+  await page.mouse.up();
+}
+
+async function settle(page, what) {
+  // every dab sent came back in a delta, and the page's seq is the server's
+  await waitFor(page, () => sculptTest.dabsSent() > 0 && sculptTest.pendingDabs() === 0, null, `${what}: every dab echoed in a delta`);
+}
+
+// move the pointer off the canvas: no brush ring, no cursor in others' views
+async function parkMouse(page) {
+  await page.mouse.move(2, viewport.height - 2);
+  await page.waitForTimeout(300);
+}
+
+// --- the test -----------------------------------------------------------------------
+let browser = null;
+const deadline = setTimeout(() => {
+  console.error(`[e2e] FAIL: the whole test took longer than ${TOTAL_TIMEOUT_MS / 1000} s`);
+  if (server) server.kill('SIGKILL');
+  process.exit(1);
+}, TOTAL_TIMEOUT_MS);
+
+async function main() {
+  const port = await startServer();
+  const base = `http://127.0.0.1:${port}`;
+  log(`server up on ${base} (data ${dataDir})`);
+
+  const res = await fetch(`${base}/api/sessions`, {
+    method: 'POST', headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify({ name: 'e2e', base: { primitive: 'icosphere:4' } }),
+  });
+  check(res.status === 201, `POST /api/sessions answers 201 (got ${res.status})`);
+  const session = await res.json();
+  log(`session ${session.session_id}, ${session.faces} faces`);
+
+  browser = await chromium.launch({
+    executablePath: chromiumPath,
+    headless: !headed,
+    // note: software GL (SwiftShader) for WebGL in a headless machine without a GPU
+    args: [...(headed ? [] : ['--headless']), '--no-sandbox', '--disable-gpu', '--no-first-run', '--disable-background-networking',
+      '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'],
+  });
+  const contextA = await browser.newContext({ viewport });
+  const pageA = await contextA.newPage();
+  const errors = [];
+  pageA.on('pageerror', (e) => errors.push(`A: ${e.message}`));
+  await pageA.goto(`${base}/?session=${session.session_id}&name=alice`, { timeout: 20_000 });
+  await waitFor(pageA, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'page A: joined, snapshot drawn');
+  await parkMouse(pageA);
+  const before = await stats(pageA);
+  check(before.faces === session.faces, `page A shows the session's ${session.faces} faces (got ${before.faces})`);
+  check(before.domFaces === before.faces, `#faces shows the face count (${before.domFaces})`);
+  const imgBefore = await pixels(pageA);
+
+  // a stroke across the model
+  let t = Date.now();
+  await drag(pageA, [-0.6, -0.15], [0.6, 0.2]);
+  log(`drag took ${Date.now() - t} ms`);
+  t = Date.now();
+  await settle(pageA, 'page A');
+  log(`settle took ${Date.now() - t} ms`);
+  await parkMouse(pageA);
+  await waitFor(pageA, () => Number(document.querySelector('#faces').textContent) === sculptTest.faces(), null, '#faces up to date');
+  const after = await stats(pageA);
+  const dabs = await pageA.evaluate(() => sculptTest.dabsSent());
+  log(`stroke: ${dabs} dabs, faces ${before.faces} -> ${after.faces}, seq ${after.seq}, latency ${(await pageA.evaluate(() => sculptTest.latencyMs())).toFixed(0)} ms`);
+  check(after.faces > before.faces, `the face count grew (${before.faces} -> ${after.faces})`);
+  check(after.domFaces === after.faces, `#faces shows it (${after.domFaces})`);
+  const imgAfter = await pixels(pageA);
+  if (process.env.SCULPT_E2E_DEBUG) await pageA.screenshot({ path: '/tmp/e2e-after.png' });
+  const changed = difference(imgBefore, imgAfter);
+  check(changed > 0.002, `the canvas changed (${(changed * 100).toFixed(1)}% of cells)`);
+
+  // a second participant on the same session
+  const contextB = await browser.newContext({ viewport });
+  const pageB = await contextB.newPage();
+  pageB.on('pageerror', (e) => errors.push(`B: ${e.message}`));
+  await pageB.goto(`${base}/?session=${session.session_id}&name=bob`, { timeout: 20_000 });
+  await waitFor(pageB, (seq) => window.sculptTest && sculptTest.connected() && sculptTest.seq() === seq && sculptTest.drawn(), after.seq, `page B at seq ${after.seq}`);
+  const b = await stats(pageB);
+  check(b.faces === after.faces, `page B shows page A's face count (${b.faces})`);
+  check(b.hash === after.hash, `page B holds the same chunk bytes as page A (hash ${b.hash})`);
+  await pageB.waitForTimeout(300);
+  const imgB = await pixels(pageB);
+  const vsFresh = difference(imgBefore, imgB);
+  const vsA = difference(imgAfter, imgB);
+  check(vsFresh > 0.002 && vsA < vsFresh / 4, `page B's canvas shows the stroke (${(vsFresh * 100).toFixed(1)}% off the unsculpted render, ${(vsA * 100).toFixed(2)}% off page A's)`);
+  await waitFor(pageA, () => document.querySelector('#participants').textContent === '2', null, 'page A sees two participants');
+  log('ok: page A sees page B in its presence');
+
+  // B sculpts too: A gets it live
+  await drag(pageB, [-0.2, 0.55], [0.3, -0.5], 30);
+  await settle(pageB, 'page B');
+  const bAfter = await stats(pageB);
+  await waitFor(pageA, (seq) => sculptTest.seq() >= seq, bAfter.seq, `page A at page B's seq ${bAfter.seq}`);
+  const a2 = await stats(pageA);
+  check(a2.faces === bAfter.faces && a2.hash === bAfter.hash, `page A shows page B's stroke live (${a2.faces} faces, hash ${a2.hash})`);
+
+  // undo (Ctrl+Z) in A undoes B's stroke for both; redo (Ctrl+Shift+Z) brings it back
+  await pageA.keyboard.press('Control+z');
+  await waitFor(pageB, (faces) => sculptTest.faces() === faces, after.faces, 'undo: back to the first stroke in page B');
+  await pageA.keyboard.press('Control+Shift+z');
+  await waitFor(pageB, (faces) => sculptTest.faces() === faces, bAfter.faces, 'redo: page B shows its stroke again');
+  log('ok: undo and redo from the keyboard reach every participant');
+
+  // the server goes away: a clear message, then an automatic reconnect that resumes
+  const seqBefore = await pageB.evaluate(() => sculptTest.seq());
+  const exitCode = await stopServer();
+  check(exitCode === 0, `the server stopped cleanly on SIGTERM (exit ${exitCode})`);
+  await waitFor(pageA, () => !document.querySelector('#banner').hidden && sculptTest.state() !== 'connected', null, 'page A shows the drop');
+  const banner = await pageA.textContent('#banner');
+  check(/server shutting down|connection lost|cannot reach the server/.test(banner), `page A says why: "${banner}"`);
+  await startServer(port);
+  // note: the restart replays the session's log (slow under the sanitizers), and the
+  // page's backoff has grown meanwhile (up to 8 s)
+  await waitFor(pageA, () => sculptTest.connected() && document.querySelector('#banner').hidden, null, 'page A reconnects', 60_000);
+  await waitFor(pageB, () => sculptTest.connected(), null, 'page B reconnects', 60_000);
+  const a3 = await stats(pageA);
+  check(a3.seq === seqBefore && a3.hash === (await stats(pageB)).hash, `both pages reconnected and resumed at seq ${a3.seq}`);
+
+  check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
+
+  if (screenshot) await beautyShot(browser, `http://127.0.0.1:${port}`, resolve(screenshot));
+  await browser.close();
+  browser = null;
+  const finalExit = await stopServer();
+  check(finalExit === 0, `the restarted server stopped cleanly too (exit ${finalExit})`);
+}
+
+// A sculpted session for docs/: a new session, a symmetric clay face from the front, and a
+// second participant's cursor; then the same with the wireframe (the adaptive detail).
+async function beautyShot(browser, base, path) {
+  const res = await fetch(`${base}/api/sessions`, {
+    method: 'POST', headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify({ name: 'clay study', base: { primitive: 'icosphere:4' } }),
+  });
+  const { session_id: id } = await res.json();
+  const context = await browser.newContext({ viewport });
+  const page = await context.newPage();
+  await page.goto(`${base}/?session=${id}&name=alice`, { timeout: 20_000 });
+  await waitFor(page, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'beauty page');
+  // orbit to face the model (right drag): the symmetry plane x = 0 runs down the middle
+  await page.mouse.move(1000, 700);
+  await page.mouse.down({ button: 'right' });
+  for (let i = 1; i <= 10; ++i) await page.mouse.move(1000 + 4.3 * i, 700);
+  await page.mouse.up({ button: 'right' });
+  const set = (values) => page.evaluate((v) => {
+    for (const [sel, value] of Object.entries(v)) {
+      const e = document.querySelector(sel);
+      if (e.type === 'checkbox') e.checked = value; else e.value = value;
+      e.dispatchEvent(new Event('input', { bubbles: true }));
+    }
+  }, values);
+  // [tool, panel values, from, to, pointer moves]
+  const strokes = [
+    ['Clay', { '#mirror-x': true, '#strength': '80', '#radius': '620' }, [-0.7, -0.3], [-0.1, -0.4], 30],
+    ['Crease', { '#radius': '470', '#strength': '90' }, [-0.55, -0.05], [-0.2, -0.08], 15],
+    ['Draw', { '#radius': '620', '#strength': '70' }, [0.0, -0.25], [0.0, 0.25], 20],
+    ['Crease', { '#radius': '520', '#strength': '70' }, [-0.45, 0.5], [-0.02, 0.58], 25],
+    ['Inflate', { '#radius': '680', '#strength': '40' }, [-0.6, 0.25], [-0.5, 0.3], 6],
+  ];
+  for (const [tool, values, from, to, steps] of strokes) {
+    await page.selectOption('#tool', { label: tool });
+    await set(values);
+    await drag(page, from, to, steps);
+    await settle(page, `${tool} stroke`);
+  }
+  await parkMouse(page);
+  // bob hovers over the cheek: alice sees his cursor and name
+  const contextB = await browser.newContext({ viewport });
+  const bob = await contextB.newPage();
+  await bob.goto(`${base}/?session=${id}&name=bob`, { timeout: 20_000 });
+  await waitFor(bob, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'bob joined');
+  const p = await bob.evaluate(() => {
+    const [x, y, z] = sculptTest.target();
+    return sculptTest.project(x, y, z);
+  });
+  await bob.mouse.move(p.x + 10, p.y + 70);
+  await bob.mouse.move(p.x + 14, p.y + 74);
+  await page.waitForTimeout(1000);
+  await page.screenshot({ path });
+  log(`screenshot saved to ${path}`);
+  await page.check('#wireframe');
+  await page.waitForTimeout(800);
+  const wirePath = path.replace(/\.png$/, '-wireframe.png');
+  await page.screenshot({ path: wirePath });
+  log(`screenshot saved to ${wirePath}`);
+  await contextB.close();
+  await context.close();
+}
+
+let status = 0;
+try {
+  await main();
+  log(`PASS in ${((Date.now() - t0) / 1000).toFixed(1)} s`);
+} catch (err) {
+  status = 1;
+  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
+  if (serverLog) console.error(`--- server log (tail) ---\n${serverLog.split('\n').slice(-30).join('\n')}`);
+} finally {
+  if (browser) await browser.close().catch(() => {});
+  await stopServer();
+  rmSync(dataDir, { recursive: true, force: true });
+  clearTimeout(deadline);
+}
+process.exit(status);

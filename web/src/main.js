@@ -1,0 +1,295 @@
+// The browser client of sculpt-server (docs/web.md): the session list and create form, and
+// with ?session=ID the live session: mirror, viewer, brush, status overlay.
+
+import './style.css';
+import { BrushPanel, Stroker } from './brush.js';
+import { loadDecoder } from './draco.js';
+import { Mirror } from './mirror.js';
+import { Connection, num } from './net.js';
+import { Viewer } from './viewer.js';
+
+const $ = (sel) => document.querySelector(sel);
+const params = new URLSearchParams(location.search);
+const sessionId = params.get('session') || '';
+
+// --- display name ---------------------------------------------------------------------
+// at most 64 bytes of UTF-8 (Hello.display_name), cut at a character
+function clampName(name) {
+  const encoder = new TextEncoder();
+  let out = '';
+  for (const ch of name) {
+    if (encoder.encode(out + ch).length > 64) break;
+    out += ch;
+  }
+  return out;
+}
+
+function displayName() {
+  let name = params.get('name') || localStorage.getItem('sculpt.name');
+  if (!name) name = `guest-${Math.floor(Math.random() * 9000 + 1000)}`;
+  return clampName(name);
+}
+const nameInput = $('#display-name');
+nameInput.value = displayName();
+nameInput.addEventListener('change', () => {
+  const v = clampName(nameInput.value.trim());
+  if (v) localStorage.setItem('sculpt.name', v);
+});
+
+// --- sessions (GET / POST /api/sessions) ----------------------------------------------
+async function api(method, body) {
+  const res = await fetch('/api/sessions', {
+    method,
+    headers: body ? { 'Content-Type': 'application/json' } : {},
+    body: body ? JSON.stringify(body) : undefined,
+  });
+  const data = await res.json().catch(() => ({ message: `HTTP ${res.status}` }));
+  if (!res.ok) throw new Error(data.message || `HTTP ${res.status}`);
+  return data;
+}
+
+async function refreshSessions() {
+  const list = $('#session-list');
+  try {
+    const { sessions = [] } = await api('GET');
+    sessions.sort((a, b) => Number(b.created_at_ms) - Number(a.created_at_ms));
+    list.replaceChildren(...sessions.map((s) => {
+      const li = document.createElement('li');
+      const a = document.createElement('a');
+      a.href = `?session=${encodeURIComponent(s.session_id)}`;
+      a.textContent = s.name;
+      if (s.session_id === sessionId) li.className = 'current';
+      const meta = document.createElement('span');
+      meta.className = 'meta';
+      meta.textContent = `${Number(s.faces).toLocaleString()} faces · ${s.participants} here`;
+      li.append(a, meta);
+      return li;
+    }));
+    if (!sessions.length) list.innerHTML = '<li class="empty">no sessions yet: create one</li>';
+  } catch (err) {
+    list.innerHTML = `<li class="empty">cannot list sessions: ${escapeHtml(err.message)}</li>`;
+  }
+}
+
+$('#create-form').addEventListener('submit', async (e) => {
+  e.preventDefault();
+  const name = $('#new-name').value.trim() || 'untitled';
+  const primitive = $('#new-primitive').value;
+  const button = $('#create-button');
+  button.disabled = true;
+  try {
+    const info = await api('POST', { name, base: { primitive } });
+    location.search = `?session=${encodeURIComponent(info.session_id)}`;
+  } catch (err) {
+    toast(`cannot create the session: ${err.message}`);
+    button.disabled = false;
+  }
+});
+
+refreshSessions();
+setInterval(refreshSessions, 5000);
+
+// --- messages -------------------------------------------------------------------------
+let toastTimer = null;
+function toast(text) {
+  const t = $('#toast');
+  t.textContent = text;
+  t.hidden = false;
+  clearTimeout(toastTimer);
+  toastTimer = setTimeout(() => { t.hidden = true; }, 4000);
+}
+
+function escapeHtml(s) {
+  return String(s).replace(/[&<>"']/g, (c) => `&#${c.charCodeAt(0)};`);
+}
+
+// --- the live session -----------------------------------------------------------------
+const viewer = new Viewer($('#stage'));
+const panel = new BrushPanel($('#brush'), () => {});
+let net = null;
+let mirror = null;
+let ownId = 0;
+let framed = false;
+let lastError = '';
+const dabSent = new Map();  // Dab.client_seq -> send time (ms)
+let latencyMs = NaN;
+
+const stroker = new Stroker({
+  viewer, panel, net: () => net,
+  onDab: (seq) => {
+    dabSent.set(seq, performance.now());
+    if (dabSent.size > 4096) dabSent.delete(dabSent.keys().next().value);
+  },
+});
+
+function setState(state, detail) {
+  const el = $('#state');
+  el.textContent = state;
+  el.dataset.state = state;
+  const banner = $('#banner');
+  if (state === 'reconnecting' || state === 'closed') {
+    banner.textContent = state === 'closed'
+      ? `Disconnected: ${detail}`
+      : `Connection lost: ${detail}`;
+    banner.hidden = false;
+    banner.dataset.state = state;
+  } else {
+    banner.hidden = true;
+  }
+  if (detail) lastError = detail;
+}
+
+function onMessage(m) {
+  switch (m.message) {
+    case 'joined':
+      ownId = m.joined.participantId;
+      $('#session-name').textContent = m.joined.session ? m.joined.session.name : sessionId;
+      document.title = `${$('#session-name').textContent} · sculpt`;
+      break;
+    case 'snapshot':
+      mirror.applySnapshot(m.snapshot);
+      if (!framed) {
+        viewer.frame(m.snapshot.grid || {});
+        panel.setScale(viewer.scale);
+        framed = true;
+      }
+      break;
+    case 'delta': {
+      mirror.applyDelta(m.delta);
+      const now = performance.now();
+      for (const d of m.delta.dabs) {
+        const seq = num(d);
+        const t = dabSent.get(seq);
+        if (t === undefined) continue;
+        dabSent.delete(seq);
+        const ms = now - t;
+        latencyMs = Number.isNaN(latencyMs) ? ms : latencyMs * 0.8 + ms * 0.2;
+      }
+      break;
+    }
+    case 'presence':
+      viewer.setPresence(m.presence.participants, ownId);
+      $('#participants').textContent = String(m.presence.participants.length);
+      break;
+    case 'error':
+      lastError = m.error.message;
+      toast(`refused: ${m.error.message}`);
+      break;
+    default:
+      break;
+  }
+}
+
+async function join() {
+  $('#session-name').textContent = sessionId;
+  setState('loading', '');
+  let decoder;
+  try {
+    decoder = await loadDecoder();
+  } catch (err) {
+    setState('closed', `cannot load the Draco decoder: ${err.message}`);
+    return;
+  }
+  mirror = new Mirror(decoder, {
+    onAdd: (id, geometry) => viewer.setChunk(id, geometry),
+    onRemove: (id) => viewer.removeChunk(id),
+    onReset: () => {},
+  });
+  net = new Connection({
+    sessionId,
+    displayName: clampName(nameInput.value.trim()) || 'guest',
+    resumeSeq: () => (mirror ? mirror.seq : 0),
+    onMessage,
+    onState: setState,
+  });
+  net.connect();
+}
+
+if (sessionId) {
+  document.body.classList.add('in-session');
+  join();
+} else {
+  document.body.classList.add('no-session');
+  setState('no session', '');
+}
+
+// --- undo / redo / wireframe ----------------------------------------------------------
+function undo() { if (net) net.send({ event: { undo: {} } }); }
+function redo() { if (net) net.send({ event: { redo: {} } }); }
+$('#undo').addEventListener('click', undo);
+$('#redo').addEventListener('click', redo);
+const wire = $('#wireframe');
+wire.addEventListener('change', () => viewer.setWireframe(wire.checked));
+
+window.addEventListener('keydown', (e) => {
+  if (e.target instanceof HTMLInputElement && e.target.type === 'text') return;
+  const key = e.key.toLowerCase();
+  if ((e.ctrlKey || e.metaKey) && key === 'z') {
+    e.preventDefault();
+    if (e.shiftKey) redo(); else undo();
+  } else if ((e.ctrlKey || e.metaKey) && key === 'y') {
+    e.preventDefault();
+    redo();
+  } else if (!e.ctrlKey && !e.metaKey && !e.altKey && key === 'w') {
+    wire.checked = !wire.checked;
+    viewer.setWireframe(wire.checked);
+  } else if (key === '[' || key === ']') {
+    panel.radius = panel.radius * (key === ']' ? 1.15 : 1 / 1.15);
+  }
+});
+
+// --- status overlay -------------------------------------------------------------------
+let lastBytes = 0;
+let lastT = performance.now();
+let rate = 0;
+setInterval(() => {
+  const now = performance.now();
+  const bytes = net ? net.bytesIn : 0;
+  rate = ((bytes - lastBytes) * 1000) / Math.max(1, now - lastT);
+  lastBytes = bytes;
+  lastT = now;
+  $('#faces').textContent = String(mirror ? mirror.faces : 0);
+  $('#seq').textContent = String(mirror ? mirror.seq : 0);
+  $('#latency').textContent = Number.isNaN(latencyMs) ? '–' : `${latencyMs.toFixed(0)} ms`;
+  $('#rate').textContent = formatRate(rate);
+}, 250);
+
+function formatRate(r) {
+  if (r >= 1 << 20) return `${(r / (1 << 20)).toFixed(1)} MiB/s`;
+  if (r >= 1024) return `${(r / 1024).toFixed(1)} KiB/s`;
+  return `${r.toFixed(0)} B/s`;
+}
+
+// leaving the page: a clean close (the server ends our stroke at once), GPU memory freed
+window.addEventListener('pagehide', () => {
+  if (net) net.dispose();
+  if (mirror) mirror.dispose();
+  viewer.dispose();
+});
+// back from the back/forward cache: everything was disposed, start over
+window.addEventListener('pageshow', (e) => { if (e.persisted) location.reload(); });
+
+// --- the hook the end-to-end test reads (tests/e2e) -----------------------------------
+window.sculptTest = {
+  faces: () => (mirror ? mirror.faces : 0),
+  seq: () => (mirror ? mirror.seq : 0),
+  chunks: () => (mirror ? mirror.chunks.size : 0),
+  hash: () => (mirror ? mirror.hash() : ''),
+  connected: () => !!(net && net.connected),
+  state: () => (net ? net.state : 'none'),
+  participantId: () => ownId,
+  dabsSent: () => stroker.dabs,
+  pendingDabs: () => dabSent.size,
+  latencyMs: () => latencyMs,
+  lastError: () => lastError,
+  frames: () => viewer.frames,
+  drawn: () => viewer.frames > 0 && !viewer.dirty,  // the newest change is on the canvas
+  // screen position of a world point (for aiming a drag)
+  project: (x, y, z) => {
+    const v = viewer.camera.position.clone().set(x, y, z).project(viewer.camera);
+    const r = viewer.renderer.domElement.getBoundingClientRect();
+    return { x: r.left + ((v.x + 1) / 2) * r.width, y: r.top + ((1 - v.y) / 2) * r.height };
+  },
+  target: () => viewer.controls.target.toArray(),
+  scale: () => viewer.scale,
+};

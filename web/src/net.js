@@ -1,0 +1,149 @@
+// The WebSocket to sculpt-server (`/ws`, docs/web.md): the messages of the gRPC Join stream,
+// one serialized protobuf per binary message. Reconnects with backoff, resuming from the
+// newest seq the page applied (Hello.resume_after_seq).
+//
+//   const net = new Connection({ sessionId, displayName, resumeSeq: () => mirror.seq,
+//                                onMessage: (m) => ..., onState: (state, detail) => ... });
+//   net.connect();
+//   net.send({ event: { dab: {...} } });      // a ClientMessage; returns its client_seq
+//   net.dispose();
+//
+// States: 'connecting', 'connected' (after Joined), 'reconnecting' (detail: why, and when
+// the next try is), 'closed' (detail: why; no retry: the server refused us for a reason a
+// retry cannot fix, e.g. an unknown session).
+
+import { sculpt } from '../gen/sculpt.js';
+
+export const pb = sculpt.v1;
+
+// WebSocket close codes after which trying again cannot help (docs/web.md)
+const FINAL_CODES = new Set([1003, 1008, 1009]);
+const BACKOFF_MS = [250, 500, 1000, 2000, 4000, 8000];
+
+// uint64 fields decode as numbers or, when long.js is present, as Long objects
+export function num(v) {
+  if (v == null) return 0;
+  if (typeof v === 'number') return v;
+  if (typeof v.toNumber === 'function') return v.toNumber();
+  return Number(v);
+}
+
+export class Connection {
+  constructor({ sessionId, displayName, resumeSeq, onMessage, onState }) {
+    this.sessionId = sessionId;
+    this.displayName = displayName;
+    this.resumeSeq = resumeSeq;
+    this.onMessage = onMessage;
+    this.onState = onState;
+    this.ws = null;
+    this.state = 'idle';
+    this.attempt = 0;
+    this.timer = null;
+    this.disposed = false;
+    this.nextClientSeq = 1;
+    // bytes received, for bytes/s
+    this.bytesIn = 0;
+    this.bytesOut = 0;
+  }
+
+  url() {
+    const scheme = location.protocol === 'https:' ? 'wss:' : 'ws:';
+    return `${scheme}//${location.host}/ws`;
+  }
+
+  connect() {
+    if (this.disposed) return;
+    clearTimeout(this.timer);
+    this.setState('connecting', this.attempt ? `attempt ${this.attempt + 1}` : '');
+    const ws = new WebSocket(this.url());
+    ws.binaryType = 'arraybuffer';
+    this.ws = ws;
+    this.joined = false;
+    let opened = false;
+    ws.onopen = () => {
+      opened = true;
+      const hello = { hello: { sessionId: this.sessionId, displayName: this.displayName } };
+      const resume = this.resumeSeq();
+      if (resume > 0) hello.hello.resumeAfterSeq = resume;
+      this.sendRaw(hello);
+    };
+    ws.onmessage = (e) => {
+      if (!(e.data instanceof ArrayBuffer)) return;
+      this.bytesIn += e.data.byteLength;
+      let msg;
+      try {
+        msg = pb.ServerMessage.decode(new Uint8Array(e.data));
+      } catch (err) {
+        console.error('bad ServerMessage', err);
+        return;
+      }
+      if (msg.message === 'joined') {
+        this.joined = true;
+        this.attempt = 0;
+        this.setState('connected', '');
+      }
+      this.onMessage(msg);
+    };
+    ws.onclose = (e) => {
+      if (this.ws !== ws) return;
+      this.ws = null;
+      const reason = e.reason || (opened ? closeText(e.code) : 'cannot reach the server');
+      if (this.disposed) return;
+      if (FINAL_CODES.has(e.code)) {
+        this.setState('closed', `${reason} (WebSocket ${e.code})`);
+        return;
+      }
+      const delay = BACKOFF_MS[Math.min(this.attempt, BACKOFF_MS.length - 1)];
+      this.attempt += 1;
+      this.setState('reconnecting', `${reason} (WebSocket ${e.code}); retrying in ${(delay / 1000).toFixed(1)} s`);
+      this.timer = setTimeout(() => this.connect(), delay);
+    };
+  }
+
+  get connected() {
+    return this.state === 'connected' && this.ws && this.ws.readyState === WebSocket.OPEN;
+  }
+
+  // Sends a ClientMessage (plain object in protobufjs field names) with the next client_seq
+  // unless it has one (takeClientSeq()); returns it, or 0 when not connected (the message
+  // is dropped: a stroke does not survive a reconnect).
+  send(message) {
+    if (!this.connected) return 0;
+    const seq = message.clientSeq || this.nextClientSeq++;
+    this.sendRaw({ ...message, clientSeq: seq });
+    return seq;
+  }
+
+  sendRaw(message) {
+    // note: the static encoder takes plain objects (protobufjs camelCase field names)
+    const bytes = pb.ClientMessage.encode(message).finish();
+    this.bytesOut += bytes.byteLength;
+    this.ws.send(bytes);
+  }
+
+  // a fresh client_seq for a dab (Dab.client_seq) without sending anything
+  takeClientSeq() {
+    return this.nextClientSeq++;
+  }
+
+  setState(state, detail) {
+    this.state = state;
+    this.onState(state, detail);
+  }
+
+  dispose() {
+    this.disposed = true;
+    clearTimeout(this.timer);
+    if (this.ws) this.ws.close(1000, 'page closed');
+    this.ws = null;
+  }
+}
+
+function closeText(code) {
+  switch (code) {
+    case 1000: return 'closed';
+    case 1001: return 'server going away';
+    case 1006: return 'connection lost';
+    default: return 'connection closed';
+  }
+}

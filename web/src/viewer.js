@@ -1,0 +1,254 @@
+// The three.js scene: one mesh per chunk (sharing one clay material), a wireframe overlay
+// per chunk (the toggle that shows the adaptive detail), the orbit camera, the brush ring
+// under the pointer and the other participants' cursors with their names.
+//
+// Camera (OrbitControls): right drag or a left drag that starts off the model rotates,
+// middle drag or Shift + left drag off the model pans, the wheel zooms. A left drag that
+// starts on the model sculpts (main.js), so the controls are disabled for that drag.
+
+import * as THREE from 'three';
+import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import { CSS2DObject, CSS2DRenderer } from 'three/examples/jsm/renderers/CSS2DRenderer.js';
+
+export class Viewer {
+  constructor(container) {
+    this.container = container;
+    this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
+    this.renderer.domElement.id = 'view';
+    container.appendChild(this.renderer.domElement);
+    this.labels = new CSS2DRenderer();
+    this.labels.domElement.className = 'labels';
+    container.appendChild(this.labels.domElement);
+
+    this.scene = new THREE.Scene();
+    this.scene.background = new THREE.Color(0x23272e);
+    this.camera = new THREE.PerspectiveCamera(40, 1, 0.01, 100);
+    this.camera.position.set(0, 0.6, 4);
+
+    this.scene.add(new THREE.HemisphereLight(0xf4efe6, 0x2a2d35, 0.45));
+    const key = new THREE.DirectionalLight(0xfff4e8, 2.6);
+    // note: the lights (and their targets) ride with the camera: the side in view is lit
+    key.position.set(-2.2, 2.6, 0.8);
+    key.target.position.set(0, 0, -3);
+    const rim = new THREE.DirectionalLight(0x9fb8ff, 1.0);
+    rim.position.set(2, -1.5, -4);
+    rim.target.position.set(0, 0, -3);
+    this.camera.add(key, key.target, rim, rim.target);
+    this.scene.add(this.camera);
+
+    this.material = new THREE.MeshStandardMaterial({
+      color: 0xc9ad8f, roughness: 0.62, metalness: 0.0,
+      polygonOffset: true, polygonOffsetFactor: 1, polygonOffsetUnits: 1,
+    });
+    this.wireMaterial = new THREE.MeshBasicMaterial({
+      color: 0x101820, wireframe: true, transparent: true, opacity: 0.45,
+    });
+    this.chunkGroup = new THREE.Group();
+    this.wireGroup = new THREE.Group();
+    this.wireGroup.visible = false;
+    this.scene.add(this.chunkGroup, this.wireGroup);
+    this.chunks = new Map();  // id -> { mesh, wire }
+
+    this.controls = new OrbitControls(this.camera, this.renderer.domElement);
+    this.controls.enableDamping = true;
+    this.controls.dampingFactor = 0.15;
+    this.controls.mouseButtons = { LEFT: THREE.MOUSE.ROTATE, MIDDLE: THREE.MOUSE.PAN, RIGHT: THREE.MOUSE.ROTATE };
+
+    // the brush ring under the pointer
+    this.ring = new THREE.Mesh(
+      new THREE.RingGeometry(0.93, 1, 64),
+      new THREE.MeshBasicMaterial({ color: 0xffe08a, transparent: true, opacity: 0.8, side: THREE.DoubleSide, depthTest: false }));
+    this.ring.renderOrder = 10;
+    this.ring.visible = false;
+    this.scene.add(this.ring);
+
+    this.cursors = new Map();  // participant id -> { sphere, label }
+    this.cursorGeometry = new THREE.SphereGeometry(1, 16, 12);
+    this.raycaster = new THREE.Raycaster();
+    this.scale = 1;
+
+    this.resize();
+    new ResizeObserver(() => this.resize()).observe(container);
+    // note: render on demand (a change, the camera moving): a still page costs nothing,
+    // and with software GL the main thread stays free for input
+    this.frames = 0;
+    this.dirty = true;
+    this.controls.addEventListener('change', () => { this.dirty = true; });
+    const loop = () => {
+      this.raf = requestAnimationFrame(loop);
+      this.controls.update();
+      if (!this.dirty) return;
+      this.dirty = false;
+      this.renderer.render(this.scene, this.camera);
+      this.labels.render(this.scene, this.camera);
+      this.frames += 1;
+    };
+    loop();
+  }
+
+  resize() {
+    const w = Math.max(1, this.container.clientWidth);
+    const h = Math.max(1, this.container.clientHeight);
+    this.renderer.setSize(w, h, false);
+    this.renderer.domElement.style.width = `${w}px`;
+    this.renderer.domElement.style.height = `${h}px`;
+    this.labels.setSize(w, h);
+    this.camera.aspect = w / h;
+    this.camera.updateProjectionMatrix();
+    this.dirty = true;
+  }
+
+  // Frames the session grid (a cube twice the base mesh's size) on a new session.
+  frame(grid) {
+    const range = grid.range || 4;
+    const o = grid.origin || { x: -range / 2, y: -range / 2, z: -range / 2 };
+    const center = new THREE.Vector3(o.x + range / 2, o.y + range / 2, o.z + range / 2);
+    const radius = range / 4;  // the base mesh's bounding radius, about
+    this.scale = radius;
+    const dist = (radius / Math.sin(THREE.MathUtils.degToRad(this.camera.fov / 2))) * 1.6;
+    const dir = new THREE.Vector3(0.35, 0.3, 1).normalize();
+    this.controls.target.copy(center);
+    this.camera.position.copy(center).addScaledVector(dir, dist);
+    this.camera.near = dist / 100;
+    this.camera.far = dist * 20;
+    this.camera.updateProjectionMatrix();
+    this.controls.update();
+    this.dirty = true;
+  }
+
+  setChunk(id, geometry) {
+    this.dirty = true;
+    const old = this.chunks.get(id);
+    if (old) {
+      old.mesh.geometry = geometry;
+      old.wire.geometry = geometry;
+      return;
+    }
+    const mesh = new THREE.Mesh(geometry, this.material);
+    mesh.userData.chunkId = id;
+    const wire = new THREE.Mesh(geometry, this.wireMaterial);
+    this.chunkGroup.add(mesh);
+    this.wireGroup.add(wire);
+    this.chunks.set(id, { mesh, wire });
+  }
+
+  removeChunk(id) {
+    const c = this.chunks.get(id);
+    if (!c) return;
+    this.dirty = true;
+    this.chunkGroup.remove(c.mesh);
+    this.wireGroup.remove(c.wire);
+    this.chunks.delete(id);
+  }
+
+  setWireframe(on) {
+    this.wireGroup.visible = on;
+    this.dirty = true;
+  }
+
+  // The first hit of the ray through client pixel (x, y): { point, normal } in world space
+  // (the geometric normal of the hit face, facing the camera), or null.
+  pick(clientX, clientY) {
+    this.setRay(clientX, clientY);
+    const hits = this.raycaster.intersectObjects(this.chunkGroup.children, false);
+    for (const hit of hits) {
+      if (!hit.face) continue;
+      const normal = hit.face.normal.clone();
+      if (normal.dot(this.raycaster.ray.direction) > 0) normal.negate();
+      return { point: hit.point.clone(), normal };
+    }
+    return null;
+  }
+
+  setRay(clientX, clientY) {
+    const rect = this.renderer.domElement.getBoundingClientRect();
+    const ndc = new THREE.Vector2(
+      ((clientX - rect.left) / rect.width) * 2 - 1,
+      -((clientY - rect.top) / rect.height) * 2 + 1);
+    this.raycaster.setFromCamera(ndc, this.camera);
+    return this.raycaster.ray;
+  }
+
+  // Where the ray through (x, y) meets the plane through `point` facing the camera (Grab).
+  onViewPlane(clientX, clientY, point) {
+    const ray = this.setRay(clientX, clientY);
+    const n = new THREE.Vector3();
+    this.camera.getWorldDirection(n);
+    const plane = new THREE.Plane().setFromNormalAndCoplanarPoint(n, point);
+    return ray.intersectPlane(plane, new THREE.Vector3());
+  }
+
+  // World size of one screen pixel at `point` (Dab.pixel_size_world).
+  pixelSize(point) {
+    const dist = this.camera.position.distanceTo(point);
+    const h = this.renderer.domElement.clientHeight || 1;
+    return (2 * dist * Math.tan(THREE.MathUtils.degToRad(this.camera.fov / 2))) / h;
+  }
+
+  showRing(hit, radius) {
+    if (!hit) {
+      if (this.ring.visible) this.dirty = true;
+      this.ring.visible = false;
+      return;
+    }
+    this.dirty = true;
+    this.ring.visible = true;
+    this.ring.position.copy(hit.point);
+    this.ring.scale.setScalar(radius);
+    this.ring.quaternion.setFromUnitVectors(new THREE.Vector3(0, 0, 1), hit.normal.clone().normalize());
+  }
+
+  // Other participants: [{ participantId, displayName, cursor }]; `ownId` is skipped.
+  setPresence(participants, ownId) {
+    this.dirty = true;
+    const seen = new Set();
+    for (const p of participants) {
+      if (p.participantId === ownId) continue;
+      seen.add(p.participantId);
+      let c = this.cursors.get(p.participantId);
+      if (!c) {
+        const color = new THREE.Color().setHSL(((p.participantId * 0.61803) % 1), 0.7, 0.6);
+        const sphere = new THREE.Mesh(this.cursorGeometry, new THREE.MeshBasicMaterial({ color }));
+        const el = document.createElement('div');
+        el.className = 'cursor-label';
+        el.style.borderColor = `#${color.getHexString()}`;
+        const label = new CSS2DObject(el);
+        label.center.set(0, 1.4);
+        sphere.add(label);
+        this.scene.add(sphere);
+        c = { sphere, label, el };
+        this.cursors.set(p.participantId, c);
+      }
+      c.el.textContent = p.displayName;
+      c.sphere.scale.setScalar(this.scale * 0.025);
+      if (p.cursor) {
+        c.sphere.position.set(p.cursor.x || 0, p.cursor.y || 0, p.cursor.z || 0);
+        c.sphere.visible = true;
+        c.el.style.display = '';
+      } else {
+        c.sphere.visible = false;
+        c.el.style.display = 'none';
+      }
+    }
+    for (const [id, c] of this.cursors) {
+      if (seen.has(id)) continue;
+      this.scene.remove(c.sphere);
+      c.sphere.material.dispose();
+      c.el.remove();
+      this.cursors.delete(id);
+    }
+  }
+
+  dispose() {
+    cancelAnimationFrame(this.raf);
+    this.controls.dispose();
+    this.setPresence([], 0);
+    this.material.dispose();
+    this.wireMaterial.dispose();
+    this.cursorGeometry.dispose();
+    this.ring.geometry.dispose();
+    this.ring.material.dispose();
+    this.renderer.dispose();
+  }
+}
