@@ -6,8 +6,10 @@
 // dynamic AABB tree over chunk bounds: inserting or removing a chunk, or growing its
 // bounds, touches one root path, so its cost follows the change, not the mesh.
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "engine/mesh/geometry.h"
@@ -57,8 +59,9 @@ class ChunkIndex {
   template <class Visit>
   void for_each_in_sphere(const Vec3& center, float radius, Visit&& visit) const;
 
-  // Calls visit(ChunkId, t_entry) for chunks whose bounds the ray enters before t_max, in
-  // tree order; visit returns the new t_max (to prune by the closest hit so far).
+  // Calls visit(ChunkId, t_entry) for chunks whose bounds the ray enters at or before t_max,
+  // nearest entry first; visit returns the new t_max (the closest hit so far), and no box the
+  // ray enters after it is visited: a pick reads the chunks in front, not all on the line.
   template <class Visit>
   void for_each_on_ray(const Vec3& origin, const Vec3& direction, float t_max,
                        Visit&& visit) const;
@@ -118,17 +121,30 @@ void ChunkIndex::for_each_on_ray(const Vec3& origin, const Vec3& direction, floa
   Vec3 inv_dir;
   for (int i = 0; i < 3; ++i)
     inv_dir[i] = direction[i] != 0.0f ? 1.0f / direction[i] : std::numeric_limits<float>::max();
-  std::vector<int> stack{root_};  // note: local, a visit may not re-enter but picks are rare
-  while (!stack.empty()) {
-    const Node& n = nodes_[static_cast<std::size_t>(stack.back())];
-    stack.pop_back();
-    const float t = n.box.ray_entry(origin, inv_dir, t_max);
-    if (t < 0.0f) continue;
+  struct Entry {
+    float t;
+    int node;
+  };
+  const auto later = [](const Entry& a, const Entry& b) { return a.t > b.t; };
+  std::vector<Entry> heap;  // note: local, not stack_: a visit may run a sphere query
+  const auto push = [&](int node) {
+    const float t = nodes_[static_cast<std::size_t>(node)].box.ray_entry(origin, inv_dir, t_max);
+    if (t < 0.0f) return;
+    heap.push_back({t, node});
+    std::push_heap(heap.begin(), heap.end(), later);
+  };
+  push(root_);
+  while (!heap.empty()) {
+    std::pop_heap(heap.begin(), heap.end(), later);
+    const Entry e = heap.back();
+    heap.pop_back();
+    if (e.t > t_max) break;  // every box left starts behind the closest hit
+    const Node& n = nodes_[static_cast<std::size_t>(e.node)];
     if (n.left < 0) {
-      t_max = visit(n.chunk, t);
+      t_max = visit(n.chunk, e.t);
     } else {
-      stack.push_back(n.right);
-      stack.push_back(n.left);
+      push(n.left);
+      push(n.right);
     }
   }
 }

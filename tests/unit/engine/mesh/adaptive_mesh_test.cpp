@@ -175,6 +175,36 @@ TEST(AdaptiveMesh, PickFindsTheNearestHit) {
   EXPECT_FALSE(am.pick(Vec3(5, 5, 3), Vec3(0, 0, -1)).has_value());
 }
 
+TEST(AdaptiveMesh, PickEqualsTheBruteForceNearestHitOnRandomRays) {
+  // the chunk tree is walked nearest box first and pruned by the closest hit: the result
+  // must be the one a scan of every face gives, tie-break by face index included
+  AdaptiveMesh am(make_icosphere(5));
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  int hits = 0;
+  for (int q = 0; q < 200; ++q) {
+    const Vec3 origin = Vec3(u(rng), u(rng), u(rng)).normalized() * 3.0f;
+    const Vec3 target = Vec3(u(rng), u(rng), u(rng)) * 0.9f;
+    const Vec3 dir = (target - origin).normalized();
+    std::optional<std::pair<float, FaceHandle>> want;
+    for (auto f : am.mesh().faces()) {
+      Vec3 p[3];
+      int i = 0;
+      for (auto v : am.mesh().fv_range(f)) p[i++] = am.mesh().point(v);
+      const float t = ray_triangle(origin, dir, p[0], p[1], p[2]);
+      if (t >= 0.0f && (!want || t < want->first || (t == want->first && f < want->second)))
+        want = std::make_pair(t, f);
+    }
+    const auto got = am.pick(origin, dir);
+    ASSERT_EQ(got.has_value(), want.has_value()) << "ray " << q;
+    if (!got) continue;
+    ++hits;
+    EXPECT_EQ(got->face, want->second) << "ray " << q;
+    EXPECT_EQ(got->t, want->first) << "ray " << q;
+  }
+  EXPECT_GT(hits, 150);  // the targets are inside the sphere: nearly every ray hits
+}
+
 TEST(AdaptiveMesh, MoveMarksExactlyTheIncidentChunksDirty) {
   AdaptiveMesh am(make_icosphere(5));
   am.drain_dirty();
