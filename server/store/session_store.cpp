@@ -518,9 +518,65 @@ Status SessionStore::append_locked(const std::string& session_id, std::int64_t f
                             " is not positive (seqs are 1-based)");
   }
 
-  std::lock_guard lock(mutex_);
-  Transaction tx(*this);
-  if (auto s = tx.begin(); !s) return s;
+  // Group commit: the batch joins the queue; whoever finds no commit running commits
+  // everything queued, so concurrent sessions share one transaction and one fsync, and
+  // a caller waits at most for the commit running when it arrived and then its own.
+  PendingAppend me{&session_id, first_seq, payloads, Status::ok(), false};
+  std::unique_lock queue_lock(queue_mutex_);
+  queue_.push_back(&me);
+  while (!me.done) {
+    if (committing_) {
+      queue_done_.wait(queue_lock);
+      continue;
+    }
+    committing_ = true;
+    std::vector<PendingAppend*> group;
+    group.swap(queue_);
+    queue_lock.unlock();
+    {
+      std::lock_guard lock(mutex_);
+      commit_group(group);
+    }
+    queue_lock.lock();
+    for (PendingAppend* p : group) p->done = true;
+    committing_ = false;
+    queue_done_.notify_all();
+  }
+  return me.result;
+}
+
+void SessionStore::commit_group(std::span<PendingAppend* const> group) {
+  // the common case: every batch is valid, one transaction holds them all
+  {
+    Transaction tx(*this);
+    Status st = tx.begin();
+    for (std::size_t i = 0; st && i < group.size(); ++i) st = insert_batch(*group[i]);
+    if (st) st = tx.commit();
+    if (st) {
+      ++commits_;
+      for (PendingAppend* p : group) p->result = Status::ok();
+      return;
+    }
+    if (group.size() == 1) {
+      group[0]->result = st;
+      return;
+    }
+  }
+  // one of them failed (rolled back above): each batch on its own, so a bad one refuses
+  // only itself
+  for (PendingAppend* p : group) {
+    Transaction tx(*this);
+    Status st = tx.begin();
+    if (st) st = insert_batch(*p);
+    if (st) st = tx.commit();
+    if (st) ++commits_;
+    p->result = st;
+  }
+}
+
+Status SessionStore::insert_batch(const PendingAppend& batch) {
+  const std::string& session_id = *batch.session_id;
+  const std::int64_t first_seq = batch.first_seq;
   bool closed = false;
   std::int64_t last = 0;
   if (auto s = lookup(session_id, &closed, &last); !s) return s;
@@ -534,15 +590,19 @@ Status SessionStore::append_locked(const std::string& session_id, std::int64_t f
     return failed_precondition(what + "expected " + std::to_string(last + 1) +
                                " (a gap after last stored seq " + std::to_string(last) + ")");
   }
-  if (payloads.empty()) return Status::ok();  // the rollback of an empty transaction
-  for (std::size_t i = 0; i < payloads.size(); ++i) {
+  for (std::size_t i = 0; i < batch.payloads.size(); ++i) {
     Statement s(stmt(kInsertEvent));
     bind_text(s, 1, session_id);
     sqlite3_bind_int64(s, 2, first_seq + static_cast<std::int64_t>(i));
-    bind_blob(s, 3, payloads[i]);
+    bind_blob(s, 3, batch.payloads[i]);
     if (sqlite3_step(s) != SQLITE_DONE) return sqlite_error("insert event");
   }
-  return tx.commit();
+  return Status::ok();
+}
+
+std::uint64_t SessionStore::commits() const {
+  std::lock_guard lock(mutex_);
+  return commits_;
 }
 
 Status SessionStore::read_events(const std::string& session_id, std::int64_t after_seq,

@@ -42,7 +42,9 @@
 // but ~4 ms for either while the disk is busy with other work (p90 is ~4 ms under load);
 // a spinning disk or a network volume costs several ms per commit. That is why append_events()
 // exists: a session batches a tick's events into one transaction and pays one fsync for
-// all of them. (`synchronous=NORMAL` would skip that fsync and still survive a process
+// all of them, and why appends are group-committed: batches that arrive from several
+// sessions while a commit runs are committed together in the next one (one fsync for all;
+// a refused batch is retried alone so it refuses nothing else). (`synchronous=NORMAL` would skip that fsync and still survive a process
 // kill, but could lose the last commits on power loss; we do not trade that away.)
 // Reproduce the figures with
 //   sculpt_unit_tests --gtest_also_run_disabled_tests --gtest_filter='*DurableAppendCost*'
@@ -60,6 +62,7 @@
 // One process per data directory: two servers on one `sculpt.db` would both keep a
 // consistent database (SQLite locks) but interleave session ids and seqs meaninglessly.
 
+#include <condition_variable>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -224,6 +227,10 @@ class SessionStore {
   // Deletes the session, its events and its snapshots. kNotFound for an unknown id.
   Status delete_session(const std::string& session_id);
 
+  // Append transactions committed so far: concurrent appends share one (group commit), so
+  // under load this grows slower than the number of append calls.
+  std::uint64_t commits() const;
+
   // The connection's effective settings, queried from SQLite.
   Status settings(StoreSettings* out);
 
@@ -242,10 +249,29 @@ class SessionStore {
 
   // Requires mutex_ held. The session's closed flag and last seq; kNotFound if unknown.
   Status lookup(const std::string& session_id, bool* closed, std::int64_t* last_seq);
+  // One caller's batch waiting for a group commit.
+  struct PendingAppend {
+    const std::string* session_id;
+    std::int64_t first_seq;
+    std::span<const std::string_view> payloads;
+    Status result;
+    bool done;
+  };
   Status append_locked(const std::string& session_id, std::int64_t first_seq,
                        std::span<const std::string_view> payloads);
+  // Requires mutex_ held. Commits the batches in one transaction; when one is refused,
+  // commits each on its own so the refusal is that batch's alone. Sets every result.
+  void commit_group(std::span<PendingAppend* const> group);
+  // Requires mutex_ held and a transaction open: checks the seq rule and inserts.
+  Status insert_batch(const PendingAppend& batch);
 
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
+  std::uint64_t commits_ = 0;  // write transactions of appends committed
+
+  std::mutex queue_mutex_;  // guards queue_ and committing_; released before mutex_ is taken
+  std::condition_variable queue_done_;
+  std::vector<PendingAppend*> queue_;
+  bool committing_ = false;
   sqlite3* db_ = nullptr;
   std::string path_;
   std::vector<sqlite3_stmt*> stmts_;

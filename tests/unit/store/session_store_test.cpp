@@ -541,6 +541,68 @@ TEST(SessionStore, SessionsOnSeveralThreadsShareOneStore) {
   }
 }
 
+TEST(SessionStore, ARefusedBatchInAGroupCommitRefusesOnlyItself) {
+  // threads append at once, so their batches share commits; one thread's batches are all
+  // refused (a gap, then a duplicate): every other batch must still be stored, and the
+  // refusals must be the ones the seq rule gives
+  TempDir tmp;
+  auto store = open_or_die(tmp.str());
+  ASSERT_NE(store, nullptr);
+  constexpr int kThreads = 4;
+  constexpr int kEvents = 60;
+  for (int t = 0; t <= kThreads; ++t) {
+    ASSERT_TRUE(store->create_session(thread_session_id(t), "n", "primitive", "x").is_ok());
+  }
+  ASSERT_TRUE(store->append_event(thread_session_id(kThreads), 1, "one").is_ok());
+  std::atomic<int> failures{0};
+  std::vector<StoreCode> bad_codes;
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&, t] {
+      const std::string id = thread_session_id(t);
+      for (std::int64_t seq = 1; seq <= kEvents; seq += 2) {
+        const std::vector<std::string> two = {payload_for(seq), payload_for(seq + 1)};
+        if (!store->append_events(id, seq, two).is_ok()) ++failures;
+      }
+    });
+  }
+  threads.emplace_back([&] {
+    const std::string id = thread_session_id(kThreads);
+    for (int k = 0; k < kEvents; ++k) {
+      bad_codes.push_back(store->append_event(id, k % 2 == 0 ? 5 : 1, "bad").code());
+    }
+  });
+  for (auto& th : threads) th.join();
+  EXPECT_EQ(failures.load(), 0);
+  for (int k = 0; k < kEvents; ++k) {
+    EXPECT_EQ(bad_codes[k], k % 2 == 0 ? StoreCode::kFailedPrecondition : StoreCode::kAlreadyExists)
+        << "bad append " << k;
+  }
+  for (int t = 0; t < kThreads; ++t) {
+    std::vector<StoredEvent> events;
+    ASSERT_TRUE(store->read_events(thread_session_id(t), 0, &events).is_ok());
+    ASSERT_EQ(events.size(), static_cast<std::size_t>(kEvents));
+    for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq));
+  }
+  std::vector<StoredEvent> bad;
+  ASSERT_TRUE(store->read_events(thread_session_id(kThreads), 0, &bad).is_ok());
+  ASSERT_EQ(bad.size(), 1u);
+  EXPECT_EQ(bad[0].payload, "one");
+}
+
+TEST(SessionStore, CommitsCountsOneTransactionPerLoneAppend) {
+  TempDir tmp;
+  auto store = open_or_die(tmp.str());
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  EXPECT_EQ(store->commits(), 0u);
+  ASSERT_TRUE(store->append_event("s", 1, "a").is_ok());
+  const std::vector<std::string> two = {"b", "c"};
+  ASSERT_TRUE(store->append_events("s", 2, two).is_ok());
+  EXPECT_FALSE(store->append_event("s", 9, "gap").is_ok());
+  EXPECT_EQ(store->commits(), 2u);  // the refused one committed nothing
+}
+
 // The child's plan: step k appends one event when k is even, a batch of three when odd, so
 // the seqs that end a step are known and a batch is visible all-or-nothing.
 std::vector<std::int64_t> step_ends(std::int64_t n_events) {
