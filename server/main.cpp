@@ -36,7 +36,7 @@ constexpr std::string_view kUsage =
     "  --web-dir DIR               the built web page (default ./web/dist if present)\n"
     "  --data-dir DIR              the SQLite database of sessions (default ./sculpt-data)\n"
     "  --tick-hz N                 delta flushes per second per session (default 60)\n"
-    "  --threads N                 session worker threads (default: four per core)\n"
+    "  --threads N                 session worker threads (default: one per core)\n"
     "  --max-sessions N            (default 64)\n"
     "  --max-faces N               faces per session (default 5000000)\n"
     "  --max-upload-bytes N        uploaded base mesh size (default 67108864)\n"

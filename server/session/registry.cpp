@@ -17,7 +17,7 @@ using telemetry::log;
 
 std::size_t pool_threads(std::size_t requested) {
   if (requested > 0) return requested;
-  return 4 * std::max(1u, std::thread::hardware_concurrency());
+  return std::max(1u, std::thread::hardware_concurrency());
 }
 
 // 16 characters of [A-Za-z0-9]: 95 bits, unguessable enough to share as a link.

@@ -26,10 +26,9 @@ namespace sculpt::session {
 
 struct RegistryOptions {
   std::string data_dir = "sculpt-data";
-  // 0: four per core. More threads than cores because a tick's log append waits for the
-  // disk (fsync) on its strand's thread: with one thread per core, a few sessions waiting
-  // for the disk would stall every other session (measured: p99 75 ms -> 32 ms at 200
-  // dabs/s over 8 sessions on 2 cores, going from 2 to 8 threads).
+  // 0: one per core. No pool thread waits for the disk (the store's writer thread does the
+  // fsyncs), so more threads than cores only add switches: 16 sculptors over 8 sessions on
+  // 2 cores had p99 67 ms with 2 threads against 109 ms with 8 (docs/load.md).
   std::size_t threads = 0;
   double tick_hz = 60.0;              // flushes per second per session
   std::size_t max_sessions = 64;

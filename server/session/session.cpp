@@ -320,7 +320,7 @@ void Session::tick() {
   if (!work_pending_ || tick_posted_.exchange(true)) return;
   strand_->post([self = shared_from_this()] {
     self->tick_posted_ = false;
-    self->flush();
+    self->flush_async();
   });
 }
 
@@ -466,6 +466,8 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
         p->cursor_.reset();
       presence_dirty_ = true;
       work_pending_ = true;
+      // note: events applied while a flush was in flight must not wait for the tick
+      if (!pending_log_.empty() && strand_->queued() == 0) flush_async();
       return;
     }
     case v1::ClientMessage::kEvent:
@@ -491,7 +493,13 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   // note: checkpoint points depend on the event sequence only (never on tick timing), so a
   // replay of the same events checkpoints at the same seqs: `sculpt-server replay
   // --checkpoint-every N` reproduces this session bit for bit
-  if (checkpoint_due() || Clock::now() - last_flush_ >= options_.tick_period) flush();
+  if (checkpoint_due()) return flush();
+  // Flush when nothing waits behind this event: alone, a dab is published at once; under
+  // load, the events queued behind it are applied first and share one flush (one fsync,
+  // one encode per chunk), so batches grow with the load instead of latency. The tick
+  // period bounds how long a busy strand may go without publishing.
+  if (strand_->queued() == 0 || Clock::now() - last_flush_ >= options_.tick_period)
+    flush_async();
 }
 
 engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& event) {
@@ -536,27 +544,113 @@ void Session::end_stroke_of(std::uint32_t key) {
 }
 
 void Session::flush() {
+  settle();
+  start_flush(/*wait=*/true);
+}
+
+void Session::flush_async() {
+  if (in_flight_) {
+    work_pending_ = true;  // on_durable() starts the next one
+    return;
+  }
+  start_flush(/*wait=*/false);
+}
+
+void Session::start_flush(bool wait) {
   work_pending_ = false;
   last_flush_ = Clock::now();
   if (shut_down_) return;
-  if (!pending_log_.empty()) {
-    const auto t0 = Clock::now();
-    const store::Status s = store_.append_events(
-        id_, static_cast<std::int64_t>(published_seq_ + 1), pending_log_);
-    if (metrics_) metrics_->store_append_seconds.observe(seconds_since(t0));
-    if (!s) return reload_after_store_failure(from_store(s));
-    pending_log_.clear();
-  }
-  for (const PendingAck& a : pending_acks_) a.participant->outbox().push_ack(a.seq, a.client_seq);
+  auto pub = std::make_shared<Publication>();
+  pub->seq = seq_;
+  pub->acks = std::move(pending_acks_);
   pending_acks_.clear();
-  if (seq_ != published_seq_ || sculptor_->mesh().has_dirty()) publish_changes();
-  if (metrics_)
-    for (const Clock::time_point t : pending_dab_arrivals_)
-      metrics_->dab_to_publish_seconds.observe(seconds_since(t));
+  pub->dab_arrivals = std::move(pending_dab_arrivals_);
   pending_dab_arrivals_.clear();
+  pub->has_changes = seq_ != published_seq_ || sculptor_->mesh().has_dirty();
+  if (pub->has_changes) {
+    for (const auto& p : recipients()) {
+      pub->recipients.emplace_back(p, std::move(p->tick_dabs_));
+      p->tick_dabs_.clear();
+    }
+    prepare_changes(*pub);
+  }
+  if (pending_log_.empty()) return land(*pub);
+  const auto first_seq = static_cast<std::int64_t>(seq_ - pending_log_.size() + 1);
+  std::vector<std::string> log_batch = std::move(pending_log_);
+  pending_log_.clear();
+  pub->handed_off = Clock::now();
+  // note: a re-grid publishes a snapshot of the mesh as it is, so it waits here
+  if (wait || pub->regrid) {
+    pub->status = store_.append_events(id_, first_seq, log_batch);
+    pub->durable_at = Clock::now();
+    return land(*pub);
+  }
+  in_flight_ = pub;
+  store_.append_events_async(
+      id_, first_seq, std::move(log_batch),
+      [weak = weak_from_this(), pub](store::Status status) {
+        {
+          std::lock_guard lock(pub->mutex);
+          pub->status = std::move(status);
+          pub->durable_at = Clock::now();
+        }
+        // note: posted before `done` is set, so a settle() that returns has seen the post
+        // happen while the pool still runs
+        if (auto self = weak.lock())
+          self->strand_->post([self, pub] { self->on_durable(pub); });
+        {
+          std::lock_guard lock(pub->mutex);
+          pub->done = true;
+        }
+        pub->durable.notify_all();
+      });
+}
+
+void Session::settle() {
+  if (!in_flight_) return;
+  const std::shared_ptr<Publication> pub = std::move(in_flight_);
+  in_flight_.reset();
+  {
+    std::unique_lock lock(pub->mutex);
+    pub->durable.wait(lock, [&] { return pub->done; });
+  }
+  land(*pub);
+}
+
+void Session::on_durable(const std::shared_ptr<Publication>& pub) {
+  if (in_flight_ != pub) return;  // settle() landed it already
+  in_flight_.reset();
+  {
+    std::lock_guard lock(pub->mutex);  // the status was written on the writer's thread
+  }
+  land(*pub);
+  // what was applied while the append ran goes now, unless more events wait on the strand
+  // (the last of them flushes)
+  if (work_pending_ && strand_->queued() == 0) flush_async();
+}
+
+void Session::land(Publication& pub) {
+  if (metrics_ && pub.handed_off != Clock::time_point{})
+    metrics_->store_append_seconds.observe(
+        std::chrono::duration<double>(pub.durable_at - pub.handed_off).count());
+  if (!pub.status) {
+    // the flush's events and everything applied after them are refused
+    pending_acks_.insert(pending_acks_.begin(), std::make_move_iterator(pub.acks.begin()),
+                         std::make_move_iterator(pub.acks.end()));
+    return reload_after_store_failure(from_store(pub.status));
+  }
+  for (const PendingAck& a : pub.acks) a.participant->outbox().push_ack(a.seq, a.client_seq);
+  if (pub.regrid) {
+    regrid_and_publish(pub);
+  } else if (pub.has_changes) {
+    publish(pub);
+  }
+  if (metrics_)
+    for (const Clock::time_point t : pub.dab_arrivals)
+      metrics_->dab_to_publish_seconds.observe(seconds_since(t));
   if (presence_dirty_) send_presence();
   update_summary();
-  maybe_checkpoint();
+  if (!in_flight_) maybe_checkpoint();
 }
 
 bool Session::extract(engine::ChunkId id, EncodeJob& job, bool* outside_grid) {
@@ -632,65 +726,63 @@ void Session::encode_jobs(std::vector<EncodeJob>& jobs) {
   }
 }
 
-void Session::commit(const EncodeJob& job, ChunkState& state) {
+void Session::commit(const EncodeJob& job, std::uint64_t seq, ChunkState& state) {
   state.version = ++version_counter_;
   state.draco = job.bytes;
-  state.changed_seq = seq_;
+  state.changed_seq = seq;
   state.checksum.reset();
 }
 
-void Session::publish_changes() {
+void Session::prepare_changes(Publication& pub) {
   const engine::ChunkChanges changes = sculptor_->mesh().drain_dirty();
-  std::vector<EncodedChunk> updates;
-  std::vector<std::uint32_t> removed;
-  std::vector<EncodeJob> jobs;
-  jobs.reserve(changes.updated.size());
+  pub.jobs.reserve(changes.updated.size());
   for (const engine::ChunkId id : changes.updated) {
     bool outside = false;
-    if (extract(id, jobs.emplace_back(), &outside)) continue;
-    jobs.pop_back();
-    if (outside) {  // the mesh left its grid: a new grid, every chunk again, a snapshot
-      grid_ = grid_for(sculptor_->mesh(), options_);
-      published_seq_ = seq_;  // the snapshot below is of the mesh at seq_
-      if (metrics_) metrics_->regrids.inc();
-      log(Level::kInfo, "session re-gridded",
-          {{"session", id_}, {"seq", seq_}, {"range", static_cast<double>(grid_.range)}});
-      reencode_all();
-      for (const auto& p : recipients()) {
-        p->outbox().push_changes(seq_, {}, {}, p->tick_dabs_);
-        p->tick_dabs_.clear();
-      }
-      published_seq_ = seq_;
+    if (extract(id, pub.jobs.emplace_back(), &outside)) continue;
+    pub.jobs.pop_back();
+    if (outside) {  // every chunk again, on a new grid, when the flush lands
+      pub.regrid = true;
+      pub.jobs.clear();
+      pub.removed.clear();
       return;
     }
-    // an alive chunk without faces is not a mesh: for a mirror it is gone
-    if (chunks_.erase(id)) {
-      removed.push_back(static_cast<std::uint32_t>(id));
-      removals_.emplace_back(seq_, id);
-    }
+    pub.removed.push_back(id);  // an alive chunk without faces is not a mesh: for a mirror it is gone
   }
-  encode_jobs(jobs);
-  for (const EncodeJob& job : jobs) {
+  pub.removed.insert(pub.removed.end(), changes.removed.begin(), changes.removed.end());
+  encode_jobs(pub.jobs);
+}
+
+void Session::publish(Publication& pub) {
+  std::vector<EncodedChunk> updates;
+  std::vector<std::uint32_t> removed;
+  for (const EncodeJob& job : pub.jobs) {
     if (!job.ok) continue;
     ChunkState& state = chunks_[job.id];
-    commit(job, state);
+    commit(job, pub.seq, state);
     updates.push_back({static_cast<std::uint32_t>(job.id), state.version, state.draco});
   }
-  for (const engine::ChunkId id : changes.removed) {
+  for (const engine::ChunkId id : pub.removed) {
     if (chunks_.erase(id)) {
       removed.push_back(static_cast<std::uint32_t>(id));
-      removals_.emplace_back(seq_, id);
+      removals_.emplace_back(pub.seq, id);
     }
   }
   while (removals_.size() > kMaxRemovalsKept) {
     resume_floor_ = std::max(resume_floor_, removals_.front().first);
     removals_.pop_front();
   }
-  for (const auto& p : recipients()) {
-    p->outbox().push_changes(seq_, updates, removed, p->tick_dabs_);
-    p->tick_dabs_.clear();
-  }
-  published_seq_ = seq_;
+  for (const auto& [p, dabs] : pub.recipients) p->outbox().push_changes(pub.seq, updates, removed, dabs);
+  published_seq_ = pub.seq;
+}
+
+void Session::regrid_and_publish(Publication& pub) {
+  grid_ = grid_for(sculptor_->mesh(), options_);
+  published_seq_ = seq_;  // the snapshot below is of the mesh at seq_ (nothing in flight)
+  if (metrics_) metrics_->regrids.inc();
+  log(Level::kInfo, "session re-gridded",
+      {{"session", id_}, {"seq", seq_}, {"range", static_cast<double>(grid_.range)}});
+  reencode_all();
+  for (const auto& [p, dabs] : pub.recipients) p->outbox().push_changes(seq_, {}, {}, dabs);
 }
 
 void Session::reencode_all() {
@@ -710,7 +802,7 @@ void Session::reencode_all() {
   }
   encode_jobs(jobs);
   for (const EncodeJob& job : jobs)
-    if (job.ok) commit(job, chunks_[job.id]);
+    if (job.ok) commit(job, seq_, chunks_[job.id]);
   sculptor_->mesh().drain_dirty();
   resume_floor_ = seq_;
   const auto all = recipients();

@@ -5,11 +5,16 @@
 // encodes every chunk that changed (at most once per tick) and hands the delta to every
 // recipient's coalescing Outbox.
 //
-// Order of one tick (flush): append the tick's events to the store in one transaction (one
-// fsync) -> acks -> drain the dirty chunks, encode them on the session grid (re-grid and a
-// full snapshot to everyone when the mesh left it) -> a Delta to every recipient (also when
-// no chunk changed but the seq advanced, so a client can tell it is up to date) ->
-// presence -> a checkpoint when due.
+// Order of one flush: drain the dirty chunks and encode them on the session grid, and hand
+// the events applied since the last flush to the store's writer (one transaction, one
+// fsync, shared with the other sessions' flushes); when the append returns -> acks -> the
+// Delta to every recipient (also when no chunk changed but the seq advanced, so a client
+// can tell it is up to date; re-grid and a full snapshot to everyone instead when the mesh
+// left the grid) -> presence -> a checkpoint when due. Nothing is acknowledged or shown
+// before it is durable. While the append runs, the strand keeps applying events; they go
+// in the next flush. A flush starts when no event waits behind the one just applied (so a
+// lone dab goes out at once and, under load, the events queued meanwhile share a flush),
+// or a tick period after the last one.
 //
 // Checkpoints: after the first event that leaves no stroke open at least `snapshot_every`
 // events after the previous checkpoint (a rule on the event sequence alone, never on tick
@@ -25,6 +30,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstddef>
 #include <cstdint>
 #include <deque>
@@ -172,20 +178,50 @@ class Session : public std::enable_shared_from_this<Session> {
               Clock::time_point arrival);
   engine::Status apply_event(std::uint32_t key, const v1::StrokeEvent& event);
   void record(std::uint32_t key, const v1::StrokeEvent& event);  // an applied event
-  void flush();
-  void publish_changes();
   struct EncodeJob {
     engine::ChunkId id = engine::kNoChunk;
     codec::ChunkData data;
     std::shared_ptr<const std::string> bytes;
     bool ok = false;
   };
+  // One flush on its way out: the acks and the Delta (encoded from the mesh at `seq`) wait
+  // here while the store's writer makes the flush's events durable; the strand goes on
+  // applying events meanwhile. At most one is in flight per session.
+  struct Publication {
+    std::uint64_t seq = 0;
+    std::vector<PendingAck> acks;
+    std::vector<Clock::time_point> dab_arrivals;
+    std::vector<std::pair<std::shared_ptr<Participant>, std::vector<std::uint64_t>>> recipients;
+    bool has_changes = false;  // the seq advanced or chunks changed: a Delta to send
+    bool regrid = false;       // the mesh left the grid: a new grid and a snapshot instead
+    std::vector<EncodeJob> jobs;
+    std::vector<engine::ChunkId> removed;  // chunks that died or lost every face
+    Clock::time_point handed_off;  // to the store
+    // set by the store's writer thread
+    Clock::time_point durable_at;
+    std::mutex mutex;
+    std::condition_variable durable;
+    bool done = false;
+    store::Status status;
+  };
+  // Everything applied durable and published when it returns (waits for the store).
+  void flush();
+  // The hot path's flush: hands the events to the store's writer and returns; publishes
+  // when they are durable. While one is in flight, the next waits for it to land.
+  void flush_async();
+  void start_flush(bool wait);
+  void prepare_changes(Publication& pub);  // drains and encodes the dirty chunks
+  void settle();                           // waits for the flush in flight and lands it
+  void on_durable(const std::shared_ptr<Publication>& pub);
+  void land(Publication& pub);             // acks, Delta, presence, checkpoint
+  void publish(Publication& pub);
+  void regrid_and_publish(Publication& pub);
   // One tick's encoding: geometry out of the mesh on the strand (false: no faces, or a
   // vertex outside the grid), Draco in parallel, then versions assigned in order.
   bool extract(engine::ChunkId id, EncodeJob& job, bool* outside_grid);
   void encode_range(EncodeJob* begin, EncodeJob* end, codec::ChunkEncoder& encoder) const;
   void encode_jobs(std::vector<EncodeJob>& jobs);
-  void commit(const EncodeJob& job, ChunkState& state);
+  void commit(const EncodeJob& job, std::uint64_t seq, ChunkState& state);
   void reencode_all();  // new grid or rebuilt mesh: every chunk, then a snapshot to all
   std::shared_ptr<const v1::Snapshot> make_snapshot();
   std::uint64_t mirror_checksum();
@@ -221,7 +257,9 @@ class Session : public std::enable_shared_from_this<Session> {
   std::uint64_t checkpoint_seq_ = 0;
   std::string checkpoint_bytes_;  // of the rebase at checkpoint_seq_, until stored
   std::uint64_t version_counter_ = 0;
-  std::vector<std::string> pending_log_;  // LoggedEvent bytes of seqs published_seq_+1..seq_
+  std::vector<std::string> pending_log_;  // LoggedEvent bytes of the seqs up to seq_ not yet
+                                          // handed to the store
+  std::shared_ptr<Publication> in_flight_;
   std::vector<PendingAck> pending_acks_;
   std::vector<Clock::time_point> pending_dab_arrivals_;
   std::map<std::uint32_t, std::shared_ptr<Participant>> participants_;

@@ -58,6 +58,11 @@ std::size_t Strand::pending() const {
   return tasks_.size() + (scheduled_ ? 1 : 0);
 }
 
+std::size_t Strand::queued() const {
+  std::lock_guard lock(mutex_);
+  return tasks_.size();
+}
+
 void Strand::drain() {
   for (int i = 0; i < kBatch; ++i) {
     ThreadPool::Task task;

@@ -48,6 +48,8 @@ class Strand : public std::enable_shared_from_this<Strand> {
   void post(ThreadPool::Task task);
   // Tasks posted and not yet finished (for tests and metrics).
   std::size_t pending() const;
+  // Tasks posted and not yet started: 0 inside a task means nothing is waiting behind it.
+  std::size_t queued() const;
 
  private:
   explicit Strand(ThreadPool& pool) : pool_(pool) {}

@@ -5,6 +5,7 @@
 #include <cassert>
 #include <chrono>
 #include <filesystem>
+#include <future>
 #include <system_error>
 #include <utility>
 
@@ -362,9 +363,16 @@ std::unique_ptr<SessionStore> SessionStore::open(const std::string& data_dir, st
   return store;
 }
 
-SessionStore::SessionStore(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
+SessionStore::SessionStore(sqlite3* db, std::string path)
+    : db_(db), path_(std::move(path)), writer_([this] { run_writer(); }) {}
 
 SessionStore::~SessionStore() {
+  {
+    std::lock_guard lock(queue_mutex_);
+    stopping_ = true;
+  }
+  queue_ready_.notify_one();
+  writer_.join();  // commits what is queued first
   for (sqlite3_stmt* s : stmts_) sqlite3_finalize(s);
   // note: the last connection to close checkpoints the WAL into the main file
   sqlite3_close_v2(db_);
@@ -496,86 +504,95 @@ Status SessionStore::last_seq(const std::string& session_id, std::int64_t* out) 
 
 Status SessionStore::append_event(const std::string& session_id, std::int64_t seq,
                                   std::string_view payload) {
-  const std::string_view one[] = {payload};
-  return append_locked(session_id, seq, one);
+  return append_and_wait(session_id, seq, {std::string(payload)});
 }
 
 Status SessionStore::append_events(const std::string& session_id, std::int64_t first_seq,
                                    std::span<const std::string> payloads) {
-  std::vector<std::string_view> views(payloads.begin(), payloads.end());
-  return append_locked(session_id, first_seq, views);
+  return append_and_wait(session_id, first_seq,
+                         std::vector<std::string>(payloads.begin(), payloads.end()));
 }
 
-Status SessionStore::append_locked(const std::string& session_id, std::int64_t first_seq,
-                                   std::span<const std::string_view> payloads) {
-  // validate up front: a rejected batch writes nothing
-  if (auto s = check_id(session_id); !s) return s;
-  for (std::size_t i = 0; i < payloads.size(); ++i) {
-    if (auto s = check_payload("event payload", payloads[i].size()); !s) return s;
-  }
-  if (first_seq < 1) {
-    return invalid_argument("store: event seq " + std::to_string(first_seq) +
-                            " is not positive (seqs are 1-based)");
-  }
+Status SessionStore::append_and_wait(const std::string& session_id, std::int64_t first_seq,
+                                     std::vector<std::string> payloads) {
+  std::promise<Status> promise;
+  std::future<Status> result = promise.get_future();
+  append_events_async(session_id, first_seq, std::move(payloads),
+                      [&promise](Status s) { promise.set_value(std::move(s)); });
+  return result.get();
+}
 
-  // Group commit: the batch joins the queue; whoever finds no commit running commits
-  // everything queued, so concurrent sessions share one transaction and one fsync, and
-  // a caller waits at most for the commit running when it arrived and then its own.
-  PendingAppend me{&session_id, first_seq, payloads, Status::ok(), false};
-  std::unique_lock queue_lock(queue_mutex_);
-  queue_.push_back(&me);
-  while (!me.done) {
-    if (committing_) {
-      queue_done_.wait(queue_lock);
-      continue;
+void SessionStore::append_events_async(const std::string& session_id, std::int64_t first_seq,
+                                       std::vector<std::string> payloads, AppendDone done) {
+  // validate up front: a rejected batch writes nothing and never reaches the writer
+  Status invalid = check_id(session_id);
+  for (std::size_t i = 0; invalid && i < payloads.size(); ++i)
+    invalid = check_payload("event payload", payloads[i].size());
+  if (invalid && first_seq < 1) {
+    invalid = invalid_argument("store: event seq " + std::to_string(first_seq) +
+                               " is not positive (seqs are 1-based)");
+  }
+  if (!invalid) return done(std::move(invalid));
+  {
+    std::lock_guard lock(queue_mutex_);
+    queue_.push_back(PendingAppend{session_id, first_seq, std::move(payloads), std::move(done),
+                                   Status::ok()});
+  }
+  queue_ready_.notify_one();
+}
+
+// The writer thread. Group commit: everything queued while a commit runs is committed
+// together in the next one, so concurrent sessions share one transaction and one fsync,
+// and a batch waits at most for the commit running when it arrived and then its own.
+void SessionStore::run_writer() {
+  std::vector<PendingAppend> group;
+  for (;;) {
+    {
+      std::unique_lock lock(queue_mutex_);
+      queue_ready_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+      if (queue_.empty()) return;  // stopping, and everything queued is committed
+      group.swap(queue_);
     }
-    committing_ = true;
-    std::vector<PendingAppend*> group;
-    group.swap(queue_);
-    queue_lock.unlock();
     {
       std::lock_guard lock(mutex_);
       commit_group(group);
     }
-    queue_lock.lock();
-    for (PendingAppend* p : group) p->done = true;
-    committing_ = false;
-    queue_done_.notify_all();
+    for (PendingAppend& p : group) p.done(std::move(p.result));
+    group.clear();
   }
-  return me.result;
 }
 
-void SessionStore::commit_group(std::span<PendingAppend* const> group) {
+void SessionStore::commit_group(std::span<PendingAppend> group) {
   // the common case: every batch is valid, one transaction holds them all
   {
     Transaction tx(*this);
     Status st = tx.begin();
-    for (std::size_t i = 0; st && i < group.size(); ++i) st = insert_batch(*group[i]);
+    for (std::size_t i = 0; st && i < group.size(); ++i) st = insert_batch(group[i]);
     if (st) st = tx.commit();
     if (st) {
       ++commits_;
-      for (PendingAppend* p : group) p->result = Status::ok();
+      for (PendingAppend& p : group) p.result = Status::ok();
       return;
     }
     if (group.size() == 1) {
-      group[0]->result = st;
+      group[0].result = st;
       return;
     }
   }
   // one of them failed (rolled back above): each batch on its own, so a bad one refuses
   // only itself
-  for (PendingAppend* p : group) {
+  for (PendingAppend& p : group) {
     Transaction tx(*this);
     Status st = tx.begin();
-    if (st) st = insert_batch(*p);
+    if (st) st = insert_batch(p);
     if (st) st = tx.commit();
     if (st) ++commits_;
-    p->result = st;
+    p.result = st;
   }
 }
 
 Status SessionStore::insert_batch(const PendingAppend& batch) {
-  const std::string& session_id = *batch.session_id;
+  const std::string& session_id = batch.session_id;
   const std::int64_t first_seq = batch.first_seq;
   bool closed = false;
   std::int64_t last = 0;

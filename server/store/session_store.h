@@ -56,7 +56,9 @@
 //
 // Thread-safety: internally synchronized. One mutex guards the connection (opened with
 // SQLITE_OPEN_NOMUTEX: the store's mutex is the only lock), so sessions running on a thread
-// pool may share one SessionStore; calls are serialized. A read_events() callback runs with
+// pool may share one SessionStore; calls are serialized. Appends are committed by one
+// writer thread the store owns (append_events waits for it; append_events_async does not),
+// so the sessions' disk waits never hold a pool thread. A read_events() callback runs with
 // that mutex held: it must not call back into the same store (it would deadlock).
 //
 // One process per data directory: two servers on one `sculpt.db` would both keep a
@@ -72,6 +74,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -156,6 +159,10 @@ struct StoreSettings {
   int schema_version = 0;
 };
 
+// Called on the store's writer thread with an async append's outcome; must be quick (post
+// the continuation somewhere) and must not call back into the store.
+using AppendDone = std::function<void(Status)>;
+
 // Called once per event in seq order; return false to stop early.
 using EventVisitor = std::function<bool(std::int64_t seq, std::string_view payload)>;
 
@@ -199,6 +206,14 @@ class SessionStore {
   // that still checks the session and the seq. Durable when it returns ok.
   Status append_events(const std::string& session_id, std::int64_t first_seq,
                        std::span<const std::string> payloads);
+
+  // append_events() without waiting: the batch is queued for the writer thread, which
+  // commits batches in the order queued (so one session's batches must be queued in seq
+  // order) and calls `done` with the outcome once it is durable or refused; a batch refused
+  // by validation calls `done` at once, on the calling thread. The store's destructor
+  // commits everything queued before it returns.
+  void append_events_async(const std::string& session_id, std::int64_t first_seq,
+                           std::vector<std::string> payloads, AppendDone done);
 
   // Visits the session's events with seq > after_seq, in seq order (after_seq = 0: all).
   // The payload view is valid only during the call. kNotFound for an unknown id.
@@ -249,32 +264,34 @@ class SessionStore {
 
   // Requires mutex_ held. The session's closed flag and last seq; kNotFound if unknown.
   Status lookup(const std::string& session_id, bool* closed, std::int64_t* last_seq);
-  // One caller's batch waiting for a group commit.
+  // One batch queued for the writer thread.
   struct PendingAppend {
-    const std::string* session_id;
-    std::int64_t first_seq;
-    std::span<const std::string_view> payloads;
+    std::string session_id;
+    std::int64_t first_seq = 0;
+    std::vector<std::string> payloads;
+    AppendDone done;
     Status result;
-    bool done;
   };
-  Status append_locked(const std::string& session_id, std::int64_t first_seq,
-                       std::span<const std::string_view> payloads);
+  Status append_and_wait(const std::string& session_id, std::int64_t first_seq,
+                         std::vector<std::string> payloads);
+  void run_writer();
   // Requires mutex_ held. Commits the batches in one transaction; when one is refused,
   // commits each on its own so the refusal is that batch's alone. Sets every result.
-  void commit_group(std::span<PendingAppend* const> group);
+  void commit_group(std::span<PendingAppend> group);
   // Requires mutex_ held and a transaction open: checks the seq rule and inserts.
   Status insert_batch(const PendingAppend& batch);
 
   mutable std::mutex mutex_;
-  std::uint64_t commits_ = 0;  // write transactions of appends committed
-
-  std::mutex queue_mutex_;  // guards queue_ and committing_; released before mutex_ is taken
-  std::condition_variable queue_done_;
-  std::vector<PendingAppend*> queue_;
-  bool committing_ = false;
   sqlite3* db_ = nullptr;
   std::string path_;
+  std::uint64_t commits_ = 0;  // write transactions of appends committed
   std::vector<sqlite3_stmt*> stmts_;
+
+  std::mutex queue_mutex_;  // guards queue_ and stopping_; never held with mutex_
+  std::condition_variable queue_ready_;
+  std::vector<PendingAppend> queue_;
+  bool stopping_ = false;
+  std::thread writer_;  // last: starts once everything above exists
 };
 
 }  // namespace sculpt::store

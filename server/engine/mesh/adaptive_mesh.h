@@ -22,8 +22,8 @@
 namespace sculpt::engine {
 
 struct ChunkOptions {
-  std::size_t max_faces = 2048;  // a chunk above this splits in two (median of centroids)
-  std::size_t min_faces = 256;   // a chunk below this merges into a neighbour
+  std::size_t max_faces = 512;   // a chunk above this splits in two (median of centroids)
+  std::size_t min_faces = 64;    // a chunk below this merges into a neighbour
 };
 
 // What split_edge created: the new vertex, the faces added (one per non-boundary side) and

@@ -21,6 +21,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <random>
 #include <string>
 #include <thread>
@@ -588,6 +589,56 @@ TEST(SessionStore, ARefusedBatchInAGroupCommitRefusesOnlyItself) {
   ASSERT_TRUE(store->read_events(thread_session_id(kThreads), 0, &bad).is_ok());
   ASSERT_EQ(bad.size(), 1u);
   EXPECT_EQ(bad[0].payload, "one");
+}
+
+TEST(SessionStore, AsyncAppendsCommitInOrderAndTheDestructorCommitsWhatIsQueued) {
+  TempDir tmp;
+  std::vector<StoreCode> codes(4, StoreCode::kInternal);
+  std::atomic<int> called{0};
+  {
+    auto store = open_or_die(tmp.str());
+    ASSERT_NE(store, nullptr);
+    ASSERT_TRUE(store->create_session("a", "n", "primitive", "x").is_ok());
+    ASSERT_TRUE(store->create_session("b", "n", "primitive", "x").is_ok());
+    const auto record = [&](int i) {
+      return [&, i](Status s) {
+        codes[static_cast<std::size_t>(i)] = s.code();
+        ++called;
+      };
+    };
+    store->append_events_async("a", 1, {payload_for(1), payload_for(2)}, record(0));
+    store->append_events_async("b", 2, {payload_for(2)}, record(1));  // a gap: refused alone
+    store->append_events_async("a", 3, {payload_for(3)}, record(2));
+    store->append_events_async("a", 4, {payload_for(4), payload_for(5)}, record(3));
+    // destroyed here, without waiting: what is queued is committed first
+  }
+  EXPECT_EQ(called.load(), 4);
+  EXPECT_EQ(codes[0], StoreCode::kOk);
+  EXPECT_EQ(codes[1], StoreCode::kFailedPrecondition);
+  EXPECT_EQ(codes[2], StoreCode::kOk);
+  EXPECT_EQ(codes[3], StoreCode::kOk);
+  auto reopened = open_or_die(tmp.str());
+  ASSERT_NE(reopened, nullptr);
+  std::vector<StoredEvent> events;
+  ASSERT_TRUE(reopened->read_events("a", 0, &events).is_ok());
+  ASSERT_EQ(events.size(), 5u);
+  for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq));
+  ASSERT_TRUE(reopened->read_events("b", 0, &events).is_ok());
+  EXPECT_TRUE(events.empty());
+}
+
+TEST(SessionStore, AsyncAppendRefusedByValidationCallsBackAtOnce) {
+  TempDir tmp;
+  auto store = open_or_die(tmp.str());
+  ASSERT_NE(store, nullptr);
+  std::optional<StoreCode> code;
+  store->append_events_async("bad id!", 1, {"x"}, [&](Status s) { code = s.code(); });
+  ASSERT_TRUE(code.has_value());  // on this thread, before the call returned
+  EXPECT_EQ(*code, StoreCode::kInvalidArgument);
+  code.reset();
+  store->append_events_async("s", 0, {"x"}, [&](Status s) { code = s.code(); });
+  ASSERT_TRUE(code.has_value());
+  EXPECT_EQ(*code, StoreCode::kInvalidArgument);
 }
 
 TEST(SessionStore, CommitsCountsOneTransactionPerLoneAppend) {
