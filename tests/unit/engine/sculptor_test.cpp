@@ -70,6 +70,23 @@ TEST(Sculptor, SameEventsGiveBitIdenticalMeshes) {
   EXPECT_EQ(run(), run());
 }
 
+TEST(Sculptor, TheChunkSizeDoesNotChangeTheSculptedMesh) {
+  // chunks are the unit of dirtiness and encoding, not of geometry: the same stroke on
+  // the default chunks and on 4x bigger ones gives the same mesh, bit for bit (the
+  // fingerprint hashes chunk ids too, so compare the exported mesh's bytes)
+  auto run = [](ChunkOptions chunks) {
+    Sculptor s{AdaptiveMesh(make_icosphere(3), chunks)};
+    run_standard_stroke(s);
+    std::string bytes;
+    EXPECT_TRUE(write_mesh_data(s.mesh().export_mesh(), MeshFormat::kPly, bytes).is_ok());
+    return bytes;
+  };
+  const std::string small = run(ChunkOptions{});
+  const std::string big = run(ChunkOptions{2048, 256});
+  EXPECT_GT(small.size(), 100'000u);
+  EXPECT_TRUE(small == big) << "the meshes differ";
+}
+
 TEST(Sculptor, UndoRedoRestoreBitIdentically) {
   Sculptor s{AdaptiveMesh(make_icosphere(3))};
   const auto base = s.mesh().fingerprint();
