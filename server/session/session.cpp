@@ -691,13 +691,15 @@ void Session::encode_range(EncodeJob* begin, EncodeJob* end, codec::ChunkEncoder
   }
 }
 
-// Encodes the tick's chunks in two halves: one here, one on another pool thread, so a
+// Encodes the flush's chunks in two halves: one here, one on another pool thread, so a
 // session's encoding is not bound to its strand's core. Never waits on a thread that is not
 // running the work: if no pool thread has picked the first half up by the time this one is
 // done, this thread does it too (so strands waiting on each other cannot deadlock the pool).
+// When no thread is idle the other cores are busy with other sessions: the split would
+// only add a hand-off, so it all runs here.
 void Session::encode_jobs(std::vector<EncodeJob>& jobs) {
   const std::size_t n = jobs.size();
-  if (n < 2) {
+  if (n < 2 || !pool_.has_idle_thread()) {
     encode_range(jobs.data(), jobs.data() + n, *encoder_);
     return;
   }

@@ -25,12 +25,21 @@ void ThreadPool::post(Task task) {
   wake_.notify_one();
 }
 
+bool ThreadPool::has_idle_thread() {
+  std::lock_guard lock(mutex_);
+  return idle_ > tasks_.size();
+}
+
 void ThreadPool::run() {
   for (;;) {
     Task task;
     {
       std::unique_lock lock(mutex_);
-      wake_.wait(lock, [&] { return stopping_ || !tasks_.empty(); });
+      if (tasks_.empty() && !stopping_) {
+        ++idle_;
+        wake_.wait(lock, [&] { return stopping_ || !tasks_.empty(); });
+        --idle_;
+      }
       if (tasks_.empty()) return;  // stopping, and everything posted has run
       task = std::move(tasks_.front());
       tasks_.pop_front();

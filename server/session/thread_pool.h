@@ -27,6 +27,9 @@ class ThreadPool {
 
   void post(Task task);
   std::size_t size() const { return threads_.size(); }
+  // True when a thread is waiting for work that no posted task will take first: work
+  // posted now would start at once (a hint; it may be stale when acted on).
+  bool has_idle_thread();
 
  private:
   void run();
@@ -35,6 +38,7 @@ class ThreadPool {
   std::condition_variable wake_;
   std::deque<Task> tasks_;
   bool stopping_ = false;
+  std::size_t idle_ = 0;  // threads waiting in run()
   std::vector<std::thread> threads_;
 };
 

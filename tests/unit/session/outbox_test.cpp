@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <future>
 #include <thread>
 
@@ -169,6 +170,29 @@ TEST(Strand, RunsTasksInOrderOneAtATimeWhileStrandsRunInParallel) {
     EXPECT_GT(i, last[t]);
     last[t] = i;
   }
+}
+
+TEST(ThreadPool, HasAnIdleThreadOnlyWhileOneWaitsForWork) {
+  ThreadPool pool(2);
+  const auto eventually = [&](bool want) {
+    for (int i = 0; i < 2000 && pool.has_idle_thread() != want; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    return pool.has_idle_thread() == want;
+  };
+  EXPECT_TRUE(eventually(true));
+  std::promise<void> release;
+  std::shared_future<void> released = release.get_future().share();
+  std::atomic<int> running{0};
+  for (int i = 0; i < 2; ++i) pool.post([&, released] {
+    ++running;
+    released.wait();
+  });
+  for (int i = 0; i < 2000 && running.load() < 2; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  ASSERT_EQ(running.load(), 2);
+  EXPECT_FALSE(pool.has_idle_thread());  // both threads hold a task
+  release.set_value();
+  EXPECT_TRUE(eventually(true));
 }
 
 }  // namespace
