@@ -30,7 +30,7 @@ struct RegistryOptions {
   // fsyncs), so more threads than cores only add switches: 16 sculptors over 8 sessions on
   // 2 cores had p99 67 ms with 2 threads against 109 ms with 8 (docs/load.md).
   std::size_t threads = 0;
-  double tick_hz = 60.0;              // flushes per second per session
+  double tick_hz = 60.0;              // a busy session flushes at least this often
   std::size_t max_sessions = 64;
   std::size_t max_upload_bytes = std::size_t{64} << 20;
   std::size_t max_name_bytes = 256;

@@ -549,11 +549,24 @@ void Session::flush() {
 }
 
 void Session::flush_async() {
-  if (in_flight_) {
+  if (in_flight_ && !land_if_durable()) {
     work_pending_ = true;  // on_durable() starts the next one
     return;
   }
   start_flush(/*wait=*/false);
+}
+
+// note: on_durable() is queued behind whatever the strand has to do; a strand with a
+// backlog of events lands the append here instead, so its acks do not wait for the backlog
+bool Session::land_if_durable() {
+  {
+    std::lock_guard lock(in_flight_->mutex);
+    if (!in_flight_->done) return false;
+  }
+  const std::shared_ptr<Publication> pub = std::move(in_flight_);
+  in_flight_.reset();
+  land(*pub);
+  return true;
 }
 
 void Session::start_flush(bool wait) {
@@ -748,7 +761,8 @@ void Session::prepare_changes(Publication& pub) {
       pub.removed.clear();
       return;
     }
-    pub.removed.push_back(id);  // an alive chunk without faces is not a mesh: for a mirror it is gone
+    // an alive chunk without faces is not a mesh: for a mirror it is gone
+    pub.removed.push_back(id);
   }
   pub.removed.insert(pub.removed.end(), changes.removed.begin(), changes.removed.end());
   encode_jobs(pub.jobs);
@@ -773,7 +787,8 @@ void Session::publish(Publication& pub) {
     resume_floor_ = std::max(resume_floor_, removals_.front().first);
     removals_.pop_front();
   }
-  for (const auto& [p, dabs] : pub.recipients) p->outbox().push_changes(pub.seq, updates, removed, dabs);
+  for (const auto& [p, dabs] : pub.recipients)
+    p->outbox().push_changes(pub.seq, updates, removed, dabs);
   published_seq_ = pub.seq;
 }
 

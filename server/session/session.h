@@ -1,8 +1,8 @@
 #pragma once
 // Session: one live sculpting session (DESIGN.md, "Data flow"). It owns the authoritative
 // mesh (an engine::Sculptor), applies the events of every participant in arrival order on
-// its strand, logs each applied event durably before acknowledging it, and once per tick
-// encodes every chunk that changed (at most once per tick) and hands the delta to every
+// its strand, logs each applied event durably before acknowledging it, and at each flush
+// encodes every chunk that changed (once per flush) and hands the delta to every
 // recipient's coalescing Outbox.
 //
 // Order of one flush: drain the dirty chunks and encode them on the session grid, and hand
@@ -63,8 +63,9 @@ struct SessionOptions {
   int position_bits = 14;                   // the session grid's quantization
   int normal_bits = 10;
   int encode_speed = 7;                     // Draco speed for live deltas
-  // The ticker flushes every period; a strand busy with a backlog of events also flushes
-  // itself once a period has passed, so acks and deltas keep flowing under overload.
+  // The ticker flushes a session with pending work every period; a strand busy with a
+  // backlog of events also flushes itself once a period has passed since its last flush,
+  // so acks and deltas keep flowing under overload.
   std::chrono::steady_clock::duration tick_period = std::chrono::milliseconds(16);
 };
 
@@ -97,7 +98,7 @@ class Participant {
   Clock::time_point last_refill_;
   // strand only
   std::optional<v1::Vec3> cursor_;
-  std::vector<std::uint64_t> tick_dabs_;  // own Dab.client_seq applied this tick
+  std::vector<std::uint64_t> tick_dabs_;  // own Dab.client_seq applied since the last flush
 };
 
 // What ListSessions shows; readable from any thread.
@@ -212,11 +213,12 @@ class Session : public std::enable_shared_from_this<Session> {
   void start_flush(bool wait);
   void prepare_changes(Publication& pub);  // drains and encodes the dirty chunks
   void settle();                           // waits for the flush in flight and lands it
+  bool land_if_durable();                  // lands the flush in flight if its append is done
   void on_durable(const std::shared_ptr<Publication>& pub);
   void land(Publication& pub);             // acks, Delta, presence, checkpoint
   void publish(Publication& pub);
   void regrid_and_publish(Publication& pub);
-  // One tick's encoding: geometry out of the mesh on the strand (false: no faces, or a
+  // One flush's encoding: geometry out of the mesh on the strand (false: no faces, or a
   // vertex outside the grid), Draco in parallel, then versions assigned in order.
   bool extract(engine::ChunkId id, EncodeJob& job, bool* outside_grid);
   void encode_range(EncodeJob* begin, EncodeJob* end, codec::ChunkEncoder& encoder) const;

@@ -525,14 +525,14 @@ Status SessionStore::append_and_wait(const std::string& session_id, std::int64_t
 void SessionStore::append_events_async(const std::string& session_id, std::int64_t first_seq,
                                        std::vector<std::string> payloads, AppendDone done) {
   // validate up front: a rejected batch writes nothing and never reaches the writer
-  Status invalid = check_id(session_id);
-  for (std::size_t i = 0; invalid && i < payloads.size(); ++i)
-    invalid = check_payload("event payload", payloads[i].size());
-  if (invalid && first_seq < 1) {
-    invalid = invalid_argument("store: event seq " + std::to_string(first_seq) +
+  Status checked = check_id(session_id);
+  for (std::size_t i = 0; checked && i < payloads.size(); ++i)
+    checked = check_payload("event payload", payloads[i].size());
+  if (checked && first_seq < 1) {
+    checked = invalid_argument("store: event seq " + std::to_string(first_seq) +
                                " is not positive (seqs are 1-based)");
   }
-  if (!invalid) return done(std::move(invalid));
+  if (!checked) return done(std::move(checked));
   {
     std::lock_guard lock(queue_mutex_);
     queue_.push_back(PendingAppend{session_id, first_seq, std::move(payloads), std::move(done),

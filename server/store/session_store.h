@@ -41,11 +41,12 @@
 // append_event takes 0.28-0.34 ms median and a 10-event append_events 0.23-0.26 ms in all,
 // but ~4 ms for either while the disk is busy with other work (p90 is ~4 ms under load);
 // a spinning disk or a network volume costs several ms per commit. That is why append_events()
-// exists: a session batches a tick's events into one transaction and pays one fsync for
-// all of them, and why appends are group-committed: batches that arrive from several
-// sessions while a commit runs are committed together in the next one (one fsync for all;
-// a refused batch is retried alone so it refuses nothing else). (`synchronous=NORMAL` would skip that fsync and still survive a process
-// kill, but could lose the last commits on power loss; we do not trade that away.)
+// exists: a session batches a flush's events into one transaction and pays one fsync for
+// all of them; and why appends are group-committed by one writer thread: the batches that
+// arrive from every session while a commit runs are committed together in the next one
+// (one fsync for all; a refused batch is retried alone so it refuses nothing else).
+// (`synchronous=NORMAL` would skip that fsync and still survive a process kill, but could
+// lose the last commits on power loss; we do not trade that away.)
 // Reproduce the figures with
 //   sculpt_unit_tests --gtest_also_run_disabled_tests --gtest_filter='*DurableAppendCost*'
 //

@@ -5,6 +5,14 @@
 
 #include "integration/support.h"
 
+namespace {
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+}  // namespace
+
 namespace sculpt::integration {
 namespace {
 
@@ -65,8 +73,16 @@ TEST_F(SlowConsumer, StalledReaderDoesNotSlowOthersAndConverges) {
   const std::uint64_t rss_before = server_->rss_bytes();
   const std::uint64_t live_bytes_before = live.stream().received_bytes();
   const std::uint64_t stalled_bytes_before = stalled.stream().received_bytes();
-  const int stall_dabs = sculpt_for(milliseconds(5000));
-  ASSERT_GT(stall_dabs, 0) << "live participant's events not answered while the other stalls";
+  // at least 5 s, and on until the live client got twice what the stalled one may be held
+  // (a slow build, e.g. under the sanitizers, needs longer for the same workload)
+  const std::uint64_t bound = 3 * mesh_bytes + 512 * 1024;
+  int stall_dabs = 0;
+  for (int round = 0; round < 4; ++round) {
+    const int dabs = sculpt_for(milliseconds(round == 0 ? 5000 : 2500));
+    ASSERT_GT(dabs, 0) << "live participant's events not answered while the other stalls";
+    stall_dabs += dabs;
+    if (live.stream().received_bytes() - live_bytes_before > 2 * bound) break;
+  }
   const std::uint64_t live_bytes_during = live.stream().received_bytes() - live_bytes_before;
   const std::uint64_t rss_during = server_->rss_bytes();
   const HttpResponse metrics = http_get(server_->http_port(), "/metrics");
@@ -90,10 +106,13 @@ TEST_F(SlowConsumer, StalledReaderDoesNotSlowOthersAndConverges) {
   EXPECT_LE(stall_delta_p50, std::max(4 * base_delta_p50, base_delta_p50 + 100.0));
 
   // the server's memory for the stalled one stays bounded
-  const std::uint64_t bound = 3 * mesh_bytes + 512 * 1024;
   EXPECT_GT(live_bytes_during, 2 * bound)
       << "workload too small to tell coalescing from queueing (test setup)";
-  EXPECT_LT(rss_during, rss_before + (64ull << 20)) << "server RSS grew by more than 64 MiB";
+  // note: not under AddressSanitizer, whose quarantine of freed memory (256 MiB) grows the
+  // RSS with any allocation churn; the outbox gauges below bound the stalled one there too
+  if (!kAddressSanitizer) {
+    EXPECT_LT(rss_during, rss_before + (64ull << 20)) << "server RSS grew by more than 64 MiB";
+  }
   EXPECT_EQ(metrics.status, 200) << metrics.error;
   const std::string pending = metric_lines_containing(metrics.body, "pending");
   std::cerr << "[ info ] /metrics lines with 'pending':\n" << pending;
