@@ -25,9 +25,10 @@ SessionMetrics::SessionMetrics(telemetry::Registry& r)
           "sculpt_dab_latency_seconds",
           "From a dab's arrival to its delta in every outbox (logged durably first)",
           kSecondsBuckets)),
-      store_append_seconds(r.histogram("sculpt_store_append_seconds",
-                                       "One tick's stroke-log append (one fsync)",
-                                       kSecondsBuckets)),
+      store_append_seconds(r.histogram(
+          "sculpt_store_append_seconds",
+          "A flush's stroke-log append, from the hand-off to the store's writer until durable",
+          kSecondsBuckets)),
       chunk_encode_seconds(r.histogram("sculpt_chunk_encode_seconds", "One chunk's Draco encode",
                                        kSecondsBuckets)),
       participants(r.gauge("sculpt_clients", "Connected participants and viewers")),
