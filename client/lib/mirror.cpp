@@ -127,11 +127,20 @@ bool Mirror::apply(const sculpt::v1::Delta& delta, std::string* error) {
     }
     decoded.emplace_back(id, std::move(chunk));
   }
-  // commit
-  for (const std::uint32_t id : removed) chunks_.erase(id);
-  for (auto& [id, chunk] : decoded) chunks_[id] = std::move(chunk);
+  // commit; the totals follow the chunks this delta touches, not the whole mirror
+  for (const std::uint32_t id : removed) {
+    if (const auto held = chunks_.find(id); held != chunks_.end()) {
+      count(held->second, -1);
+      chunks_.erase(held);
+    }
+  }
+  for (auto& [id, chunk] : decoded) {
+    MirrorChunk& slot = chunks_[id];
+    count(slot, -1);  // nothing when new: an empty chunk counts zero
+    slot = std::move(chunk);
+    count(slot, +1);
+  }
   seq_ = delta.seq();
-  recount();
   return true;
 }
 
@@ -161,11 +170,17 @@ const MirrorChunk* Mirror::find(std::uint32_t chunk_id) const {
 
 void Mirror::recount() {
   face_count_ = vertex_count_ = encoded_bytes_ = 0;
-  for (const auto& [id, chunk] : chunks_) {
-    face_count_ += chunk.geometry.indices.size() / 3;
-    vertex_count_ += chunk.geometry.positions.size() / 3;
-    encoded_bytes_ += chunk.encoded_bytes;
-  }
+  for (const auto& [id, chunk] : chunks_) count(chunk, +1);
+}
+
+void Mirror::count(const MirrorChunk& chunk, int sign) {
+  // note: unsigned wrap-around makes adding the negation a subtraction
+  const auto add = [sign](std::size_t& total, std::size_t n) {
+    total += sign > 0 ? n : std::size_t{0} - n;
+  };
+  add(face_count_, chunk.geometry.indices.size() / 3);
+  add(vertex_count_, chunk.geometry.positions.size() / 3);
+  add(encoded_bytes_, chunk.encoded_bytes);
 }
 
 MeshArrays Mirror::indexed_mesh() const {

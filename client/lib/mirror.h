@@ -108,6 +108,7 @@ class Mirror {
 
  private:
   void recount();
+  void count(const MirrorChunk& chunk, int sign);  // adds (+1) or removes (-1) its totals
 
   bool has_snapshot_ = false;
   std::uint64_t seq_ = 0;

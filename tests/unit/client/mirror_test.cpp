@@ -221,6 +221,15 @@ TEST(ClientMirror, DeltaReplacesAddsAndRemovesChunks) {
   EXPECT_EQ(m.checksum(), independent_checksum({a2, d, f.c}));
   EXPECT_NE(m.checksum(), f.snapshot.mirror_checksum());
   EXPECT_EQ(m.face_count(), 2u * 4 * 2 + 2u * 2 * 2 + 2u * 3 * 3);
+  // the totals are kept per delta, not recounted: they must equal a count of what is held
+  std::size_t points = 0;
+  for (const auto& [id, chunk] : m.chunks()) points += chunk.geometry.positions.size() / 3;
+  EXPECT_EQ(m.vertex_count(), points);
+  EXPECT_EQ(m.encoded_bytes(), a2.draco().size() + d.draco().size() + f.c.draco().size());
+  ASSERT_TRUE(m.apply(make_delta(16, {}, {0, 5, 7}), &error)) << error;
+  EXPECT_EQ(m.face_count(), 0u);
+  EXPECT_EQ(m.vertex_count(), 0u);
+  EXPECT_EQ(m.encoded_bytes(), 0u);
 }
 
 TEST(ClientMirror, DeltaWithoutUpdatesAdvancesSeq) {
