@@ -174,9 +174,11 @@ void Mirror::recount() {
 }
 
 void Mirror::count(const MirrorChunk& chunk, int sign) {
-  // note: unsigned wrap-around makes adding the negation a subtraction
   const auto add = [sign](std::size_t& total, std::size_t n) {
-    total += sign > 0 ? n : std::size_t{0} - n;
+    if (sign > 0)
+      total += n;
+    else
+      total -= n;
   };
   add(face_count_, chunk.geometry.indices.size() / 3);
   add(vertex_count_, chunk.geometry.positions.size() / 3);

@@ -334,15 +334,8 @@ grpc::ServerUnaryReactor* SculptService::CreateSession(grpc::CallbackServerConte
 grpc::ServerUnaryReactor* SculptService::ListSessions(grpc::CallbackServerContext* context,
                                                       const v1::ListSessionsRequest*,
                                                       v1::ListSessionsResponse* response) {
-  for (const session::SessionSummary& s : registry_.list()) {
-    v1::SessionInfo* info = response->add_sessions();
-    info->set_session_id(s.id);
-    info->set_name(s.name);
-    info->set_created_at_ms(s.created_at_ms);
-    info->set_seq(s.seq);
-    info->set_faces(s.faces);
-    info->set_participants(s.participants);
-  }
+  for (const session::SessionSummary& s : registry_.list())
+    *response->add_sessions() = session::to_session_info(s);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   reactor->Finish(grpc::Status::OK);
   return reactor;

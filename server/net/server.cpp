@@ -91,15 +91,8 @@ std::string to_json(const google::protobuf::Message& m) {
 // GET /api/sessions: ListSessionsResponse as JSON.
 HttpResponse list_sessions(const session::SessionRegistry& registry) {
   v1::ListSessionsResponse response;
-  for (const session::SessionSummary& s : registry.list()) {
-    v1::SessionInfo* info = response.add_sessions();
-    info->set_session_id(s.id);
-    info->set_name(s.name);
-    info->set_created_at_ms(s.created_at_ms);
-    info->set_seq(s.seq);
-    info->set_faces(s.faces);
-    info->set_participants(s.participants);
-  }
+  for (const session::SessionSummary& s : registry.list())
+    *response.add_sessions() = session::to_session_info(s);
   return json_response(200, to_json(response));
 }
 

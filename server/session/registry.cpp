@@ -142,12 +142,7 @@ engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
     sessions_[id] = session;
   }
   const SessionSummary s = session->summary();
-  out->set_session_id(s.id);
-  out->set_name(s.name);
-  out->set_created_at_ms(s.created_at_ms);
-  out->set_seq(s.seq);
-  out->set_faces(s.faces);
-  out->set_participants(s.participants);
+  *out = to_session_info(s);
   log(Level::kInfo, "session created", {{"session", id}, {"faces", s.faces}});
   return engine::Status::ok();
 }

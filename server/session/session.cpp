@@ -265,6 +265,17 @@ engine::Status Session::load_from_store() {
 
 // --- public API ---------------------------------------------------------------------------
 
+v1::SessionInfo to_session_info(const SessionSummary& summary) {
+  v1::SessionInfo info;
+  info.set_session_id(summary.id);
+  info.set_name(summary.name);
+  info.set_created_at_ms(summary.created_at_ms);
+  info.set_seq(summary.seq);
+  info.set_faces(summary.faces);
+  info.set_participants(summary.participants);
+  return info;
+}
+
 SessionSummary Session::summary() const {
   std::lock_guard lock(summary_mutex_);
   return summary_;
@@ -327,11 +338,7 @@ void Session::tick() {
 void Session::describe(std::function<void(v1::SessionInfo)> done) {
   strand_->post([self = shared_from_this(), done = std::move(done)] {
     self->flush();
-    v1::SessionInfo info;
-    const SessionSummary s = self->summary();
-    info.set_session_id(s.id);
-    info.set_name(s.name);
-    info.set_created_at_ms(s.created_at_ms);
+    v1::SessionInfo info = to_session_info(self->summary());
     info.set_seq(self->published_seq_);
     info.set_faces(static_cast<std::uint32_t>(self->sculptor_->mesh().n_live_faces()));
     info.set_participants(static_cast<std::uint32_t>(self->participants_.size()));
@@ -417,13 +424,8 @@ void Session::welcome(const std::shared_ptr<Participant>& p, std::uint64_t resum
   v1::Joined joined;
   joined.set_participant_id(p->id());
   v1::SessionInfo* info = joined.mutable_session();
-  const SessionSummary s = summary();
-  info->set_session_id(s.id);
-  info->set_name(s.name);
-  info->set_created_at_ms(s.created_at_ms);
+  *info = to_session_info(summary());
   info->set_seq(published_seq_);
-  info->set_faces(s.faces);
-  info->set_participants(s.participants);
   p->outbox().push_joined(joined);
 
   // note: strictly after the floor: a mirror at the floor's very seq may hold the chunks
@@ -633,9 +635,7 @@ void Session::settle() {
 void Session::on_durable(const std::shared_ptr<Publication>& pub) {
   if (in_flight_ != pub) return;  // settle() landed it already
   in_flight_.reset();
-  {
-    std::lock_guard lock(pub->mutex);  // the status was written on the writer's thread
-  }
+  // note: the writer set the status before posting this, so the strand's queue orders it
   land(*pub);
   // what was applied while the append ran goes now, unless more events wait on the strand
   // (the last of them flushes)
@@ -663,7 +663,7 @@ void Session::land(Publication& pub) {
       metrics_->dab_to_publish_seconds.observe(seconds_since(t));
   if (presence_dirty_) send_presence();
   update_summary();
-  if (!in_flight_) maybe_checkpoint();
+  maybe_checkpoint();  // nothing is in flight here: every caller took it out first
 }
 
 bool Session::extract(engine::ChunkId id, EncodeJob& job, bool* outside_grid) {

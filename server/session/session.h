@@ -111,6 +111,9 @@ struct SessionSummary {
   std::uint32_t participants = 0;
 };
 
+// The summary on the wire (GetSession adds the fingerprint and the mirror checksum).
+v1::SessionInfo to_session_info(const SessionSummary& summary);
+
 class Session : public std::enable_shared_from_this<Session> {
  public:
   // A new session on `base` (already validated against the face limit). Stores it (the
