@@ -44,9 +44,8 @@ struct Fixture {
   QuantizationGrid grid;
 };
 
-const Fixture& fixture() {
-  static const Fixture f = [] {
-    constexpr int nx = 25, ny = 40;
+// An nx x ny cell patch: 2 nx ny triangles.
+Fixture make_patch(int nx, int ny) {
     Fixture out;
     float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (int j = 0; j <= ny; ++j) {
@@ -67,7 +66,7 @@ const Fixture& fixture() {
         out.chunk.normals.insert(out.chunk.normals.end(), {-dx / len, -dy / len, 1 / len});
       }
     }
-    const auto v = [](int i, int j) { return static_cast<std::uint32_t>(j * (nx + 1) + i); };
+    const auto v = [nx](int i, int j) { return static_cast<std::uint32_t>(j * (nx + 1) + i); };
     for (int j = 0; j < ny; ++j) {
       for (int i = 0; i < nx; ++i) {
         out.chunk.indices.insert(out.chunk.indices.end(), {v(i, j), v(i + 1, j), v(i + 1, j + 1)});
@@ -76,7 +75,10 @@ const Fixture& fixture() {
     }
     out.grid = grid_for_bounds(lo, hi);
     return out;
-  }();
+}
+
+const Fixture& fixture() {
+  static const Fixture f = make_patch(25, 40);
   return f;
 }
 
@@ -107,6 +109,29 @@ void BM_Encode(benchmark::State& state) {
     benchmark::DoNotOptimize(bytes.data());
   }
   set_counters(state, bytes.size());
+}
+
+// Encode time against chunk size, speed 7: patches of 2 range(0) range(0) triangles
+// (range(0) = 8, 11, 16, 22, 32: 128 to 2,048 triangles). Time per triangle shows the fixed
+// cost of one encode.
+void BM_EncodeBySize(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const Fixture f = make_patch(n, n);
+  ChunkEncoder encoder(f.grid, EncodeOptions{7});
+  std::string bytes, error;
+  for (auto _ : state) {
+    if (!encoder.encode(f.chunk, bytes, &error)) {
+      state.SkipWithError(error.c_str());
+      break;
+    }
+    benchmark::DoNotOptimize(bytes.data());
+  }
+  const double tris = static_cast<double>(f.chunk.indices.size() / 3);
+  state.counters["tris"] = tris;
+  state.counters["bytes"] = static_cast<double>(bytes.size());
+  state.counters["us_per_tri"] = benchmark::Counter(
+      tris * static_cast<double>(state.iterations()) / 1e6,
+      benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
 // Decodes the fixture's bytes at speed range(0), then `after(decoded)`, each iteration.
@@ -141,6 +166,7 @@ void BM_DecodeAndChecksum(benchmark::State& state) {
 }
 
 BENCHMARK(BM_Encode)->Arg(7)->Arg(10)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_EncodeBySize)->Arg(8)->Arg(11)->Arg(16)->Arg(22)->Arg(32)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Decode)->Arg(7)->Arg(10)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DecodeAndChecksum)->Arg(7)->Arg(10)->Unit(benchmark::kMicrosecond);
 

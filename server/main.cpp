@@ -43,6 +43,8 @@ constexpr std::string_view kUsage =
     "  --max-events-per-second N   per client (default 1000, burst of the same size)\n"
     "  --snapshot-every N          events between checkpoints (default 20000)\n"
     "  --position-bits N           quantization of delta positions, 14..24 (default 14)\n"
+    "  --encode-speed N            Draco speed of chunk encodes, 0..10 (default 7; 10 is about\n"
+    "                              2x faster to encode and 2.5x to 5x bigger)\n"
     "  --log-level LEVEL           debug, info, warn or error (default info)\n"
     "\n"
     "replay applies a stroke file (JSON Lines of sculpt.v1.StrokeEvent, see\n"
@@ -200,6 +202,8 @@ int serve_main(const std::vector<std::string_view>& args) {
       ok = r.number<std::uint64_t>(o.registry.session.snapshot_every, 1, UINT64_MAX);
     } else if (f == "--position-bits") {
       ok = r.number<int>(o.registry.session.position_bits, 14, 24);
+    } else if (f == "--encode-speed") {
+      ok = r.number<int>(o.registry.session.encode_speed, 0, 10);
     } else if (f == "--log-level") {
       ok = r.value(text);
       if (ok) {
