@@ -71,6 +71,39 @@ thread_local std::vector<std::uint32_t> ShapeCache::stamp_;
 thread_local std::vector<float> ShapeCache::cosine_;
 thread_local std::uint32_t ShapeCache::counter_ = 0;
 
+// Vertex valences, counted once per flip pass and kept exact across its flips (a flip of
+// edge (a, b) with opposite corners c, d takes one from a and b and gives one to c and d):
+// each candidate edge needs four, and counting them is a walk around each vertex.
+class ValenceCache {
+ public:
+  explicit ValenceCache(const TriMesh& m) : m_(m), mark_(++counter_) {
+    if (stamp_.size() < m.n_vertices()) {
+      stamp_.resize(m.n_vertices() * 2, 0);
+      valence_.resize(m.n_vertices() * 2);
+    }
+  }
+  int of(VertexHandle v) {
+    const auto i = static_cast<std::size_t>(v.idx());
+    if (stamp_[i] != mark_) {
+      stamp_[i] = mark_;
+      valence_[i] = valence(m_, v);
+    }
+    return valence_[i];
+  }
+  // After a flip: `v` (already counted) lost or gained an edge.
+  void add(VertexHandle v, int d) { valence_[static_cast<std::size_t>(v.idx())] += d; }
+
+ private:
+  const TriMesh& m_;
+  std::uint32_t mark_;
+  static thread_local std::vector<std::uint32_t> stamp_;
+  static thread_local std::vector<int> valence_;
+  static thread_local std::uint32_t counter_;
+};
+thread_local std::vector<std::uint32_t> ValenceCache::stamp_;
+thread_local std::vector<int> ValenceCache::valence_;
+thread_local std::uint32_t ValenceCache::counter_ = 0;
+
 // The pair's smallest angle is below 25 degrees and the flip raises it by a margin (a
 // cosine 0.01 lower, about two degrees there).
 bool opens_sliver(const TriMesh& m, HalfedgeHandle h, ShapeCache& shapes) {
@@ -109,14 +142,15 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
     // note: domain order is deterministic, so the edges need no sort
     std::size_t flipped = 0;
     ShapeCache shapes(m);
+    ValenceCache valences(m);
     for (EdgeHandle e : edges) {
       if (m.status(e).deleted() || m.is_boundary(e)) continue;
       const HalfedgeHandle h = m.halfedge_handle(e, 0), o = m.halfedge_handle(e, 1);
       const VertexHandle a = m.to_vertex_handle(h), b = m.to_vertex_handle(o);
       const VertexHandle c = m.to_vertex_handle(m.next_halfedge_handle(h));
       const VertexHandle d = m.to_vertex_handle(m.next_halfedge_handle(o));
-      const int val_a = valence(m, a), val_b = valence(m, b);
-      const int val_c = valence(m, c), val_d = valence(m, d);
+      const int val_a = valences.of(a), val_b = valences.of(b);
+      const int val_c = valences.of(c), val_d = valences.of(d);
       const int va = val_a - target_valence(m, a), vb = val_b - target_valence(m, b);
       const int vc = val_c - target_valence(m, c), vd = val_d - target_valence(m, d);
       const int before = va * va + vb * vb + vc * vc + vd * vd;
@@ -134,6 +168,10 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
         continue;
       if (!mesh.flip_edge(e)) continue;
       ++flipped;
+      valences.add(a, -1);
+      valences.add(b, -1);
+      valences.add(c, +1);
+      valences.add(d, +1);
       shapes.forget(m.face_handle(h));
       shapes.forget(m.face_handle(o));
     }
