@@ -559,7 +559,8 @@ void Session::flush_async() {
 }
 
 // note: on_durable() is queued behind whatever the strand has to do; a strand with a
-// backlog of events lands the append here instead, so its acks do not wait for the backlog
+// backlog of events lands the flush here instead (once its append and encode are done), so
+// its acks do not wait for the backlog
 bool Session::land_if_durable() {
   {
     std::lock_guard lock(in_flight_->mutex);
@@ -589,42 +590,68 @@ void Session::start_flush(bool wait) {
     }
     prepare_changes(*pub);
   }
+  // note: a re-grid publishes a snapshot of the mesh as it is, so it waits here
+  const bool in_background = !wait && !pub->regrid && !pending_log_.empty();
+  if (!in_background) encode_jobs(pub->jobs);
   if (pending_log_.empty()) return land(*pub);
   const auto first_seq = static_cast<std::int64_t>(seq_ - pending_log_.size() + 1);
   std::vector<std::string> log_batch = std::move(pending_log_);
   pending_log_.clear();
   pub->handed_off = Clock::now();
-  // note: a re-grid publishes a snapshot of the mesh as it is, so it waits here
-  if (wait || pub->regrid) {
+  if (!in_background) {
     pub->status = store_.append_events(id_, first_seq, log_batch);
     pub->durable_at = Clock::now();
     return land(*pub);
   }
   in_flight_ = pub;
-  store_.append_events_async(
-      id_, first_seq, std::move(log_batch),
-      [weak = weak_from_this(), pub](store::Status status) {
-        {
-          std::lock_guard lock(pub->mutex);
-          pub->status = std::move(status);
-          pub->durable_at = Clock::now();
-        }
-        // note: posted before `done` is set, so a settle() that returns has seen the post
-        // happen while the pool still runs
-        if (auto self = weak.lock())
-          self->strand_->post([self, pub] { self->on_durable(pub); });
-        {
-          std::lock_guard lock(pub->mutex);
-          pub->done = true;
-        }
-        pub->durable.notify_all();
-      });
+  pub->parts_pending = pub->jobs.empty() ? 1 : 2;
+  if (pub->jobs.empty()) {
+    pub->encode_claimed = true;  // nothing to encode
+  } else {
+    // note: the Draco work leaves the strand, which applies the next events meanwhile
+    pool_.post([self = shared_from_this(), pub] {
+      if (pub->encode_claimed.exchange(true)) return;  // settle() did it
+      self->encode_jobs(pub->jobs);
+      finish_part(self, pub);
+    });
+  }
+  store_.append_events_async(id_, first_seq, std::move(log_batch),
+                             [weak = weak_from_this(), pub](store::Status status) {
+                               {
+                                 std::lock_guard lock(pub->mutex);
+                                 pub->status = std::move(status);
+                                 pub->durable_at = Clock::now();
+                               }
+                               finish_part(weak, pub);
+                             });
+}
+
+void Session::finish_part(const std::weak_ptr<Session>& weak,
+                          const std::shared_ptr<Publication>& pub) {
+  {
+    std::lock_guard lock(pub->mutex);
+    if (--pub->parts_pending > 0) return;
+  }
+  // note: posted before `done` is set, so a settle() that returns has seen the post happen
+  // while the pool still runs
+  if (auto self = weak.lock()) self->strand_->post([self, pub] { self->on_durable(pub); });
+  {
+    std::lock_guard lock(pub->mutex);
+    pub->done = true;
+  }
+  pub->durable.notify_all();
 }
 
 void Session::settle() {
   if (!in_flight_) return;
   const std::shared_ptr<Publication> pub = std::move(in_flight_);
   in_flight_.reset();
+  // note: never wait on a pool task that has not started (every pool thread could be
+  // waiting like this one): an encode nobody claimed yet runs here
+  if (!pub->encode_claimed.exchange(true)) {
+    encode_jobs(pub->jobs);
+    finish_part(weak_from_this(), pub);
+  }
   {
     std::unique_lock lock(pub->mutex);
     pub->durable.wait(lock, [&] { return pub->done; });
@@ -765,7 +792,6 @@ void Session::prepare_changes(Publication& pub) {
     pub.removed.push_back(id);
   }
   pub.removed.insert(pub.removed.end(), changes.removed.begin(), changes.removed.end());
-  encode_jobs(pub.jobs);
 }
 
 void Session::publish(Publication& pub) {

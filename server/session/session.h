@@ -189,8 +189,9 @@ class Session : public std::enable_shared_from_this<Session> {
     bool ok = false;
   };
   // One flush on its way out: the acks and the Delta (encoded from the mesh at `seq`) wait
-  // here while the store's writer makes the flush's events durable; the strand goes on
-  // applying events meanwhile. At most one is in flight per session.
+  // here while the store's writer makes the flush's events durable and a pool thread
+  // encodes the chunks the strand extracted; the strand goes on applying events meanwhile.
+  // It lands when both are done. At most one is in flight per session.
   struct Publication {
     std::uint64_t seq = 0;
     std::vector<PendingAck> acks;
@@ -201,22 +202,28 @@ class Session : public std::enable_shared_from_this<Session> {
     std::vector<EncodeJob> jobs;
     std::vector<engine::ChunkId> removed;  // chunks that died or lost every face
     Clock::time_point handed_off;  // to the store
+    // whoever encodes `jobs` (the pool task, or settle() when it has not started) claims it
+    std::atomic<bool> encode_claimed{false};
     // set by the store's writer thread
     Clock::time_point durable_at;
     std::mutex mutex;
     std::condition_variable durable;
-    bool done = false;
+    int parts_pending = 0;  // the append, and the encode when it runs on the pool
+    bool done = false;      // both parts finished
     store::Status status;
   };
+  // One part of `pub` finished; the last one posts on_durable() and sets `done`.
+  static void finish_part(const std::weak_ptr<Session>& weak,
+                          const std::shared_ptr<Publication>& pub);
   // Everything applied durable and published when it returns (waits for the store).
   void flush();
   // The hot path's flush: hands the events to the store's writer and returns; publishes
   // when they are durable. While one is in flight, the next waits for it to land.
   void flush_async();
   void start_flush(bool wait);
-  void prepare_changes(Publication& pub);  // drains and encodes the dirty chunks
+  void prepare_changes(Publication& pub);  // drains the dirty chunks, extracts their geometry
   void settle();                           // waits for the flush in flight and lands it
-  bool land_if_durable();                  // lands the flush in flight if its append is done
+  bool land_if_durable();                  // lands the flush in flight if it is done
   void on_durable(const std::shared_ptr<Publication>& pub);
   void land(Publication& pub);             // acks, Delta, presence, checkpoint
   void publish(Publication& pub);
