@@ -221,6 +221,34 @@ TEST(Session, EventsAreAckedInOrderAndTheMirrorMatchesTheSession) {
   EXPECT_EQ(info.mesh_fingerprint(), offline_fingerprint("icosphere:3", events, 1));
 }
 
+// A flush's encoding runs on the pool while the strand goes on. With one worker thread and
+// a burst of events, a busy strand flushes every tick period (here 5 ms) and checkpoints
+// every 7 events: each checkpoint's synchronous flush finds the previous flush's encode
+// still queued behind the strand itself and must run it rather than wait for it (that wait
+// would never end). Everything is still acked and published.
+TEST(Session, ASingleWorkerThreadEncodesWhatItWouldOtherwiseWaitFor) {
+  TempDir dir;
+  RegistryOptions options = registry_options(dir.path);
+  options.threads = 1;
+  options.session.snapshot_every = 7;
+  auto registry = SessionRegistry::open(options, nullptr, nullptr);
+  ASSERT_TRUE(registry);
+  auto session = create_session(*registry, "icosphere:3");
+  ASSERT_TRUE(session);
+  auto p = session->join("ana", 0, false);
+  const auto events = stroke_events(40);
+  for (std::size_t i = 0; i < events.size(); ++i)
+    session->submit(p, event_message(events[i], 100 + i));
+  const v1::SessionInfo info = describe(*session);
+  TestMirror mirror;
+  mirror.drain(*p);
+  EXPECT_TRUE(mirror.errors.empty());
+  ASSERT_EQ(mirror.acks.size(), events.size());
+  EXPECT_EQ(info.seq(), events.size());
+  EXPECT_EQ(mirror.seq, info.seq());
+  EXPECT_EQ(mirror.checksum(), info.mirror_checksum());
+}
+
 TEST(Session, RefusedEventsChangeNothingAndSayWhy) {
   TempDir dir;
   auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
