@@ -95,20 +95,23 @@ void set_counters(benchmark::State& state, std::size_t bytes) {
   state.counters["tris"] = static_cast<double>(fixture().chunk.indices.size() / 3);
 }
 
-void BM_Encode(benchmark::State& state) {
-  const Fixture& f = fixture();
-  EncodeOptions options;
-  options.speed = static_cast<int>(state.range(0));
-  ChunkEncoder encoder(f.grid, options);  // the session's way: one configured encoder
+// Encodes `f` at `speed` every iteration, the session's way (one configured encoder);
+// returns the encoded size (0 after an error, reported to the benchmark).
+std::size_t encode_loop(benchmark::State& state, const Fixture& f, int speed) {
+  ChunkEncoder encoder(f.grid, EncodeOptions{speed});
   std::string bytes, error;
   for (auto _ : state) {
     if (!encoder.encode(f.chunk, bytes, &error)) {
       state.SkipWithError(error.c_str());
-      break;
+      return 0;
     }
     benchmark::DoNotOptimize(bytes.data());
   }
-  set_counters(state, bytes.size());
+  return bytes.size();
+}
+
+void BM_Encode(benchmark::State& state) {
+  set_counters(state, encode_loop(state, fixture(), static_cast<int>(state.range(0))));
 }
 
 // Encode time against chunk size, speed 7: patches of 2 range(0) range(0) triangles
@@ -117,18 +120,10 @@ void BM_Encode(benchmark::State& state) {
 void BM_EncodeBySize(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   const Fixture f = make_patch(n, n);
-  ChunkEncoder encoder(f.grid, EncodeOptions{7});
-  std::string bytes, error;
-  for (auto _ : state) {
-    if (!encoder.encode(f.chunk, bytes, &error)) {
-      state.SkipWithError(error.c_str());
-      break;
-    }
-    benchmark::DoNotOptimize(bytes.data());
-  }
+  const std::size_t bytes = encode_loop(state, f, 7);
   const double tris = static_cast<double>(f.chunk.indices.size() / 3);
   state.counters["tris"] = tris;
-  state.counters["bytes"] = static_cast<double>(bytes.size());
+  state.counters["bytes"] = static_cast<double>(bytes);
   state.counters["us_per_tri"] = benchmark::Counter(
       tris * static_cast<double>(state.iterations()) / 1e6,
       benchmark::Counter::kIsRate | benchmark::Counter::kInvert);

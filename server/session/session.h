@@ -217,8 +217,9 @@ class Session : public std::enable_shared_from_this<Session> {
                           const std::shared_ptr<Publication>& pub);
   // Everything applied durable and published when it returns (waits for the store).
   void flush();
-  // The hot path's flush: hands the events to the store's writer and returns; publishes
-  // when they are durable. While one is in flight, the next waits for it to land.
+  // The hot path's flush: hands the events to the store's writer and the chunks to a pool
+  // thread, and returns; publishes when they are durable and encoded. While one is in
+  // flight, the next waits for it to land.
   void flush_async();
   void start_flush(bool wait);
   void prepare_changes(Publication& pub);  // drains the dirty chunks, extracts their geometry

@@ -41,68 +41,76 @@ bool flip_keeps_shape(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot)
   return new_cos <= std::max(old_cos, kMinAngleCosine);
 }
 
-// Cosine of the smallest angle of each face, computed once per flip pass (a face is seen
-// from each of its three edges); a flipped face's entry is dropped.
-class ShapeCache {
+// One value per mesh element (by handle index), computed at most once per flip pass: each
+// slot's stamp tells which pass filled it, so nothing is cleared between passes. The slots
+// are thread-local and reused; `Tag` keeps the caches of different kinds apart.
+template <class Value, class Tag>
+class PassCache {
  public:
-  explicit ShapeCache(const TriMesh& m) : m_(m), mark_(++counter_) {
-    if (stamp_.size() < m.n_faces()) {
-      stamp_.resize(m.n_faces() * 2, 0);
-      cosine_.resize(m.n_faces() * 2);
+  explicit PassCache(std::size_t elements) : mark_(++counter_) {
+    if (stamp_.size() < elements) {
+      stamp_.resize(elements * 2, 0);
+      value_.resize(elements * 2);
     }
   }
-  float min_angle_cosine_of(FaceHandle f) {
-    const auto i = static_cast<std::size_t>(f.idx());
-    if (stamp_[i] == mark_) return cosine_[i];
-    const FaceVertices v = face_vertices(m_, f);
-    stamp_[i] = mark_;
-    return cosine_[i] = min_angle_cosine(m_.point(v.v[0]), m_.point(v.v[1]), m_.point(v.v[2]));
-  }
-  void forget(FaceHandle f) { stamp_[static_cast<std::size_t>(f.idx())] = 0; }
-
- private:
-  const TriMesh& m_;
-  std::uint32_t mark_;
-  static thread_local std::vector<std::uint32_t> stamp_;
-  static thread_local std::vector<float> cosine_;
-  static thread_local std::uint32_t counter_;
-};
-thread_local std::vector<std::uint32_t> ShapeCache::stamp_;
-thread_local std::vector<float> ShapeCache::cosine_;
-thread_local std::uint32_t ShapeCache::counter_ = 0;
-
-// Vertex valences, counted once per flip pass and kept exact across its flips (a flip of
-// edge (a, b) with opposite corners c, d takes one from a and b and gives one to c and d):
-// each candidate edge needs four, and counting them is a walk around each vertex.
-class ValenceCache {
- public:
-  explicit ValenceCache(const TriMesh& m) : m_(m), mark_(++counter_) {
-    if (stamp_.size() < m.n_vertices()) {
-      stamp_.resize(m.n_vertices() * 2, 0);
-      valence_.resize(m.n_vertices() * 2);
-    }
-  }
-  int of(VertexHandle v) {
-    const auto i = static_cast<std::size_t>(v.idx());
+  template <class Compute>
+  Value& get(int index, Compute&& compute) {
+    const auto i = static_cast<std::size_t>(index);
     if (stamp_[i] != mark_) {
       stamp_[i] = mark_;
-      valence_[i] = valence(m_, v);
+      value_[i] = compute();
     }
-    return valence_[i];
+    return value_[i];
   }
-  // After a flip: `v` (already counted) lost or gained an edge.
-  void add(VertexHandle v, int d) { valence_[static_cast<std::size_t>(v.idx())] += d; }
+  void forget(int index) { stamp_[static_cast<std::size_t>(index)] = 0; }
+
+ private:
+  std::uint32_t mark_;
+  static thread_local std::vector<std::uint32_t> stamp_;
+  static thread_local std::vector<Value> value_;
+  static thread_local std::uint32_t counter_;
+};
+template <class Value, class Tag>
+thread_local std::vector<std::uint32_t> PassCache<Value, Tag>::stamp_;
+template <class Value, class Tag>
+thread_local std::vector<Value> PassCache<Value, Tag>::value_;
+template <class Value, class Tag>
+thread_local std::uint32_t PassCache<Value, Tag>::counter_ = 0;
+
+// Cosine of the smallest angle of each face (a face is seen from each of its three edges);
+// a flipped face's entry is dropped.
+class ShapeCache {
+ public:
+  explicit ShapeCache(const TriMesh& m) : m_(m), cache_(m.n_faces()) {}
+  float min_angle_cosine_of(FaceHandle f) {
+    return cache_.get(f.idx(), [&] {
+      const FaceVertices v = face_vertices(m_, f);
+      return min_angle_cosine(m_.point(v.v[0]), m_.point(v.v[1]), m_.point(v.v[2]));
+    });
+  }
+  void forget(FaceHandle f) { cache_.forget(f.idx()); }
 
  private:
   const TriMesh& m_;
-  std::uint32_t mark_;
-  static thread_local std::vector<std::uint32_t> stamp_;
-  static thread_local std::vector<int> valence_;
-  static thread_local std::uint32_t counter_;
+  PassCache<float, ShapeCache> cache_;
 };
-thread_local std::vector<std::uint32_t> ValenceCache::stamp_;
-thread_local std::vector<int> ValenceCache::valence_;
-thread_local std::uint32_t ValenceCache::counter_ = 0;
+
+// Vertex valences, kept exact across the pass's flips (a flip of edge (a, b) with opposite
+// corners c, d takes one from a and b and gives one to c and d): each candidate edge needs
+// four, and counting one is a walk around the vertex.
+class ValenceCache {
+ public:
+  explicit ValenceCache(const TriMesh& m) : m_(m), cache_(m.n_vertices()) {}
+  int& of(VertexHandle v) {
+    return cache_.get(v.idx(), [&] { return valence(m_, v); });
+  }
+  // After a flip: `v` lost (-1) or gained (+1) an edge.
+  void add(VertexHandle v, int d) { of(v) += d; }
+
+ private:
+  const TriMesh& m_;
+  PassCache<int, ValenceCache> cache_;
+};
 
 // The pair's smallest angle is below 25 degrees and the flip raises it by a margin (a
 // cosine 0.01 lower, about two degrees there).
