@@ -551,17 +551,17 @@ void Session::flush() {
 }
 
 void Session::flush_async() {
-  if (in_flight_ && !land_if_durable()) {
-    work_pending_ = true;  // on_durable() starts the next one
+  if (in_flight_ && !land_if_done()) {
+    work_pending_ = true;  // on_done() starts the next one
     return;
   }
   start_flush(/*wait=*/false);
 }
 
-// note: on_durable() is queued behind whatever the strand has to do; a strand with a
+// note: on_done() is queued behind whatever the strand has to do; a strand with a
 // backlog of events lands the flush here instead (once its append and encode are done), so
 // its acks do not wait for the backlog
-bool Session::land_if_durable() {
+bool Session::land_if_done() {
   {
     std::lock_guard lock(in_flight_->mutex);
     if (!in_flight_->done) return false;
@@ -634,12 +634,12 @@ void Session::finish_part(const std::weak_ptr<Session>& weak,
   }
   // note: posted before `done` is set, so a settle() that returns has seen the post happen
   // while the pool still runs
-  if (auto self = weak.lock()) self->strand_->post([self, pub] { self->on_durable(pub); });
+  if (auto self = weak.lock()) self->strand_->post([self, pub] { self->on_done(pub); });
   {
     std::lock_guard lock(pub->mutex);
     pub->done = true;
   }
-  pub->durable.notify_all();
+  pub->finished.notify_all();
 }
 
 void Session::settle() {
@@ -654,12 +654,12 @@ void Session::settle() {
   }
   {
     std::unique_lock lock(pub->mutex);
-    pub->durable.wait(lock, [&] { return pub->done; });
+    pub->finished.wait(lock, [&] { return pub->done; });
   }
   land(*pub);
 }
 
-void Session::on_durable(const std::shared_ptr<Publication>& pub) {
+void Session::on_done(const std::shared_ptr<Publication>& pub) {
   if (in_flight_ != pub) return;  // settle() landed it already
   in_flight_.reset();
   // note: the writer set the status before posting this, so the strand's queue orders it
@@ -731,8 +731,8 @@ void Session::encode_range(EncodeJob* begin, EncodeJob* end, codec::ChunkEncoder
   }
 }
 
-// Encodes the flush's chunks in two halves: one here, one on another pool thread, so a
-// session's encoding is not bound to its strand's core. Never waits on a thread that is not
+// Encodes the flush's chunks in two halves: one here, one on another pool thread, so one
+// flush's encoding is not bound to one core. Never waits on a thread that is not
 // running the work: if no pool thread has picked the first half up by the time this one is
 // done, this thread does it too (so strands waiting on each other cannot deadlock the pool).
 // When no thread is idle the other cores are busy with other sessions: the split would

@@ -207,12 +207,12 @@ class Session : public std::enable_shared_from_this<Session> {
     // set by the store's writer thread
     Clock::time_point durable_at;
     std::mutex mutex;
-    std::condition_variable durable;
+    std::condition_variable finished;  // signalled when done
     int parts_pending = 0;  // the append, and the encode when it runs on the pool
     bool done = false;      // both parts finished
     store::Status status;
   };
-  // One part of `pub` finished; the last one posts on_durable() and sets `done`.
+  // One part of `pub` finished; the last one posts on_done() and sets `done`.
   static void finish_part(const std::weak_ptr<Session>& weak,
                           const std::shared_ptr<Publication>& pub);
   // Everything applied durable and published when it returns (waits for the store).
@@ -224,8 +224,8 @@ class Session : public std::enable_shared_from_this<Session> {
   void start_flush(bool wait);
   void prepare_changes(Publication& pub);  // drains the dirty chunks, extracts their geometry
   void settle();                           // waits for the flush in flight and lands it
-  bool land_if_durable();                  // lands the flush in flight if it is done
-  void on_durable(const std::shared_ptr<Publication>& pub);
+  bool land_if_done();                  // lands the flush in flight if it is done
+  void on_done(const std::shared_ptr<Publication>& pub);
   void land(Publication& pub);             // acks, Delta, presence, checkpoint
   void publish(Publication& pub);
   void regrid_and_publish(Publication& pub);

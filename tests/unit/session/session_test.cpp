@@ -184,19 +184,31 @@ std::vector<std::string> stroke_events(int dabs, float lat = 0.3f) {
   return ev;
 }
 
+// A new icosphere:3 session of `registry` where one participant, "ana", submits `events`
+// (client numbers from 100) in a burst; `mirror` gets everything she received by the time
+// GetSession answers, and GetSession's answer is returned.
+v1::SessionInfo submit_and_describe(SessionRegistry& registry,
+                                    const std::vector<std::string>& events, TestMirror& mirror) {
+  auto session = create_session(registry, "icosphere:3");
+  if (!session) {
+    ADD_FAILURE() << "no session";
+    return {};
+  }
+  auto p = session->join("ana", 0, false);
+  for (std::size_t i = 0; i < events.size(); ++i)
+    session->submit(p, event_message(events[i], 100 + i));
+  const v1::SessionInfo info = describe(*session);
+  mirror.drain(*p);
+  return info;
+}
+
 TEST(Session, EventsAreAckedInOrderAndTheMirrorMatchesTheSession) {
   TempDir dir;
   auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
   ASSERT_TRUE(registry);
-  auto session = create_session(*registry, "icosphere:3");
-  ASSERT_TRUE(session);
-  auto p = session->join("ana", 0, false);
   const auto events = stroke_events(40);
-  for (std::size_t i = 0; i < events.size(); ++i)
-    session->submit(p, event_message(events[i], 100 + i));
-  const v1::SessionInfo info = describe(*session);
   TestMirror mirror;
-  mirror.drain(*p);
+  const v1::SessionInfo info = submit_and_describe(*registry, events, mirror);
   ASSERT_TRUE(mirror.joined.has_value());
   EXPECT_EQ(mirror.joined->participant_id(), 1u);
   EXPECT_EQ(mirror.snapshots, 1);
@@ -233,15 +245,9 @@ TEST(Session, ASingleWorkerThreadEncodesWhatItWouldOtherwiseWaitFor) {
   options.session.snapshot_every = 7;
   auto registry = SessionRegistry::open(options, nullptr, nullptr);
   ASSERT_TRUE(registry);
-  auto session = create_session(*registry, "icosphere:3");
-  ASSERT_TRUE(session);
-  auto p = session->join("ana", 0, false);
   const auto events = stroke_events(40);
-  for (std::size_t i = 0; i < events.size(); ++i)
-    session->submit(p, event_message(events[i], 100 + i));
-  const v1::SessionInfo info = describe(*session);
   TestMirror mirror;
-  mirror.drain(*p);
+  const v1::SessionInfo info = submit_and_describe(*registry, events, mirror);
   EXPECT_TRUE(mirror.errors.empty());
   ASSERT_EQ(mirror.acks.size(), events.size());
   EXPECT_EQ(info.seq(), events.size());
