@@ -609,7 +609,7 @@ void Session::start_flush(bool wait) {
     pub->encode_claimed = true;  // nothing to encode
   } else {
     // note: the Draco work leaves the strand, which applies the next events meanwhile
-    pool_.post([self = shared_from_this(), pub] {
+    pool_.post_urgent([self = shared_from_this(), pub] {
       if (pub->encode_claimed.exchange(true)) return;  // settle() did it
       self->encode_jobs(pub->jobs);
       finish_part(self, pub);
@@ -634,7 +634,7 @@ void Session::finish_part(const std::weak_ptr<Session>& weak,
   }
   // note: posted before `done` is set, so a settle() that returns has seen the post happen
   // while the pool still runs
-  if (auto self = weak.lock()) self->strand_->post([self, pub] { self->on_done(pub); });
+  if (auto self = weak.lock()) self->strand_->post_urgent([self, pub] { self->on_done(pub); });
   {
     std::lock_guard lock(pub->mutex);
     pub->done = true;
@@ -755,7 +755,7 @@ void Session::encode_jobs(std::vector<EncodeJob>& jobs) {
     codec::ChunkEncoder encoder(grid_, codec::EncodeOptions{options_.encode_speed});
     encode_range(begin, mid, encoder);
   };
-  pool_.post([handoff, first_half] {
+  pool_.post_urgent([handoff, first_half] {
     if (handoff->claimed.exchange(true)) return;  // the strand's thread took it
     first_half();
     handoff->done.set_value();

@@ -25,9 +25,17 @@ void ThreadPool::post(Task task) {
   wake_.notify_one();
 }
 
+void ThreadPool::post_urgent(Task task) {
+  {
+    std::lock_guard lock(mutex_);
+    urgent_.push_back(std::move(task));
+  }
+  wake_.notify_one();
+}
+
 bool ThreadPool::has_idle_thread() {
   std::lock_guard lock(mutex_);
-  return idle_ > tasks_.size();
+  return idle_ > urgent_.size() + tasks_.size();
 }
 
 void ThreadPool::run() {
@@ -35,14 +43,16 @@ void ThreadPool::run() {
     Task task;
     {
       std::unique_lock lock(mutex_);
-      if (tasks_.empty() && !stopping_) {
+      const auto empty = [&] { return urgent_.empty() && tasks_.empty(); };
+      if (empty() && !stopping_) {
         ++idle_;
-        wake_.wait(lock, [&] { return stopping_ || !tasks_.empty(); });
+        wake_.wait(lock, [&] { return stopping_ || !empty(); });
         --idle_;
       }
-      if (tasks_.empty()) return;  // stopping, and everything posted has run
-      task = std::move(tasks_.front());
-      tasks_.pop_front();
+      if (empty()) return;  // stopping, and everything posted has run
+      std::deque<Task>& lane = urgent_.empty() ? tasks_ : urgent_;
+      task = std::move(lane.front());
+      lane.pop_front();
     }
     task();
   }
@@ -53,18 +63,35 @@ std::shared_ptr<Strand> Strand::create(ThreadPool& pool) {
 }
 
 void Strand::post(ThreadPool::Task task) {
-  bool schedule = false;
-  {
-    std::lock_guard lock(mutex_);
-    tasks_.push_back(std::move(task));
-    if (!scheduled_) schedule = scheduled_ = true;
+  std::lock_guard lock(mutex_);
+  tasks_.push_back(std::move(task));
+  schedule(/*urgent=*/false);
+}
+
+void Strand::post_urgent(ThreadPool::Task task) {
+  std::lock_guard lock(mutex_);
+  tasks_.insert(tasks_.begin() + static_cast<std::ptrdiff_t>(urgent_queued_), std::move(task));
+  ++urgent_queued_;
+  schedule(/*urgent=*/true);
+}
+
+void Strand::schedule(bool urgent) {
+  if (running_) return;  // the running turn takes the new task (and re-posts if it must)
+  if (turns_posted_ > 0 && (!urgent || urgent_turn_posted_)) return;
+  // note: a second turn next to a normal one still waiting on the pool; whichever starts
+  // first runs the tasks, the other finds the strand running or empty and returns
+  ++turns_posted_;
+  if (urgent) {
+    urgent_turn_posted_ = true;
+    pool_.post_urgent([self = shared_from_this()] { self->drain(/*urgent=*/true); });
+  } else {
+    pool_.post([self = shared_from_this()] { self->drain(/*urgent=*/false); });
   }
-  if (schedule) pool_.post([self = shared_from_this()] { self->drain(); });
 }
 
 std::size_t Strand::pending() const {
   std::lock_guard lock(mutex_);
-  return tasks_.size() + (scheduled_ ? 1 : 0);
+  return tasks_.size() + (running_ ? 1 : 0);
 }
 
 std::size_t Strand::queued() const {
@@ -72,22 +99,23 @@ std::size_t Strand::queued() const {
   return tasks_.size();
 }
 
-void Strand::drain() {
-  for (int i = 0; i < kBatch; ++i) {
-    ThreadPool::Task task;
-    {
-      std::lock_guard lock(mutex_);
-      if (tasks_.empty()) {
-        scheduled_ = false;
-        return;
-      }
-      task = std::move(tasks_.front());
-      tasks_.pop_front();
-    }
+void Strand::drain(bool urgent) {
+  std::unique_lock lock(mutex_);
+  --turns_posted_;
+  if (urgent) urgent_turn_posted_ = false;
+  if (running_) return;
+  running_ = true;
+  for (int i = 0; i < kBatch && !tasks_.empty(); ++i) {
+    ThreadPool::Task task = std::move(tasks_.front());
+    tasks_.pop_front();
+    if (urgent_queued_ > 0) --urgent_queued_;
+    lock.unlock();
     task();
+    lock.lock();
   }
-  // note: still scheduled_; give other strands a turn before the rest of this queue
-  pool_.post([self = shared_from_this()] { self->drain(); });
+  running_ = false;
+  // note: a full turn gives the other strands a turn before the rest of this queue
+  if (!tasks_.empty()) schedule(/*urgent=*/urgent_queued_ > 0);
 }
 
 }  // namespace sculpt::session

@@ -3,6 +3,11 @@
 // session). A strand runs its tasks one at a time, in the order they were posted, on
 // whichever pool thread is free: the events of one session are applied in arrival order
 // while many sessions run in parallel.
+//
+// Two lanes: work that finishes something already under way (a flush's encode, its
+// landing) runs before queued new work. A dab crosses the pool three times on its way out
+// (applied, encoded, landed); under load each crossing would otherwise wait behind every new
+// event queued meanwhile, so the oldest dabs would wait the longest.
 
 #include <condition_variable>
 #include <cstddef>
@@ -26,6 +31,8 @@ class ThreadPool {
   ThreadPool& operator=(const ThreadPool&) = delete;
 
   void post(Task task);
+  // Runs before every task posted with post() that has not started yet.
+  void post_urgent(Task task);
   std::size_t size() const { return threads_.size(); }
   // True when a thread is waiting for work that no posted task will take first: work
   // posted now would start at once (a hint; it may be stale when acted on).
@@ -36,6 +43,7 @@ class ThreadPool {
 
   std::mutex mutex_;
   std::condition_variable wake_;
+  std::deque<Task> urgent_;
   std::deque<Task> tasks_;
   bool stopping_ = false;
   std::size_t idle_ = 0;  // threads waiting in run()
@@ -50,6 +58,9 @@ class Strand : public std::enable_shared_from_this<Strand> {
   static std::shared_ptr<Strand> create(ThreadPool& pool);
 
   void post(ThreadPool::Task task);
+  // Runs `task` before the strand's queued tasks (after urgent ones queued earlier, and
+  // after the one running), and the strand's next turn before the pool's new work.
+  void post_urgent(ThreadPool::Task task);
   // Tasks posted and not yet finished (for tests and metrics).
   std::size_t pending() const;
   // Tasks posted and not yet started: 0 inside a task means nothing is waiting behind it.
@@ -57,13 +68,20 @@ class Strand : public std::enable_shared_from_this<Strand> {
 
  private:
   explicit Strand(ThreadPool& pool) : pool_(pool) {}
-  void drain();
+  // Runs a turn of tasks unless another turn runs already; `urgent`: posted with post_urgent.
+  void drain(bool urgent);
+  // Posts a turn if none will pick up the queued tasks (mutex_ held); an urgent one also
+  // when only a normal one waits on the pool.
+  void schedule(bool urgent);
 
   static constexpr int kBatch = 64;  // tasks per turn on a pool thread
   ThreadPool& pool_;
   mutable std::mutex mutex_;
-  std::deque<ThreadPool::Task> tasks_;
-  bool scheduled_ = false;  // a drain() is posted or running
+  std::deque<ThreadPool::Task> tasks_;  // urgent ones first
+  std::size_t urgent_queued_ = 0;       // how many of tasks_ (a prefix) are urgent
+  bool running_ = false;                // a turn is running
+  int turns_posted_ = 0;                // drain() tasks on the pool, not started
+  bool urgent_turn_posted_ = false;
 };
 
 }  // namespace sculpt::session

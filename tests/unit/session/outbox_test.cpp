@@ -6,8 +6,12 @@
 
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <future>
+#include <mutex>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "session/thread_pool.h"
 
@@ -193,6 +197,77 @@ TEST(ThreadPool, HasAnIdleThreadOnlyWhileOneWaitsForWork) {
   EXPECT_FALSE(pool.has_idle_thread());  // both threads hold a task
   release.set_value();
   EXPECT_TRUE(eventually(true));
+}
+
+// Holds a pool's only thread until released, so that what is posted meanwhile queues up.
+class Blocker {
+ public:
+  explicit Blocker(ThreadPool& pool) {
+    std::promise<void> started;
+    pool.post([&started, release = release_.get_future().share()] {
+      started.set_value();
+      release.wait();
+    });
+    started.get_future().wait();
+  }
+  void release() { release_.set_value(); }
+
+ private:
+  std::promise<void> release_;
+};
+
+// Records the order in which tasks ran, from any thread.
+struct RunOrder {
+  std::mutex mutex;
+  std::vector<std::string> names;
+  std::function<void()> task(std::string name) {
+    return [this, name = std::move(name)] {
+      std::lock_guard lock(mutex);
+      names.push_back(name);
+    };
+  }
+};
+
+TEST(ThreadPool, UrgentTasksRunBeforeQueuedNewWorkInTheirOwnOrder) {
+  ThreadPool pool(1);
+  RunOrder order;
+  Blocker blocker(pool);
+  pool.post(order.task("n1"));
+  pool.post(order.task("n2"));
+  pool.post_urgent(order.task("u1"));
+  pool.post_urgent(order.task("u2"));
+  std::promise<void> done;
+  pool.post([&] { done.set_value(); });
+  blocker.release();
+  ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(10)), std::future_status::ready);
+  EXPECT_EQ(order.names, (std::vector<std::string>{"u1", "u2", "n1", "n2"}));
+}
+
+TEST(Strand, AnUrgentTaskRunsBeforeTheQueuedOnesAndTheStrandBeforeOtherStrands) {
+  ThreadPool pool(1);
+  auto s = Strand::create(pool), other = Strand::create(pool);
+  RunOrder order;
+  Blocker blocker(pool);
+  other->post(order.task("other"));
+  s->post(order.task("a"));
+  s->post([&] {
+    order.task("b")();
+    // posted while the strand runs: after this task, the urgent one first
+    s->post(order.task("d"));
+    s->post_urgent(order.task("c"));
+  });
+  s->post_urgent(order.task("u1"));
+  s->post_urgent(order.task("u2"));
+  EXPECT_EQ(s->queued(), 4u);
+  std::promise<void> done;
+  pool.post([&] { done.set_value(); });
+  blocker.release();
+  ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(10)), std::future_status::ready);
+  // s's urgent turn ran ahead of `other`'s turn, posted first; the normal turn s posted
+  // before it found the strand empty
+  EXPECT_EQ(order.names, (std::vector<std::string>{"u1", "u2", "a", "b", "c", "d", "other"}));
+  EXPECT_EQ(s->pending(), 0u);
+  EXPECT_EQ(other->pending(), 0u);
 }
 
 }  // namespace
