@@ -12,6 +12,7 @@ packages=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libgtest-dev libgmock-dev libbenchmark-dev
   libboost-dev libsqlite3-dev
+  libgoogle-perftools-dev  # tcmalloc for sculpt-server
 )
 if [ "${SCULPT_NO_WEB:-0}" != 1 ]; then
   packages+=(chromium)  # the browser test drives Debian's Chromium (tests/e2e)

@@ -64,3 +64,11 @@ target_link_libraries(sculpt_net PUBLIC sculpt_session sculpt_telemetry)
 
 add_executable(sculpt-server main.cpp)
 target_link_libraries(sculpt-server PRIVATE sculpt_replay sculpt_net)
+# note: tcmalloc, because a flush allocates and frees many short-lived buffers (Draco's
+# tables, chunk geometry, messages) on several threads, and glibc's malloc spent ~5% of the
+# server's CPU on them under load (docs/load.md, 2026-12-17). Sanitizer builds keep ASan's
+# allocator.
+if(NOT SCULPT_SANITIZE)
+  find_library(TCMALLOC_MINIMAL NAMES tcmalloc_minimal REQUIRED)  # Debian libgoogle-perftools-dev
+  target_link_libraries(sculpt-server PRIVATE ${TCMALLOC_MINIMAL})
+endif()
