@@ -111,6 +111,7 @@ void Strand::drain(bool urgent) {
     if (urgent_queued_ > 0) --urgent_queued_;
     lock.unlock();
     task();
+    task = nullptr;  // note: its captures die outside the lock (a destructor may post here)
     lock.lock();
   }
   running_ = false;
