@@ -67,12 +67,14 @@ namespace detail {
 
 void MessageQueue::push(v1::ServerMessage message) {
   const std::size_t bytes = message.ByteSizeLong();
+  Received received{std::move(message), Clock::now()};
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    messages_.push_back(Received{std::move(message), Clock::now()});
     ++received_count_;
     received_bytes_ += bytes;
+    if (!on_message_) messages_.push_back(std::move(received));
   }
+  if (on_message_) return on_message_(std::move(received));
   cv_.notify_all();
 }
 
@@ -128,7 +130,7 @@ std::uint64_t MessageQueue::received_bytes() const {
 
 // --- StreamBase -----------------------------------------------------------------------------
 
-StreamBase::StreamBase(const StreamOptions& options) {
+StreamBase::StreamBase(const StreamOptions& options) : queue_(options.on_message) {
   if (options.deadline.count() > 0) {
     context_.set_deadline(std::chrono::system_clock::now() + options.deadline);
   }

@@ -25,6 +25,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -78,6 +79,10 @@ struct StreamOptions {
   // Wait for the channel to connect instead of failing at once when it cannot (gRPC
   // wait_for_ready); bounded by the deadline when there is one.
   bool wait_for_ready = false;
+  // When set, the reader thread hands every message to it instead of queueing it, so no
+  // consumer thread wakes per message; next() then only reports the end (nullopt). It must
+  // be quick and must not call the stream's next(). The counts still count.
+  std::function<void(Received&&)> on_message;
 };
 
 namespace detail {
@@ -89,6 +94,9 @@ namespace detail {
 // wants the server to see back-pressure uses pause_reading().
 class MessageQueue {
  public:
+  // `on_message`: see StreamOptions::on_message (empty: queue every message).
+  explicit MessageQueue(std::function<void(Received&&)> on_message = {})
+      : on_message_(std::move(on_message)) {}
   void push(sculpt::v1::ServerMessage message);
   // Marks the end of the stream with its final status; wakes every waiter.
   void close(grpc::Status status);
@@ -105,6 +113,7 @@ class MessageQueue {
   std::uint64_t received_bytes() const;
 
  private:
+  const std::function<void(Received&&)> on_message_;
   mutable std::mutex mutex_;
   std::condition_variable cv_;
   std::deque<Received> messages_;

@@ -118,7 +118,12 @@ JoinOutcome LoadClient::join(milliseconds connect_timeout, milliseconds ready_ti
   v1::Hello hello;
   hello.set_session_id(setup_.session_id);
   hello.set_display_name("load-" + std::to_string(setup_.index));
-  stream_ = client_->join(hello);
+  client::StreamOptions stream_options;
+  // note: without a mirror there is nothing slow to do per message, so the stream's reader
+  // thread handles each one itself: one thread wake per message instead of two
+  if (!setup_.keep_mirror)
+    stream_options.on_message = [this](client::Received&& r) { handle(r); };
+  stream_ = client_->join(hello, stream_options);
   consumer_ = std::thread([this] { consume(); });
   const Clock::time_point deadline = Clock::now() + ready_timeout;
   std::unique_lock<std::mutex> lock(mutex_);
@@ -147,6 +152,7 @@ JoinOutcome LoadClient::join(milliseconds connect_timeout, milliseconds ready_ti
 
 void LoadClient::consume() {
   for (;;) {
+    // note: with a mirror-less client's handler, next_timed() only waits for the end
     std::optional<client::Received> r = stream_->next_timed(milliseconds(100));
     if (!r) {
       if (stream_->ended()) break;

@@ -2,7 +2,10 @@
 // One simulated sculptor of `sculpt-load`: its own channel (own TCP connection) and Join
 // stream, a seeded stroke generator, a sender that paces dabs on an absolute schedule, and a
 // consumer thread that takes every server message as soon as the stream's reader thread
-// has it (latency from Received::received_at), keeps the mirror and the counters.
+// has it (latency from Received::received_at), keeps the mirror and the counters. A client
+// without a mirror has nothing slow to do per message: its reader thread handles each
+// message itself (StreamOptions::on_message), and the consumer thread only waits for the
+// end.
 //
 // Threads: run_phase() and end_open_stroke() on one sender thread at a time (the
 // coordinator's, or one it starts per phase); the consumer thread is the client's own;

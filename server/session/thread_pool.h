@@ -1,8 +1,8 @@
 #pragma once
 // A fixed pool of worker threads and strands on it (DESIGN.md, "Data flow": one strand per
-// session). A strand runs its tasks one at a time, in the order they were posted, on
-// whichever pool thread is free: the events of one session are applied in arrival order
-// while many sessions run in parallel.
+// session). A strand runs its tasks one at a time, in the order they were posted (urgent
+// ones ahead of the queued ones), on whichever pool thread is free: the events of one
+// session are applied in arrival order while many sessions run in parallel.
 //
 // Two lanes: work that finishes something already under way (a flush's encode, its
 // landing) runs before queued new work. A dab crosses the pool three times on its way out
@@ -50,9 +50,10 @@ class ThreadPool {
   std::vector<std::thread> threads_;
 };
 
-// Tasks posted to one strand never run concurrently and run in posting order. Cheap: a
-// queue and a flag; it holds no thread. A strand that has run a batch of tasks re-posts
-// itself behind the other strands' work, so one busy session cannot starve the others.
+// Tasks posted to one strand never run concurrently and run in posting order, except that
+// an urgent task goes ahead of the tasks still queued. Cheap: a queue and a few flags; it
+// holds no thread. A strand that has run a batch of tasks re-posts itself behind the other
+// strands' work, so one busy session cannot starve the others.
 class Strand : public std::enable_shared_from_this<Strand> {
  public:
   static std::shared_ptr<Strand> create(ThreadPool& pool);
