@@ -77,14 +77,14 @@ void Strand::post_urgent(ThreadPool::Task task) {
 
 void Strand::schedule(bool urgent) {
   if (running_) return;  // the running turn takes the new task (and re-posts if it must)
-  if (turns_posted_ > 0 && (!urgent || urgent_turn_posted_)) return;
-  // note: a second turn next to a normal one still waiting on the pool; whichever starts
+  if (urgent_turn_posted_ || (!urgent && normal_turn_posted_)) return;
+  // note: an urgent turn may join a normal one still waiting on the pool; whichever starts
   // first runs the tasks, the other finds the strand running or empty and returns
-  ++turns_posted_;
   if (urgent) {
     urgent_turn_posted_ = true;
     pool_.post_urgent([self = shared_from_this()] { self->drain(/*urgent=*/true); });
   } else {
+    normal_turn_posted_ = true;
     pool_.post([self = shared_from_this()] { self->drain(/*urgent=*/false); });
   }
 }
@@ -101,8 +101,7 @@ std::size_t Strand::queued() const {
 
 void Strand::drain(bool urgent) {
   std::unique_lock lock(mutex_);
-  --turns_posted_;
-  if (urgent) urgent_turn_posted_ = false;
+  (urgent ? urgent_turn_posted_ : normal_turn_posted_) = false;
   if (running_) return;
   running_ = true;
   for (int i = 0; i < kBatch && !tasks_.empty(); ++i) {

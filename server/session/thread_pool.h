@@ -81,7 +81,8 @@ class Strand : public std::enable_shared_from_this<Strand> {
   std::deque<ThreadPool::Task> tasks_;  // urgent ones first
   std::size_t urgent_queued_ = 0;       // how many of tasks_ (a prefix) are urgent
   bool running_ = false;                // a turn is running
-  int turns_posted_ = 0;                // drain() tasks on the pool, not started
+  // drain() tasks on the pool, not started (at most one of each)
+  bool normal_turn_posted_ = false;
   bool urgent_turn_posted_ = false;
 };
 
