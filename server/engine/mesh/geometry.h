@@ -15,6 +15,11 @@ inline constexpr float kSqrt3 = 1.7320508075688772f;
 // threshold for a detail size given as a target edge length (d / (2 sqrt 3)).
 inline float incircle_threshold(float edge_length) { return edge_length / (2.0f * kSqrt3); }
 
+// Two faces whose unit normals have a dot below this (they bend more than 45 degrees across
+// their edge) meet at a crease: a hard edge of the shape that refinement and relaxation keep
+// where it is (a cube's edges; a smooth surface at the detail size bends far less).
+inline constexpr float kCreaseCosine = 0.70710678f;  // cos(45 degrees): an icosahedron bends 41.8
+
 // Twice the area of triangle (a, b, c) as a vector: |n| = 2 * area, direction = normal.
 inline Vec3 area_vector(const Vec3& a, const Vec3& b, const Vec3& c) {
   return OpenMesh::cross(b - a, c - a);

@@ -41,18 +41,28 @@ RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
     for (std::size_t i = 0; i < vertices.size(); ++i) {
       const VertexHandle v = vertices[i];
       const Vec3 p = m.point(v);
-      Vec3 centroid(0.0f), normal(0.0f);
+      Vec3 centroid(0.0f), normal(0.0f), first_face(0.0f), previous_face(0.0f);
       float spread2 = 0.0f;  // summed squared distance to the ring
       int n = 0;
+      bool crease = false;
       for (auto h : outgoing(m, v)) {
         const Vec3 q = m.point(m.to_vertex_handle(h));
         centroid += q;
         spread2 += (q - p).sqrnorm();
         ++n;
         const Vec3 r = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
-        normal += OpenMesh::cross(q - p, r - p);
+        const Vec3 face = OpenMesh::cross(q - p, r - p);
+        normal += face;
+        // note: a vertex on a crease or a corner (kCreaseCosine) stays put: a tangential move
+        // would cut the crease or round the corner; consecutive faces share an edge of v
+        const float face_len = face.norm();
+        const Vec3 unit = face_len > 0.0f ? face / face_len : Vec3(0.0f);
+        if (n > 1 && OpenMesh::dot(unit, previous_face) < kCreaseCosine) crease = true;
+        if (n == 1) first_face = unit;
+        previous_face = unit;
       }
-      if (n == 0) {
+      if (n > 1 && OpenMesh::dot(first_face, previous_face) < kCreaseCosine) crease = true;
+      if (n == 0 || crease) {
         targets[i] = p;
         continue;
       }

@@ -23,6 +23,10 @@ struct Affected {
 struct Move {
   VertexHandle v;
   Vec3 target{0.0f};
+  Vec3 from{0.0f};     // position before the dab
+  float scale = 1.0f;  // share of the step applied, after the fold guard
+  int pulled_in = -1;  // the guard round that last pulled it back
+  bool checked = true; // its faces passed the fold check before the dab
 };
 
 // Scratch reused across calls (one per thread), so that once warm the per-dab path does
@@ -30,6 +34,7 @@ struct Move {
 struct Scratch {
   std::vector<Affected> affected;
   std::vector<Move> moves;
+  std::vector<VertexHandle> failing;
 };
 
 Scratch& thread_scratch() {
@@ -59,7 +64,8 @@ class SculptPass {
         radius_(input.radius_world),
         sign_(input.invert ? -1.0f : 1.0f),
         affected_(scratch.affected),
-        moves_(scratch.moves) {
+        moves_(scratch.moves),
+        failing_(scratch.failing) {
     affected_.clear();
     moves_.clear();
   }
@@ -129,7 +135,7 @@ class SculptPass {
     area_center_ = weight_sum > 0.0f ? point_sum / weight_sum : input_.center;
   }
 
-  void push(VertexHandle v, const Vec3& target) { moves_.push_back({v, target}); }
+  void push(VertexHandle v, const Vec3& target) { moves_.push_back({v, target, Vec3(0.0f), 1.0f, -1, true}); }
 
   void draw() {
     const Vec3 step = area_normal_ * (sign_ * kDrawDepth * radius_);
@@ -231,16 +237,62 @@ class SculptPass {
     return apply();
   }
 
-  // moves every vertex whose target differs from its position, in the order pushed
-  // (ascending handle index); the targets were all computed from the old positions, only
-  // the fold guard sees the neighbours already moved
+  // Moves every vertex to its target at once, then pulls back toward where they were the
+  // vertices whose faces fold or degenerate in that final configuration, with their moved
+  // neighbours: a smooth displacement field passes whole, whatever its size against the
+  // edges, and a fold is resolved by a smooth partial move, never by one vertex left behind
+  // its ring (a move checked one vertex at a time against half-moved neighbours rejects
+  // steps of an edge length or more and leaves jagged pits).
   SculptStats apply() {
-    SculptStats stats;
-    for (const Move& mv : moves_) {
-      if (mv.target == m().point(mv.v)) continue;
-      // note: guarded, so no brush can fold a face onto its neighbour
-      if (mesh_.move_vertex_guarded(mv.v, mv.target)) ++stats.vertices_moved;
+    // note: moves_ ascend by vertex handle (collect() sorts; Grab keeps its capture order,
+    // which collect() sorted), so a neighbour's move is found by binary search
+    const std::uint32_t moved = mesh_.new_mark();
+    std::size_t n_moved = 0;
+    // note: a vertex whose faces fail the check before the dab (a sliver the brush met) is
+    // not held back for it: that would leave it and its ring behind as a pit
+    for (Move& mv : moves_) {
+      mv.from = m().point(mv.v);
+      mv.scale = mv.target == mv.from ? 0.0f : 1.0f;
+      mv.checked = mv.scale > 0.0f && mesh_.move_keeps_surface(mv.v, mv.from);
     }
+    for (Move& mv : moves_) {
+      if (mv.scale == 0.0f) continue;
+      mesh_.set_vertex_mark(mv.v, moved);
+      mesh_.move_vertex(mv.v, mv.target);
+      ++n_moved;
+    }
+    if (n_moved == 0) return {};
+    auto find = [&](VertexHandle v) -> Move* {
+      auto it = std::lower_bound(moves_.begin(), moves_.end(), v,
+                                 [](const Move& a, VertexHandle b) { return a.v.idx() < b.idx(); });
+      return it != moves_.end() && it->v == v ? &*it : nullptr;
+    };
+    // note: halve the steps of failing vertices and their moved 1-ring for kHalvings rounds,
+    // then put them back where they were; rounds go on until every moved vertex passes
+    // (each late round puts back at least one, and all back is the surface before the dab)
+    constexpr int kHalvings = 6;
+    for (int round = 0;; ++round) {
+      failing_.clear();
+      for (const Move& mv : moves_)
+        if (mv.checked && mv.scale > 0.0f && !mesh_.move_keeps_surface(mv.v, m().point(mv.v)))
+          failing_.push_back(mv.v);
+      if (failing_.empty()) break;
+      auto pull = [&](VertexHandle v) {
+        if (!mesh_.vertex_marked(v, moved)) return;
+        Move* mv = find(v);
+        if (mv == nullptr || mv->scale == 0.0f || mv->pulled_in == round) return;
+        mv->pulled_in = round;
+        mv->scale = round >= kHalvings ? 0.0f : mv->scale * 0.5f;
+        mesh_.move_vertex(v, mv->from + (mv->target - mv->from) * mv->scale);
+      };
+      for (VertexHandle v : failing_) {
+        pull(v);
+        for (const HalfedgeHandle h : outgoing(m(), v)) pull(m().to_vertex_handle(h));
+      }
+    }
+    SculptStats stats;
+    for (const Move& mv : moves_)
+      if (m().point(mv.v) != mv.from) ++stats.vertices_moved;
     return stats;
   }
 
@@ -251,6 +303,7 @@ class SculptPass {
   const float sign_;
   std::vector<Affected>& affected_;
   std::vector<Move>& moves_;
+  std::vector<VertexHandle>& failing_;
   Vec3 area_normal_{0.0f};
   Vec3 area_center_{0.0f};
 };

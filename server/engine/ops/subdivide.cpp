@@ -176,6 +176,9 @@ class Subdivider {
   // toward a far opposite corner and can fold a neighbour. Only its component along the
   // edge normal is kept (the part that follows the curvature), at most an eighth of the
   // edge length.
+  // Refinement must not reshape a hard surface: on a crease (kCreaseCosine: the faces bend more
+  // than 45 degrees) the point is the midpoint, so a cube's edge stays sharp; on a flat pair the
+  // Loop point is the midpoint anyway, so a flat face stays flat.
   // The vertex is inserted at the midpoint and moved to this point once the pass's
   // topology is final, by a guarded move (it falls back toward the midpoint rather than
   // fold a face).
@@ -186,8 +189,12 @@ class Subdivider {
     if (!options_.loop_edge_points || m_.is_boundary(e)) return mid;
     const Vec3 c = m_.point(m_.to_vertex_handle(m_.next_halfedge_handle(h0)));
     const Vec3 d = m_.point(m_.to_vertex_handle(m_.next_halfedge_handle(h1)));
+    const Vec3 n0 = area_vector(b, a, c), n1 = area_vector(a, b, d);
+    const float l0 = n0.norm(), l1 = n1.norm();
+    if (!(l0 > 0.0f) || !(l1 > 0.0f)) return mid;
+    if (OpenMesh::dot(n0, n1) < kCreaseCosine * l0 * l1) return mid;
     const Vec3 loop = (a + b) * 0.375f + (c + d) * 0.125f;
-    Vec3 n = area_vector(b, a, c) + area_vector(a, b, d);
+    Vec3 n = n0 + n1;
     const float len = n.norm();
     if (len <= 0.0f) return mid;
     n /= len;
