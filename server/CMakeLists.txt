@@ -5,6 +5,7 @@ add_library(sculpt_engine STATIC
   engine/mesh/invariants.cpp
   engine/mesh/mesh_io.cpp
   engine/mesh/primitives.cpp
+  engine/mesh/surface_quality.cpp
   engine/spatial/chunk_index.cpp
   engine/ops/domain.cpp
   engine/ops/sculpt.cpp

@@ -77,7 +77,6 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
   normal = n_len > 0.0f ? normal / n_len : Vec3(0.0f, 0.0f, 1.0f);
   result.applied = true;
   result.detail_size_world = resolve_detail(brush, dab);
-  stroke.last_detail_world = result.detail_size_world;
 
   const float radius = brush.radius_world;
   for (int mask = 0; mask < 8; ++mask) {
@@ -107,7 +106,20 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
     result.sculpt.vertices_moved += s.vertices_moved;
     result.times.sculpt_ms += ms_since(t);
 
-    if (brush.topology && brush.tool != BrushTool::kGrab) {
+    if (brush.topology && brush.tool == BrushTool::kGrab) {
+      // Grab refines the region it holds as it stretches, and the vertices refinement adds
+      // there join the region, so they follow the rest of the drag
+      if (has_previous && s.vertices_moved > 0) {
+        t = Clock::now();
+        GrabRegion& region = stroke.grab[copy];
+        const int first_new = static_cast<int>(mesh.mesh().n_vertices());
+        const BrushSphere ball = select_grab_domain(mesh, region, radius, domain_);
+        result.domain_faces += domain_.faces.size();
+        result.times.domain_ms += ms_since(t);
+        refine(mesh, domain_, ball, result.detail_size_world, result);
+        extend_grab_region(mesh, region, first_new);
+      }
+    } else if (brush.topology) {
       // 2, 3 subdivision and relaxation domains
       if (brush.tool == BrushTool::kSnakeHook) select_sculpt_domain(mesh, c, radius, sculpt_domain_);
       select_subdivision_domain(mesh, sculpt_domain_, options_.domain, domain_);
@@ -204,26 +216,20 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
   result.times.flip_ms += ms_since(t);
 }
 
-void Pipeline::finish_stroke(AdaptiveMesh& mesh, const BrushSettings& brush, StrokeState& stroke) {
-  if (brush.tool != BrushTool::kGrab || !brush.topology || stroke.dabs == 0) return;
+// The faces around the live vertices of `region` and the ball around their bounds grown by
+// the brush radius, ascending by handle (the refinement domain of a Grab dab).
+BrushSphere Pipeline::select_grab_domain(AdaptiveMesh& mesh, const GrabRegion& region,
+                                         float radius, FaceSet& domain) {
   const TriMesh& m = mesh.mesh();
-  const float detail = stroke.last_detail_world;
-  DabResult scratch;
-  for (GrabRegion& region : stroke.grab) {
-    if (region.vertices.empty()) continue;
-    domain_.reset(mesh);
-    Aabb box;
-    for (VertexHandle v : region.vertices) {
-      if (m.status(v).deleted()) continue;
-      for (auto f : faces_around(m, v)) domain_.insert(mesh, f);
-      box.expand(m.point(v));
-    }
-    std::sort(domain_.faces.begin(), domain_.faces.end());
-    const float radius = box.empty() ? 0.0f : box.extent().norm() * 0.5f + brush.radius_world;
-    refine(mesh, domain_, BrushSphere{box.center(), radius}, detail, scratch);
+  domain.reset(mesh);
+  Aabb box;
+  for (VertexHandle v : region.vertices) {
+    if (m.status(v).deleted()) continue;
+    for (auto f : faces_around(m, v)) domain.insert(mesh, f);
+    box.expand(m.point(v));
   }
-  mesh.refresh_normals();
-  mesh.rebalance_chunks();
+  std::sort(domain.faces.begin(), domain.faces.end());
+  return BrushSphere{box.center(), box.empty() ? 0.0f : box.extent().norm() * 0.5f + radius};
 }
 
 }  // namespace sculpt::engine

@@ -62,10 +62,9 @@ struct DabResult {
 };
 
 // What a stroke carries from dab to dab (previous position for Grab / Snake Hook, the
-// region Grab holds).
+// region Grab holds, which grows by the vertices its refinement adds).
 struct StrokeState {
   int dabs = 0;
-  float last_detail_world = 0.0f;  // resolved detail size of the latest dab
   Vec3 previous_center[8];
   Vec3 previous_normal[8];
   GrabRegion grab[8];
@@ -79,16 +78,14 @@ class Pipeline {
   void apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& dab, StrokeState& stroke,
              DabResult& result);
 
-  // Work owed at the end of a stroke: for Grab, which moves without changing topology, the
-  // region it moved is refined and relaxed now.
-  void finish_stroke(AdaptiveMesh& mesh, const BrushSettings& brush, StrokeState& stroke);
-
   const PipelineOptions& options() const { return options_; }
 
  private:
   void refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere, float detail,
               DabResult& result);
   void absorb_closure(AdaptiveMesh& mesh, FaceSet& domain);
+  static BrushSphere select_grab_domain(AdaptiveMesh& mesh, const GrabRegion& region,
+                                        float radius, FaceSet& domain);
 
   PipelineOptions options_;
   // scratch reused across dabs so the per-dab path does not allocate

@@ -110,7 +110,6 @@ Status Sculptor::dab(const Dab& d, DabResult* result, StrokeKey key) {
 Status Sculptor::end_stroke(StrokeKey key) {
   const auto it = open_.find(key);
   if (it == open_.end()) return failed_precondition("no open stroke to end");
-  pipeline_.finish_stroke(mesh_, it->second.brush, it->second.state);
   open_.erase(it);
   if (!open_.empty()) return Status::ok();  // the shared undo step stays open
   auto record = mesh_.end_edit();

@@ -1,8 +1,8 @@
 #include "replay/replay.h"
 
 #include <algorithm>
-#include <chrono>
 #include <charconv>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -15,6 +15,7 @@
 #include "engine/mesh/geometry.h"
 #include "engine/mesh/invariants.h"
 #include "engine/mesh/mesh_io.h"
+#include "engine/mesh/surface_quality.h"
 #include "engine/sculptor.h"
 #include "replay/base_mesh.h"
 #include "replay/stroke_file.h"
@@ -151,9 +152,13 @@ struct RegionStats {
   std::uint64_t below_20 = 0, below_10 = 0;
   double area = 0.0;
   double max_incircle_radius = 0.0, max_ratio = 0.0, threshold_at_max = 0.0;
+  std::vector<engine::FaceHandle> face_list;  // the region's faces, ascending
+  engine::SurfaceReport surface;              // bends and intersections (measure_surface)
 };
 
-RegionStats measure_region(const engine::AdaptiveMesh& am, const std::vector<StrokeRecord>& done) {
+// `surface`: also measure bends and intersections (which need sound links)
+RegionStats measure_region(const engine::AdaptiveMesh& am, const std::vector<StrokeRecord>& done,
+                           bool surface) {
   const engine::TriMesh& m = am.mesh();
   RegionStats r;
   // threshold per face index of the last sphere the face meets; < 0: not in the region
@@ -190,6 +195,7 @@ RegionStats measure_region(const engine::AdaptiveMesh& am, const std::vector<Str
     }
     if (n != 3) continue;
     ++r.faces;
+    r.face_list.push_back(f);
     r.area += 0.5 * static_cast<double>(engine::area_vector(p[0], p[1], p[2]).norm());
     const double radius = engine::incircle_radius(p[0], p[1], p[2]);
     const double ratio = threshold[i] > 0.0f ? radius / threshold[i] : 0.0;
@@ -206,7 +212,51 @@ RegionStats measure_region(const engine::AdaptiveMesh& am, const std::vector<Str
   std::sort(chunk_ids.begin(), chunk_ids.end());
   r.chunks = static_cast<std::uint64_t>(std::unique(chunk_ids.begin(), chunk_ids.end()) -
                                         chunk_ids.begin());
+  if (surface) {
+    engine::SurfaceOptions surface_options;
+    surface_options.check_intersections = true;
+    r.surface = engine::measure_surface(m, &r.face_list, surface_options);
+  }
   return r;
+}
+
+// Measures of every live face of `m` (a compacted mesh): the shape counts of the region
+// (poles, small angles) and the surface report; all but the face count need sound links.
+struct WholeStats {
+  std::uint64_t faces = 0, vertices_above_valence_9 = 0, below_20 = 0, below_10 = 0;
+  engine::SurfaceReport surface;
+};
+
+WholeStats measure_whole(const engine::TriMesh& m, bool sound) {
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  WholeStats w;
+  w.faces = m.n_faces();
+  if (!sound) return w;
+  for (const engine::FaceHandle f : m.faces()) {
+    const engine::FacePoints p = engine::face_points(m, f);
+    const double angle = engine::min_angle(p.p[0], p.p[1], p.p[2]);
+    if (angle < 20.0 * kDeg) ++w.below_20;
+    if (angle < 10.0 * kDeg) ++w.below_10;
+  }
+  for (const engine::VertexHandle v : m.vertices())
+    if (m.valence(v) > 9) ++w.vertices_above_valence_9;
+  engine::SurfaceOptions surface_options;
+  surface_options.check_intersections = true;
+  w.surface = engine::measure_surface(m, nullptr, surface_options);
+  return w;
+}
+
+// The surface fields shared by the stroked region and the whole mesh.
+void write_surface(JsonWriter& j, const engine::SurfaceReport& s) {
+  j.value("interior_edges", static_cast<std::uint64_t>(s.interior_edges));
+  j.value("bends_over_30", static_cast<std::uint64_t>(s.bends_over_30));
+  j.value("bends_over_60", static_cast<std::uint64_t>(s.bends_over_60));
+  j.value("bends_over_90", static_cast<std::uint64_t>(s.bends_over_90));
+  j.value("bends_over_30_pct", s.interior_edges ? 100.0 * static_cast<double>(s.bends_over_30) /
+                                                      static_cast<double>(s.interior_edges)
+                                                : 0.0);
+  j.value("max_bend_deg", s.max_bend_deg);
+  j.value("intersecting_pairs", static_cast<std::uint64_t>(s.intersecting_pairs));
 }
 
 std::string hex64(std::uint64_t v) {
@@ -432,7 +482,11 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
     j.value("edges_flipped", totals.edges_flipped);
     j.end_object();
 
-    const RegionStats r = measure_region(am, done);
+    const Clock::time_point stats_start = Clock::now();
+    // note: the surface measures walk the links; a mesh the check found broken gets none
+    const bool sound = after.broken_links == 0 && after.deleted_elements_referenced == 0 &&
+                       after.deleted_faces_referenced == 0 && after.non_triangles == 0;
+    const RegionStats r = measure_region(am, done, sound);
     const double faces = static_cast<double>(r.faces);
     j.begin_object("stroked_region");
     j.value("spheres", r.spheres);
@@ -447,7 +501,23 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
     j.value("min_angle_below_10_pct", r.faces ? 100.0 * static_cast<double>(r.below_10) / faces : 0.0);
     j.value("vertices_above_valence_9", r.vertices_above_valence_9);
     j.value("chunks", r.chunks);
+    if (sound) write_surface(j, r.surface);
     j.end_object();
+
+    const WholeStats w = measure_whole(result_mesh, sound);
+    const double whole_faces = static_cast<double>(w.faces);
+    j.begin_object("whole_mesh");
+    j.value("faces", w.faces);
+    if (sound) {
+      j.value("min_angle_below_20_pct",
+              w.faces ? 100.0 * static_cast<double>(w.below_20) / whole_faces : 0.0);
+      j.value("min_angle_below_10_pct",
+              w.faces ? 100.0 * static_cast<double>(w.below_10) / whole_faces : 0.0);
+      j.value("vertices_above_valence_9", w.vertices_above_valence_9);
+      write_surface(j, w.surface);
+    }
+    j.end_object();
+    j.time("seconds_stats", ms_between(stats_start, Clock::now()) / 1000.0);
   }
 
   j.begin_object("invariants");

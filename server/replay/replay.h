@@ -13,7 +13,8 @@ struct ReplayOptions {
   std::vector<std::string> bases;  // --base specs (base_mesh.h), at least one
   std::string strokes_path;        // --strokes: the stroke file (stroke_file.h)
   std::string out_path;            // --out: result mesh (OBJ/PLY/OFF by extension); empty: none
-  bool stats = false;              // --stats: add operators_ms, counts and stroked_region
+  bool stats = false;              // --stats: add operators_ms, counts, stroked_region,
+                                   // whole_mesh and seconds_stats
   // --checkpoint-every N: rebase (engine::Sculptor::rebase) after the first event that leaves
   // no stroke open N or more events after the previous rebase, as `sculpt-server serve
   // --snapshot-every N` checkpoints a session; 0: never

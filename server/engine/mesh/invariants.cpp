@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "engine/mesh/geometry.h"
+#include "engine/mesh/surface_quality.h"
 
 namespace sculpt::engine {
 namespace {
@@ -52,6 +53,11 @@ class Checker {
     check_duplicate_edges();
     check_duplicate_faces();
     check_topology();
+    check_self_intersections();
+    report_.bends_over_30 = bends_.over_30;
+    report_.bends_over_60 = bends_.over_60;
+    report_.bends_over_90 = bends_.over_90;
+    report_.max_bend_deg = bends_.edges > 0 ? bends_.max_bend_deg() : 0.0;
     report_.ok = report_.n_problems == 0;
     return std::move(report_);
   }
@@ -257,6 +263,7 @@ class Checker {
     const Vec3& n1 = unit_normals_[f1.idx()];
     if (n0.sqrnorm() == 0.0f || n1.sqrnorm() == 0.0f) return;  // degenerate, reported
     const double d = OpenMesh::dot(n0, n1);
+    bends_.add(d);
     if (d < opts_.fold_dot)
       problem(report_.folded_edges, "edge " + str(e) + ": folded, faces " + str(f0.idx()) +
                                         " and " + str(f1.idx()) + ", normal dot " + num(d));
@@ -379,6 +386,23 @@ class Checker {
     }
   }
 
+  // faces passing through each other; only on sound links, which the count walks
+  void check_self_intersections() {
+    if (!opts_.check_self_intersections) return;
+    if (report_.broken_links > 0 || report_.deleted_elements_referenced > 0 ||
+        report_.deleted_faces_referenced > 0 || report_.non_triangles > 0)
+      return;
+    std::vector<std::pair<FaceHandle, FaceHandle>> listed;
+    const std::size_t n = count_intersecting_pairs(mesh_, nullptr, opts_.min_area, &listed,
+                                                   InvariantReport::kMaxProblems);
+    for (const auto& [f, g] : listed)
+      problem(report_.intersecting_pairs,
+              "faces " + str(f.idx()) + " and " + str(g.idx()) + ": intersect");
+    // note: the pairs not listed still count, as every other counter does
+    report_.intersecting_pairs += n - listed.size();
+    report_.n_problems += n - listed.size();
+  }
+
   struct Triple {
     int a, b, c;  // sorted vertex indices
     int face;
@@ -396,6 +420,7 @@ class Checker {
   std::vector<int> out_count_, boundary_out_count_;
   std::vector<Vec3> unit_normals_;
   std::vector<Triple> triples_;
+  BendTally bends_;
 };
 
 }  // namespace

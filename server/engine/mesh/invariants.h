@@ -25,6 +25,10 @@ struct InvariantOptions {
   std::optional<long> expected_euler;
   // when true, any boundary edge is a problem
   bool expect_closed = false;
+  // when true, pairs of faces that pass through each other are a problem (the costly
+  // count_intersecting_pairs of surface_quality.h, min_area as above); it runs only when the
+  // links are sound (no broken_links, deleted_*_referenced or non_triangles)
+  bool check_self_intersections = false;
 };
 
 struct InvariantReport {
@@ -50,6 +54,14 @@ struct InvariantReport {
   std::size_t folded_edges = 0;                 // interior edges with normal dot < fold_dot
   std::size_t boundary_edges = 0;               // live edges with one face (not a problem
                                                 // unless expect_closed)
+  std::size_t intersecting_pairs = 0;           // faces passing through each other (counted
+                                                // only with check_self_intersections)
+
+  // information, never a problem: interior edges whose faces' unit normals are more than
+  // 30 / 60 / 90 degrees apart, and the largest such angle (surface_quality.h, BendTally);
+  // degenerate faces' edges are left out
+  std::size_t bends_over_30 = 0, bends_over_60 = 0, bends_over_90 = 0;
+  double max_bend_deg = 0.0;
 
   static constexpr std::size_t kMaxProblems = 20;
 
@@ -67,10 +79,13 @@ struct InvariantReport {
 //   at most one of them is a boundary halfedge); no isolated vertices;
 // - no duplicate faces (same vertex triple);
 // - geometry: finite coordinates, no degenerate faces, no folded edge pairs;
-// - topology: Euler characteristic and boundary against the options.
+// - topology: Euler characteristic and boundary against the options;
+// - with check_self_intersections: no two faces intersect (surface_quality.h's rules: faces
+//   sharing an edge are exempt, faces sharing one vertex may meet only there).
+// It also counts the bends of the interior edges (information, not problems).
 // Precondition: `mesh` has the status attributes of trimesh.h (it always does).
 // Cost: O(V + E + F) time and memory (a level-8 icosphere, 1.3M faces: about 0.2 s in
-// Release).
+// Release); check_self_intersections adds O(F log F) (about 1.7 s more at 1.3M faces).
 InvariantReport check_invariants(const TriMesh& mesh, const InvariantOptions& opts = {});
 
 }  // namespace sculpt::engine

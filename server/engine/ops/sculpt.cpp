@@ -232,8 +232,16 @@ class SculptPass {
     if (!input_.has_previous) return {};
     // note: the pipeline selects the domain around the previous centre for Snake Hook
     collect(input_.previous_center);
+    // note: at strength 0.5 and above the inner half of the ball follows the cursor whole
+    // and the outer half blends out, so a long pull keeps its thickness and its tip stays
+    // under the brush: with the plain falloff the tip lags, leaves the ball and the pull stalls
     const Vec3 delta = input_.center - input_.previous_center;
-    for (const Affected& a : affected_) push(a.v, m().point(a.v) + delta * weight(a));
+    const float inv_radius = 1.0f / radius_;
+    const float hold = std::min(1.0f, 2.0f * input_.strength);
+    for (const Affected& a : affected_) {
+      const float t = (m().point(a.v) - input_.previous_center).norm() * inv_radius;
+      push(a.v, m().point(a.v) + delta * (hold * snake_hook_falloff(t)));
+    }
     return apply();
   }
 
@@ -309,6 +317,39 @@ class SculptPass {
 };
 
 }  // namespace
+
+void extend_grab_region(const AdaptiveMesh& mesh, GrabRegion& grab, int first_new_vertex) {
+  const TriMesh& m = mesh.mesh();
+  if (grab.vertices.empty()) return;
+  const auto weight_of = [&](VertexHandle v) -> float {
+    const auto it = std::lower_bound(grab.vertices.begin(), grab.vertices.end(), v,
+                                     [](VertexHandle a, VertexHandle b) { return a.idx() < b.idx(); });
+    if (it == grab.vertices.end() || *it != v) return -1.0f;
+    return grab.weights[static_cast<std::size_t>(it - grab.vertices.begin())];
+  };
+  // note: new handles are larger than every old one, so appending keeps the order
+  for (int i = first_new_vertex; i < static_cast<int>(m.n_vertices()); ++i) {
+    const VertexHandle v(i);
+    if (m.status(v).deleted()) continue;
+    float sum = 0.0f;
+    int counted = 0;
+    bool touches_region = false;
+    for (const HalfedgeHandle h : outgoing(m, v)) {
+      const VertexHandle u = m.to_vertex_handle(h);
+      const float w = weight_of(u);
+      if (w >= 0.0f) {
+        sum += w;
+        touches_region = true;
+        ++counted;
+      } else if (u.idx() < first_new_vertex) {
+        ++counted;  // an old vertex outside the region holds still: weight 0
+      }
+    }
+    if (!touches_region || counted == 0) continue;
+    grab.vertices.push_back(v);
+    grab.weights.push_back(sum / static_cast<float>(counted));
+  }
+}
 
 SculptStats sculpt(AdaptiveMesh& mesh, const FaceSet& domain, BrushTool tool,
                    const SculptInput& input, GrabRegion& grab) {

@@ -20,6 +20,10 @@ inline float brush_falloff(float t) {
   return 1.0f - t * t * (3.0f - 2.0f * t);
 }
 
+// Snake Hook's falloff: 1 over the inner half of the ball, then brush_falloff over the rim
+// half, so the core of a pull moves whole and the pull keeps its thickness.
+inline float snake_hook_falloff(float t) { return brush_falloff(2.0f * t - 1.0f); }
+
 // Displacement scale: a Draw dab of strength s and pressure p moves the vertex at the
 // centre by kDrawDepth * radius * s * p along the area normal.
 inline constexpr float kDrawDepth = 0.1f;
@@ -30,6 +34,12 @@ struct GrabRegion {
   std::vector<VertexHandle> vertices;
   std::vector<float> weights;
 };
+
+// After refinement added vertices [first_new_vertex, n_vertices) to the mesh, gives each new
+// vertex next to the region a weight (the mean over its 1-ring, 0 for vertices outside the
+// region), in ascending handle order, so the surface refined inside the grabbed region
+// keeps following the drag. Keeps `grab.vertices` ascending. Cost: the new vertices' rings.
+void extend_grab_region(const AdaptiveMesh& mesh, GrabRegion& grab, int first_new_vertex);
 
 // One brush application.
 struct SculptInput {
@@ -74,14 +84,19 @@ struct SculptStats {
 //   Grab      when !input.has_previous or `grab` is empty: clears `grab`, captures the
 //             affected vertices and their weights w, moves nothing. Otherwise moves every
 //             captured vertex that is still live by (c - input.previous_center) * weight;
-//             the ball and `domain` are not consulted.
+//             the ball and `domain` are not consulted. (The pipeline refines the region
+//             after each move and adds its new vertices with extend_grab_region.)
 //   SnakeHook when !input.has_previous: nothing. Otherwise the affected vertices are taken
 //             around input.previous_center instead (so `domain` must be the sculpt domain
-//             selected around the PREVIOUS centre) and move by (c - previous_center) * w.
-// Each target is applied with move_vertex_guarded, in ascending handle order: the whole
-// step, else half, else a quarter, else none when even that would fold or flatten a face
-// (checked against the neighbours' positions at that moment). Steps of dab size pass whole;
-// a drag much longer than the brush (Grab, Snake Hook) is clipped where it would fold.
+//             selected around the PREVIOUS centre) and move by (c - previous_center) *
+//             min(1, 2 * strength) * snake_hook_falloff(distance to previous_center / r):
+//             the core follows the cursor, so the pull reaches as far as the stroke goes.
+// Every target is applied at once; then each moved vertex whose faces fold or flatten in
+// that final configuration (AdaptiveMesh::move_keeps_surface) is pulled back toward where it
+// was together with its moved 1-ring, halving their steps up to six times and then undoing
+// them, until every moved vertex passes. A smooth displacement field passes whole whatever
+// its size against the edges; a drag much longer than the brush (Grab) is held back where it
+// would fold, smoothly. A vertex whose faces failed the check before the dab is not held.
 // A radius that is not positive and finite moves nothing. Returns the number of vertices
 // whose position changed.
 SculptStats sculpt(AdaptiveMesh& mesh, const FaceSet& domain, BrushTool tool,

@@ -12,6 +12,7 @@
 #include "engine/mesh/geometry.h"
 #include "engine/mesh/mesh_io.h"
 #include "engine/mesh/primitives.h"
+#include "engine/mesh/surface_quality.h"
 #include "support/sculpt_support.h"
 
 namespace sculpt::engine {
@@ -287,7 +288,7 @@ TEST(Sculptor, RayDabsPickTheMesh) {
   EXPECT_NE(s.mesh().fingerprint(), base);
 }
 
-TEST(Sculptor, GrabMovesTheRegionAndRefinesItAtStrokeEnd) {
+TEST(Sculptor, GrabMovesTheRegionAndRefinesItDuringTheStroke) {
   Sculptor s{AdaptiveMesh(make_icosphere(3))};
   BrushSettings b = standard_brush();
   b.tool = BrushTool::kGrab;
@@ -299,13 +300,92 @@ TEST(Sculptor, GrabMovesTheRegionAndRefinesItAtStrokeEnd) {
     const Vec3 p(0.0f, 0.0f, 1.0f + 0.03f * static_cast<float>(i));
     ASSERT_TRUE(s.dab(point_dab(p, Vec3(0, 0, 1))).is_ok());
   }
-  const std::size_t faces_during = s.mesh().n_live_faces();
-  EXPECT_EQ(faces_during, 1280u);  // grab moves without changing topology...
+  // the region is refined as it stretches, dab by dab, not only when the stroke ends
+  EXPECT_GT(s.mesh().n_live_faces(), 1280u);
   ASSERT_TRUE(s.end_stroke().is_ok());
-  EXPECT_GT(s.mesh().n_live_faces(), faces_during);  // ...and refines when the stroke ends
   const auto hit = s.mesh().pick(Vec3(0, 0, 3), Vec3(0, 0, -1));
   ASSERT_TRUE(hit.has_value());
   EXPECT_GT(hit->point[2], 1.2f);
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
+}
+
+// The surface a person sees: bends and intersections over the whole mesh.
+SurfaceReport surface_of(const AdaptiveMesh& mesh) {
+  SurfaceOptions o;
+  o.check_intersections = true;
+  return measure_surface(mesh.mesh(), nullptr, o);
+}
+
+// A Draw dab moving the surface by a whole detail size (radius 0.2, strength 0.5: 0.01 at
+// the centre, detail 0.01) is a smooth displacement field: the surface stays smooth. A fold
+// guard that checked vertex by vertex against half-moved neighbours refused such steps
+// piecewise and tore the groove (534 edges over 30 degrees after 4 dabs, 9,294 after 64).
+TEST(Sculptor, DrawStepsOfTheDetailSizeLeaveASmoothSurface) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  BrushSettings b = standard_brush();
+  b.radius_world = 0.2f;
+  ASSERT_TRUE(s.begin_stroke(b).is_ok());
+  for (int i = 0; i < 16; ++i) {
+    const float a = 0.04f * static_cast<float>(i - 8);
+    const Vec3 p(std::sin(a), 0.0f, std::cos(a));
+    ASSERT_TRUE(s.dab(point_dab(p, p)).is_ok());
+    const SurfaceReport r = surface_of(s.mesh());
+    ASSERT_EQ(r.bends_over_30, 0u) << "dab " << i << ", max bend " << r.max_bend_deg;
+    ASSERT_EQ(r.intersecting_pairs, 0u) << "dab " << i;
+  }
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
+}
+
+// A small dab on one of a cube's 12 big triangles: refinement splits faces far beyond the
+// brush (the closure of a face 60 times the brush), but moves nothing away from the cube's
+// surface there and no vertex farther than the radius from the dab. Relaxation used to slide
+// the corners and edges tangentially (rounding the whole cube by 0.13).
+TEST(Sculptor, SmallDabOnACubeMovesNothingBeyondTheBrush) {
+  const TriMesh cube = make_cube(1.0f, Vec3(0.0f));
+  Sculptor s{AdaptiveMesh(cube)};
+  BrushSettings b = standard_brush();
+  b.radius_world = 0.03f;
+  const Vec3 c(-0.2f, 0.1f, 1.0f);
+  ASSERT_TRUE(s.begin_stroke(b).is_ok());
+  for (int i = 0; i < 8; ++i)
+    ASSERT_TRUE(s.dab(point_dab(c + Vec3(0.02f * static_cast<float>(i), 0, 0), Vec3(0, 0, 1))).is_ok());
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  const TriMesh& m = s.mesh().mesh();
+  EXPECT_GT(m.n_vertices(), cube.n_vertices());  // it did refine
+  const float reach = b.radius_world + 0.02f * 7.0f;
+  for (const VertexHandle v : m.vertices()) {
+    const Vec3 p = m.point(v);
+    const bool near_stroke = (p - c).norm() < reach + b.radius_world;
+    if (static_cast<std::size_t>(v.idx()) < cube.n_vertices()) {
+      EXPECT_EQ(p, cube.point(v)) << "corner " << v.idx();
+      continue;
+    }
+    if (near_stroke) continue;
+    // a vertex refinement added away from the brush lies on the cube's surface
+    const float on_face = std::max({std::abs(p[0]), std::abs(p[1]), std::abs(p[2])});
+    EXPECT_NEAR(on_face, 1.0f, 1e-6f) << "vertex " << v.idx();
+  }
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
+}
+
+// Snake Hook asked to pull 1.6 units straight out of the sphere: the core follows the
+// cursor, so the tip gets there (it stalled at 0.16 when the tip lagged out of the ball),
+// refined on the way, without intersections.
+TEST(Sculptor, SnakeHookPullsATentacleAsFarAsTheStrokeGoes) {
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  BrushSettings b = standard_brush();
+  b.tool = BrushTool::kSnakeHook;
+  ASSERT_TRUE(s.begin_stroke(b).is_ok());
+  for (int i = 0; i <= 60; ++i) {
+    const Vec3 p(0.0f, 0.0f, 1.0f + 1.6f * static_cast<float>(i) / 60.0f);
+    ASSERT_TRUE(s.dab(point_dab(p, Vec3(0, 0, 1))).is_ok());
+  }
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  float tip = 0.0f;
+  for (const VertexHandle v : s.mesh().mesh().vertices()) tip = std::max(tip, s.mesh().mesh().point(v)[2]);
+  EXPECT_GT(tip, 2.4f);
+  EXPECT_EQ(surface_of(s.mesh()).intersecting_pairs, 0u);
   EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
 }
 

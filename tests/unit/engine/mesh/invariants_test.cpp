@@ -187,6 +187,60 @@ TEST(Invariants, ProblemListIsCappedButCountsKeepCounting) {
   EXPECT_NE(r.summary().find("50 problems"), std::string::npos) << r.summary();
 }
 
+TEST(Invariants, SelfIntersectionsAreOptIn) {
+  // two separate triangles, one piercing the other: topologically a clean open mesh
+  const TriMesh mesh =
+      mesh_from_arrays({Vec3(0, 0, 0), Vec3(2, 0, 0), Vec3(0, 2, 0), Vec3(0.5f, 0.5f, -1),
+                        Vec3(0.5f, 0.5f, 1), Vec3(-1, -1, 0)},
+                       {{0, 1, 2}, {3, 4, 5}});
+  const InvariantReport by_default = check_invariants(mesh);
+  EXPECT_TRUE(by_default.ok) << by_default.summary();
+  EXPECT_EQ(by_default.intersecting_pairs, 0u);
+  InvariantOptions o;
+  o.check_self_intersections = true;
+  const InvariantReport r = check_invariants(mesh, o);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.intersecting_pairs, 1u);
+  EXPECT_EQ(r.n_problems, 1u);
+  EXPECT_TRUE(mentions(r, "faces 0 and 1: intersect")) << r.summary();
+  // a clean closed shape passes with the check on
+  const InvariantReport sphere = check_invariants(make_icosphere(3), o);
+  EXPECT_TRUE(sphere.ok) << sphere.summary();
+}
+
+TEST(Invariants, IntersectingPairsKeepCountingPastTheList) {
+  // four icosphere vertices pushed through to beyond the far side: each fan pierces the
+  // faces around the antipode (about 10 pairs each), more than the problem list holds
+  TriMesh mesh = make_icosphere(3);
+  for (int i = 0; i < 4; ++i) mesh.set_point(VertexHandle(i), mesh.point(VertexHandle(i)) * -1.5f);
+  InvariantOptions o;
+  o.check_self_intersections = true;
+  o.fold_dot = -1.0;  // count only the intersections
+  const InvariantReport r = check_invariants(mesh, o);
+  EXPECT_GT(r.intersecting_pairs, InvariantReport::kMaxProblems);
+  EXPECT_EQ(r.n_problems, r.intersecting_pairs) << r.summary();
+  EXPECT_EQ(r.problems.size(), InvariantReport::kMaxProblems);
+}
+
+TEST(Invariants, BendsAreCountedButAreNoProblem) {
+  // a cube: 12 edges at 90 degrees (not over 90) and 6 flat diagonals
+  const InvariantReport cube = check_invariants(make_cube());
+  EXPECT_TRUE(cube.ok) << cube.summary();
+  EXPECT_EQ(cube.bends_over_30, 12u);
+  EXPECT_EQ(cube.bends_over_60, 12u);
+  EXPECT_EQ(cube.bends_over_90, 0u);
+  EXPECT_NEAR(cube.max_bend_deg, 90.0, 1e-4);
+  // the folded pair bends by ~172 degrees: a problem as a fold, counted as a bend too
+  const InvariantReport folded = check_invariants(make_folded_pair());
+  EXPECT_EQ(folded.folded_edges, 1u);
+  EXPECT_EQ(folded.bends_over_90, 1u);
+  EXPECT_GT(folded.max_bend_deg, 150.0);
+  // an open flat grid: no bends at all
+  const InvariantReport plane = check_invariants(make_plane(3, 3, 1.0f, 1.0f));
+  EXPECT_EQ(plane.bends_over_30, 0u);
+  EXPECT_EQ(plane.max_bend_deg, 0.0);
+}
+
 TEST(Invariants, LargeMeshIsCheckedQuickly) {
   // level 7: 327'680 faces. The performance figure belongs in bench/, so only a generous
   // bound guards against an accidental quadratic pass (sanitizer builds included).

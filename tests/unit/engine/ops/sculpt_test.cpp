@@ -498,11 +498,15 @@ TEST(SculptOp, SnakeHookDragsVerticesNearPreviousCentre) {
   for (const VertexHandle v : mesh.mesh().vertices()) {
     const std::size_t i = static_cast<std::size_t>(v.idx());
     const float dist = (before[i] - prev).norm();
+    // strength 0.5 holds the core whole: min(1, 2 * 0.5) * snake_hook_falloff
     const Vec3 expected =
-        before[i] + (now - prev) * (dist < kRadius ? brush_falloff(dist / kRadius) * 0.5f : 0.0f);
+        before[i] + (now - prev) * (dist < kRadius ? snake_hook_falloff(dist / kRadius) : 0.0f);
     EXPECT_NEAR((mesh.mesh().point(v) - expected).norm(), 0.0f, 1e-6f) << "vertex " << i;
   }
-  EXPECT_NEAR(mesh.mesh().point(centre)[2], 0.05f, 1e-6f);  // w = 0.5 at the centre
+  EXPECT_NEAR(mesh.mesh().point(centre)[2], 0.1f, 1e-6f);  // the core follows the cursor
+  EXPECT_FLOAT_EQ(snake_hook_falloff(0.4f), 1.0f);
+  EXPECT_FLOAT_EQ(snake_hook_falloff(0.75f), 0.5f);
+  EXPECT_FLOAT_EQ(snake_hook_falloff(1.0f), 0.0f);
 }
 
 TEST(SculptOp, SameDabOnTwoCopiesIsBitIdentical) {
