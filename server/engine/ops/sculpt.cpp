@@ -232,15 +232,20 @@ class SculptPass {
     if (!input_.has_previous) return {};
     // note: the pipeline selects the domain around the previous centre for Snake Hook
     collect(input_.previous_center);
-    // note: at strength 0.5 and above the inner half of the ball follows the cursor whole
-    // and the outer half blends out, so a long pull keeps its thickness and its tip stays
-    // under the brush: with the plain falloff the tip lags, leaves the ball and the pull stalls
+    // note: along the area normal, at strength 0.5 and above, the inner half of the ball
+    // follows the cursor whole and the outer half blends out, so a pull keeps its thickness
+    // and its tip stays under the brush (with the plain falloff the tip lags, leaves the
+    // ball and the pull stalls); along the surface the plain falloff drags, since a core
+    // moved whole along the surface ploughs over the surface ahead of it
+    compute_area();
     const Vec3 delta = input_.center - input_.previous_center;
+    const Vec3 pull = area_normal_ * OpenMesh::dot(delta, area_normal_);
+    const Vec3 drag = delta - pull;
     const float inv_radius = 1.0f / radius_;
     const float hold = std::min(1.0f, 2.0f * input_.strength);
     for (const Affected& a : affected_) {
       const float t = (m().point(a.v) - input_.previous_center).norm() * inv_radius;
-      push(a.v, m().point(a.v) + delta * (hold * snake_hook_falloff(t)));
+      push(a.v, m().point(a.v) + pull * (hold * snake_hook_falloff(t)) + drag * weight(a));
     }
     return apply();
   }

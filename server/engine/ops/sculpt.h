@@ -88,9 +88,11 @@ struct SculptStats {
 //             after each move and adds its new vertices with extend_grab_region.)
 //   SnakeHook when !input.has_previous: nothing. Otherwise the affected vertices are taken
 //             around input.previous_center instead (so `domain` must be the sculpt domain
-//             selected around the PREVIOUS centre) and move by (c - previous_center) *
-//             min(1, 2 * strength) * snake_hook_falloff(distance to previous_center / r):
-//             the core follows the cursor, so the pull reaches as far as the stroke goes.
+//             selected around the PREVIOUS centre). With delta = c - previous_center split
+//             into its part along N (pull) and the rest (drag), each moves by
+//             pull * min(1, 2 * strength) * snake_hook_falloff(distance to previous_center
+//             / r) + drag * w: the core follows the cursor away from the surface, so a pull
+//             reaches as far as the stroke goes, and drags along the surface as Grab does.
 // Every target is applied at once; then each moved vertex whose faces fold or flatten in
 // that final configuration (AdaptiveMesh::move_keeps_surface) is pulled back toward where it
 // was together with its moved 1-ring, halving their steps up to six times and then undoing

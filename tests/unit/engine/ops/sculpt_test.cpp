@@ -498,12 +498,17 @@ TEST(SculptOp, SnakeHookDragsVerticesNearPreviousCentre) {
   for (const VertexHandle v : mesh.mesh().vertices()) {
     const std::size_t i = static_cast<std::size_t>(v.idx());
     const float dist = (before[i] - prev).norm();
-    // strength 0.5 holds the core whole: min(1, 2 * 0.5) * snake_hook_falloff
+    // the flat grid's area normal is +z: the pull (0, 0, 0.1) moves the core whole
+    // (strength 0.5: min(1, 2 * 0.5) * snake_hook_falloff), the drag (0.05, 0, 0) by w
+    const bool inside = dist < kRadius;
     const Vec3 expected =
-        before[i] + (now - prev) * (dist < kRadius ? snake_hook_falloff(dist / kRadius) : 0.0f);
+        before[i] + Vec3(0, 0, 0.1f) * (inside ? snake_hook_falloff(dist / kRadius) : 0.0f) +
+        Vec3(0.05f, 0, 0) * (inside ? brush_falloff(dist / kRadius) * 0.5f : 0.0f);
     EXPECT_NEAR((mesh.mesh().point(v) - expected).norm(), 0.0f, 1e-6f) << "vertex " << i;
   }
-  EXPECT_NEAR(mesh.mesh().point(centre)[2], 0.1f, 1e-6f);  // the core follows the cursor
+  EXPECT_NEAR(mesh.mesh().point(centre)[2], 0.1f, 1e-6f);  // the core follows the pull
+  EXPECT_NEAR(mesh.mesh().point(centre)[0], before[static_cast<std::size_t>(centre.idx())][0] + 0.025f,
+              1e-6f);  // and drags by w = 0.5
   EXPECT_FLOAT_EQ(snake_hook_falloff(0.4f), 1.0f);
   EXPECT_FLOAT_EQ(snake_hook_falloff(0.75f), 0.5f);
   EXPECT_FLOAT_EQ(snake_hook_falloff(1.0f), 0.0f);
