@@ -3,6 +3,7 @@
     xvfb-run -a -s "-screen 0 1920x1080x24" \
         blender --factory-startup -t 1 --python bench/blender_dyntopo.py -- \
         --base icosphere3|icosphere6|plane --strokes FILE --out OUT.obj [--json REPORT.json]
+        [--strength S] [--dabs-per-call N]
 
 The reference that bench/brush_shapes.py --blender compares our engine against (Debian 12's
 Blender 3.4.1). It runs inside Blender's Python (bpy); nothing to install besides Blender.
@@ -46,7 +47,9 @@ What it does:
   so for them the view is set orthographic, looking perpendicular to the drag, first.
   Ray dabs are not supported.
 - Timing: wall time of each brush_stroke call (including Blender's stroke start and end),
-  divided by its dabs.
+  divided by its dabs. In Blender 3.4.1 that grows with the length of the call (the
+  standard stroke: ~30 ms per dab as one call, ~7.4 in calls of 16 dabs); --dabs-per-call N
+  splits each stroke into calls of N dabs (each call is then a stroke of Blender's own).
 - Output: the mesh as OBJ (positions to 9 significant digits, triangles), and a JSON report
   on stdout on a line starting with BLENDER_DYNTOPO_JSON (and in --json).
 """

@@ -2,7 +2,9 @@
 """Brush-shape benchmark: do the brushes make the shapes a sculptor asked for?
 
     bench/brush_shapes.py [--server PATH] [--only SUBSTRING] [--keep DIR] [--json FILE]
-                          [--blender] [--blender-bin PATH] [--blender-threads N]
+                          [--list] [--timeout S] [--blender] [--blender-matched]
+                          [--blender-bin PATH] [--blender-threads N] [--blender-max-gb G]
+                          [--blender-dabs-per-call N] [--blender-timeout S]
 
 Generates stroke files (JSON Lines of sculpt.v1.StrokeEvent, docs/stroke-files.md) for a
 table of cases into a temporary folder, runs `sculpt-server replay --base SPEC --strokes FILE
@@ -20,9 +22,10 @@ report (docs/benchmarks.md, "Brush shapes", says what each column means):
                  output OBJ.
 
 --blender also runs bench/blender_dyntopo.py in Blender (under xvfb-run when there is no
-$DISPLAY; Blender 3.4.1 cannot sculpt in background mode) on the Draw cases and adds its
-faces, height, whole-mesh bends over 30 degrees (computed here from its OBJ, the engine's
-definition) and ms per dab beside ours.
+$DISPLAY; Blender 3.4.1 cannot sculpt in background mode) on the Draw and drag cases and
+adds its faces, height (or pull reach), whole-mesh bends over 30 degrees (computed here
+from its OBJ, with the engine's definition) and ms per dab beside ours; --blender-matched
+runs its Draw again at the strength that displaces as far as ours (sqrt(0.1 s)).
 
 Python 3 standard library only.
 """
@@ -31,6 +34,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -320,17 +324,28 @@ def run_blender(args, case, res, folder, timeout, strength=None):
     rep_path = os.path.join(folder, name + ".blender.json")
     est = int(BLENDER_FACES_FACTOR * res["report"]["faces_after"])
     if est > MAX_FACES:
-        return {"skipped": f"~{est:,} faces expected"}
+        return {"skipped": f"~{est:,} faces expected"}  # over MAX_FACES
     cmd = blender_command(args, case, res["strokes"], out, rep_path)
     if strength is not None:
         cmd += ["--strength", f"{strength:.6g}"]
+    limit = int(args.blender_max_gb * 2 ** 30)
+
+    def cap_memory():
+        # Blender's Dyntopo can run away (23 GB at radius/detail 50, strength 1 on the plane
+        # once, until the kernel's OOM killer stopped it): cap its address space instead
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
     t0 = time.monotonic()
     try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                           preexec_fn=cap_memory if limit > 0 else None)
     except subprocess.TimeoutExpired:
         return {"skipped": f"timeout after {timeout} s"}
     if p.returncode != 0 or not os.path.exists(rep_path):
         tail = (p.stderr.strip() or p.stdout.strip())[-400:]
+        if "MemoryError" in tail or "alloc" in tail.lower() or p.returncode in (-6, -9, 134, 137):
+            return {"error": f"exit {p.returncode} (over --blender-max-gb "
+                             f"{args.blender_max_gb:g}?): {tail[-120:]}"}
         return {"error": f"exit {p.returncode}: {tail}"}
     with open(rep_path, encoding="utf-8") as f:
         b = json.load(f)
@@ -495,7 +510,7 @@ def main():
     ap.add_argument("--json", metavar="FILE", help="also write every result as JSON ('-': stdout)")
     ap.add_argument("--timeout", type=float, default=300, help="seconds per run (default 300)")
     ap.add_argument("--blender", action="store_true",
-                    help="also run Blender's Dyntopo on the Draw cases (bench/blender_dyntopo.py)")
+                    help="also run Blender's Dyntopo on the Draw and drag cases (bench/blender_dyntopo.py)")
     ap.add_argument("--blender-bin", default="blender")
     ap.add_argument("--blender-threads", type=int, default=1,
                     help="Blender's -t (default 1: our engine sculpts a dab on one thread)")
@@ -503,6 +518,8 @@ def main():
                     help="passed to blender_dyntopo.py --dabs-per-call (default 0: one "
                          "brush_stroke call per stroke)")
     ap.add_argument("--blender-timeout", type=float, default=900, help="seconds per Blender run")
+    ap.add_argument("--blender-max-gb", type=float, default=8,
+                    help="address-space limit of a Blender run, GiB (default 8; 0: none)")
     ap.add_argument("--blender-matched", action="store_true",
                     help="also run Blender's Draw at strength sqrt(0.1 s), which moves a "
                          "dab's centre as far as our strength s does")
@@ -563,8 +580,10 @@ def main():
             for key in ("blender", "blender_matched"):
                 if key in res:
                     b = res[key]
-                    msg += f"; {key} {b.get('faces_after', b.get('error', b.get('skipped')))}"
-                    msg += f" faces, {b.get('seconds', 0):.1f} s"
+                    if "faces_after" in b:
+                        msg += f"; {key} {b['faces_after']} faces, {b.get('seconds', 0):.1f} s"
+                    else:
+                        msg += f"; {key}: {b.get('error') or b.get('skipped')}"
             print(msg, file=sys.stderr, flush=True)
             results.append(res)
     finally:
