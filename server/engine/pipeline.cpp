@@ -1,6 +1,8 @@
 #include "engine/pipeline.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <limits>
 
 namespace sculpt::engine {
@@ -102,24 +104,14 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
     result.times.domain_ms += ms_since(t);
 
     // 4 sculpt
-    const SculptStats s = sculpt(mesh, sculpt_domain_, brush.tool, input, stroke.grab[copy]);
+    const bool grab = brush.tool == BrushTool::kGrab;
+    const SculptStats s =
+        grab ? drag_grab(mesh, input, brush.topology, result.detail_size_world, stroke.grab[copy], result)
+             : sculpt(mesh, sculpt_domain_, brush.tool, input, stroke.grab[copy]);
     result.sculpt.vertices_moved += s.vertices_moved;
     result.times.sculpt_ms += ms_since(t);
 
-    if (brush.topology && brush.tool == BrushTool::kGrab) {
-      // Grab refines the region it holds as it stretches, and the vertices refinement adds
-      // there join the region, so they follow the rest of the drag
-      if (has_previous && s.vertices_moved > 0) {
-        t = Clock::now();
-        GrabRegion& region = stroke.grab[copy];
-        const int first_new = static_cast<int>(mesh.mesh().n_vertices());
-        const BrushSphere ball = select_grab_domain(mesh, region, radius, domain_);
-        result.domain_faces += domain_.faces.size();
-        result.times.domain_ms += ms_since(t);
-        refine(mesh, domain_, ball, result.detail_size_world, result);
-        extend_grab_region(mesh, region, first_new);
-      }
-    } else if (brush.topology) {
+    if (brush.topology && !grab) {
       // 2, 3 subdivision and relaxation domains
       if (brush.tool == BrushTool::kSnakeHook) select_sculpt_domain(mesh, c, radius, sculpt_domain_);
       select_subdivision_domain(mesh, sculpt_domain_, options_.domain, domain_);
@@ -214,6 +206,59 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
   changed_.clear();
   result.flip.edges_flipped += flip_edges(mesh, domain, detail, options_.flip).edges_flipped;
   result.times.flip_ms += ms_since(t);
+}
+
+// Grab's displacement is delta * w with fixed weights w <= 1 whose slope is at most 1.5 / r:
+// one-to-one only while the drag is under r / 1.5, past that its leading side folds. So a
+// drag is applied in steps of at most kGrabStep radii, and once the region has moved that
+// far since it was captured it is captured again around the brush (which holds the region's
+// core): every step is one-to-one, and so is their composition.
+constexpr float kGrabStep = 0.5f;
+
+SculptStats Pipeline::drag_grab(AdaptiveMesh& mesh, const SculptInput& input, bool topology,
+                                float detail, GrabRegion& region, DabResult& result) {
+  if (!input.has_previous || region.vertices.empty()) {
+    // refine under the brush first, so the region grabbed holds the detail asked for (on a
+    // coarse base the ball may hold a single vertex)
+    select_sculpt_domain(mesh, input.center, input.radius_world, sculpt_domain_);
+    if (topology) {
+      select_subdivision_domain(mesh, sculpt_domain_, options_.domain, domain_);
+      result.domain_faces += domain_.faces.size();
+      refine(mesh, domain_, BrushSphere{input.center, input.radius_world}, detail, result);
+      select_sculpt_domain(mesh, input.center, input.radius_world, sculpt_domain_);
+    }
+    region.anchor = input.center;
+    return sculpt(mesh, sculpt_domain_, BrushTool::kGrab, input, region);
+  }
+  const Vec3 from = input.previous_center, drag = input.center - from;
+  const float step = kGrabStep * input.radius_world;
+  const int steps = std::max(1, static_cast<int>(std::ceil(drag.norm() / step)));
+  SculptStats total;
+  for (int k = 0; k < steps; ++k) {
+    SculptInput part = input;
+    part.previous_center = from + drag * (static_cast<float>(k) / static_cast<float>(steps));
+    part.center = from + drag * (static_cast<float>(k + 1) / static_cast<float>(steps));
+    if ((part.previous_center - region.anchor).norm() >= step * 0.999f) {
+      // recapture around the brush: the captured core is there
+      SculptInput capture = part;
+      capture.center = part.previous_center;
+      capture.has_previous = false;
+      select_sculpt_domain(mesh, capture.center, capture.radius_world, sculpt_domain_);
+      sculpt(mesh, sculpt_domain_, BrushTool::kGrab, capture, region);
+      region.anchor = capture.center;
+    }
+    const std::size_t moved = sculpt(mesh, sculpt_domain_, BrushTool::kGrab, part, region).vertices_moved;
+    total.vertices_moved += moved;
+    if (!topology || moved == 0) continue;
+    // refine the region as it stretches, step by step; the vertices refinement adds there
+    // join it, so they follow the rest of the drag
+    const int first_new = static_cast<int>(mesh.mesh().n_vertices());
+    const BrushSphere ball = select_grab_domain(mesh, region, input.radius_world, domain_);
+    result.domain_faces += domain_.faces.size();
+    refine(mesh, domain_, ball, detail, result);
+    extend_grab_region(mesh, region, first_new);
+  }
+  return total;
 }
 
 // The faces around the live vertices of `region` and the ball around their bounds grown by

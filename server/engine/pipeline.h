@@ -84,6 +84,9 @@ class Pipeline {
   void refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere, float detail,
               DabResult& result);
   void absorb_closure(AdaptiveMesh& mesh, FaceSet& domain);
+  // Grab's sculpt step (sub-stepped, recaptured) and, with `topology`, its refinement.
+  SculptStats drag_grab(AdaptiveMesh& mesh, const SculptInput& input, bool topology, float detail,
+                        GrabRegion& region, DabResult& result);
   static BrushSphere select_grab_domain(AdaptiveMesh& mesh, const GrabRegion& region,
                                         float radius, FaceSet& domain);
 

@@ -211,9 +211,10 @@ class SculptPass {
       grab.vertices.clear();
       grab.weights.clear();
       collect(input_.center);
+      const float hold = std::min(1.0f, 2.0f * input_.strength);
       for (const Affected& a : affected_) {
         grab.vertices.push_back(a.v);
-        grab.weights.push_back(weight(a));
+        grab.weights.push_back(a.falloff * hold);
       }
       return {};
     }

@@ -31,8 +31,9 @@ inline constexpr float kDrawDepth = 0.1f;
 // The region Grab holds through a stroke: the vertices inside the ball at its first dab and
 // their falloff weights.
 struct GrabRegion {
-  std::vector<VertexHandle> vertices;
+  std::vector<VertexHandle> vertices;  // ascending by handle
   std::vector<float> weights;
+  Vec3 anchor{0.0f};  // the brush point where it was captured (the pipeline keeps it)
 };
 
 // After refinement added vertices [first_new_vertex, n_vertices) to the mesh, gives each new
@@ -82,7 +83,8 @@ struct SculptStats {
 //   Crease    p += -s * N * D * w^2 + 0.5 * w * T(c - p): carves inward (raises when
 //             inverted) and always pinches toward the centre.
 //   Grab      when !input.has_previous or `grab` is empty: clears `grab`, captures the
-//             affected vertices and their weights w, moves nothing. Otherwise moves every
+//             affected vertices and their weights f * min(1, 2 * strength) (the core of
+//             the region follows the cursor at strength 0.5 and above), moves nothing. Otherwise moves every
 //             captured vertex that is still live by (c - input.previous_center) * weight;
 //             the ball and `domain` are not consulted. (The pipeline refines the region
 //             after each move and adds its new vertices with extend_grab_region.)

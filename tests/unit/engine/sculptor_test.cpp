@@ -389,6 +389,50 @@ TEST(Sculptor, SnakeHookPullsATentacleAsFarAsTheStrokeGoes) {
   EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
 }
 
+// Grab dragged 7 radii over 40 dabs along the top of the sphere: the grabbed core follows
+// the cursor to the end, every face it moved is refined to the detail size, and nothing
+// folds or passes through the surface. (Grab's fixed weights fold the leading side past
+// r / 1.5; the drag is stepped and the region recaptured, so each step is one-to-one.)
+TEST(Sculptor, GrabFollowsALongDragRefinedWithoutFolds) {
+  const TriMesh base = make_icosphere(3);
+  Sculptor s{AdaptiveMesh(base)};
+  BrushSettings b = standard_brush();
+  b.tool = BrushTool::kGrab;
+  ASSERT_TRUE(s.begin_stroke(b).is_ok());
+  for (int i = 0; i <= 40; ++i) {
+    const Vec3 p(0.7f * static_cast<float>(i) / 40.0f, 0.0f, 1.0f);
+    ASSERT_TRUE(s.dab(point_dab(p, Vec3(0, 0, 1))).is_ok());
+  }
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  const TriMesh& m = s.mesh().mesh();
+  float reach = 0.0f;
+  for (const VertexHandle v : m.vertices())
+    if (std::abs(m.point(v)[1]) < 0.05f && m.point(v)[2] > 0.9f) reach = std::max(reach, m.point(v)[0]);
+  EXPECT_GT(reach, 0.69f);
+  // every face the grab moved (a base vertex carried along the drag, +x, by more than the
+  // detail size, or a vertex refinement made that lies off the base sphere by more than that)
+  // is within the detail size; relaxation slides coarse vertices of the closure ring a little
+  // along the surface, which is not the grab's doing
+  const float threshold = incircle_threshold(b.detail_size);
+  float worst = 0.0f;
+  for (const FaceHandle f : m.faces()) {
+    bool moved = false;
+    for (const VertexHandle v : m.fv_range(f)) {
+      const Vec3 p = m.point(v);
+      moved = moved || (static_cast<std::size_t>(v.idx()) < base.n_vertices()
+                            ? p[0] - base.point(v)[0] > b.detail_size
+                            : std::abs(p.norm() - 1.0f) > b.detail_size);
+    }
+    if (!moved) continue;
+    const FacePoints p = face_points(m, f);
+    const float ratio = incircle_radius(p.p[0], p.p[1], p.p[2]) / threshold;
+    worst = std::max(worst, ratio);
+  }
+  EXPECT_LE(worst, 1.001f);
+  EXPECT_EQ(surface_of(s.mesh()).intersecting_pairs, 0u);
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
+}
+
 TEST(Sculptor, BadInputIsRejectedAndChangesNothing) {
   Sculptor s{AdaptiveMesh(make_icosphere(3))};
   const auto base = s.mesh().fingerprint();

@@ -428,7 +428,7 @@ TEST(SculptOp, GrabCapturesOnFirstDabThenMovesByDeltaTimesWeight) {
     }
     const float dist = (before[static_cast<std::size_t>(grab.vertices[i].idx())] - c0).norm();
     EXPECT_LT(dist, kRadius);
-    EXPECT_EQ(grab.weights[i], brush_falloff(dist / kRadius) * 0.8f);
+    EXPECT_EQ(grab.weights[i], brush_falloff(dist / kRadius) * std::min(1.0f, 2.0f * 0.8f));
   }
 
   // second dab, one dab spacing on: the captured region follows by delta * weight
