@@ -289,6 +289,11 @@ class FaceTable {
 // filled in bottom-up afterwards.
 class BoxTree {
  public:
+  struct Item {
+    float c[3];  // box centre
+    int face;
+  };
+
   explicit BoxTree(const FaceTable& table, const std::vector<char>& in_set) {
     std::vector<Item> items;
     items.reserve(static_cast<std::size_t>(std::count(in_set.begin(), in_set.end(), 1)));
@@ -309,6 +314,34 @@ class BoxTree {
     for (std::size_t i = 0; i < items.size(); ++i) {
       faces_[i] = items[i].face;
       boxes_[i] = table.box(static_cast<std::size_t>(items[i].face));
+    }
+    fit(0);
+  }
+
+  BoxTree() = default;
+
+  // Rebuilds the tree over `faces` with their boxes (`boxes[i]` of `faces[i]`; face indices
+  // distinct), reusing the storage; `items` is scratch.
+  void build(const std::vector<int>& faces, const std::vector<Box>& boxes, std::vector<Item>& items) {
+    nodes_.clear();
+    faces_.clear();
+    boxes_.clear();
+    items.clear();
+    for (std::size_t i = 0; i < faces.size(); ++i) {
+      Item it;
+      for (int k = 0; k < 3; ++k) it.c[k] = 0.5f * (boxes[i].lo[k] + boxes[i].hi[k]);
+      it.face = static_cast<int>(i);  // note: the position; ties fall to it, i.e. input order
+      items.push_back(it);
+    }
+    if (items.empty()) return;
+    nodes_.emplace_back();
+    split(0, items, 0, items.size());
+    faces_.resize(items.size());
+    boxes_.resize(items.size());
+    for (std::size_t i = 0; i < items.size(); ++i) {
+      const auto at = static_cast<std::size_t>(items[i].face);
+      faces_[i] = faces[at];
+      boxes_[i] = boxes[at];
     }
     fit(0);
   }
@@ -336,11 +369,6 @@ class BoxTree {
 
  private:
   static constexpr std::size_t kLeaf = 8;
-
-  struct Item {
-    float c[3];  // box centre
-    int face;
-  };
   struct Node {
     Box box;
     int first = 0;  // leaf: first face; inner: left child (the right one follows it)
@@ -470,6 +498,84 @@ bool faces_intersect(const TriMesh& mesh, FaceHandle f, FaceHandle g, double min
   if (shared >= 2) return false;
   const Tri a = make_tri(pf), b = make_tri(pg);
   return shared == 1 ? tris_overlap_beyond_vertex(a, sf, b, sg) : tris_intersect(a, b);
+}
+
+void intersecting_pairs_between(const TriMesh& mesh, const std::vector<FaceHandle>& a,
+                                const std::vector<FaceHandle>& b,
+                                std::vector<std::pair<FaceHandle, FaceHandle>>& out,
+                                double min_area) {
+  // note: thread-local scratch, so that once warm the per-dab path does not allocate; the
+  // tree holds positions in these arrays, whose triangles are built once
+  struct Scratch {
+    BoxTree tree;
+    std::vector<int> slots;
+    std::vector<Box> boxes;
+    std::vector<BoxTree::Item> items;
+    std::vector<FaceHandle> faces;
+    std::vector<std::array<int, 3>> verts;
+    std::vector<Tri> tris;
+    std::vector<char> in_a;
+  };
+  thread_local Scratch sc;
+  sc.slots.clear();
+  sc.boxes.clear();
+  sc.faces.clear();
+  sc.verts.clear();
+  sc.tris.clear();
+  sc.in_a.clear();
+  const int nf = static_cast<int>(mesh.n_faces());
+  const bool a_sorted = std::is_sorted(a.begin(), a.end());
+  // the face's corners and vertex indices, when it is live and usable (finite, min_area)
+  const auto load = [&](FaceHandle f, Vec3 p[3], std::array<int, 3>& vi) {
+    if (f.idx() < 0 || f.idx() >= nf || mesh.status(f).deleted()) return false;
+    const FaceVertices fv = face_vertices(mesh, f);
+    for (int k = 0; k < 3; ++k) {
+      vi[k] = fv.v[k].idx();
+      p[k] = mesh.point(fv.v[k]);
+      if (!std::isfinite(p[k][0]) || !std::isfinite(p[k][1]) || !std::isfinite(p[k][2])) return false;
+    }
+    const Vec3d o = to_double(p[0]);
+    return 0.5 * OpenMesh::cross(to_double(p[1]) - o, to_double(p[2]) - o).norm() >= min_area;
+  };
+  for (const FaceHandle g : b) {
+    Vec3 p[3];
+    std::array<int, 3> vi;
+    if (!load(g, p, vi)) continue;
+    sc.slots.push_back(static_cast<int>(sc.faces.size()));
+    sc.boxes.push_back(box_of(p));
+    sc.faces.push_back(g);
+    sc.verts.push_back(vi);
+    sc.tris.push_back(make_tri(p));
+    sc.in_a.push_back(a_sorted && std::binary_search(a.begin(), a.end(), g) ? 1 : 0);
+  }
+  sc.tree.build(sc.slots, sc.boxes, sc.items);
+  FaceHandle previous;
+  for (const FaceHandle f : a) {
+    if (a_sorted && f == previous) continue;
+    previous = f;
+    Vec3 p[3];
+    std::array<int, 3> vf;
+    if (!load(f, p, vf)) continue;
+    const Tri tf = make_tri(p);
+    sc.tree.query(box_of(p), [&](std::size_t slot) {
+      const FaceHandle g = sc.faces[slot];
+      // note: a pair with both faces in `a` is tested from its lower face only
+      if (g == f || (sc.in_a[slot] && g < f)) return;
+      const std::array<int, 3>& vg = sc.verts[slot];
+      int shared = 0, cf = -1, cg = -1;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          if (vf[i] == vg[j]) {
+            ++shared;
+            cf = i;
+            cg = j;
+          }
+      if (shared >= 2) return;
+      const Tri& tg = sc.tris[slot];
+      if (shared == 1 ? tris_overlap_beyond_vertex(tf, cf, tg, cg) : tris_intersect(tf, tg))
+        out.emplace_back(f, g);
+    });
+  }
 }
 
 std::size_t count_intersecting_pairs(const TriMesh& mesh, const std::vector<FaceHandle>* faces,

@@ -103,12 +103,33 @@ std::size_t count_intersecting_pairs(
     const TriMesh& mesh, const std::vector<FaceHandle>* faces, double min_area = 1e-12,
     std::vector<std::pair<FaceHandle, FaceHandle>>* pairs = nullptr, std::size_t max_listed = 0);
 
+// Appends to `out` every pair (f, g), f a live face of `a` and g a live face of `b`, f != g,
+// that intersects by the rules of count_intersecting_pairs (faces_intersect), in the order of
+// `a` and then of a box tree over `b` (deterministic for the same inputs). When `a` is
+// ascending, a pair with both faces in both sets is listed once, from its lower face
+// (otherwise from each side). For a local check: `b` must hold every face
+// that can meet one of `a` (AdaptiveMesh::faces_in_sphere around them). Does not allocate
+// once warm (thread-local scratch).
+// Precondition: sound links (see the top of this file).
+// Cost: O(|b| log |b|) for the tree plus a query per face of `a`.
+void intersecting_pairs_between(const TriMesh& mesh, const std::vector<FaceHandle>& a,
+                                const std::vector<FaceHandle>& b,
+                                std::vector<std::pair<FaceHandle, FaceHandle>>& out,
+                                double min_area = 1e-12);
+
 // The pair test of count_intersecting_pairs for two faces of `mesh`: false when either is
 // deleted, invalid or below `min_area`, when f == g, when their boxes (padded by the
 // tolerance) are disjoint or when they share two or more vertices; otherwise the
 // vertex-sharing rules above. The reference
 // for an O(F^2) brute-force count. Cost: a few dozen double determinants.
 bool faces_intersect(const TriMesh& mesh, FaceHandle f, FaceHandle g, double min_area = 1e-12);
+
+// The pair test of faces_intersect with every corner v of f and g at position(v) instead of
+// its position in the mesh (to ask whether two faces met before a batch of moves), without
+// the box rejection. Both faces must be live.
+template <class Position>
+bool faces_intersect_at(const TriMesh& mesh, FaceHandle f, FaceHandle g, Position&& position,
+                        double min_area = 1e-12);
 
 // Geometric tests on triangles given by their corners (closed triangles, double precision,
 // the tolerance of count_intersecting_pairs). Both triangles must be non-degenerate.
@@ -117,5 +138,36 @@ bool faces_intersect(const TriMesh& mesh, FaceHandle f, FaceHandle g, double min
 //   vertex); true when the triangles have a common point other than it.
 bool triangles_intersect(const Vec3 a[3], const Vec3 b[3]);
 bool triangles_overlap_beyond_shared_vertex(const Vec3 a[3], int ia, const Vec3 b[3], int ib);
+
+template <class Position>
+bool faces_intersect_at(const TriMesh& mesh, FaceHandle f, FaceHandle g, Position&& position,
+                        double min_area) {
+  if (f == g) return false;
+  const FaceVertices vf = face_vertices(mesh, f), vg = face_vertices(mesh, g);
+  Vec3 pf[3], pg[3];
+  int shared = 0, sf = -1, sg = -1;
+  for (int i = 0; i < 3; ++i) {
+    pf[i] = position(vf.v[i]);
+    pg[i] = position(vg.v[i]);
+    for (int j = 0; j < 3; ++j)
+      if (vf.v[i] == vg.v[j]) {
+        ++shared;
+        sf = i;
+        sg = j;
+      }
+  }
+  if (shared >= 2) return false;
+  const auto usable = [min_area](const Vec3 p[3]) {
+    for (int k = 0; k < 3; ++k)
+      if (!std::isfinite(p[k][0]) || !std::isfinite(p[k][1]) || !std::isfinite(p[k][2]))
+        return false;
+    const OpenMesh::Vec3d a(p[0][0], p[0][1], p[0][2]), b(p[1][0], p[1][1], p[1][2]),
+        c(p[2][0], p[2][1], p[2][2]);
+    return 0.5 * OpenMesh::cross(b - a, c - a).norm() >= min_area;
+  };
+  if (!usable(pf) || !usable(pg)) return false;
+  return shared == 1 ? triangles_overlap_beyond_shared_vertex(pf, sf, pg, sg)
+                     : triangles_intersect(pf, pg);
+}
 
 }  // namespace sculpt::engine

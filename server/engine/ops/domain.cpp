@@ -2,6 +2,9 @@
 
 #include <algorithm>
 
+#include "engine/mesh/geometry.h"
+#include "engine/mesh/surface_quality.h"
+
 namespace sculpt::engine {
 
 void select_sculpt_domain(AdaptiveMesh& mesh, const Vec3& center, float radius, FaceSet& out) {
@@ -89,6 +92,24 @@ void interior_vertices(AdaptiveMesh& mesh, const FaceSet& domain, std::vector<Ve
       if (inside) out.push_back(v);
     }
   }
+}
+
+void crossing_pairs(const AdaptiveMesh& mesh, const std::vector<FaceHandle>& faces,
+                    std::vector<FaceHandle>& near,
+                    std::vector<std::pair<FaceHandle, FaceHandle>>& pairs) {
+  const TriMesh& m = mesh.mesh();
+  pairs.clear();
+  near.clear();
+  Aabb box;
+  for (const FaceHandle f : faces)
+    for (const VertexHandle v : face_vertices(m, f)) box.expand(m.point(v));
+  if (box.empty()) return;
+  // note: a face meeting one of them has a point in their box, so in the ball around it
+  const float reach = box.extent().norm() * 0.5f;
+  mesh.faces_in_sphere(box.center(), reach * 1.0001f + 1e-6f, near);
+  intersecting_pairs_between(m, faces, near, pairs);
+  for (auto& [f, g] : pairs)
+    if (g < f) std::swap(f, g);
 }
 
 }  // namespace sculpt::engine

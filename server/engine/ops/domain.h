@@ -2,6 +2,7 @@
 // Domain selection, paper section 3.1 steps 1-3.
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "engine/mesh/adaptive_mesh.h"
@@ -45,5 +46,16 @@ int select_subdivision_domain(AdaptiveMesh& mesh, const FaceSet& sculpt,
 // mesh boundary: the vertices an operator may move without changing a face outside it.
 // In first-seen order over domain.faces (deterministic for a given domain).
 void interior_vertices(AdaptiveMesh& mesh, const FaceSet& domain, std::vector<VertexHandle>& out);
+
+// The pairs of faces that intersect (faces_intersect, surface_quality.h), one of them in
+// `faces` (ascending, distinct handles), each with the lower handle first, into `pairs`
+// (cleared; a pair may be listed twice). The other face is any face of the mesh: the
+// candidates are the faces in the ball around the box of `faces` (the fold guards compare
+// a face with its neighbours only; a pleat two rings wide passes them and crosses the
+// surface). `near` is scratch. Cost: the faces in that ball, a box tree over them and a
+// query per face of `faces`.
+void crossing_pairs(const AdaptiveMesh& mesh, const std::vector<FaceHandle>& faces,
+                    std::vector<FaceHandle>& near,
+                    std::vector<std::pair<FaceHandle, FaceHandle>>& pairs);
 
 }  // namespace sculpt::engine

@@ -1,14 +1,18 @@
 #include "engine/ops/relax.h"
 
+#include <algorithm>
+#include <utility>
 #include <vector>
 
 #include "engine/mesh/geometry.h"
+#include "engine/mesh/surface_quality.h"
 
 namespace sculpt::engine {
 
 namespace {
 
 constexpr float kSettled2 = 1e-6f;  // (1e-3)^2
+constexpr float kPleatCosine = 0.5f;  // cos(60 degrees)
 
 // Every face around `v`, with `v` at `p`, has an incircle radius within `threshold` or no
 // larger than it had.
@@ -24,6 +28,66 @@ bool keeps_detail(const TriMesh& m, VertexHandle v, const Vec3& p, float thresho
   return true;
 }
 
+// Puts back where they were before relaxation (`start`: handle index and position, ascending)
+// the relaxed vertices of every pair of faces that intersect now and did not before, and
+// then any relaxed vertex whose faces fold next to one put back, until no such pair is
+// left. The fold guard compares a face with its neighbours only: on a surface the brush
+// has pleated, sliding vertices along it can push a face through one two rings away.
+// Each round puts back at least one vertex, and all back is the surface before.
+void untangle(AdaptiveMesh& mesh, const std::vector<std::pair<int, Vec3>>& start) {
+  const TriMesh& m = mesh.mesh();
+  static thread_local std::vector<FaceHandle> faces, near;
+  static thread_local std::vector<std::pair<FaceHandle, FaceHandle>> pairs, crossed_before;
+  crossed_before.clear();
+  const auto start_of = [&](VertexHandle v) -> const Vec3* {
+    const auto it = std::lower_bound(start.begin(), start.end(), v.idx(),
+                                     [](const std::pair<int, Vec3>& a, int b) { return a.first < b; });
+    return it != start.end() && it->first == v.idx() ? &it->second : nullptr;
+  };
+  const auto before = [&](VertexHandle v) {
+    const Vec3* p = start_of(v);
+    return p != nullptr ? *p : m.point(v);
+  };
+  for (;;) {
+    faces.clear();
+    for (const auto& [i, p] : start) {
+      const VertexHandle v(i);
+      if (m.point(v) == p) continue;
+      for (const FaceHandle f : faces_around(m, v)) faces.push_back(f);
+    }
+    if (faces.empty()) return;
+    std::sort(faces.begin(), faces.end());
+    faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
+    crossing_pairs(mesh, faces, near, pairs);
+    std::size_t put_back = 0;
+    for (const auto& key : pairs) {
+      if (std::find(crossed_before.begin(), crossed_before.end(), key) != crossed_before.end())
+        continue;
+      if (faces_intersect_at(m, key.first, key.second, before)) {
+        crossed_before.push_back(key);
+        continue;
+      }
+      for (const FaceHandle f : {key.first, key.second})
+        for (const VertexHandle v : face_vertices(m, f)) {
+          const Vec3* p = start_of(v);
+          if (p == nullptr || m.point(v) == *p) continue;
+          mesh.move_vertex(v, *p);
+          ++put_back;
+        }
+    }
+    if (put_back == 0) return;
+    for (bool again = true; again;) {
+      again = false;
+      for (const auto& [i, p] : start) {
+        const VertexHandle v(i);
+        if (m.point(v) == p || mesh.move_keeps_surface(v, m.point(v))) continue;
+        mesh.move_vertex(v, p);
+        again = true;
+      }
+    }
+  }
+}
+
 }  // namespace
 
 RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
@@ -33,7 +97,13 @@ RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
   RelaxStats stats;
   static thread_local std::vector<VertexHandle> vertices;
   static thread_local std::vector<Vec3> targets;
+  static thread_local std::vector<std::pair<int, Vec3>> start;
   interior_vertices(mesh, domain, vertices);
+  bool pleated = false;  // some edge around a relaxed vertex bends more than 60 degrees
+  start.clear();
+  for (const VertexHandle v : vertices) start.emplace_back(v.idx(), m.point(v));
+  std::sort(start.begin(), start.end(),
+            [](const std::pair<int, Vec3>& a, const std::pair<int, Vec3>& b) { return a.first < b.first; });
   for (int it = 0; it < options.iterations; ++it) {
     // note: targets from the old positions (Jacobi), applied in domain order, each move
     // guarded (against folds and the detail size) given the moves before it
@@ -58,10 +128,12 @@ RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
         const float face_len = face.norm();
         const Vec3 unit = face_len > 0.0f ? face / face_len : Vec3(0.0f);
         if (n > 1 && OpenMesh::dot(unit, previous_face) < kCreaseCosine) crease = true;
+        if (n > 1 && OpenMesh::dot(unit, previous_face) < kPleatCosine) pleated = true;
         if (n == 1) first_face = unit;
         previous_face = unit;
       }
       if (n > 1 && OpenMesh::dot(first_face, previous_face) < kCreaseCosine) crease = true;
+      if (n > 1 && OpenMesh::dot(first_face, previous_face) < kPleatCosine) pleated = true;
       if (n == 0 || crease) {
         targets[i] = p;
         continue;
@@ -93,6 +165,9 @@ RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
       }
     }
   }
+  // note: only a surface that bends sharply somewhere in the domain can be pleated; a smooth
+  // one skips the crossing check (most of relaxation's cost otherwise)
+  if (pleated) untangle(mesh, start);
   return stats;
 }
 

@@ -8,6 +8,8 @@
 #include <cmath>
 #include <vector>
 
+#include "engine/mesh/geometry.h"
+#include "engine/mesh/surface_quality.h"
 #include "engine/ops/domain.h"
 
 namespace sculpt::engine {
@@ -35,6 +37,8 @@ struct Scratch {
   std::vector<Affected> affected;
   std::vector<Move> moves;
   std::vector<VertexHandle> failing;
+  std::vector<FaceHandle> moved_faces, near_faces;
+  std::vector<std::pair<FaceHandle, FaceHandle>> pairs, crossed_before;
 };
 
 Scratch& thread_scratch() {
@@ -65,12 +69,22 @@ class SculptPass {
         sign_(input.invert ? -1.0f : 1.0f),
         affected_(scratch.affected),
         moves_(scratch.moves),
-        failing_(scratch.failing) {
+        failing_(scratch.failing),
+        moved_faces_(scratch.moved_faces),
+        near_faces_(scratch.near_faces),
+        pairs_(scratch.pairs),
+        crossed_before_(scratch.crossed_before) {
     affected_.clear();
     moves_.clear();
+    crossed_before_.clear();
   }
 
   SculptStats run(BrushTool tool, GrabRegion& grab) {
+    // note: only moves that converge along the surface pile it up into pleats a fold check
+    // between neighbours cannot see; the others skip the crossing check (it is most of
+    // their cost otherwise)
+    pleats_ = tool == BrushTool::kPinch || tool == BrushTool::kCrease ||
+              tool == BrushTool::kGrab || tool == BrushTool::kSnakeHook;
     switch (tool) {
       case BrushTool::kGrab:
         return grab_brush(grab);
@@ -290,6 +304,11 @@ class SculptPass {
       for (const Move& mv : moves_)
         if (mv.checked && mv.scale > 0.0f && !mesh_.move_keeps_surface(mv.v, m().point(mv.v)))
           failing_.push_back(mv.v);
+      // note: the fold check compares a face with its neighbours only; a pleat two or three
+      // rings wide (Pinch and Crease pile the surface up under the brush) passes it and
+      // still crosses the surface, so once no face folds the moved faces are checked
+      // against every face near them
+      if (failing_.empty() && pleats_) collect_crossings(find);
       if (failing_.empty()) break;
       auto pull = [&](VertexHandle v) {
         if (!mesh_.vertex_marked(v, moved)) return;
@@ -310,14 +329,50 @@ class SculptPass {
     return stats;
   }
 
+  // Appends to failing_ the corners of every pair of faces that intersect, one of them
+  // around a vertex still (partly) moved, that did not intersect before the dab (a pair
+  // that did is remembered and let be, as a face that folded before the dab is: holding
+  // its vertices would leave a pit and not untangle it).
+  template <class Find>
+  void collect_crossings(Find& find) {
+    moved_faces_.clear();
+    for (const Move& mv : moves_) {
+      if (mv.scale == 0.0f) continue;
+      for (const FaceHandle f : faces_around(m(), mv.v)) moved_faces_.push_back(f);
+    }
+    if (moved_faces_.empty()) return;
+    std::sort(moved_faces_.begin(), moved_faces_.end());
+    moved_faces_.erase(std::unique(moved_faces_.begin(), moved_faces_.end()), moved_faces_.end());
+    crossing_pairs(mesh_, moved_faces_, near_faces_, pairs_);
+    const auto before = [&](VertexHandle v) {
+      const Move* mv = find(v);
+      return mv != nullptr ? mv->from : m().point(v);
+    };
+    for (const auto& key : pairs_) {
+      if (std::find(crossed_before_.begin(), crossed_before_.end(), key) != crossed_before_.end())
+        continue;
+      if (faces_intersect_at(m(), key.first, key.second, before)) {
+        crossed_before_.push_back(key);
+        continue;
+      }
+      for (const FaceHandle h : {key.first, key.second})
+        for (const VertexHandle v : face_vertices(m(), h)) failing_.push_back(v);
+    }
+  }
+
   AdaptiveMesh& mesh_;
   const FaceSet& domain_;
   const SculptInput& input_;
   const float radius_;
   const float sign_;
+  bool pleats_ = false;  // the tool's moves may pleat the surface (run())
   std::vector<Affected>& affected_;
   std::vector<Move>& moves_;
   std::vector<VertexHandle>& failing_;
+  std::vector<FaceHandle>& moved_faces_;
+  std::vector<FaceHandle>& near_faces_;
+  std::vector<std::pair<FaceHandle, FaceHandle>>& pairs_;
+  std::vector<std::pair<FaceHandle, FaceHandle>>& crossed_before_;
   Vec3 area_normal_{0.0f};
   Vec3 area_center_{0.0f};
 };

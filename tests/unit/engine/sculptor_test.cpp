@@ -521,6 +521,7 @@ TEST_P(RandomStrokes, InvariantsHoldAfterEveryDab) {
     }
     ASSERT_TRUE(s.end_stroke().is_ok());
     ASSERT_TRUE(mesh_is_valid(s.mesh(), shape.euler, shape.closed)) << "after stroke";
+    ASSERT_EQ(surface_of(s.mesh()).intersecting_pairs, 0u) << "tool " << int(b.tool);
     if (unit(rng) < 0.1f) {
       ASSERT_TRUE(s.undo().is_ok());
       ASSERT_TRUE(mesh_is_valid(s.mesh(), shape.euler, shape.closed)) << "after undo";
