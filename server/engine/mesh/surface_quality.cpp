@@ -471,33 +471,9 @@ bool faces_intersect(const TriMesh& mesh, FaceHandle f, FaceHandle g, double min
   if (f == g || f.idx() < 0 || g.idx() < 0 || f.idx() >= nf || g.idx() >= nf) return false;
   if (mesh.status(f).deleted() || mesh.status(g).deleted()) return false;
   // note: a table of two faces would cost a pass over the mesh; build the pair by hand
-  Vec3 pf[3], pg[3];
   const FacePoints qf = face_points(mesh, f), qg = face_points(mesh, g);
-  for (int k = 0; k < 3; ++k) {
-    pf[k] = qf.p[k];
-    pg[k] = qg.p[k];
-  }
-  const auto usable = [&](const Vec3 p[3]) {
-    for (int k = 0; k < 3; ++k)
-      if (!std::isfinite(p[k][0]) || !std::isfinite(p[k][1]) || !std::isfinite(p[k][2]))
-        return false;
-    const Vec3d a = to_double(p[0]);
-    return 0.5 * OpenMesh::cross(to_double(p[1]) - a, to_double(p[2]) - a).norm() >= min_area;
-  };
-  if (!usable(pf) || !usable(pg)) return false;
-  if (!overlaps(box_of(pf), box_of(pg))) return false;
-  const FaceVertices vf = face_vertices(mesh, f), vg = face_vertices(mesh, g);
-  int shared = 0, sf = -1, sg = -1;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      if (vf.v[i] == vg.v[j]) {
-        ++shared;
-        sf = i;
-        sg = j;
-      }
-  if (shared >= 2) return false;
-  const Tri a = make_tri(pf), b = make_tri(pg);
-  return shared == 1 ? tris_overlap_beyond_vertex(a, sf, b, sg) : tris_intersect(a, b);
+  if (!overlaps(box_of(qf.p), box_of(qg.p))) return false;
+  return faces_intersect_at(mesh, f, g, [&](VertexHandle v) { return mesh.point(v); }, min_area);
 }
 
 void intersecting_pairs_between(const TriMesh& mesh, const std::vector<FaceHandle>& a,
