@@ -32,6 +32,7 @@ target_link_libraries(sculpt_codec PRIVATE draco::draco)
 add_library(sculpt_replay STATIC
   replay/stroke_file.cpp
   replay/base_mesh.cpp
+  replay/draw_profile.cpp
   replay/replay.cpp)
 target_include_directories(sculpt_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_replay PUBLIC sculpt_engine sculpt_proto)

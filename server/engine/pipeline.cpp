@@ -103,8 +103,19 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
     result.sculpt_faces += sculpt_domain_.faces.size();
     result.times.domain_ms += ms_since(t);
 
-    // 4 sculpt
     const bool grab = brush.tool == BrushTool::kGrab;
+    if (brush.topology && !grab && brush.tool != BrushTool::kSnakeHook &&
+        coarse_core(mesh, c, radius, result.detail_size_world)) {
+      // refine before moving where the surface under the brush's core is far coarser than
+      // the detail (a stroke's first dab on a coarse base): moved first, the few coarse
+      // vertices would carry the dab and the points refinement adds would stay flat
+      select_subdivision_domain(mesh, sculpt_domain_, options_.domain, domain_);
+      result.domain_faces += domain_.faces.size();
+      refine(mesh, domain_, BrushSphere{c, radius}, result.detail_size_world, result);
+      select_sculpt_domain(mesh, select_at, radius, sculpt_domain_);
+    }
+
+    // 4 sculpt
     const SculptStats s =
         grab ? drag_grab(mesh, input, brush.topology, result.detail_size_world, stroke.grab[copy], result)
              : sculpt(mesh, sculpt_domain_, brush.tool, input, stroke.grab[copy]);
@@ -164,6 +175,21 @@ void Pipeline::absorb_closure(AdaptiveMesh& mesh, FaceSet& domain) {
     }
   }
   changed_.clear();
+}
+
+// Whether a face meeting the inner half of the ball has an incircle radius over
+// kCoarseCore times the detail's threshold.
+bool Pipeline::coarse_core(const AdaptiveMesh& mesh, const Vec3& center, float radius,
+                           float detail) {
+  constexpr float kCoarseCore = 2.0f;
+  const float limit = kCoarseCore * incircle_threshold(detail);
+  core_faces_.clear();
+  mesh.faces_in_sphere(center, 0.5f * radius, core_faces_);
+  for (const FaceHandle f : core_faces_) {
+    const FacePoints p = face_points(mesh.mesh(), f);
+    if (incircle_radius(p.p[0], p.p[1], p.p[2]) > limit) return true;
+  }
+  return false;
 }
 
 // Steps 5-6 and the extensions, over one domain.

@@ -84,6 +84,7 @@ class Pipeline {
   void refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere, float detail,
               DabResult& result);
   void absorb_closure(AdaptiveMesh& mesh, FaceSet& domain);
+  bool coarse_core(const AdaptiveMesh& mesh, const Vec3& center, float radius, float detail);
   // Grab's sculpt step (sub-stepped, recaptured) and, with `topology`, its refinement.
   SculptStats drag_grab(AdaptiveMesh& mesh, const SculptInput& input, bool topology, float detail,
                         GrabRegion& region, DabResult& result);
@@ -94,6 +95,7 @@ class Pipeline {
   // scratch reused across dabs so the per-dab path does not allocate
   FaceSet sculpt_domain_, domain_;
   std::vector<FaceHandle> changed_;  // faces the last subdivide call split or created
+  std::vector<FaceHandle> core_faces_;
 };
 
 }  // namespace sculpt::engine

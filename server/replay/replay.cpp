@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <string_view>
@@ -16,8 +17,10 @@
 #include "engine/mesh/invariants.h"
 #include "engine/mesh/mesh_io.h"
 #include "engine/mesh/surface_quality.h"
+#include "engine/ops/sculpt.h"
 #include "engine/sculptor.h"
 #include "replay/base_mesh.h"
+#include "replay/draw_profile.h"
 #include "replay/stroke_file.h"
 
 namespace sculpt::replay {
@@ -137,6 +140,8 @@ struct StrokeRecord {
   int line = 0;           // of its begin
   bool undoable = false;  // has an entry in the engine's history
   std::vector<AppliedSphere> spheres;
+  engine::BrushSettings brush;
+  std::vector<DrawDab> draw_dabs;  // one per applied sphere of a Draw stroke
 };
 
 struct DabTotals {
@@ -306,6 +311,10 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
   }
 
   const engine::InvariantReport before = engine::check_invariants(base);
+  // the groove's cross-section is measured against a plane or sphere base kept as it was
+  const std::optional<ProfileBase> profile_base =
+      options.stats ? detect_profile_base(base) : std::nullopt;
+  const engine::TriMesh unsculpted = profile_base ? base : engine::TriMesh();
   engine::Sculptor sculptor{engine::AdaptiveMesh(std::move(base))};
   const std::size_t faces_before = sculptor.mesh().n_live_faces();
   const std::size_t vertices_before = sculptor.mesh().n_live_vertices();
@@ -371,6 +380,7 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
         if (auto s = sculptor.begin_stroke(brush); !s) return fail(ev.line, s);
         current = StrokeRecord{};
         current.line = ev.line;
+        current.brush = brush;
         break;
       }
       case v1::StrokeEvent::kDab: {
@@ -386,6 +396,11 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
         ++dabs_applied;
         for (const engine::BrushSphere& sphere : result.spheres) {
           current.spheres.push_back({sphere, result.detail_size_world});
+          if (current.brush.tool == engine::BrushTool::kDraw)
+            current.draw_dabs.push_back(
+                {sphere.center, sphere.radius_world,
+                 (current.brush.invert ? -1.0f : 1.0f) * engine::kDrawDepth *
+                     sphere.radius_world * current.brush.strength * dab.pressure});
         }
         totals.faces_split += result.subdivide.faces_split;
         totals.edges_split += result.subdivide.edges_split;
@@ -502,6 +517,26 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
     j.value("vertices_above_valence_9", r.vertices_above_valence_9);
     j.value("chunks", r.chunks);
     if (sound) write_surface(j, r.surface);
+    // Draw only, on a plane or a sphere: the groove against the profile its falloff predicts
+    const bool draw_only = !done.empty() && std::all_of(done.begin(), done.end(), [](const auto& s) {
+      return s.brush.tool == engine::BrushTool::kDraw;
+    });
+    if (sound && profile_base && draw_only) {
+      std::vector<DrawDab> dabs;
+      for (const StrokeRecord& stroke : done)
+        dabs.insert(dabs.end(), stroke.draw_dabs.begin(), stroke.draw_dabs.end());
+      const ProfileError e = measure_draw_profile(unsculpted, *profile_base, am.mesh(),
+                                                  r.face_list, dabs);
+      j.begin_object("draw_profile");
+      j.value("base", profile_base->kind == ProfileBase::Kind::kPlane ? "plane" : "sphere");
+      j.value("vertices", e.vertices);
+      j.value("peak_height", e.peak_height);
+      j.value("max_error", e.max_error);
+      j.value("rms_error", e.rms_error);
+      j.value("max_error_pct_of_peak", e.peak_height > 0.0 ? 100.0 * e.max_error / e.peak_height : 0.0);
+      j.value("rms_error_pct_of_peak", e.peak_height > 0.0 ? 100.0 * e.rms_error / e.peak_height : 0.0);
+      j.end_object();
+    }
     j.end_object();
 
     const WholeStats w = measure_whole(result_mesh, sound);

@@ -81,10 +81,12 @@ class SculptPass {
 
   SculptStats run(BrushTool tool, GrabRegion& grab) {
     // note: only moves that converge along the surface pile it up into pleats a fold check
-    // between neighbours cannot see; the others skip the crossing check (it is most of
-    // their cost otherwise)
+    // between neighbours cannot see, and inverted Flatten, which multiplies the surface's
+    // height off the brush plane until a corner of it folds over; the others skip the
+    // crossing check (it is most of their cost otherwise)
     pleats_ = tool == BrushTool::kPinch || tool == BrushTool::kCrease ||
-              tool == BrushTool::kGrab || tool == BrushTool::kSnakeHook;
+              tool == BrushTool::kGrab || tool == BrushTool::kSnakeHook ||
+              (tool == BrushTool::kFlatten && sign_ < 0.0f);
     switch (tool) {
       case BrushTool::kGrab:
         return grab_brush(grab);
