@@ -132,7 +132,10 @@ PlannedStroke StrokeGenerator::next() {
       radius * rng_.uniform(options_.detail_per_radius.min, options_.detail_per_radius.max);
   s.brush = client::make_brush(tool, static_cast<float>(radius), static_cast<float>(detail),
                                static_cast<float>(strength));
-  if (tool != v1::BRUSH_TOOL_SMOOTH && rng_.uniform() < 0.2) s.brush.set_invert(true);
+  // note: Grab and Snake Hook refuse invert
+  if (tool != v1::BRUSH_TOOL_SMOOTH && tool != v1::BRUSH_TOOL_GRAB &&
+      tool != v1::BRUSH_TOOL_SNAKE_HOOK && rng_.uniform() < 0.2)
+    s.brush.set_invert(true);
 
   // the path: a slowly turning walk on the unit sphere
   const auto n =

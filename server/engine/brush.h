@@ -31,7 +31,7 @@ struct BrushSettings {
   BrushTool tool = BrushTool::kDraw;
   float radius_world = 0.1f;    // brush sphere radius, world units, > 0
   float strength = 0.5f;        // 0..1
-  bool invert = false;          // push instead of pull (meaning per tool)
+  bool invert = false;          // push instead of pull (meaning per tool; Grab and Snake Hook refuse it)
   DetailMode detail_mode = DetailMode::kConstant;
   float detail_size = 0.01f;    // target edge length; unit per detail_mode, > 0
   bool mirror[3] = {false, false, false};  // X/Y/Z mirror symmetry about the origin planes

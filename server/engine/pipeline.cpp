@@ -112,6 +112,7 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
       select_subdivision_domain(mesh, sculpt_domain_, options_.domain, domain_);
       result.domain_faces += domain_.faces.size();
       refine(mesh, domain_, BrushSphere{c, radius}, result.detail_size_world, result);
+      mesh.refresh_normals();  // the sculpt step reads the new vertices' normals
       select_sculpt_domain(mesh, select_at, radius, sculpt_domain_);
     }
 

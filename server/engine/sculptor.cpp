@@ -42,6 +42,8 @@ std::size_t Sculptor::history_bytes() const { return history_->bytes(); }
 Status Sculptor::validate(const BrushSettings& b) const {
   if (static_cast<int>(b.tool) >= kBrushToolCount)
     return invalid_argument("unknown brush tool");
+  if (b.invert && (b.tool == BrushTool::kGrab || b.tool == BrushTool::kSnakeHook))
+    return invalid_argument("invert is not defined for Grab and Snake Hook (they follow the cursor)");
   if (static_cast<int>(b.detail_mode) > static_cast<int>(DetailMode::kBrushRelative))
     return invalid_argument("unknown detail mode");
   if (!std::isfinite(b.radius_world) || b.radius_world <= 0.0f)

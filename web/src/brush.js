@@ -84,12 +84,18 @@ export class BrushPanel {
     return Number(this.el.tool.value);
   }
 
+  // Grab and Snake Hook follow the cursor: the server refuses invert for them
+  get drags() {
+    const t = this.tool;
+    return t === pb.BrushTool.BRUSH_TOOL_GRAB || t === pb.BrushTool.BRUSH_TOOL_SNAKE_HOOK;
+  }
+
   settings() {
     return {
       tool: this.tool,
       radius: this.radius,
       strength: Number(this.el.strength.value) / 100,
-      invert: this.el.invert.checked,
+      invert: this.el.invert.checked && !this.drags,
       detailMode: Number(this.el.detailMode.value),
       detailSize: this.detailSize,
       mirrorX: this.el.mirrorX.checked,
@@ -105,6 +111,7 @@ export class BrushPanel {
     this.el.strengthValue.textContent = (Number(this.el.strength.value) / 100).toFixed(2);
     const mode = Number(this.el.detailMode.value);
     this.el.detailValue.textContent = fmt(this.detailSize) + (mode === D.DETAIL_MODE_RELATIVE ? ' px' : mode === D.DETAIL_MODE_BRUSH_RELATIVE ? ' × r' : '');
+    this.el.invert.disabled = this.drags;
     if (this.onChange) this.onChange();
   }
 }

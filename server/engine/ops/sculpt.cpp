@@ -81,12 +81,13 @@ class SculptPass {
 
   SculptStats run(BrushTool tool, GrabRegion& grab) {
     // note: only moves that converge along the surface pile it up into pleats a fold check
-    // between neighbours cannot see, and inverted Flatten, which multiplies the surface's
-    // height off the brush plane until a corner of it folds over; the others skip the
-    // crossing check (it is most of their cost otherwise)
+    // between neighbours cannot see; Inflate swells a part of the surface into another (a
+    // torus's tube into itself, a blob's sides back onto its plane) and inverted Flatten
+    // multiplies the surface's height off the brush plane until a corner folds over. The
+    // others skip the crossing check (it is most of their cost otherwise).
     pleats_ = tool == BrushTool::kPinch || tool == BrushTool::kCrease ||
               tool == BrushTool::kGrab || tool == BrushTool::kSnakeHook ||
-              (tool == BrushTool::kFlatten && sign_ < 0.0f);
+              tool == BrushTool::kInflate || (tool == BrushTool::kFlatten && sign_ < 0.0f);
     switch (tool) {
       case BrushTool::kGrab:
         return grab_brush(grab);
@@ -183,12 +184,17 @@ class SculptPass {
     }
   }
 
+  // Inverted, it enhances detail: each vertex moves away from its 1-ring centroid along its
+  // normal only (the tangential part would only crowd the triangles), by a quarter of the
+  // smoothing step (half already raises a 78-degree bend at each of icosphere:3's vertices
+  // on the standard stroke). Open borders are left as they are.
   void smooth() {
     for (const Affected& a : affected_) {
       const Vec3 p = m().point(a.v);
       // note: a boundary vertex averages only its boundary neighbours, so an open border
       // is smoothed along itself instead of shrinking into the surface
       const bool boundary = m().is_boundary(a.v);
+      if (boundary && sign_ < 0.0f) continue;
       Vec3 sum(0.0f);
       int count = 0;
       for (const HalfedgeHandle h : outgoing(m(), a.v)) {
@@ -198,7 +204,13 @@ class SculptPass {
       }
       if (count == 0) continue;
       const float w = std::clamp(weight(a), 0.0f, 1.0f);
-      push(a.v, p + (sum / static_cast<float>(count) - p) * w);
+      const Vec3 toward = sum / static_cast<float>(count) - p;
+      if (sign_ > 0.0f) {
+        push(a.v, p + toward * w);
+      } else {
+        const Vec3 n = m().normal(a.v);
+        push(a.v, p - n * (0.25f * w * OpenMesh::dot(toward, n)));
+      }
     }
   }
 

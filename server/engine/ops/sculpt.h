@@ -78,7 +78,8 @@ struct SculptStats {
 //             toward the plane and never past it (w <= 1).
 //   Flatten   h = dot(p - C, N);  p -= s * N * h * w (inverted: pushed away from the plane)
 //   Smooth    p += clamp(w, 0, 1) * (q - p), q = centroid of the 1-ring (a boundary vertex
-//             uses only its two boundary neighbours); invert is ignored.
+//             uses only its two boundary neighbours). Inverted it enhances detail:
+//             p -= 0.25 * clamp(w, 0, 1) * n * dot(q - p, n); boundary vertices stay put.
 //   Pinch     p += s * 0.5 * w * T(c - p), T(x) = x - N * dot(x, N) (tangential part)
 //   Crease    p += -s * N * D * w^2 + 0.5 * w * T(c - p): carves inward (raises when
 //             inverted) and always pinches toward the centre.

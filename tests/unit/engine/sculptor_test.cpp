@@ -231,6 +231,25 @@ TEST(Sculptor, FacesOutsideEveryDomainAreUntouched) {
   EXPECT_GT(checked, 15000u);
 }
 
+TEST(Sculptor, InvertIsRefusedWhereItHasNoMeaning) {
+  // Grab and Snake Hook follow the cursor: an inverted one is refused and opens nothing
+  Sculptor s{AdaptiveMesh(make_icosphere(3))};
+  const std::uint64_t before = s.mesh().fingerprint();
+  for (const BrushTool tool : {BrushTool::kGrab, BrushTool::kSnakeHook}) {
+    BrushSettings b = standard_brush();
+    b.tool = tool;
+    b.invert = true;
+    const Status st = s.begin_stroke(b);
+    EXPECT_EQ(st.code(), ErrorCode::kInvalidArgument);
+    EXPECT_NE(st.message().find("invert is not defined"), std::string::npos) << st.message();
+    EXPECT_FALSE(s.in_stroke());
+    b.invert = false;
+    ASSERT_TRUE(s.begin_stroke(b).is_ok());
+    ASSERT_TRUE(s.end_stroke().is_ok());
+  }
+  EXPECT_EQ(s.mesh().fingerprint(), before);
+}
+
 TEST(Sculptor, DetailModesResolveToTheSameWorldSize) {
   auto run = [](DetailMode mode, float size, float pixel) {
     Sculptor s{AdaptiveMesh(make_icosphere(3))};
@@ -499,7 +518,7 @@ TEST_P(RandomStrokes, InvariantsHoldAfterEveryDab) {
     b.tool = static_cast<BrushTool>(tool(rng));
     b.radius_world = 0.05f + 0.25f * unit(rng);
     b.strength = unit(rng);
-    b.invert = unit(rng) < 0.3f;
+    b.invert = unit(rng) < 0.3f && b.tool != BrushTool::kGrab && b.tool != BrushTool::kSnakeHook;
     b.detail_mode = DetailMode::kBrushRelative;
     b.detail_size = 0.08f + 0.3f * unit(rng);
     b.mirror[0] = unit(rng) < 0.2f;

@@ -307,12 +307,25 @@ TEST(SculptOp, SmoothPullsSpikeTowardRingCentroid) {
   EXPECT_NEAR(mesh.mesh().point(top)[2], 0.3f - 0.5f * 0.3f, 1e-6f);
 }
 
-TEST(SculptOp, SmoothIgnoresInvert) {
+TEST(SculptOp, SmoothInvertedEnhancesDetailAlongTheNormal) {
   auto spike = [](float x, float y) { return (x == 0.0f && y == 0.0f) ? 0.3f : 0.0f; };
-  AdaptiveMesh a(make_grid(spike)), b(make_grid(spike));
-  dab(a, BrushTool::kSmooth, input_at(Vec3(0, 0, 0), 0.5f, false));
-  dab(b, BrushTool::kSmooth, input_at(Vec3(0, 0, 0), 0.5f, true));
-  EXPECT_EQ(a.fingerprint(), b.fingerprint());
+  AdaptiveMesh mesh(make_grid(spike));
+  const VertexHandle top = nearest_vertex(mesh, Vec3(0, 0, 0.3f));
+  const Vec3 n = mesh.mesh().normal(top);
+  ASSERT_GT(n[2], 0.9f);
+  const float d0 = distance_to_ring_centroid(mesh, top);
+  Vec3 q(0.0f);
+  int ring = 0;
+  for (const VertexHandle u : mesh.mesh().vv_range(top)) q += mesh.mesh().point(u), ++ring;
+  q /= static_cast<float>(ring);
+  const Vec3 p = mesh.mesh().point(top);
+  dab(mesh, BrushTool::kSmooth, input_at(Vec3(0, 0, 0.3f), 0.5f, /*invert=*/true));  // w = 0.5
+  // the spike moved away from its ring's centroid along its normal by a quarter of the
+  // smoothing step: p - 0.25 * w * n * dot(q - p, n), about 0.0375 up
+  const Vec3 expected = p - n * (0.125f * OpenMesh::dot(q - p, n));
+  EXPECT_GT(expected[2], 0.335f);
+  EXPECT_NEAR((mesh.mesh().point(top) - expected).norm(), 0.0f, 1e-5f);
+  EXPECT_GT(distance_to_ring_centroid(mesh, top), d0);
 }
 
 TEST(SculptOp, SmoothKeepsStraightBoundaryOnItself) {
