@@ -1,27 +1,23 @@
 #pragma once
 // The gRPC service `sculpt.v1.Sculpt` over the session registry (proto/sculpt/v1/sculpt.proto).
 //
-// Callback API: no thread per stream. A Join or Watch stream writes one message at a time;
-// when a write completes it takes whatever the participant's Outbox holds by then, so a
-// slow reader gets coalesced updates and never holds up the session (session/outbox.h).
-// Every request is validated here or in the session; errors are statuses with a message
-// (INVALID_ARGUMENT, NOT_FOUND, RESOURCE_EXHAUSTED, FAILED_PRECONDITION, UNAVAILABLE).
+// Callback API: no thread per stream. A Join or Watch stream's reactor is the transport of
+// a ParticipantDriver (net/participant_driver.h: the Hello, one write at a time from the
+// participant's coalescing Outbox, the end). Every request is validated here, in the
+// driver or in the session; errors are statuses with a message (net/status.h:
+// INVALID_ARGUMENT, NOT_FOUND, RESOURCE_EXHAUSTED, FAILED_PRECONDITION, UNAVAILABLE).
 
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
 #include <memory>
 
+#include "net/participant_driver.h"
 #include "sculpt/v1/sculpt.grpc.pb.h"
 #include "session/registry.h"
 #include "telemetry/metrics.h"
 
 namespace sculpt::net {
-
-inline constexpr std::size_t kMaxDisplayNameBytes = 64;
-
-// engine/session error -> gRPC status.
-grpc::Status to_grpc(const engine::Status& status);
 
 class SculptService final : public v1::Sculpt::CallbackService {
  public:
@@ -47,11 +43,9 @@ class SculptService final : public v1::Sculpt::CallbackService {
   // Join and Watch streams not yet done (a reactor's OnDone not yet run).
   int open_streams() const { return open_streams_->load(); }
 
-  struct Metrics;
-
  private:
   session::SessionRegistry& registry_;
-  std::shared_ptr<Metrics> metrics_;  // null without a telemetry registry
+  std::shared_ptr<StreamMetrics> metrics_;  // null without a telemetry registry
   std::shared_ptr<std::atomic<int>> open_streams_ = std::make_shared<std::atomic<int>>(0);
 };
 

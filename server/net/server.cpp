@@ -9,6 +9,7 @@
 
 #include "net/grpc_service.h"
 #include "net/http_server.h"
+#include "net/status.h"
 #include "net/websocket_join.h"
 #include "telemetry/log.h"
 #include "telemetry/metrics.h"
@@ -53,29 +54,16 @@ HttpResponse json_response(int status, std::string body) {
   return r;
 }
 
-// {"code": <gRPC code number>, "status": "NOT_FOUND", "message": "..."} with the HTTP status
-// of that error
+// {"code": <gRPC code number>, "status": "NOT_FOUND", "message": "..."}
+std::string error_body(const engine::Status& s) {
+  return "{\"code\":" + std::to_string(wire_code(s.code())) + ",\"status\":\"" +
+         engine::error_code_name(s.code()) + "\",\"message\":\"" + json_escape(s.message()) +
+         "\"}";
+}
+
+// The error's body with the HTTP status of that error (net/status.h).
 HttpResponse api_error(const engine::Status& s) {
-  int http = 400;  // INVALID_ARGUMENT, FAILED_PRECONDITION
-  switch (s.code()) {
-    case engine::ErrorCode::kNotFound:
-      http = 404;
-      break;
-    case engine::ErrorCode::kResourceExhausted:
-      http = 429;
-      break;
-    case engine::ErrorCode::kUnavailable:
-      http = 503;
-      break;
-    case engine::ErrorCode::kInternal:
-      http = 500;
-      break;
-    default:
-      break;
-  }
-  return json_response(http, "{\"code\":" + std::to_string(session::grpc_code(s.code())) +
-                                 ",\"status\":\"" + engine::error_code_name(s.code()) +
-                                 "\",\"message\":\"" + json_escape(s.message()) + "\"}");
+  return json_response(http_status(s.code()), error_body(s));
 }
 
 // The proto3 JSON mapping with the .proto field names, every field printed.
@@ -102,9 +90,8 @@ HttpResponse create_session(session::SessionRegistry& registry, const HttpReques
   // server never grants: another site cannot create sessions through a visitor's browser
   const std::string_view type = request.header("content-type");
   if (type.substr(0, type.find(';')) != "application/json") {
-    return json_response(415,
-                         "{\"code\":3,\"status\":\"INVALID_ARGUMENT\",\"message\":"
-                         "\"the body must be application/json\"}");
+    return json_response(415, error_body(engine::invalid_argument(
+                                  "the body must be application/json")));
   }
   v1::CreateSessionRequest create;
   google::protobuf::util::JsonParseOptions options;

@@ -1,220 +1,82 @@
 #include "net/websocket_join.h"
 
-#include <deque>
+#include <atomic>
 #include <memory>
 #include <utility>
-#include <vector>
 
-#include "net/grpc_service.h"  // kMaxDisplayNameBytes
-#include "telemetry/log.h"
+#include "net/participant_driver.h"
+#include "net/status.h"
 
 namespace sculpt::net {
 
-using session::Participant;
-using session::Session;
-using telemetry::Level;
-using telemetry::log;
-
 namespace {
 
-// gRPC status code numbers (grpc::StatusCode) and names
-constexpr int kOk = 0;
-constexpr int kUnknown = 2;
-constexpr int kInvalidArgument = 3;
-constexpr int kDeadlineExceeded = 4;
-constexpr int kNotFound = 5;
-constexpr int kInternal = 13;
-constexpr int kUnavailable = 14;
-constexpr int kDataLoss = 15;
-
-const char* grpc_code_name(int code) {
-  static constexpr const char* kNames[] = {"OK",
-                                           "CANCELLED",
-                                           "UNKNOWN",
-                                           "INVALID_ARGUMENT",
-                                           "DEADLINE_EXCEEDED",
-                                           "NOT_FOUND",
-                                           "ALREADY_EXISTS",
-                                           "PERMISSION_DENIED",
-                                           "RESOURCE_EXHAUSTED",
-                                           "FAILED_PRECONDITION",
-                                           "ABORTED",
-                                           "OUT_OF_RANGE",
-                                           "UNIMPLEMENTED",
-                                           "INTERNAL",
-                                           "UNAVAILABLE",
-                                           "DATA_LOSS",
-                                           "UNAUTHENTICATED"};
-  if (code < 0 || code >= static_cast<int>(std::size(kNames))) return "UNKNOWN";
-  return kNames[code];
-}
-
-struct Metrics {
-  telemetry::Counter& bytes_out;
-  telemetry::Counter& messages_out;
-  telemetry::Counter& streams;
-  // note: the same series (name and help) as the gRPC service's
-  explicit Metrics(telemetry::Registry& r)
-      : bytes_out(r.counter("sculpt_bytes_out_total", "Bytes of stream messages sent to clients")),
-        messages_out(r.counter("sculpt_messages_out_total", "Stream messages sent to clients")),
-        streams(r.counter("sculpt_streams_total", "Join and Watch streams opened")) {}
-};
-
-// One browser participant: the twin of grpc_service.cpp's JoinReactor and Pump. Every
-// member is touched on the WebSocket's strand only (callbacks and posts), except that the
-// outbox's wake (on the session's strand) only posts to it.
-class WsJoin : public std::enable_shared_from_this<WsJoin> {
+// One browser participant: the WebSocket as the transport of a ParticipantDriver. The
+// WebSocket's callbacks hold this object until the connection has ended; every WebSocket
+// call runs on its strand (posted there when the driver calls from the session's strand).
+class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantDriver::Transport {
  public:
-  WsJoin(session::SessionRegistry& registry, std::shared_ptr<Metrics> metrics,
+  WsJoin(session::SessionRegistry& registry, std::shared_ptr<StreamMetrics> metrics,
          std::shared_ptr<WebSocket> ws)
-      : registry_(registry), metrics_(std::move(metrics)), ws_(std::move(ws)) {}
+      : ws_(std::move(ws)), driver_(registry, *this, std::move(metrics)) {}
 
   void open() {
-    if (metrics_) metrics_->streams.inc();
     // note: the callbacks hold this object; the WebSocket drops them after on_closed
     auto self = shared_from_this();
     ws_->start({.on_message = [self](std::string&& m, bool binary) { self->on_message(m, binary); },
-                .on_sent =
-                    [self] {
-                      self->writing_ = false;
-                      self->pump();
-                    },
-                .on_closed = [self](std::uint16_t, const std::string&) { self->on_closed(); }});
+                .on_sent = [self] { self->driver_.on_write_done(true); },
+                .on_closed = [self](std::uint16_t, const std::string&) { self->driver_.on_done(); }});
   }
 
  private:
   void on_message(const std::string& bytes, bool binary) {
-    if (done_) return;
+    if (driver_.ending()) return;
     if (!binary) {
-      end(kCloseUnsupportedData,
-          ws_close_reason(kInvalidArgument,
-                          "binary messages only: one serialized sculpt.v1.ClientMessage each"));
-      return;
+      close_code_ = kCloseUnsupportedData;
+      return driver_.fail(grpc::Status(
+          grpc::StatusCode::INVALID_ARGUMENT,
+          "binary messages only: one serialized sculpt.v1.ClientMessage each"));
     }
     if (!in_.ParseFromString(bytes)) {
-      end(kClosePolicy,
-          ws_close_reason(kInvalidArgument, "not a serialized sculpt.v1.ClientMessage"));
-      return;
+      return driver_.fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                       "not a serialized sculpt.v1.ClientMessage"));
     }
-    if (!participant_) {
-      hello();
-      return;
-    }
-    session_->submit(participant_, in_);
+    driver_.on_message(in_);
   }
 
-  void hello() {
-    if (!in_.has_hello()) {
-      return refuse(kInvalidArgument, "the first message of a Join stream must be a Hello");
-    }
-    const v1::Hello& h = in_.hello();
-    if (h.display_name().empty() || h.display_name().size() > kMaxDisplayNameBytes) {
-      return refuse(kInvalidArgument, "display name must be 1.." +
-                                          std::to_string(kMaxDisplayNameBytes) + " bytes, got " +
-                                          std::to_string(h.display_name().size()));
-    }
-    if (!registry_.accepting()) return refuse(kUnavailable, "server shutting down");
-    session_ = registry_.find(h.session_id());
-    if (!session_) return refuse(kNotFound, "no session '" + h.session_id().substr(0, 80) + "'");
-    participant_ = session_->join(h.display_name(), h.resume_after_seq(), /*viewer=*/false);
-    if (!participant_) return refuse(kUnavailable, "server shutting down");
-    log(Level::kDebug, "websocket join",
-        {{"remote", ws_->remote()},
-         {"session", h.session_id()},
-         {"participant", participant_->id()}});
-    participant_->outbox().set_wake([weak = weak_from_this()] {
-      if (auto self = weak.lock()) self->ws_->post([self] { self->pump(); });
+  void start_write(const v1::ServerMessage& message) override {
+    // note: `message` stays put until on_write_done, which on_sent (after this) calls
+    ws_->post([self = shared_from_this(), m = &message] {
+      std::string bytes;
+      m->SerializeToString(&bytes);
+      self->ws_->send(std::move(bytes));
     });
-    pump();
   }
 
-  // An error before the participant exists: a close frame, nothing joined.
-  void refuse(int code, const std::string& message) {
-    end(ws_close_code(code), ws_close_reason(code, message));
+  void finish(const grpc::Status& status) override {
+    const int code = static_cast<int>(status.error_code());
+    const std::uint16_t own = close_code_;
+    const std::uint16_t close_code = own ? own : ws_close_code(code);
+    ws_->post([self = shared_from_this(), close_code,
+               reason = ws_close_reason(code, status.error_message())]() mutable {
+      self->ws_->close(close_code, std::move(reason));
+    });
   }
 
-  // Takes the next message and starts writing it, or closes once the outbox is closed and
-  // drained. At most one write in flight.
-  void pump() {
-    if (writing_ || done_ || !participant_) return;
-    if (queue_.empty()) {
-      std::vector<v1::ServerMessage> batch;
-      if (participant_->outbox().take(batch))
-        for (v1::ServerMessage& m : batch) queue_.push_back(std::move(m));
-    }
-    if (queue_.empty()) {
-      int code = 0;
-      std::string message;
-      if (!participant_->outbox().finished(&code, &message)) return;
-      end(ws_close_code(code), ws_close_reason(code, code == kOk ? "left" : message));
-      return;
-    }
-    std::string bytes;
-    queue_.front().SerializeToString(&bytes);
-    queue_.pop_front();
-    if (metrics_) {
-      metrics_->bytes_out.add(static_cast<std::uint64_t>(bytes.size()));
-      metrics_->messages_out.inc();
-    }
-    writing_ = true;
-    ws_->send(std::move(bytes));
-  }
+  std::string peer() const override { return ws_->remote(); }
 
-  // We end the connection (the participant, if any, leaves when the close completes).
-  void end(std::uint16_t code, std::string reason) {
-    if (done_) return;
-    done_ = true;
-    queue_.clear();
-    ws_->close(code, std::move(reason));
-  }
-
-  void on_closed() {
-    done_ = true;
-    queue_.clear();
-    if (!participant_ || left_) return;
-    left_ = true;
-    // note: no wake after this returns; then the session ends our stroke and closes the outbox
-    participant_->outbox().clear_wake();
-    session_->leave(participant_);
-  }
-
-  session::SessionRegistry& registry_;
-  const std::shared_ptr<Metrics> metrics_;
   const std::shared_ptr<WebSocket> ws_;
+  ParticipantDriver driver_;
   v1::ClientMessage in_;
-  std::shared_ptr<Session> session_;
-  std::shared_ptr<Participant> participant_;
-  std::deque<v1::ServerMessage> queue_;  // at most one taken batch
-  bool writing_ = false;
-  bool done_ = false;  // closing or closed: nothing more is sent or handled
-  bool left_ = false;
+  // a transport error's own close code (0: from the status); set on the strand, read by
+  // finish() on whichever thread ends the stream
+  std::atomic<std::uint16_t> close_code_{0};
 };
 
 }  // namespace
 
-std::uint16_t ws_close_code(int grpc_code) {
-  switch (grpc_code) {
-    case kOk:
-      return kCloseNormal;
-    case kUnavailable:
-      return kCloseTryAgain;
-    case kUnknown:
-    case kDeadlineExceeded:
-    case kInternal:
-    case kDataLoss:
-      return kCloseInternal;
-    default:
-      return kClosePolicy;
-  }
-}
-
-std::string ws_close_reason(int grpc_code, const std::string& message) {
-  return truncate_utf8(std::to_string(grpc_code) + " " + grpc_code_name(grpc_code) + ": " +
-                       message);
-}
-
 WebSocketHandler join_endpoint(session::SessionRegistry& registry, telemetry::Registry* metrics) {
-  auto shared_metrics = metrics ? std::make_shared<Metrics>(*metrics) : nullptr;
+  auto shared_metrics = StreamMetrics::create(metrics);
   return [&registry, shared_metrics](std::shared_ptr<WebSocket> ws) {
     std::make_shared<WsJoin>(registry, shared_metrics, std::move(ws))->open();
   };

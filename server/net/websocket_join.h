@@ -1,7 +1,8 @@
 #pragma once
 // The browser's Join: `GET /ws` upgraded to a WebSocket (docs/web.md) carries exactly the
-// messages of the gRPC Join stream (net/grpc_service.h), driven by the same session code,
-// so a browser participant and a native one are equal.
+// messages of the gRPC Join stream (net/grpc_service.h), driven by the same
+// ParticipantDriver (net/participant_driver.h), so a browser participant and a native one
+// are equal.
 //
 // Frames: client -> server one binary message per serialized sculpt.v1.ClientMessage, the
 // first a Hello (exactly like Join); server -> client one binary message per serialized
@@ -12,7 +13,7 @@
 // holds up the session.
 //
 // The end is a close frame whose reason is "<gRPC code number> <CODE_NAME>: <message>"
-// (cut to 123 bytes), with the code ws_close_code() gives:
+// (cut to 123 bytes), with the code ws_close_code() gives (net/status.h):
 //   1000  the outbox finished with OK (the participant left)
 //   1008  INVALID_ARGUMENT and the other caller errors: a first message that is not a
 //         Hello, a bad display name, a malformed ClientMessage, an unknown session
@@ -26,16 +27,12 @@
 #include <cstdint>
 #include <string>
 
+#include "net/status.h"
 #include "net/websocket.h"
 #include "session/registry.h"
 #include "telemetry/metrics.h"
 
 namespace sculpt::net {
-
-// The WebSocket close code for an outbox's closing gRPC status code (see above).
-std::uint16_t ws_close_code(int grpc_code);
-// "5 NOT_FOUND: no session 'x'", cut to a close frame's 123 bytes.
-std::string ws_close_reason(int grpc_code, const std::string& message);
 
 // The endpoint: one Join per accepted WebSocket. `metrics` may be null; with it the
 // connections count in sculpt_streams_total, sculpt_bytes_out_total and

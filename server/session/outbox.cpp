@@ -92,14 +92,11 @@ void Outbox::push_ack(std::uint64_t seq, std::uint64_t client_seq) {
   wake();
 }
 
-void Outbox::push_error(int grpc_code, const std::string& message, std::uint64_t client_seq) {
+void Outbox::push_error(const engine::Status& error, std::uint64_t client_seq) {
   {
     std::lock_guard lock(mutex_);
     if (closed_) return;
-    v1::EventError& e = errors_.emplace_back();
-    e.set_code(grpc_code);
-    e.set_message(message);
-    e.set_client_seq(client_seq);
+    errors_.push_back({error, client_seq});
     while (errors_.size() > limits_.max_errors) {
       errors_.pop_front();
       ++dropped_;
@@ -117,13 +114,12 @@ void Outbox::push_presence(std::shared_ptr<const v1::Presence> presence) {
   wake();
 }
 
-void Outbox::close(int grpc_code, std::string message) {
+void Outbox::close(engine::Status status) {
   {
     std::lock_guard lock(mutex_);
     if (closed_) return;
     closed_ = true;
-    close_code_ = grpc_code;
-    close_message_ = std::move(message);
+    close_status_ = std::move(status);
   }
   wake();
 }
@@ -151,7 +147,7 @@ bool Outbox::empty_locked() const {
          !presence_;
 }
 
-bool Outbox::take(std::vector<v1::ServerMessage>& out) {
+bool Outbox::take(std::vector<v1::ServerMessage>& out, WireCode wire_code) {
   std::lock_guard lock(mutex_);
   if (empty_locked()) return false;
   add_pending_locked(-pending_bytes_);  // from here on the bytes are the connection's
@@ -181,7 +177,12 @@ bool Outbox::take(std::vector<v1::ServerMessage>& out) {
   }
   for (v1::Ack& a : acks_) *out.emplace_back().mutable_ack() = std::move(a);
   acks_.clear();
-  for (v1::EventError& e : errors_) *out.emplace_back().mutable_error() = std::move(e);
+  for (const PendingError& e : errors_) {
+    v1::EventError* error = out.emplace_back().mutable_error();
+    error->set_code(wire_code(e.error.code()));
+    error->set_message(e.error.message());
+    error->set_client_seq(e.client_seq);
+  }
   errors_.clear();
   if (presence_) {
     *out.emplace_back().mutable_presence() = *presence_;
@@ -190,11 +191,10 @@ bool Outbox::take(std::vector<v1::ServerMessage>& out) {
   return true;
 }
 
-bool Outbox::finished(int* grpc_code, std::string* message) const {
+bool Outbox::finished(engine::Status* status) const {
   std::lock_guard lock(mutex_);
   if (!closed_ || !empty_locked()) return false;
-  if (grpc_code) *grpc_code = close_code_;
-  if (message) *message = close_message_;
+  if (status) *status = close_status_;
   return true;
 }
 

@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/errors.h"
 #include "sculpt/v1/sculpt.pb.h"
 #include "telemetry/metrics.h"
 
@@ -34,6 +35,10 @@ struct EncodedChunk {
   std::uint64_t version = 0;  // session-wide counter: grows with every encode of any chunk
   std::shared_ptr<const std::string> draco;
 };
+
+// How errors are numbered on the wire (EventError.code): the transport's choice, not the
+// session's (net/status.h: net::wire_code, the gRPC code number).
+using WireCode = std::int32_t (*)(engine::ErrorCode);
 
 struct OutboxLimits {
   std::size_t max_acks = 1024;
@@ -59,11 +64,12 @@ class Outbox {
                     const std::vector<std::uint32_t>& removed,
                     const std::vector<std::uint64_t>& own_dabs);
   void push_ack(std::uint64_t seq, std::uint64_t client_seq);
-  void push_error(int grpc_code, const std::string& message, std::uint64_t client_seq);
+  // A refused event: an EventError with the error's code and message.
+  void push_error(const engine::Status& error, std::uint64_t client_seq);
   void push_presence(std::shared_ptr<const v1::Presence> presence);
   // No more pushes: once what is pending has been taken, the stream ends with this status
-  // (a gRPC code number and message). The first close wins.
-  void close(int grpc_code, std::string message);
+  // (OK with a message when the participant left). The first close wins.
+  void close(engine::Status status);
 
   // --- consumer side (the connection) -----------------------------------------------
   // Called after every push and close, from the pushing thread, without the outbox lock.
@@ -72,10 +78,11 @@ class Outbox {
   void clear_wake();
 
   // Appends everything pending to `out` as wire messages, in this order: joined, snapshot,
-  // delta, acks, errors, presence. Returns false when nothing was pending.
-  bool take(std::vector<v1::ServerMessage>& out);
+  // delta, acks, errors (numbered by `wire_code`), presence. Returns false when nothing was
+  // pending.
+  bool take(std::vector<v1::ServerMessage>& out, WireCode wire_code);
   // True once closed and everything pending has been taken; fills the closing status.
-  bool finished(int* grpc_code, std::string* message) const;
+  bool finished(engine::Status* status) const;
   bool closed() const;
 
   // Bytes of chunk data pending (shared bytes counted once per outbox), for metrics/tests.
@@ -99,11 +106,14 @@ class Outbox {
   std::set<std::uint32_t> removed_;
   std::deque<std::uint64_t> dabs_;
   std::deque<v1::Ack> acks_;
-  std::deque<v1::EventError> errors_;
+  struct PendingError {
+    engine::Status error;
+    std::uint64_t client_seq = 0;
+  };
+  std::deque<PendingError> errors_;
   std::shared_ptr<const v1::Presence> presence_;
   bool closed_ = false;
-  int close_code_ = 0;
-  std::string close_message_;
+  engine::Status close_status_;
   std::uint64_t dropped_ = 0;
   std::int64_t pending_bytes_ = 0;  // chunk bytes of snapshot_ and updates_
   telemetry::Gauge* const pending_gauge_;

@@ -35,26 +35,6 @@ constexpr const char* kBaseKind = "mesh";  // the base is stored as exact mesh b
 
 }  // namespace
 
-int grpc_code(engine::ErrorCode code) {
-  switch (code) {
-    case engine::ErrorCode::kOk:
-      return 0;
-    case engine::ErrorCode::kInvalidArgument:
-      return 3;
-    case engine::ErrorCode::kNotFound:
-      return 5;
-    case engine::ErrorCode::kResourceExhausted:
-      return 8;
-    case engine::ErrorCode::kFailedPrecondition:
-      return 9;
-    case engine::ErrorCode::kInternal:
-      return 13;
-    case engine::ErrorCode::kUnavailable:
-      return 14;
-  }
-  return 2;  // UNKNOWN
-}
-
 // --- Participant ------------------------------------------------------------------------
 
 Participant::Participant(std::uint32_t id, std::string display_name, bool viewer,
@@ -305,7 +285,7 @@ void Session::leave(const std::shared_ptr<Participant>& participant) {
       self->presence_dirty_ = true;
       self->flush();  // the end is logged (and a due checkpoint taken) before anything else
     }
-    participant->outbox().close(0, "left");
+    participant->outbox().close(engine::Status(engine::ErrorCode::kOk, "left"));
     self->update_summary();
   });
 }
@@ -316,9 +296,9 @@ void Session::submit(const std::shared_ptr<Participant>& participant,
   if (!participant->take_token(arrival)) {
     if (metrics_) metrics_->events_refused.inc();
     participant->outbox().push_error(
-        grpc_code(engine::ErrorCode::kResourceExhausted),
-        "more than " + std::to_string(static_cast<long long>(options_.max_events_per_second)) +
-            " messages per second; this one was dropped",
+        engine::resource_exhausted(
+            "more than " + std::to_string(static_cast<long long>(options_.max_events_per_second)) +
+            " messages per second; this one was dropped"),
         message.client_seq());
     return;
   }
@@ -393,7 +373,7 @@ void Session::shutdown(std::function<void()> done) {
     self->flush();
     self->shut_down_ = true;
     for (const auto& p : self->recipients())
-      p->outbox().close(grpc_code(engine::ErrorCode::kUnavailable), "server shutting down");
+      p->outbox().close(engine::unavailable("server shutting down"));
     done();
   });
 }
@@ -410,7 +390,7 @@ std::vector<std::shared_ptr<Participant>> Session::recipients() const {
 
 void Session::welcome(const std::shared_ptr<Participant>& p, std::uint64_t resume_after_seq) {
   if (shut_down_) {
-    p->outbox().close(grpc_code(engine::ErrorCode::kUnavailable), "server shutting down");
+    p->outbox().close(engine::unavailable("server shutting down"));
     return;
   }
   flush();  // the newcomer starts from the published state, with nothing in flight
@@ -449,13 +429,12 @@ void Session::welcome(const std::shared_ptr<Participant>& p, std::uint64_t resum
 void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMessage& message,
                      Clock::time_point arrival) {
   if (shut_down_) {
-    p->outbox().push_error(grpc_code(engine::ErrorCode::kUnavailable), "server shutting down",
-                           message.client_seq());
+    p->outbox().push_error(engine::unavailable("server shutting down"), message.client_seq());
     return;
   }
   const auto refuse = [&](const engine::Status& s) {
     if (metrics_) metrics_->events_refused.inc();
-    p->outbox().push_error(grpc_code(s.code()), s.message(), message.client_seq());
+    p->outbox().push_error(s, message.client_seq());
   };
   switch (message.message_case()) {
     case v1::ClientMessage::kCursor: {
@@ -929,8 +908,8 @@ void Session::reload_after_store_failure(const engine::Status& why) {
   log(Level::kError, "stroke log append failed; reloading the session from the store",
       {{"session", id_}, {"error", why.message()}});
   for (const PendingAck& a : pending_acks_)
-    a.participant->outbox().push_error(grpc_code(engine::ErrorCode::kUnavailable),
-                                       "not persisted: " + why.message(), a.client_seq);
+    a.participant->outbox().push_error(engine::unavailable("not persisted: " + why.message()),
+                                       a.client_seq);
   pending_acks_.clear();
   pending_log_.clear();
   pending_dab_arrivals_.clear();
@@ -939,7 +918,7 @@ void Session::reload_after_store_failure(const engine::Status& why) {
     log(Level::kError, "session reload failed; closing it", {{"session", id_}, {"error", s.message()}});
     shut_down_ = true;
     for (const auto& p : recipients())
-      p->outbox().close(grpc_code(engine::ErrorCode::kInternal), "session storage failed");
+      p->outbox().close(engine::internal_error("session storage failed"));
   }
 }
 

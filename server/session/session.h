@@ -69,9 +69,6 @@ struct SessionOptions {
   std::chrono::steady_clock::duration tick_period = std::chrono::milliseconds(16);
 };
 
-// The gRPC status code number for an engine error code (EventError.code, stream statuses).
-int grpc_code(engine::ErrorCode code);
-
 // One participant (or viewer) of a session: identity, outbox and event budget.
 class Participant {
  public:

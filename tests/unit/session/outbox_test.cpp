@@ -18,6 +18,11 @@
 namespace sculpt::session {
 namespace {
 
+// The outbox leaves the numbering of error codes to the transport; any map will do here.
+constexpr WireCode kWireCode = [](engine::ErrorCode code) {
+  return static_cast<std::int32_t>(code);
+};
+
 EncodedChunk chunk(std::uint32_t id, std::uint64_t version, std::size_t bytes) {
   return {id, version, std::make_shared<const std::string>(bytes, static_cast<char>('a' + id))};
 }
@@ -32,7 +37,7 @@ TEST(Outbox, KeepsOnlyTheNewestVersionOfAChunkAndCountsItsBytes) {
   EXPECT_EQ(box.pending_chunk_bytes(), 130u);
   EXPECT_EQ(gauge.value(), 130.0);
   std::vector<v1::ServerMessage> out;
-  ASSERT_TRUE(box.take(out));
+  ASSERT_TRUE(box.take(out, kWireCode));
   ASSERT_EQ(out.size(), 1u);
   const v1::Delta& d = out[0].delta();
   EXPECT_EQ(d.seq(), 3u);
@@ -45,7 +50,7 @@ TEST(Outbox, KeepsOnlyTheNewestVersionOfAChunkAndCountsItsBytes) {
   EXPECT_EQ(std::vector<std::uint64_t>(d.dabs().begin(), d.dabs().end()),
             (std::vector<std::uint64_t>{11, 12}));
   EXPECT_EQ(gauge.value(), 0.0);
-  EXPECT_FALSE(box.take(out));
+  EXPECT_FALSE(box.take(out, kWireCode));
 }
 
 TEST(Outbox, AnUpdateAfterARemovalRevivesTheChunk) {
@@ -53,7 +58,7 @@ TEST(Outbox, AnUpdateAfterARemovalRevivesTheChunk) {
   box.push_changes(1, {}, {5}, {});
   box.push_changes(2, {chunk(5, 9, 10)}, {}, {});
   std::vector<v1::ServerMessage> out;
-  ASSERT_TRUE(box.take(out));
+  ASSERT_TRUE(box.take(out, kWireCode));
   EXPECT_EQ(out[0].delta().updates_size(), 1);
   EXPECT_EQ(out[0].delta().removed_chunks_size(), 0);
 }
@@ -74,7 +79,7 @@ TEST(Outbox, ASnapshotSupersedesPendingUpdatesAndComesFirst) {
   box.push_ack(8, 99);
   EXPECT_EQ(gauge.value(), 70.0);
   std::vector<v1::ServerMessage> out;
-  ASSERT_TRUE(box.take(out));
+  ASSERT_TRUE(box.take(out, kWireCode));
   ASSERT_EQ(out.size(), 3u);
   EXPECT_TRUE(out[0].has_snapshot());
   ASSERT_TRUE(out[1].has_delta());
@@ -89,10 +94,10 @@ TEST(Outbox, AcksAndErrorsAreBoundedAndTheOldestDropped) {
   limits.max_errors = 2;
   Outbox box(limits);
   for (int i = 1; i <= 5; ++i) box.push_ack(i, 100 + i);
-  for (int i = 1; i <= 4; ++i) box.push_error(3, "bad", 200 + i);
+  for (int i = 1; i <= 4; ++i) box.push_error(engine::invalid_argument("bad"), 200 + i);
   EXPECT_EQ(box.dropped(), 4u);
   std::vector<v1::ServerMessage> out;
-  ASSERT_TRUE(box.take(out));
+  ASSERT_TRUE(box.take(out, kWireCode));
   ASSERT_EQ(out.size(), 5u);
   EXPECT_EQ(out[0].ack().client_seq(), 103u);
   EXPECT_EQ(out[2].ack().client_seq(), 105u);
@@ -104,17 +109,16 @@ TEST(Outbox, FinishedOnlyOnceClosedAndDrainedAndPushesAfterCloseAreIgnored) {
   std::atomic<int> wakes{0};
   box.set_wake([&] { ++wakes; });
   box.push_ack(1, 1);
-  box.close(14, "server shutting down");
+  box.close(engine::unavailable("server shutting down"));
   box.push_ack(2, 2);
-  int code = 0;
-  std::string message;
-  EXPECT_FALSE(box.finished(&code, &message));
+  engine::Status closing;
+  EXPECT_FALSE(box.finished(&closing));
   std::vector<v1::ServerMessage> out;
-  ASSERT_TRUE(box.take(out));
+  ASSERT_TRUE(box.take(out, kWireCode));
   EXPECT_EQ(out.size(), 1u);
-  EXPECT_TRUE(box.finished(&code, &message));
-  EXPECT_EQ(code, 14);
-  EXPECT_EQ(message, "server shutting down");
+  EXPECT_TRUE(box.finished(&closing));
+  EXPECT_EQ(closing.code(), engine::ErrorCode::kUnavailable);
+  EXPECT_EQ(closing.message(), "server shutting down");
   EXPECT_GE(wakes.load(), 2);  // set_wake itself, the ack, the close
   box.clear_wake();
   const int before = wakes.load();

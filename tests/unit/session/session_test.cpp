@@ -15,6 +15,7 @@
 
 #include "codec/chunk_codec.h"
 #include "engine/mesh/primitives.h"
+#include "net/status.h"
 #include "replay/base_mesh.h"
 #include "replay/stroke_file.h"
 #include "session/registry.h"
@@ -93,7 +94,7 @@ struct TestMirror {
   }
   void drain(Participant& p) {
     std::vector<v1::ServerMessage> batch;
-    while (p.outbox().take(batch)) {
+    while (p.outbox().take(batch, net::wire_code)) {
       for (const auto& m : batch) apply(m);
       batch.clear();
     }

@@ -1,0 +1,51 @@
+#pragma once
+// The one map from the service's errors to what its transports say (STYLE.md, "Errors in
+// three layers", layer 3). The session reports engine::Status values and never numbers
+// them; here each engine::ErrorCode gets its gRPC status code, the wire's vocabulary
+// (EventError.code, the status that ends a call or stream, the JSON API's "code"), and
+// every other transport's rendering derives from that code:
+//
+//   engine code            gRPC                 HTTP (JSON API)   WebSocket close
+//   kOk                    0  OK                200               1000
+//   kInvalidArgument       3  INVALID_ARGUMENT  400               1008
+//   kFailedPrecondition    9  FAILED_PRECONDITION 400             1008
+//   kNotFound              5  NOT_FOUND         404               1008
+//   kResourceExhausted     8  RESOURCE_EXHAUSTED 429              1008
+//   kUnavailable          14  UNAVAILABLE       503               1013
+//   kInternal             13  INTERNAL          500               1011
+//
+// A third transport adds its column here, as a function of the gRPC code.
+
+#include <grpcpp/grpcpp.h>
+
+#include <cstdint>
+#include <string>
+
+#include "engine/errors.h"
+
+namespace sculpt::net {
+
+// The gRPC status code of an engine/session error code.
+grpc::StatusCode grpc_code(engine::ErrorCode code);
+// The same as a number, for EventError.code (the Outbox's wire code: session/outbox.h).
+std::int32_t wire_code(engine::ErrorCode code);
+// engine/session error -> gRPC status (its message kept).
+grpc::Status to_grpc(const engine::Status& status);
+
+// NOT_FOUND "no session '<id, cut to 80 bytes>'" (every call naming a session).
+grpc::Status unknown_session(const std::string& id);
+
+// "NOT_FOUND" for 5; "UNKNOWN" for a number that is not a gRPC code.
+const char* grpc_code_name(int grpc_code);
+
+// The HTTP status of the JSON API's answer for an error code.
+int http_status(engine::ErrorCode code);
+
+// The WebSocket close code for a stream's closing gRPC status code (net/websocket_join.h):
+// 1000 OK, 1013 UNAVAILABLE, 1011 INTERNAL, UNKNOWN, DATA_LOSS, DEADLINE_EXCEEDED, 1008 the
+// rest (caller errors).
+std::uint16_t ws_close_code(int grpc_code);
+// "5 NOT_FOUND: no session 'x'", cut to a close frame's 123 bytes.
+std::string ws_close_reason(int grpc_code, const std::string& message);
+
+}  // namespace sculpt::net
