@@ -33,8 +33,9 @@ class SculptServer {
   std::uint16_t grpc_port() const;
   std::uint16_t http_port() const;
 
-  // SIGTERM: refuse new work, flush and checkpoint every session, end every stream with
-  // UNAVAILABLE, then stop both listeners. Idempotent.
+  // SIGTERM: refuse new work, flush every session (no checkpoint: a restart replays the log
+  // since the last one), end every stream with UNAVAILABLE, then stop both listeners.
+  // Idempotent.
   void shutdown();
 
   struct Impl;

@@ -26,9 +26,11 @@ namespace sculpt::session {
 
 struct RegistryOptions {
   std::string data_dir = "sculpt-data";
-  // 0: one per core. No pool thread waits for the disk (the store's writer thread does the
-  // fsyncs), so more threads than cores only add switches: 16 sculptors over 8 sessions on
-  // 2 cores had p99 67 ms with 2 threads against 109 ms with 8 (docs/load.md).
+  // 0: one per core. The flushes of the event path never wait for the disk (the store's
+  // writer thread does the fsyncs), so more threads than cores only add switches: 16
+  // sculptors over 8 sessions on 2 cores had p99 67 ms with 2 threads against 109 ms with 8
+  // (docs/load.md). The rare flushes that must see everything durable (a join, a leave,
+  // GetSession, Export, shutdown, a due checkpoint) wait on their pool thread.
   std::size_t threads = 0;
   double tick_hz = 60.0;              // a busy session flushes at least this often
   std::size_t max_sessions = 64;
@@ -53,8 +55,8 @@ class SessionRegistry {
   std::size_t size() const;
   bool accepting() const { return !stopping_; }
 
-  // Flushes and checkpoints every session and closes every stream with UNAVAILABLE;
-  // returns when every session has done so. Further calls do nothing.
+  // Flushes every session (no checkpoint: Session::shutdown) and closes every stream with
+  // UNAVAILABLE; returns when every session has done so. Further calls do nothing.
   void shutdown();
 
  private:

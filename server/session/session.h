@@ -27,13 +27,17 @@
 //
 // Concurrency: the public methods may be called from any thread; they post to the strand.
 // submit() checks the sender's event rate on the calling thread, before posting.
+//
+// Files, one concern each: session.cpp (construction, GetSession, Export, shutdown),
+// session_events.cpp (applying events and strokes), session_flush.cpp (the flush pipeline:
+// log append, encode, landing; with session/publication.h), session_checkpoint.cpp
+// (create, restore, checkpoints, reload), session_participants.cpp (join, leave, presence;
+// with session/participant.h). The encoded chunks are a ChunkCache (session/chunk_cache.h).
 
 #include <atomic>
 #include <chrono>
-#include <condition_variable>
 #include <cstddef>
 #include <cstdint>
-#include <deque>
 #include <functional>
 #include <map>
 #include <memory>
@@ -42,19 +46,17 @@
 #include <string>
 #include <vector>
 
-#include "codec/chunk_codec.h"
-#include "codec/quantization.h"
 #include "engine/errors.h"
 #include "engine/sculptor.h"
-#include "session/outbox.h"
+#include "session/chunk_cache.h"
+#include "session/participant.h"
+#include "session/publication.h"
 #include "session/session_metrics.h"
 #include "session/thread_pool.h"
 #include "sculpt/v1/sculpt.pb.h"
 #include "store/session_store.h"
 
 namespace sculpt::session {
-
-using Clock = std::chrono::steady_clock;
 
 struct SessionOptions {
   std::size_t max_faces = 5'000'000;        // per session; a dab beyond it is refused
@@ -67,35 +69,6 @@ struct SessionOptions {
   // backlog of events also flushes itself once a period has passed since its last flush,
   // so acks and deltas keep flowing under overload.
   std::chrono::steady_clock::duration tick_period = std::chrono::milliseconds(16);
-};
-
-// One participant (or viewer) of a session: identity, outbox and event budget.
-class Participant {
- public:
-  Participant(std::uint32_t id, std::string display_name, bool viewer, double events_per_second,
-              telemetry::Gauge* pending_bytes = nullptr);
-
-  std::uint32_t id() const { return id_; }  // 0 for viewers
-  const std::string& display_name() const { return display_name_; }
-  bool viewer() const { return viewer_; }
-  Outbox& outbox() { return outbox_; }
-
-  // Token bucket (rate per second, burst of the same size). Called by the connection's
-  // reader only.
-  bool take_token(Clock::time_point now);
-
- private:
-  friend class Session;
-  const std::uint32_t id_;
-  const std::string display_name_;
-  const bool viewer_;
-  Outbox outbox_;
-  const double rate_;
-  double tokens_;
-  Clock::time_point last_refill_;
-  // strand only
-  std::optional<v1::Vec3> cursor_;
-  std::vector<std::uint64_t> tick_dabs_;  // own Dab.client_seq applied since the last flush
 };
 
 // What ListSessions shows; readable from any thread.
@@ -158,61 +131,27 @@ class Session : public std::enable_shared_from_this<Session> {
   void shutdown(std::function<void()> done);
 
  private:
-  struct ChunkState {
-    std::uint64_t version = 0;
-    std::shared_ptr<const std::string> draco;
-    std::uint64_t changed_seq = 0;
-    std::optional<std::uint64_t> checksum;  // of the decoded bytes, computed on demand
-  };
-  struct PendingAck {
-    std::shared_ptr<Participant> participant;
-    std::uint64_t seq;
-    std::uint64_t client_seq;
-  };
-
   Session(std::string id, std::string name, std::int64_t created_at_ms,
           store::SessionStore& store, ThreadPool& pool, const SessionOptions& options,
           SessionMetrics* metrics);
 
-  // --- on the strand ------------------------------------------------------------------
+  // --- events and strokes (session_events.cpp), on the strand ---------------------------
+  // A participant's message: a cursor, or an event applied, logged (pending_log_) and
+  // acknowledged at the next flush; refused with an EventError, nothing changed.
   void handle(const std::shared_ptr<Participant>& p, const v1::ClientMessage& message,
               Clock::time_point arrival);
+  // The wire event through the engine, validated there; stroke `key` is the participant's.
   engine::Status apply_event(std::uint32_t key, const v1::StrokeEvent& event);
   void record(std::uint32_t key, const v1::StrokeEvent& event);  // an applied event
-  struct EncodeJob {
-    engine::ChunkId id = engine::kNoChunk;
-    codec::ChunkData data;
-    std::shared_ptr<const std::string> bytes;
-    bool ok = false;
-  };
-  // One flush on its way out: the acks and the Delta (encoded from the mesh at `seq`) wait
-  // here while the store's writer makes the flush's events durable and a pool thread
-  // encodes the chunks the strand extracted; the strand goes on applying events meanwhile.
-  // It lands when both are done. At most one is in flight per session.
-  struct Publication {
-    std::uint64_t seq = 0;
-    std::vector<PendingAck> acks;
-    std::vector<Clock::time_point> dab_arrivals;
-    std::vector<std::pair<std::shared_ptr<Participant>, std::vector<std::uint64_t>>> recipients;
-    bool has_changes = false;  // the seq advanced or chunks changed: a Delta to send
-    bool regrid = false;       // the mesh left the grid: a new grid and a snapshot instead
-    std::vector<EncodeJob> jobs;
-    std::vector<engine::ChunkId> removed;  // chunks that died or lost every face
-    Clock::time_point handed_off;  // to the store
-    // whoever encodes `jobs` (the pool task, or settle() when it has not started) claims it
-    std::atomic<bool> encode_claimed{false};
-    // set by the store's writer thread
-    Clock::time_point durable_at;
-    std::mutex mutex;
-    std::condition_variable finished;  // signalled when done
-    int parts_pending = 0;  // the append, and the encode when it runs on the pool
-    bool done = false;      // both parts finished
-    store::Status status;
-  };
-  // One part of `pub` finished; the last one posts on_done() and sets `done`.
+  void end_stroke_of(std::uint32_t key);  // applied and recorded
+
+  // --- the flush pipeline (session_flush.cpp), on the strand ----------------------------
+  // One part of `pub` finished (any thread); the last one posts on_done() and sets `done`.
   static void finish_part(const std::weak_ptr<Session>& weak,
                           const std::shared_ptr<Publication>& pub);
-  // Everything applied durable and published when it returns (waits for the store).
+  // Everything applied durable and published when it returns: it waits on this pool thread
+  // for the store (the rare flushes: join, leave, GetSession, Export, shutdown, a due
+  // checkpoint).
   void flush();
   // The hot path's flush: hands the events to the store's writer and the chunks to a pool
   // thread, and returns; publishes when they are durable and encoded. While one is in
@@ -221,30 +160,26 @@ class Session : public std::enable_shared_from_this<Session> {
   void start_flush(bool wait);
   void prepare_changes(Publication& pub);  // drains the dirty chunks, extracts their geometry
   void settle();                           // waits for the flush in flight and lands it
-  bool land_if_done();                  // lands the flush in flight if it is done
+  bool land_if_done();                     // lands the flush in flight if it is done
   void on_done(const std::shared_ptr<Publication>& pub);
   void land(Publication& pub);             // acks, Delta, presence, checkpoint
   void publish(Publication& pub);
   void regrid_and_publish(Publication& pub);
-  // One flush's encoding: geometry out of the mesh on the strand (false: no faces, or a
-  // vertex outside the grid), Draco in parallel, then versions assigned in order.
-  bool extract(engine::ChunkId id, EncodeJob& job, bool* outside_grid);
-  void encode_range(EncodeJob* begin, EncodeJob* end, codec::ChunkEncoder& encoder) const;
-  void encode_jobs(std::vector<EncodeJob>& jobs);
-  void commit(const EncodeJob& job, std::uint64_t seq, ChunkState& state);
   void reencode_all();  // new grid or rebuilt mesh: every chunk, then a snapshot to all
-  std::shared_ptr<const v1::Snapshot> make_snapshot();
-  std::uint64_t mirror_checksum();
+
+  // --- checkpoints, restore, reload (session_checkpoint.cpp), on the strand -------------
+  engine::Status load_from_store();  // restore()'s work; also after a store failure
   bool checkpoint_due() const;
   void rebase();  // the engine's rebase, at seq_: the next checkpoint's bytes
   void maybe_checkpoint();
   void reload_after_store_failure(const engine::Status& why);
-  void send_presence();
+  static engine::Status from_store(const store::Status& s);
+
+  // --- participants and presence (session_participants.cpp), on the strand --------------
   void welcome(const std::shared_ptr<Participant>& p, std::uint64_t resume_after_seq);
-  void end_stroke_of(std::uint32_t key);
+  void send_presence();
   void update_summary();
   std::vector<std::shared_ptr<Participant>> recipients() const;
-  engine::Status load_from_store();  // restore()'s work; also after a store failure
 
   const std::string id_;
   const std::string name_;
@@ -257,16 +192,11 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // strand state
   std::optional<engine::Sculptor> sculptor_;
-  codec::QuantizationGrid grid_;
-  std::optional<codec::ChunkEncoder> encoder_;
-  std::map<engine::ChunkId, ChunkState> chunks_;
-  std::deque<std::pair<std::uint64_t, engine::ChunkId>> removals_;  // (seq, id), bounded
-  std::uint64_t resume_floor_ = 0;  // a resume from this seq or older gets a snapshot
+  ChunkCache chunks_;               // the encoded chunks on the session grid
   std::uint64_t seq_ = 0;           // newest applied event
   std::uint64_t published_seq_ = 0; // newest event durable and sent
   std::uint64_t checkpoint_seq_ = 0;
   std::string checkpoint_bytes_;  // of the rebase at checkpoint_seq_, until stored
-  std::uint64_t version_counter_ = 0;
   std::vector<std::string> pending_log_;  // LoggedEvent bytes of the seqs up to seq_ not yet
                                           // handed to the store
   std::shared_ptr<Publication> in_flight_;

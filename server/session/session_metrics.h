@@ -2,9 +2,18 @@
 // The session layer's metrics (served on /metrics by net/). Every session of a server
 // shares one set; a null SessionMetrics* (unit tests) records nothing.
 
+#include <chrono>
+
 #include "telemetry/metrics.h"
 
 namespace sculpt::session {
+
+using Clock = std::chrono::steady_clock;
+
+// Seconds from `t` to now, for the histograms below.
+inline double seconds_since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 struct SessionMetrics {
   telemetry::Counter& events_applied;

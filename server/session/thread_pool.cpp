@@ -118,4 +118,29 @@ void Strand::drain(bool urgent) {
   if (!tasks_.empty()) schedule(/*urgent=*/urgent_queued_ > 0);
 }
 
+std::shared_ptr<ClaimableTask> ClaimableTask::post_urgent(ThreadPool& pool,
+                                                         ThreadPool::Task work) {
+  std::shared_ptr<ClaimableTask> task(new ClaimableTask(std::move(work)));
+  pool.post_urgent([task] { task->claim_and_run(); });
+  return task;
+}
+
+bool ClaimableTask::claim_and_run() {
+  if (claimed_.exchange(true)) return false;
+  work_();
+  work_ = nullptr;
+  {
+    std::lock_guard lock(mutex_);
+    finished_ = true;
+  }
+  finished_cv_.notify_all();
+  return true;
+}
+
+void ClaimableTask::run_or_wait() {
+  if (claim_and_run()) return;
+  std::unique_lock lock(mutex_);
+  finished_cv_.wait(lock, [&] { return finished_; });
+}
+
 }  // namespace sculpt::session

@@ -9,6 +9,7 @@
 // (applied, encoded, landed); under load each crossing would otherwise wait behind every new
 // event queued meanwhile, so the oldest dabs would wait the longest.
 
+#include <atomic>
 #include <condition_variable>
 #include <cstddef>
 #include <deque>
@@ -84,6 +85,31 @@ class Strand : public std::enable_shared_from_this<Strand> {
   // drain() tasks on the pool, not started (at most one of each)
   bool normal_turn_posted_ = false;
   bool urgent_turn_posted_ = false;
+};
+
+// Work handed to the pool that the thread handing it off may still do itself: whoever
+// claims it first runs it, exactly once. A pool thread claims it when it gets to it; the
+// poster claims it in run_or_wait() if no pool thread has started it by then. So the poster
+// never waits on work that nobody has started, and threads that wait on each other's
+// hand-offs cannot deadlock the pool (every pool thread could be waiting like this one).
+class ClaimableTask {
+ public:
+  // Posts `work` to `pool`'s urgent lane (it finishes something under way).
+  static std::shared_ptr<ClaimableTask> post_urgent(ThreadPool& pool, ThreadPool::Task work);
+
+  // Runs the work on this thread unless a pool thread has claimed it, then waits until it
+  // has finished. Called by the poster, at most once.
+  void run_or_wait();
+
+ private:
+  explicit ClaimableTask(ThreadPool::Task work) : work_(std::move(work)) {}
+  bool claim_and_run();  // false: claimed already
+
+  ThreadPool::Task work_;  // released once run (its captures may own the poster)
+  std::atomic<bool> claimed_{false};
+  std::mutex mutex_;
+  std::condition_variable finished_cv_;
+  bool finished_ = false;
 };
 
 }  // namespace sculpt::session

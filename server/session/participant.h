@@ -1,0 +1,49 @@
+#pragma once
+// Participant: one participant (or viewer) of a session: its identity, its Outbox (what it
+// has yet to be sent, session/outbox.h) and its event budget. The connection that drives
+// it (net/participant_driver.h) reads the outbox and spends the budget; the session's
+// strand pushes to the outbox and keeps the participant's presence (cursor) and the dabs
+// of its own that the next flush's Delta names.
+
+#include <chrono>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "session/outbox.h"
+#include "session/session_metrics.h"
+#include "sculpt/v1/sculpt.pb.h"
+#include "telemetry/metrics.h"
+
+namespace sculpt::session {
+
+class Participant {
+ public:
+  Participant(std::uint32_t id, std::string display_name, bool viewer, double events_per_second,
+              telemetry::Gauge* pending_bytes = nullptr);
+
+  std::uint32_t id() const { return id_; }  // 0 for viewers
+  const std::string& display_name() const { return display_name_; }
+  bool viewer() const { return viewer_; }
+  Outbox& outbox() { return outbox_; }
+
+  // Token bucket (rate per second, burst of the same size). Called by the connection's
+  // reader only.
+  bool take_token(Clock::time_point now);
+
+ private:
+  friend class Session;
+  const std::uint32_t id_;
+  const std::string display_name_;
+  const bool viewer_;
+  Outbox outbox_;
+  const double rate_;
+  double tokens_;
+  Clock::time_point last_refill_;
+  // strand only
+  std::optional<v1::Vec3> cursor_;
+  std::vector<std::uint64_t> tick_dabs_;  // own Dab.client_seq applied since the last flush
+};
+
+}  // namespace sculpt::session

@@ -1,0 +1,231 @@
+#include "session/session.h"
+
+#include <algorithm>
+#include <cstdint>
+#include <string_view>
+
+#include "engine/mesh/mesh_io.h"
+#include "telemetry/log.h"
+
+namespace sculpt::session {
+namespace {
+
+using telemetry::Level;
+using telemetry::log;
+
+std::int64_t now_ms() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+constexpr const char* kBaseKind = "mesh";  // the base is stored as exact mesh bytes
+
+engine::SculptorOptions sculptor_options(const SessionOptions& o) {
+  engine::SculptorOptions s;
+  s.max_faces = o.max_faces;
+  return s;
+}
+
+// The mesh a session continues on: rebuilt from the bytes it stored, so that a restart
+// from those bytes gives the same AdaptiveMesh, handle for handle.
+engine::Status mesh_from_bytes(std::string_view bytes, std::size_t max_faces,
+                               std::optional<engine::Sculptor>& out, const SessionOptions& o) {
+  engine::TriMesh mesh;
+  engine::MeshLimits limits;
+  limits.max_faces = std::max<std::size_t>(max_faces, 1);
+  if (engine::Status s = engine::decode_mesh_snapshot(bytes, mesh, limits); !s) return s;
+  out.emplace(engine::AdaptiveMesh(std::move(mesh)), sculptor_options(o));
+  return engine::Status::ok();
+}
+
+}  // namespace
+
+engine::Status Session::from_store(const store::Status& s) {
+  switch (s.code()) {
+    case store::StoreCode::kOk:
+      return engine::Status::ok();
+    case store::StoreCode::kInvalidArgument:
+      return engine::invalid_argument(s.message());
+    case store::StoreCode::kNotFound:
+      return engine::not_found(s.message());
+    case store::StoreCode::kResourceExhausted:
+      return engine::resource_exhausted(s.message());
+    case store::StoreCode::kAlreadyExists:
+    case store::StoreCode::kFailedPrecondition:
+    case store::StoreCode::kInternal:
+      break;
+  }
+  return engine::internal_error(s.message());
+}
+
+engine::Status Session::create(const std::string& id, const std::string& name,
+                               engine::TriMesh base, store::SessionStore& store, ThreadPool& pool,
+                               const SessionOptions& options, SessionMetrics* metrics,
+                               std::shared_ptr<Session>* out) {
+  const std::string bytes = engine::encode_mesh_snapshot(base);
+  if (store::Status s = store.create_session(id, name, kBaseKind, bytes); !s) return from_store(s);
+  std::shared_ptr<Session> session(
+      new Session(id, name, now_ms(), store, pool, options, metrics));
+  if (engine::Status s = session->load_from_store(); !s) {
+    store.delete_session(id);
+    return s;
+  }
+  *out = std::move(session);
+  return engine::Status::ok();
+}
+
+engine::Status Session::restore(const std::string& id, store::SessionStore& store,
+                                ThreadPool& pool, const SessionOptions& options,
+                                SessionMetrics* metrics, std::shared_ptr<Session>* out) {
+  store::StoredSession stored;
+  if (store::Status s = store.load_session(id, &stored); !s) return from_store(s);
+  std::shared_ptr<Session> session(new Session(id, stored.info.name, stored.info.created_at_ms,
+                                               store, pool, options, metrics));
+  if (engine::Status s = session->load_from_store(); !s) return s;
+  *out = std::move(session);
+  return engine::Status::ok();
+}
+
+// Newest loadable checkpoint (else the base), then the log after it, then the ends of the
+// strokes the log leaves open. Runs before the session is shared, or on its strand.
+engine::Status Session::load_from_store() {
+  const auto started = Clock::now();
+  store::StoredSession stored;
+  if (store::Status s = store_.load_session(id_, &stored); !s) return from_store(s);
+  if (stored.base_kind != kBaseKind)
+    return engine::internal_error("session " + id_ + " has an unknown base kind '" +
+                                  stored.base_kind + "'");
+  std::uint64_t from_seq = 0;
+  std::optional<engine::Sculptor> sculptor;
+  std::int64_t max_seq = INT64_MAX;
+  for (int attempt = 0; attempt < store::kSnapshotsKept && !sculptor; ++attempt) {
+    std::optional<store::Snapshot> snap;
+    if (store::Status s = store_.latest_snapshot(id_, &snap, max_seq); !s) return from_store(s);
+    if (!snap) break;
+    if (engine::Status s = mesh_from_bytes(snap->payload, SIZE_MAX, sculptor, options_); !s) {
+      log(Level::kWarn, "checkpoint unreadable, trying an older one",
+          {{"session", id_}, {"seq", snap->seq}, {"error", s.message()}});
+      max_seq = snap->seq - 1;
+      continue;
+    }
+    from_seq = static_cast<std::uint64_t>(snap->seq);
+  }
+  if (!sculptor) {
+    if (engine::Status s = mesh_from_bytes(stored.base, SIZE_MAX, sculptor, options_); !s)
+      return engine::internal_error("session " + id_ + ": base unreadable: " + s.message());
+  }
+  sculptor_ = std::move(sculptor);
+  checkpoint_seq_ = from_seq;
+  seq_ = from_seq;
+
+  std::uint32_t max_key = 0;
+  std::size_t replayed = 0;
+  engine::Status failed;
+  const store::Status read = store_.read_events(
+      id_, static_cast<std::int64_t>(from_seq), [&](std::int64_t seq, std::string_view payload) {
+        v1::LoggedEvent logged;
+        if (!logged.ParseFromArray(payload.data(), static_cast<int>(payload.size()))) {
+          failed = engine::internal_error("event " + std::to_string(seq) + " is unreadable");
+          return false;
+        }
+        // note: every logged event was applied once; it applies again the same way
+        if (engine::Status s = apply_event(logged.participant_id(), logged.event()); !s)
+          log(Level::kWarn, "logged event no longer applies",
+              {{"session", id_}, {"seq", seq}, {"error", s.message()}});
+        max_key = std::max(max_key, logged.participant_id());
+        seq_ = static_cast<std::uint64_t>(seq);
+        ++replayed;
+        // the live session checkpointed here; the crash came before its checkpoint was stored
+        if (checkpoint_due()) rebase();
+        return true;
+      });
+  if (!read) return from_store(read);
+  if (!failed) return failed;
+  // note: never below an id already handed out (a reload after a store failure keeps the
+  // connected participants, who may not have logged anything yet)
+  next_participant_id_ = std::max(next_participant_id_.load(), max_key + 1);
+
+  // strokes whose participants are gone: end them, as leave() would have
+  for (engine::StrokeKey key : sculptor_->open_strokes()) {
+    end_stroke_of(static_cast<std::uint32_t>(key));
+  }
+  if (!pending_log_.empty()) {
+    if (store::Status s = store_.append_events(id_, static_cast<std::int64_t>(seq_ - pending_log_.size() + 1), pending_log_); !s)
+      return from_store(s);
+    pending_log_.clear();
+  }
+  if (checkpoint_due()) rebase();
+  // the newest rebuild's bytes are the checkpoint a further restart starts from
+  if (checkpoint_seq_ > from_seq) {
+    if (store::Status s = store_.put_snapshot(id_, static_cast<std::int64_t>(checkpoint_seq_),
+                                              checkpoint_bytes_);
+        !s)
+      log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
+  }
+  checkpoint_bytes_.clear();
+  pending_acks_.clear();
+  pending_dab_arrivals_.clear();
+  published_seq_ = seq_;
+  sculptor_->mesh().drain_dirty();
+  chunks_.fit_grid(sculptor_->mesh());
+  reencode_all();
+  update_summary();
+  if (replayed > 0 || from_seq > 0)
+    log(Level::kInfo, "session restored",
+        {{"session", id_}, {"checkpoint_seq", from_seq}, {"replayed", replayed},
+         {"seq", seq_}, {"faces", sculptor_->mesh().n_live_faces()},
+         {"ms", seconds_since(started) * 1e3}});
+  return engine::Status::ok();
+}
+
+bool Session::checkpoint_due() const {
+  return !sculptor_->in_stroke() && seq_ - checkpoint_seq_ >= options_.snapshot_every;
+}
+
+void Session::rebase() {
+  if (engine::Status s = sculptor_->rebase(&checkpoint_bytes_); !s) {
+    log(Level::kError, "rebase failed", {{"session", id_}, {"error", s.message()}});
+    return;
+  }
+  checkpoint_seq_ = seq_;
+}
+
+void Session::maybe_checkpoint() {
+  if (!checkpoint_due() || !pending_log_.empty()) return;  // only what is durable
+  const auto t0 = Clock::now();
+  rebase();
+  if (checkpoint_seq_ != seq_) return;
+  if (store::Status s = store_.put_snapshot(id_, static_cast<std::int64_t>(seq_), checkpoint_bytes_);
+      !s) {
+    // the session goes on from the rebuilt mesh anyway; a restart replays the log instead
+    log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
+  } else if (metrics_) {
+    metrics_->checkpoints.inc();
+  }
+  log(Level::kInfo, "checkpoint",
+      {{"session", id_}, {"seq", seq_}, {"bytes", checkpoint_bytes_.size()},
+       {"ms", seconds_since(t0) * 1e3}});
+  checkpoint_bytes_.clear();
+  reencode_all();  // chunk ids were renumbered: everyone gets a snapshot
+}
+
+void Session::reload_after_store_failure(const engine::Status& why) {
+  log(Level::kError, "stroke log append failed; reloading the session from the store",
+      {{"session", id_}, {"error", why.message()}});
+  for (const PendingAck& a : pending_acks_)
+    a.participant->outbox().push_error(engine::unavailable("not persisted: " + why.message()),
+                                       a.client_seq);
+  pending_acks_.clear();
+  pending_log_.clear();
+  pending_dab_arrivals_.clear();
+  for (const auto& p : recipients()) p->tick_dabs_.clear();
+  if (engine::Status s = load_from_store(); !s) {
+    log(Level::kError, "session reload failed; closing it", {{"session", id_}, {"error", s.message()}});
+    shut_down_ = true;
+    for (const auto& p : recipients())
+      p->outbox().close(engine::internal_error("session storage failed"));
+  }
+}
+
+}  // namespace sculpt::session
