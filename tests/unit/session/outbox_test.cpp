@@ -247,6 +247,46 @@ TEST(ThreadPool, UrgentTasksRunBeforeQueuedNewWorkInTheirOwnOrder) {
   EXPECT_EQ(order.names, (std::vector<std::string>{"u1", "u2", "n1", "n2"}));
 }
 
+TEST(ClaimableTask, ThePosterRunsWorkNoPoolThreadHasStarted) {
+  // the pool's only thread is busy: waiting for it would never end if it waited on us
+  ThreadPool pool(1);
+  Blocker blocker(pool);
+  std::atomic<int> runs{0};
+  std::thread::id ran_on;
+  const auto task = ClaimableTask::post_urgent(pool, [&] {
+    ++runs;
+    ran_on = std::this_thread::get_id();
+  });
+  task->run_or_wait();
+  EXPECT_EQ(runs.load(), 1);
+  EXPECT_EQ(ran_on, std::this_thread::get_id());
+  blocker.release();
+  std::promise<void> drained;
+  pool.post([&] { drained.set_value(); });
+  ASSERT_EQ(drained.get_future().wait_for(std::chrono::seconds(10)), std::future_status::ready);
+  EXPECT_EQ(runs.load(), 1);  // the pool's claim found it taken
+}
+
+TEST(ClaimableTask, ThePosterWaitsForWorkAPoolThreadHasStarted) {
+  ThreadPool pool(1);
+  std::promise<void> started;
+  std::promise<void> release;
+  std::atomic<bool> finished{false};
+  const auto task = ClaimableTask::post_urgent(pool, [&] {
+    started.set_value();
+    release.get_future().wait();
+    finished = true;
+  });
+  started.get_future().wait();
+  std::thread releaser([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    release.set_value();
+  });
+  task->run_or_wait();  // returns only once the pool thread has finished it
+  EXPECT_TRUE(finished.load());
+  releaser.join();
+}
+
 TEST(Strand, AnUrgentTaskRunsBeforeTheQueuedOnesAndTheStrandBeforeOtherStrands) {
   ThreadPool pool(1);
   auto s = Strand::create(pool), other = Strand::create(pool);
