@@ -9,20 +9,7 @@
 #include <tuple>
 #include <utility>
 
-// note: Draco's headers live under /usr/include (a system directory), so the project's
-// -Wall -Wextra -Wshadow -Werror does not apply to them; push/pop keeps it that way if they
-// are ever found elsewhere
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wshadow"
-#pragma GCC diagnostic ignored "-Wunused-parameter"
-#pragma GCC diagnostic ignored "-Wsign-compare"
-#include <draco/compression/config/compression_shared.h>
-#include <draco/compression/decode.h>
-#include <draco/compression/encode.h>
-#include <draco/core/decoder_buffer.h>
-#include <draco/core/encoder_buffer.h>
-#include <draco/mesh/mesh.h>
-#pragma GCC diagnostic pop
+#include "codec/draco_header.h"
 
 namespace sculpt::codec {
 namespace {
@@ -36,106 +23,33 @@ bool all_finite(const std::vector<float>& values) {
 }
 
 // --- the header check ------------------------------------------------------------------
-//
-// Draco sizes its tables from counts in the stream before it reads the data they describe
-// (the edgebreaker corner table from num_faces, the sequential attributes from num_points),
-// so a 30-byte hostile header could ask for gigabytes. This reads the same fields Draco
-// reads first (bitstream 2.2, draco/compression/point_cloud/point_cloud_decoder.cc and
-// mesh/mesh_{sequential,edgebreaker}_decoder*.cc) and refuses counts above the limits.
 
-constexpr std::size_t kHeaderBytes = 11;  // "DRACO", major, minor, type, method, flags (u16)
-
-class HeaderReader {
- public:
-  explicit HeaderReader(std::string_view bytes) : bytes_(bytes) {}
-
-  bool u8(std::uint8_t& v) {
-    if (pos_ >= bytes_.size()) return false;
-    v = static_cast<std::uint8_t>(bytes_[pos_++]);
-    return true;
-  }
-  // Draco's varint (draco/core/varint_decoding.h): 7 bits per byte, low first, at most 5.
-  bool varint(std::uint32_t& v) {
-    std::uint64_t value = 0;
-    for (int shift = 0; shift < 35; shift += 7) {
-      std::uint8_t byte;
-      if (!u8(byte)) return false;
-      value |= static_cast<std::uint64_t>(byte & 0x7f) << shift;
-      if ((byte & 0x80) == 0) {
-        if (value > 0xffffffffu) return false;
-        v = static_cast<std::uint32_t>(value);
-        return true;
-      }
-    }
-    return false;
-  }
-  void skip(std::size_t n) { pos_ = std::min(bytes_.size(), pos_ + n); }
-
- private:
-  std::string_view bytes_;
-  std::size_t pos_ = 0;
-};
-
+// The guard of draco_header.h against the chunk limits; chunks are written as 2.2 meshes
+// without metadata, so anything else is refused before Draco reads it.
 bool check_header(std::string_view bytes, std::string* error) {
-  if (bytes.size() < kHeaderBytes || bytes.substr(0, 5) != "DRACO") {
-    set_error(error, "not a Draco buffer (missing the DRACO header)");
+  internal::DracoFixedHeader h;
+  if (!internal::read_fixed_header(bytes, h, error)) return false;
+  if (h.major != draco::kDracoMeshBitstreamVersionMajor ||
+      h.minor != draco::kDracoMeshBitstreamVersionMinor) {
+    set_error(error, "unsupported Draco bitstream version " + std::to_string(h.major) + "." +
+                         std::to_string(h.minor) + " (chunks are written as 2.2)");
     return false;
   }
-  const auto major = static_cast<std::uint8_t>(bytes[5]);
-  const auto minor = static_cast<std::uint8_t>(bytes[6]);
-  const auto type = static_cast<std::uint8_t>(bytes[7]);
-  const auto method = static_cast<std::uint8_t>(bytes[8]);
-  const std::uint16_t flags = static_cast<std::uint16_t>(
-      static_cast<std::uint8_t>(bytes[9]) | (static_cast<std::uint8_t>(bytes[10]) << 8));
-  if (major != draco::kDracoMeshBitstreamVersionMajor ||
-      minor != draco::kDracoMeshBitstreamVersionMinor) {
-    set_error(error, "unsupported Draco bitstream version " + std::to_string(major) + "." +
-                         std::to_string(minor) + " (chunks are written as 2.2)");
-    return false;
-  }
-  if (type != draco::TRIANGULAR_MESH) {
+  if (h.type != draco::TRIANGULAR_MESH) {
     set_error(error,
-              "Draco buffer is not a triangular mesh (geometry type " + std::to_string(type) + ")");
+              "Draco buffer is not a triangular mesh (geometry type " + std::to_string(h.type) + ")");
     return false;
   }
-  if (flags != 0) {
-    set_error(error, "Draco buffer has header flags " + std::to_string(flags) +
+  if (h.flags != 0) {
+    set_error(error, "Draco buffer has header flags " + std::to_string(h.flags) +
                          " (chunks carry no metadata)");
     return false;
   }
-
-  HeaderReader r(bytes);
-  r.skip(kHeaderBytes);
-  std::uint32_t num_faces = 0;
-  std::uint64_t num_points = 0;
-  if (method == draco::MESH_SEQUENTIAL_ENCODING) {
-    std::uint32_t points = 0;
-    if (!r.varint(num_faces) || !r.varint(points)) {
-      set_error(error, "truncated Draco connectivity header");
-      return false;
-    }
-    num_points = points;
-  } else if (method == draco::MESH_EDGEBREAKER_ENCODING) {
-    std::uint8_t traversal = 0, num_attribute_data = 0;
-    std::uint32_t encoded_vertices = 0, encoded_symbols = 0, split_symbols = 0;
-    if (!r.u8(traversal) || !r.varint(encoded_vertices) || !r.varint(num_faces) ||
-        !r.u8(num_attribute_data) || !r.varint(encoded_symbols) || !r.varint(split_symbols)) {
-      set_error(error, "truncated Draco connectivity header");
-      return false;
-    }
-    // note: split symbols each add a temporary vertex before deduplication
-    num_points = std::uint64_t{encoded_vertices} + split_symbols;
-  } else {
-    set_error(error, "unknown Draco mesh encoding method " + std::to_string(method));
-    return false;
-  }
-  if (num_faces == 0) {
-    set_error(error, "Draco mesh has no triangles");
-    return false;
-  }
-  if (num_faces > kMaxChunkFaces || num_points > kMaxChunkPoints) {
-    set_error(error, "Draco header counts " + std::to_string(num_faces) + " faces and " +
-                         std::to_string(num_points) + " points, over the chunk limit of " +
+  internal::DracoCounts counts;
+  if (!internal::read_connectivity_counts(bytes, h.method, counts, error)) return false;
+  if (counts.num_faces > kMaxChunkFaces || counts.num_points > kMaxChunkPoints) {
+    set_error(error, "Draco header counts " + std::to_string(counts.num_faces) + " faces and " +
+                         std::to_string(counts.num_points) + " points, over the chunk limit of " +
                          std::to_string(kMaxChunkFaces) + " faces, " +
                          std::to_string(kMaxChunkPoints) + " points");
     return false;

@@ -13,20 +13,7 @@
 
 #include "codec/quantization.h"
 
-// note: Draco's headers live under /usr/include (a system directory), so the project's
-// -Wall -Wextra -Wshadow -Werror does not apply to them; push/pop keeps it that way if they
-// are ever found elsewhere
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wshadow"
-#pragma GCC diagnostic ignored "-Wunused-parameter"
-#pragma GCC diagnostic ignored "-Wsign-compare"
-#include <draco/compression/config/compression_shared.h>
-#include <draco/compression/decode.h>
-#include <draco/compression/encode.h>
-#include <draco/core/decoder_buffer.h>
-#include <draco/core/encoder_buffer.h>
-#include <draco/mesh/mesh.h>
-#pragma GCC diagnostic pop
+#include "codec/draco_header.h"
 
 namespace sculpt::codec {
 namespace {
@@ -36,113 +23,41 @@ void set_error(std::string* error, std::string message) {
 }
 
 // --- the header check ------------------------------------------------------------------
-//
-// note: the same fields chunk_codec.cpp's check_header reads (bitstream 2.2; Draco sizes its
-// tables from these counts before reading the data they describe), against the caller's
-// face limit instead of the chunk limits. That helper is private to chunk_codec.cpp.
 
-constexpr std::size_t kHeaderBytes = 11;  // "DRACO", major, minor, type, method, flags (u16)
-
-class HeaderReader {
- public:
-  explicit HeaderReader(std::string_view bytes) : bytes_(bytes) {}
-
-  bool u8(std::uint8_t& v) {
-    if (pos_ >= bytes_.size()) return false;
-    v = static_cast<std::uint8_t>(bytes_[pos_++]);
-    return true;
-  }
-  // Draco's varint (draco/core/varint_decoding.h): 7 bits per byte, low first, at most 5.
-  bool varint(std::uint32_t& v) {
-    std::uint64_t value = 0;
-    for (int shift = 0; shift < 35; shift += 7) {
-      std::uint8_t byte;
-      if (!u8(byte)) return false;
-      value |= static_cast<std::uint64_t>(byte & 0x7f) << shift;
-      if ((byte & 0x80) == 0) {
-        if (value > 0xffffffffu) return false;
-        v = static_cast<std::uint32_t>(value);
-        return true;
-      }
-    }
-    return false;
-  }
-  void skip(std::size_t n) { pos_ = std::min(bytes_.size(), pos_ + n); }
-
- private:
-  std::string_view bytes_;
-  std::size_t pos_ = 0;
-};
-
+// The guard of draco_header.h against the caller's face limit (a triangle mesh uses at most
+// 3 points per triangle).
 bool check_header(std::string_view bytes, std::size_t max_faces, std::string* error) {
-  if (bytes.size() < kHeaderBytes || bytes.substr(0, 5) != "DRACO") {
-    set_error(error, "not a Draco buffer (missing the DRACO header)");
-    return false;
-  }
-  const auto major = static_cast<std::uint8_t>(bytes[5]);
-  const auto minor = static_cast<std::uint8_t>(bytes[6]);
-  const auto type = static_cast<std::uint8_t>(bytes[7]);
-  const auto method = static_cast<std::uint8_t>(bytes[8]);
-  const std::uint16_t flags = static_cast<std::uint16_t>(
-      static_cast<std::uint8_t>(bytes[9]) | (static_cast<std::uint8_t>(bytes[10]) << 8));
+  internal::DracoFixedHeader h;
+  if (!internal::read_fixed_header(bytes, h, error)) return false;
   // note: the type first: Draco writes point clouds as bitstream 2.3, meshes as 2.2
-  if (type == draco::POINT_CLOUD) {
+  if (h.type == draco::POINT_CLOUD) {
     set_error(error, "Draco buffer is a point cloud, not a triangular mesh");
     return false;
   }
-  if (type != draco::TRIANGULAR_MESH) {
+  if (h.type != draco::TRIANGULAR_MESH) {
     set_error(error,
-              "Draco buffer is not a triangular mesh (geometry type " + std::to_string(type) + ")");
+              "Draco buffer is not a triangular mesh (geometry type " + std::to_string(h.type) + ")");
     return false;
   }
-  if (major != draco::kDracoMeshBitstreamVersionMajor ||
-      minor != draco::kDracoMeshBitstreamVersionMinor) {
-    set_error(error, "unsupported Draco bitstream version " + std::to_string(major) + "." +
-                         std::to_string(minor) + " (meshes are read as 2.2)");
+  if (h.major != draco::kDracoMeshBitstreamVersionMajor ||
+      h.minor != draco::kDracoMeshBitstreamVersionMinor) {
+    set_error(error, "unsupported Draco bitstream version " + std::to_string(h.major) + "." +
+                         std::to_string(h.minor) + " (meshes are read as 2.2)");
     return false;
   }
-  if (flags != 0) {
-    set_error(error, "Draco buffer has header flags " + std::to_string(flags) +
+  if (h.flags != 0) {
+    set_error(error, "Draco buffer has header flags " + std::to_string(h.flags) +
                          " (metadata is not supported; encode without it)");
     return false;
   }
-
-  HeaderReader r(bytes);
-  r.skip(kHeaderBytes);
-  std::uint32_t num_faces = 0;
-  std::uint64_t num_points = 0;
-  if (method == draco::MESH_SEQUENTIAL_ENCODING) {
-    std::uint32_t points = 0;
-    if (!r.varint(num_faces) || !r.varint(points)) {
-      set_error(error, "truncated Draco connectivity header");
-      return false;
-    }
-    num_points = points;
-  } else if (method == draco::MESH_EDGEBREAKER_ENCODING) {
-    std::uint8_t traversal = 0, num_attribute_data = 0;
-    std::uint32_t encoded_vertices = 0, encoded_symbols = 0, split_symbols = 0;
-    if (!r.u8(traversal) || !r.varint(encoded_vertices) || !r.varint(num_faces) ||
-        !r.u8(num_attribute_data) || !r.varint(encoded_symbols) || !r.varint(split_symbols)) {
-      set_error(error, "truncated Draco connectivity header");
-      return false;
-    }
-    // note: split symbols each add a temporary vertex before deduplication
-    num_points = std::uint64_t{encoded_vertices} + split_symbols;
-  } else {
-    set_error(error, "unknown Draco mesh encoding method " + std::to_string(method));
-    return false;
-  }
-  if (num_faces == 0) {
-    set_error(error, "Draco mesh has no triangles");
-    return false;
-  }
-  // a triangle mesh uses at most 3 points per triangle
+  internal::DracoCounts counts;
+  if (!internal::read_connectivity_counts(bytes, h.method, counts, error)) return false;
   const std::uint64_t max_points = max_faces > std::numeric_limits<std::uint64_t>::max() / 3
                                        ? ~std::uint64_t{0}
                                        : std::uint64_t{3} * max_faces;
-  if (num_faces > max_faces || num_points > max_points) {
-    set_error(error, "Draco header counts " + std::to_string(num_faces) + " faces and " +
-                         std::to_string(num_points) + " points, over the limit of " +
+  if (counts.num_faces > max_faces || counts.num_points > max_points) {
+    set_error(error, "Draco header counts " + std::to_string(counts.num_faces) + " faces and " +
+                         std::to_string(counts.num_points) + " points, over the limit of " +
                          std::to_string(max_faces) + " faces, " + std::to_string(max_points) +
                          " points");
     return false;
