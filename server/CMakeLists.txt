@@ -4,6 +4,12 @@ add_library(sculpt_engine STATIC
   engine/mesh/adaptive_mesh.cpp
   engine/mesh/invariants.cpp
   engine/mesh/mesh_io.cpp
+  engine/mesh/mesh_snapshot.cpp
+  engine/mesh/io/mesh_sink.cpp
+  engine/mesh/io/obj.cpp
+  engine/mesh/io/off.cpp
+  engine/mesh/io/ply.cpp
+  engine/mesh/io/support.cpp
   engine/mesh/primitives.cpp
   engine/mesh/surface_quality.cpp
   engine/spatial/chunk_index.cpp

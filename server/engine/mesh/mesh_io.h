@@ -1,17 +1,18 @@
 #pragma once
 // Meshes in and out: OBJ, PLY and OFF files (chosen by the file extension, case-insensitive)
 // or bytes in memory (uploads and exports), index arrays (meshes decoded from Draco), and
-// an exact binary snapshot for persistence. Everything that reads validates the mesh at the
-// engine boundary (STYLE.md, "Errors in three layers"), so an AdaptiveMesh is only ever
-// built from a 2-manifold triangle mesh (closed or open) with finite coordinates.
+// an exact binary snapshot for persistence (declared in mesh_snapshot.h, included here).
+// Everything that reads validates the mesh at the engine boundary (STYLE.md, "Errors in
+// three layers"), so an AdaptiveMesh is only ever built from a 2-manifold triangle mesh
+// (closed or open) with finite coordinates.
 //
-// note: files are parsed by the strict readers in mesh_io.cpp, not OpenMesh's, because
-// OpenMesh 9's readers hang on truncated headers (OFF, PLY), size their allocations from
-// unchecked header counts, and silently accept truncated files and `nan` tokens. The mesh
-// is then built with OpenMesh's add_face, one face at a time in input order. Writing uses
-// the writers in mesh_io.cpp too (memory output); their bytes are those OpenMesh 9's
-// writers produce on a stream at precision 9, as write_mesh used to call them (the tests
-// compare them).
+// note: files are parsed by the strict readers in io/ (one file per format: obj, off, ply),
+// not OpenMesh's, because OpenMesh 9's readers hang on truncated headers (OFF, PLY), size
+// their allocations from unchecked header counts, and silently accept truncated files and
+// `nan` tokens. The mesh is then built with OpenMesh's add_face, one face at a time in
+// input order (io/mesh_sink.h). Writing uses the writers in io/ too (memory output); their
+// bytes are those OpenMesh 9's writers produce on a stream at precision 9, as write_mesh
+// used to call them (the tests compare them).
 
 #include <cstddef>
 #include <cstdint>
@@ -20,18 +21,11 @@
 #include <string_view>
 
 #include "engine/errors.h"
+#include "engine/mesh/mesh_limits.h"
+#include "engine/mesh/mesh_snapshot.h"  // the snapshot format, for callers of this umbrella
 #include "engine/mesh/trimesh.h"
 
 namespace sculpt::engine {
-
-struct MeshLimits {
-  // more triangles than this (after fan-triangulating polygons) -> kResourceExhausted
-  std::size_t max_faces = 20'000'000;
-  // more vertices than this (used or not) -> kResourceExhausted
-  std::size_t max_vertices = 60'000'000;
-  // a larger file is rejected before it is read (the whole file is read into memory)
-  std::uint64_t max_file_bytes = std::uint64_t{4} << 30;
-};
 
 // Reads the mesh at `path` into `out`. Formats:
 //   .obj  `v x y z [...]` and `f a[/t[/n]] b c ...` (1-based, negative = relative); every
@@ -110,55 +104,5 @@ Status write_mesh(const std::string& path, const TriMesh& mesh);
 // elements; compact it first") and `out` is unchanged (kInvalidArgument for a `format`
 // outside the enum). Thread-safe; cost: linear.
 Status write_mesh_data(const TriMesh& mesh, MeshFormat format, std::string& out);
-
-// --- snapshots ---------------------------------------------------------------------------
-//
-// An exact binary form of a mesh, for persistence (the session store keeps these bytes):
-//   "SCLPMSH1"                          8 bytes, the magic
-//   V, F                                uint32 little-endian each
-//   V x (x, y, z)                       float32 bit patterns, little-endian
-//   F x (a, b, c)                       uint32 little-endian: the face's corners in the
-//                                       order face_vertices() walks them from its halfedge
-//   checksum                            uint64 little-endian: FNV-1a 64 of every byte before
-// 16 + 12 V + 12 F + 8 bytes in all. Normals are not stored (AdaptiveMesh computes them).
-//
-// What a round trip keeps (decode(encode(m)) against m, m compacted):
-// - always: the vertex count and order with bit-identical positions, the face count and
-//   order, and each face's corners in order from its halfedge (so halfedge_handle(f)
-//   points the same way);
-// - the edge and halfedge numbering, each vertex's outgoing halfedge and the boundary
-//   links are those OpenMesh's add_face makes when the faces are added in order. That is
-//   exactly m's own numbering when m was built that way: every mesh read_mesh,
-//   read_mesh_data, build_mesh and the primitives (mesh/primitives.h) return,
-//   AdaptiveMesh::export_mesh(), and decode_mesh_snapshot's own output. For those the round
-//   trip is exact: every connectivity array is identical, and
-//   AdaptiveMesh(decode(encode(m))).fingerprint() == AdaptiveMesh(m).fingerprint();
-// - a mesh whose topology was edited in place and then garbage-collected (AdaptiveMesh's
-//   own mesh after compact()) has an edge numbering the format does not carry: it decodes
-//   to the canonical numbering above, which differs. The guarantee for every m is then the
-//   canonical form: decode(encode(m)) has the add_face numbering, encode(decode(encode(m)))
-//   == encode(m) byte for byte, and decode(encode(decode(encode(m)))) is identical to
-//   decode(encode(m)). A server restarting a session from a snapshot is bit-identical with
-//   the session only if the session itself continued from AdaptiveMesh(export_mesh())
-//   (or from the decoded snapshot) when the snapshot was taken.
-
-// Encodes `mesh` as a snapshot.
-// Precondition: `mesh` is compacted (no deleted elements; asserted in Debug builds; in
-// Release deleted elements are skipped and the rest renumbered as export_mesh does), has
-// at least one face, every vertex is used by a face, and counts fit in uint32, as every
-// mesh the readers, the primitives and export_mesh return. A mesh without faces or with an
-// unused vertex encodes, but decode_mesh_snapshot rejects the bytes. Cost: linear; 12
-// bytes per vertex and per face.
-std::string encode_mesh_snapshot(const TriMesh& mesh);
-
-// Decodes snapshot bytes (untrusted: the store's file may be corrupt or truncated) into
-// `out`. Returns kInvalidArgument, `out` unchanged, with a message starting "mesh
-// snapshot: " for: fewer bytes than the header or than its counts need (truncated), bytes
-// after the end, a bad magic, more than limits.max_vertices vertices or limits.max_faces
-// faces (checked before anything is allocated), a checksum mismatch, a non-finite
-// coordinate, a corner index >= V, a face repeating a vertex, no faces, a vertex no face
-// uses, or topology read_mesh rejects (non-manifold, inconsistently oriented, duplicate
-// faces). On success `out` is compacted, normals zero. Thread-safe; cost: linear.
-Status decode_mesh_snapshot(std::string_view bytes, TriMesh& out, const MeshLimits& limits = {});
 
 }  // namespace sculpt::engine
