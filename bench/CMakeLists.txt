@@ -1,5 +1,5 @@
 add_executable(sculpt_bench engine_bench.cpp)
-target_link_libraries(sculpt_bench PRIVATE sculpt_replay benchmark::benchmark)
+target_link_libraries(sculpt_bench PRIVATE sculpt_adapter benchmark::benchmark)
 target_compile_definitions(sculpt_bench PRIVATE
   SCULPT_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
 

@@ -38,8 +38,8 @@
 #include "engine/mesh/trimesh.h"
 #include "engine/pipeline.h"
 #include "engine/sculptor.h"
-#include "replay/base_mesh.h"
-#include "replay/stroke_file.h"
+#include "adapter/base_mesh.h"
+#include "adapter/events.h"
 
 namespace {
 
@@ -85,21 +85,21 @@ Stroke generate_standard_stroke() {
 // when the file is missing, malformed or holds no stroke.
 std::optional<Stroke> load_stroke(const std::string& path) {
   if (!std::filesystem::exists(path)) return std::nullopt;
-  replay::StrokeFile file;
-  if (auto st = replay::read_stroke_file(path, file); !st) {
+  wire::StrokeFile file;
+  if (auto st = adapter::read_stroke_file(path, file); !st) {
     std::fprintf(stderr, "sculpt_bench: %s\n", st.message().c_str());
     return std::nullopt;
   }
   Stroke s;
   bool begun = false;
-  for (const replay::StrokeFileEvent& ev : file.events) {
+  for (const wire::StrokeFileEvent& ev : file.events) {
     const v1::StrokeEvent& e = ev.event;
     if (e.event_case() == v1::StrokeEvent::kBegin && !begun) {
-      if (!replay::to_engine(e.begin().brush(), s.brush)) return std::nullopt;
+      if (!adapter::to_engine(e.begin(), s.brush)) return std::nullopt;
       begun = true;
     } else if (e.event_case() == v1::StrokeEvent::kDab && begun) {
       engine::Dab d;
-      if (!replay::to_engine(e.dab(), d)) return std::nullopt;
+      if (!adapter::to_engine(e.dab(), d)) return std::nullopt;
       s.dabs.push_back(d);
     } else if (e.event_case() == v1::StrokeEvent::kEnd && begun) {
       break;
@@ -136,7 +136,7 @@ const engine::TriMesh* cached_base(const std::vector<std::string>& specs, std::s
   if (mesh && key == k) return &*mesh;
   mesh.reset();
   engine::TriMesh m;
-  if (auto st = replay::build_base_mesh(specs, m); !st) {
+  if (auto st = adapter::build_base_mesh(specs, m); !st) {
     *error = st.message();
     return nullptr;
   }
@@ -454,7 +454,7 @@ int run_scenario(std::string_view name, bool per_dab) {
 
   const Clock::time_point t0 = Clock::now();
   engine::TriMesh base;
-  if (auto st = replay::build_base_mesh(specs, base); !st) {
+  if (auto st = adapter::build_base_mesh(specs, base); !st) {
     std::fprintf(stderr, "sculpt_bench: %s\n", st.message().c_str());
     return 2;
   }

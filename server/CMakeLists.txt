@@ -1,5 +1,6 @@
 # engine: the adaptive mesh and its operators; depends on nothing of the project.
 add_library(sculpt_engine STATIC
+  engine/brush.cpp
   engine/errors.cpp
   engine/mesh/adaptive_mesh.cpp
   engine/mesh/invariants.cpp
@@ -36,13 +37,26 @@ add_library(sculpt_codec STATIC
 target_include_directories(sculpt_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_codec PRIVATE draco::draco)
 
-# replay: stroke files (proto3 JSON Lines) -> engine events, and the offline runner.
+# wire: the stroke-file format (JSON Lines of sculpt.v1.StrokeEvent), its one parser and
+# writer; protobuf only, so the client CLI reads stroke files with it and no engine.
+add_library(sculpt_wire STATIC
+  wire/stroke_file.cpp)
+target_include_directories(sculpt_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sculpt_wire PUBLIC sculpt_proto)
+
+# adapter: wire -> engine (stroke events, base mesh specs); the live session and the
+# offline runner both convert here. adapter -> engine, wire.
+add_library(sculpt_adapter STATIC
+  adapter/events.cpp
+  adapter/base_mesh.cpp)
+target_include_directories(sculpt_adapter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sculpt_adapter PUBLIC sculpt_engine sculpt_wire sculpt_proto)
+
+# replay: the offline runner (sculpt-server replay); replay -> adapter.
 add_library(sculpt_replay STATIC
-  replay/stroke_file.cpp
-  replay/base_mesh.cpp
   replay/replay.cpp)
 target_include_directories(sculpt_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(sculpt_replay PUBLIC sculpt_engine sculpt_proto)
+target_link_libraries(sculpt_replay PUBLIC sculpt_adapter)
 
 # store: sessions, stroke log and snapshots in one SQLite database; bytes in, bytes out
 # (no protobuf, no engine). Links SQLite publicly: the tests inspect the database file.
@@ -59,11 +73,11 @@ target_include_directories(sculpt_telemetry PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_telemetry PUBLIC Threads::Threads)
 
 # session: the live sessions (one strand each on a thread pool), their subscribers and
-# persistence; net -> session -> engine, codec, store.
+# persistence; net -> session -> adapter (-> engine), codec, store. Not the runner.
 file(GLOB SESSION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/session/*.cpp)
 add_library(sculpt_session STATIC ${SESSION_SOURCES})
 target_include_directories(sculpt_session PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(sculpt_session PUBLIC sculpt_replay sculpt_codec sculpt_store sculpt_telemetry)
+target_link_libraries(sculpt_session PUBLIC sculpt_adapter sculpt_codec sculpt_store sculpt_telemetry)
 
 # net: the gRPC service and the HTTP endpoint (metrics) over the sessions.
 file(GLOB NET_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/net/*.cpp)

@@ -4,7 +4,7 @@ file(GLOB_RECURSE UNIT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR
 file(GLOB SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cpp)
 add_executable(sculpt_unit_tests ${UNIT_TEST_SOURCES} ${SUPPORT_SOURCES})
 target_include_directories(sculpt_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(sculpt_unit_tests PRIVATE sculpt_replay sculpt_codec GTest::gtest_main GTest::gmock)
+target_link_libraries(sculpt_unit_tests PRIVATE sculpt_replay sculpt_adapter sculpt_wire sculpt_codec GTest::gtest_main GTest::gmock)
 target_link_libraries(sculpt_unit_tests PRIVATE sculpt_store sculpt_session sculpt_net sculpt_client)
 target_compile_definitions(sculpt_unit_tests PRIVATE
   SCULPT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")

@@ -7,8 +7,8 @@
 #include <thread>
 
 #include "cli/common.h"
-#include "cli/stroke_file.h"
 #include "lib/connection.h"
+#include "wire/stroke_file.h"
 
 namespace sculpt::cli {
 
@@ -93,8 +93,10 @@ int cmd_replay(const GlobalOptions& g, Args args) {
   const bool json = args.has("--json");
 
   // the whole file is checked before anything is sent
-  std::vector<StrokeLine> lines;
-  if (!read_stroke_file(*strokes_path, lines, &error)) return fail(kExitBadInput, error);
+  // note: only the syntax; the server judges the values and answers with an EventError
+  wire::StrokeFile file;
+  if (const wire::StrokeFileStatus s = wire::read_stroke_file(*strokes_path, file); !s)
+    return fail(kExitBadInput, s.message);
 
   client::SessionClient c = client::SessionClient::connect(g.server);
   {
@@ -115,7 +117,7 @@ int cmd_replay(const GlobalOptions& g, Args args) {
   std::vector<std::pair<std::size_t, std::string>> not_sent;
   std::size_t dabs = 0;
   const auto started = Clock::now();
-  for (const StrokeLine& l : lines) {
+  for (const wire::StrokeFileEvent& l : file.events) {
     if (l.event.has_dab() && rate > 0) {
       std::this_thread::sleep_until(
           started + std::chrono::duration_cast<Clock::duration>(
@@ -127,16 +129,16 @@ int cmd_replay(const GlobalOptions& g, Args args) {
         },
         g.timeout);
     if (!room) {
-      not_sent.emplace_back(l.line, "no answers to the events in flight within the timeout");
+      not_sent.emplace_back(static_cast<std::size_t>(l.line), "no answers to the events in flight within the timeout");
       break;
     }
     const client::SendResult r = conn->send(l.event);
     if (l.event.has_dab()) ++dabs;
     if (!r.ok()) {
-      not_sent.emplace_back(l.line, "not sent: " + describe(r.status));
+      not_sent.emplace_back(static_cast<std::size_t>(l.line), "not sent: " + describe(r.status));
       continue;
     }
-    line_of[r.client_seq] = l.line;
+    line_of[r.client_seq] = static_cast<std::size_t>(l.line);
   }
   const auto sent_done = Clock::now();
   const bool all_answered = conn->wait_all_answered(g.timeout);
@@ -199,7 +201,7 @@ int cmd_replay(const GlobalOptions& g, Args args) {
 
   if (json) {
     std::cout << "{\"session\":" << json_string(id) << ",\"strokes\":" << json_string(*strokes_path)
-              << ",\"events\":" << lines.size() << ",\"sent\":" << s.events_sent
+              << ",\"events\":" << file.events.size() << ",\"sent\":" << s.events_sent
               << ",\"acked\":" << acked << ",\"refused\":" << refused << ",\"lost\":" << lost
               << ",\"unanswered\":" << pending << ",\"not_sent\":" << not_sent.size()
               << ",\"dabs\":" << dabs << ",\"rate\":" << fixed(rate, 3)
@@ -219,7 +221,7 @@ int cmd_replay(const GlobalOptions& g, Args args) {
               << "}\n";
   } else {
     std::cout << "replay " << *strokes_path << " -> session " << id << " as " << name << "\n"
-              << "events    " << lines.size() << " in the file, " << s.events_sent << " sent, "
+              << "events    " << file.events.size() << " in the file, " << s.events_sent << " sent, "
               << acked << " acked, " << refused << " refused, " << lost << " lost, "
               << not_sent.size() << " not sent\n"
               << "dabs      " << dabs << " in " << fixed(seconds, 2) << " s ("

@@ -1,9 +1,11 @@
 #pragma once
 // What a caller asks of the engine: brush settings for a stroke and the dabs along it.
-// Plain values, independent of the wire format (proto/ is converted to these in one place).
+// Plain values, independent of the wire format (proto/ is converted to these in one place,
+// server/adapter/), and the checks every caller's values pass (one message per error).
 
 #include <cstdint>
 
+#include "engine/errors.h"
 #include "engine/mesh/trimesh.h"
 
 namespace sculpt::engine {
@@ -48,5 +50,20 @@ struct Dab {
   float pressure = 1.0f;          // 0..1
   float pixel_size_world = 0.0f;  // world size of one pixel at the dab; kRelative needs > 0
 };
+
+// The checks of `brush` that need neither the mesh nor a dab, in this order: a known tool
+// and detail mode, radius_world finite and > 0, detail_size finite and > 0, strength
+// finite and in [0, 1]. kInvalidArgument names the value as the wire does ("brush radius
+// must be > 0, got -1"). Sculptor::begin_stroke runs them, then the checks against the
+// mesh; the wire adapter runs them to refuse an event before any engine work.
+Status check_brush(const BrushSettings& brush);
+
+// The checks of `dab` that need neither the mesh nor its stroke's brush, in this order:
+// position finite, direction finite, non-zero and normalizable in float (its squared
+// length neither underflows nor overflows), pressure finite and in [0, 1],
+// pixel_size_world finite and >= 0. kInvalidArgument names the value as the wire does
+// ("dab ray direction must not be zero"). Sculptor::dab runs them, then the checks against
+// the brush.
+Status check_dab(const Dab& dab);
 
 }  // namespace sculpt::engine

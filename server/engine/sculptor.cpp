@@ -9,8 +9,6 @@
 namespace sculpt::engine {
 namespace {
 
-bool finite(const Vec3& v) { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
-
 std::string str(float x) {
   std::ostringstream s;
   s << x;
@@ -40,20 +38,11 @@ std::size_t Sculptor::redo_depth() const { return history_->redo_depth(); }
 std::size_t Sculptor::history_bytes() const { return history_->bytes(); }
 
 Status Sculptor::validate(const BrushSettings& b) const {
-  if (static_cast<int>(b.tool) >= kBrushToolCount)
-    return invalid_argument("unknown brush tool");
-  if (static_cast<int>(b.detail_mode) > static_cast<int>(DetailMode::kBrushRelative))
-    return invalid_argument("unknown detail mode");
-  if (!std::isfinite(b.radius_world) || b.radius_world <= 0.0f)
-    return invalid_argument("brush radius must be finite and > 0, got " + str(b.radius_world));
+  if (Status s = check_brush(b); !s) return s;
   const float diagonal = mesh_.chunks().bounds().extent().norm();
   if (b.radius_world > kMaxRadiusPerDiagonal * std::max(diagonal, 1e-6f))
     return invalid_argument("brush radius " + str(b.radius_world) + " exceeds " +
                             str(kMaxRadiusPerDiagonal) + "x the mesh diagonal (" + str(diagonal) + ")");
-  if (!std::isfinite(b.strength) || b.strength < 0.0f || b.strength > 1.0f)
-    return invalid_argument("brush strength must be in [0, 1], got " + str(b.strength));
-  if (!std::isfinite(b.detail_size) || b.detail_size <= 0.0f)
-    return invalid_argument("detail size must be finite and > 0, got " + str(b.detail_size));
   if (b.detail_mode == DetailMode::kConstant && b.detail_size < b.radius_world * kMinDetailPerRadius)
     return invalid_argument("detail size " + str(b.detail_size) + " is finer than radius/500");
   if (b.detail_mode == DetailMode::kBrushRelative && b.detail_size < kMinDetailPerRadius)
@@ -62,15 +51,7 @@ Status Sculptor::validate(const BrushSettings& b) const {
 }
 
 Status Sculptor::validate(const Dab& d, const BrushSettings& brush) const {
-  if (!finite(d.position) || !finite(d.direction))
-    return invalid_argument("dab position and direction must be finite");
-  if (d.direction.sqrnorm() <= 0.0f)
-    return invalid_argument(d.kind == Dab::Kind::kRay ? "ray direction must not be zero"
-                                                      : "surface normal must not be zero");
-  if (!std::isfinite(d.pressure) || d.pressure < 0.0f || d.pressure > 1.0f)
-    return invalid_argument("pressure must be in [0, 1], got " + str(d.pressure));
-  if (!std::isfinite(d.pixel_size_world) || d.pixel_size_world < 0.0f)
-    return invalid_argument("pixel size must be finite and >= 0");
+  if (Status s = check_dab(d); !s) return s;
   if (brush.detail_mode == DetailMode::kRelative) {
     if (d.pixel_size_world <= 0.0f)
       return invalid_argument("relative detail needs the dab's pixel size (> 0)");

@@ -11,14 +11,14 @@
 #include <string_view>
 #include <vector>
 
+#include "adapter/base_mesh.h"
+#include "adapter/events.h"
 #include "engine/mesh/adaptive_mesh.h"
 #include "engine/mesh/geometry.h"
 #include "engine/mesh/invariants.h"
 #include "engine/mesh/mesh_io.h"
 #include "engine/mesh/surface_quality.h"
 #include "engine/sculptor.h"
-#include "replay/base_mesh.h"
-#include "replay/stroke_file.h"
 
 namespace sculpt::replay {
 namespace {
@@ -291,16 +291,16 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
 
   // inputs: both are read and validated before any engine work
   engine::TriMesh base;
-  if (auto s = build_base_mesh(options.bases, base); !s) {
+  if (auto s = adapter::build_base_mesh(options.bases, base); !s) {
     err << s.message() << "\n";
     return 2;
   }
-  StrokeFile strokes;
+  wire::StrokeFile strokes;
   if (options.strokes_path.empty()) {
     err << "no stroke file given (--strokes FILE)\n";
     return 2;
   }
-  if (auto s = read_stroke_file(options.strokes_path, strokes); !s) {
+  if (auto s = adapter::read_stroke_file(options.strokes_path, strokes); !s) {
     err << s.message() << "\n";
     return 2;
   }
@@ -321,7 +321,7 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
   engine::DabResult result;
 
   const auto fail = [&](int line, const engine::Status& s) {
-    err << at_line(strokes.path, line, s).message() << "\n";
+    err << adapter::at_line(strokes.path, line, s).message() << "\n";
     return 2;
   };
   // note: end_stroke adds an undo step only when the stroke changed the mesh; a no-op
@@ -362,12 +362,12 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
     return sculptor.rebase();
   };
 
-  for (const StrokeFileEvent& ev : strokes.events) {
+  for (const wire::StrokeFileEvent& ev : strokes.events) {
     const v1::StrokeEvent& e = ev.event;
     switch (e.event_case()) {
       case v1::StrokeEvent::kBegin: {
         engine::BrushSettings brush;
-        if (auto s = to_engine(e.begin().brush(), brush); !s) return fail(ev.line, s);
+        if (auto s = adapter::to_engine(e.begin(), brush); !s) return fail(ev.line, s);
         if (auto s = sculptor.begin_stroke(brush); !s) return fail(ev.line, s);
         current = StrokeRecord{};
         current.line = ev.line;
@@ -375,7 +375,7 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
       }
       case v1::StrokeEvent::kDab: {
         engine::Dab dab;
-        if (auto s = to_engine(e.dab(), dab); !s) return fail(ev.line, s);
+        if (auto s = adapter::to_engine(e.dab(), dab); !s) return fail(ev.line, s);
         const Clock::time_point t0 = Clock::now();
         const engine::Status s = sculptor.dab(dab, &result);
         const Clock::time_point t1 = Clock::now();

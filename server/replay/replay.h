@@ -10,8 +10,8 @@
 namespace sculpt::replay {
 
 struct ReplayOptions {
-  std::vector<std::string> bases;  // --base specs (base_mesh.h), at least one
-  std::string strokes_path;        // --strokes: the stroke file (stroke_file.h)
+  std::vector<std::string> bases;  // --base specs (adapter/base_mesh.h), at least one
+  std::string strokes_path;        // --strokes: the stroke file (wire/stroke_file.h)
   std::string out_path;            // --out: result mesh (OBJ/PLY/OFF by extension); empty: none
   bool stats = false;              // --stats: add operators_ms, counts, stroked_region,
                                    // whole_mesh and seconds_stats

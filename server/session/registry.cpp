@@ -4,9 +4,9 @@
 #include <future>
 #include <random>
 
+#include "adapter/base_mesh.h"
 #include "codec/mesh_codec.h"
 #include "engine/mesh/mesh_io.h"
-#include "replay/base_mesh.h"
 #include "telemetry/log.h"
 
 namespace sculpt::session {
@@ -83,7 +83,7 @@ engine::Status SessionRegistry::build_base(const v1::BaseMesh& base, engine::Tri
   limits.max_file_bytes = options_.max_upload_bytes;
   switch (base.source_case()) {
     case v1::BaseMesh::kPrimitive:
-      return replay::build_primitive_mesh(base.primitive(), max_faces, out);
+      return adapter::build_primitive_mesh(base.primitive(), max_faces, out);
     case v1::BaseMesh::kUpload: {
       const v1::UploadedMesh& up = base.upload();
       if (up.data().size() > options_.max_upload_bytes)

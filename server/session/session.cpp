@@ -4,9 +4,9 @@
 #include <cmath>
 #include <future>
 
+#include "adapter/events.h"
 #include "codec/mesh_codec.h"
 #include "engine/mesh/mesh_io.h"
-#include "replay/stroke_file.h"
 #include "telemetry/log.h"
 
 namespace sculpt::session {
@@ -509,12 +509,12 @@ engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& ev
   switch (event.event_case()) {
     case v1::StrokeEvent::kBegin: {
       engine::BrushSettings brush;
-      if (engine::Status st = replay::to_engine(event.begin().brush(), brush); !st) return st;
+      if (engine::Status st = adapter::to_engine(event.begin(), brush); !st) return st;
       return s.begin_stroke(brush, key);
     }
     case v1::StrokeEvent::kDab: {
       engine::Dab dab;
-      if (engine::Status st = replay::to_engine(event.dab(), dab); !st) return st;
+      if (engine::Status st = adapter::to_engine(event.dab(), dab); !st) return st;
       return s.dab(dab, nullptr, key);
     }
     case v1::StrokeEvent::kEnd:
@@ -526,7 +526,7 @@ engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& ev
     case v1::StrokeEvent::EVENT_NOT_SET:
       break;
   }
-  return engine::invalid_argument("stroke event has no begin, dab, end, undo or redo");
+  return adapter::check_event(event);  // the adapter's one message for an empty event
 }
 
 void Session::record(std::uint32_t key, const v1::StrokeEvent& event) {

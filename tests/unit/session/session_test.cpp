@@ -13,10 +13,10 @@
 #include <map>
 #include <thread>
 
+#include "adapter/base_mesh.h"
+#include "adapter/events.h"
 #include "codec/chunk_codec.h"
 #include "engine/mesh/primitives.h"
-#include "replay/base_mesh.h"
-#include "replay/stroke_file.h"
 #include "session/registry.h"
 
 namespace sculpt::session {
@@ -155,18 +155,18 @@ std::shared_ptr<Session> create_session(SessionRegistry& r, const std::string& p
 std::uint64_t offline_fingerprint(const std::string& primitive,
                                   const std::vector<std::string>& events, std::uint32_t key) {
   engine::TriMesh base;
-  EXPECT_TRUE(replay::build_primitive_mesh(primitive, 1u << 24, base).is_ok());
+  EXPECT_TRUE(adapter::build_primitive_mesh(primitive, 1u << 24, base).is_ok());
   engine::Sculptor s{engine::AdaptiveMesh(std::move(base))};
   for (const std::string& json : events) {
     v1::StrokeEvent e;
-    EXPECT_TRUE(replay::parse_stroke_line(json, e).is_ok());
+    EXPECT_TRUE(adapter::parse_stroke_line(json, e).is_ok());
     if (e.has_begin()) {
       engine::BrushSettings b;
-      EXPECT_TRUE(replay::to_engine(e.begin().brush(), b).is_ok());
+      EXPECT_TRUE(adapter::to_engine(e.begin(), b).is_ok());
       EXPECT_TRUE(s.begin_stroke(b, key).is_ok());
     } else if (e.has_dab()) {
       engine::Dab d;
-      EXPECT_TRUE(replay::to_engine(e.dab(), d).is_ok());
+      EXPECT_TRUE(adapter::to_engine(e.dab(), d).is_ok());
       EXPECT_TRUE(s.dab(d, nullptr, key).is_ok());
     } else if (e.has_end()) {
       EXPECT_TRUE(s.end_stroke(key).is_ok());

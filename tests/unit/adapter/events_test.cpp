@@ -1,16 +1,23 @@
-// Stroke files (replay/stroke_file.h): good lines parse and convert with the wire's
-// defaults; every bad line is invalid_argument naming the file and its line; the writer
-// round-trips.
+// The wire -> engine adapter on stroke files (adapter/events.h over wire/stroke_file.h):
+// good lines parse and convert with the wire's defaults; every bad line is
+// invalid_argument naming the file and its line; the engine refuses a bad value with the
+// adapter's message; the writer round-trips.
 
-#include "replay/stroke_file.h"
+#include "adapter/events.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <string>
 
-namespace sculpt::replay {
+#include "engine/mesh/primitives.h"
+#include "engine/sculptor.h"
+
+namespace sculpt::adapter {
 namespace {
+
+using wire::StrokeFile;
+using wire::to_json_line;
 
 constexpr const char* kBegin =
     R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0.1,"strength":0.5,)"
@@ -31,7 +38,7 @@ std::string begin_with(const std::string& fields) {
 void expect_bad_line(const std::string& line, const std::string& fragment = {}) {
   StrokeFile file;
   const std::string text = "# comment\n\n" + line + "\n" + kEnd + "\n";
-  const engine::Status s = parse_stroke_text(text, "s.jsonl", file);
+  const engine::Status s = adapter::parse_stroke_text(text, "s.jsonl", file);
   ASSERT_FALSE(s.is_ok()) << line;
   EXPECT_EQ(s.code(), engine::ErrorCode::kInvalidArgument) << s.message();
   EXPECT_EQ(s.message().rfind("s.jsonl:3: ", 0), 0u) << s.message();
@@ -46,7 +53,7 @@ TEST(StrokeFile, ParsesEventsWithLineNumbersSkippingBlanksAndComments) {
   const std::string text = std::string("# header\r\n") + kBegin + "\r\n\r\n   # note\n" + kDab +
                            "  \n" + R"({"undo":{}})" + "\n" + R"({"redo":{}})" + "\n" + kEnd;
   StrokeFile file;
-  ASSERT_TRUE(parse_stroke_text(text, "a.jsonl", file).is_ok());
+  ASSERT_TRUE(adapter::parse_stroke_text(text, "a.jsonl", file).is_ok());
   EXPECT_EQ(file.path, "a.jsonl");
   ASSERT_EQ(file.events.size(), 5u);
   EXPECT_EQ(file.events[0].line, 2);
@@ -61,9 +68,9 @@ TEST(StrokeFile, ParsesEventsWithLineNumbersSkippingBlanksAndComments) {
 
 TEST(StrokeFile, EmptyTextHasNoEvents) {
   StrokeFile file;
-  ASSERT_TRUE(parse_stroke_text("", "e.jsonl", file).is_ok());
+  ASSERT_TRUE(adapter::parse_stroke_text("", "e.jsonl", file).is_ok());
   EXPECT_TRUE(file.events.empty());
-  ASSERT_TRUE(parse_stroke_text("\n# only a comment\n\n", "e.jsonl", file).is_ok());
+  ASSERT_TRUE(adapter::parse_stroke_text("\n# only a comment\n\n", "e.jsonl", file).is_ok());
   EXPECT_TRUE(file.events.empty());
 }
 
@@ -221,18 +228,46 @@ TEST(StrokeFile, RejectsBadDabs) {
                   "pixel size must be >= 0");
 }
 
+TEST(StrokeFile, EngineRefusesABadValueWithTheAdaptersMessage) {
+  // why: one message per error: the engine's own guard and the adapter run one check
+  v1::StrokeEvent ev;
+  ASSERT_TRUE(parse_stroke_line(begin_with(""), ev).is_ok());
+  ev.mutable_begin()->mutable_brush()->set_radius(-1.0f);
+  engine::BrushSettings converted;
+  const engine::Status from_wire = to_engine(ev.begin(), converted);
+  ASSERT_FALSE(from_wire.is_ok());
+  EXPECT_EQ(from_wire.message(), "brush radius must be > 0, got -1");
+
+  engine::Sculptor sculptor{engine::AdaptiveMesh(engine::make_icosphere(2, 1.0f))};
+  engine::BrushSettings b;
+  b.radius_world = -1.0f;
+  const engine::Status from_engine = sculptor.begin_stroke(b);
+  EXPECT_EQ(from_engine.code(), from_wire.code());
+  EXPECT_EQ(from_engine.message(), from_wire.message());
+
+  engine::Dab d;  // zero normal
+  d.position = engine::Vec3(0.0f, 0.0f, 1.0f);
+  engine::BrushSettings good;
+  ASSERT_TRUE(sculptor.begin_stroke(good).is_ok());
+  EXPECT_EQ(sculptor.dab(d).message(), "dab normal must not be zero");
+  v1::StrokeEvent dab_event;
+  ASSERT_TRUE(wire::parse_stroke_line(R"({"dab":{"point":{"position":{"z":1}}}})", dab_event, nullptr));
+  engine::Dab converted_dab;
+  EXPECT_EQ(to_engine(dab_event.dab(), converted_dab).message(), "dab normal must not be zero");
+}
+
 TEST(StrokeFile, ReportsTheFirstBadLine) {
   StrokeFile file;
   const std::string text = std::string(kBegin) + "\n" + kDab + "\n" + "{oops\n" +
                            R"({"dab":{"pressure":1}})" + "\n";
-  const engine::Status s = parse_stroke_text(text, "dir/strokes.jsonl", file);
+  const engine::Status s = adapter::parse_stroke_text(text, "dir/strokes.jsonl", file);
   ASSERT_FALSE(s.is_ok());
   EXPECT_EQ(s.message().rfind("dir/strokes.jsonl:3: ", 0), 0u) << s.message();
 }
 
 TEST(StrokeFile, MissingFileIsNotFound) {
   StrokeFile file;
-  const engine::Status s = read_stroke_file("/nonexistent/dir/strokes.jsonl", file);
+  const engine::Status s = adapter::read_stroke_file("/nonexistent/dir/strokes.jsonl", file);
   EXPECT_EQ(s.code(), engine::ErrorCode::kNotFound);
   EXPECT_NE(s.message().find("/nonexistent/dir/strokes.jsonl"), std::string::npos);
 }
@@ -240,7 +275,7 @@ TEST(StrokeFile, MissingFileIsNotFound) {
 TEST(StrokeFile, ReadsTheCommittedStandardScenario) {
   // regression: the file scripts/make-standard-stroke.mjs writes (docs/stroke-files.md)
   StrokeFile file;
-  const engine::Status s = read_stroke_file(SCULPT_TEST_DATA_DIR "/standard.jsonl", file);
+  const engine::Status s = adapter::read_stroke_file(SCULPT_TEST_DATA_DIR "/standard.jsonl", file);
   ASSERT_TRUE(s.is_ok()) << s.message();
   ASSERT_EQ(file.events.size(), 130u);
   ASSERT_TRUE(file.events.front().event.has_begin());
@@ -273,7 +308,7 @@ TEST(StrokeFile, ExamplesAndBadFilesBehave) {
   for (const char* name : {"draw_ray", "undo_redo", "symmetry", "relative_detail"}) {
     StrokeFile file;
     const engine::Status s =
-        read_stroke_file(std::string(SCULPT_TEST_DATA_DIR "/examples/") + name + ".jsonl", file);
+        adapter::read_stroke_file(std::string(SCULPT_TEST_DATA_DIR "/examples/") + name + ".jsonl", file);
     EXPECT_TRUE(s.is_ok()) << name << ": " << s.message();
     EXPECT_FALSE(file.events.empty()) << name;
   }
@@ -283,12 +318,12 @@ TEST(StrokeFile, ExamplesAndBadFilesBehave) {
   for (const auto& [name, line] : bad) {
     StrokeFile file;
     const std::string path = std::string(SCULPT_TEST_DATA_DIR "/bad/") + name + ".jsonl";
-    const engine::Status s = read_stroke_file(path, file);
+    const engine::Status s = adapter::read_stroke_file(path, file);
     EXPECT_EQ(s.code(), engine::ErrorCode::kInvalidArgument) << name;
     EXPECT_EQ(s.message().rfind(path + ":" + std::to_string(line) + ": ", 0), 0u) << s.message();
   }
   StrokeFile file;
-  EXPECT_TRUE(read_stroke_file(SCULPT_TEST_DATA_DIR "/bad/dab_outside_stroke.jsonl", file).is_ok());
+  EXPECT_TRUE(adapter::read_stroke_file(SCULPT_TEST_DATA_DIR "/bad/dab_outside_stroke.jsonl", file).is_ok());
 }
 
 TEST(StrokeFile, WriterRoundTrips) {
@@ -324,4 +359,4 @@ TEST(StrokeFile, WriterRoundTrips) {
 }
 
 }  // namespace
-}  // namespace sculpt::replay
+}  // namespace sculpt::adapter

@@ -1,7 +1,7 @@
-// Base mesh specs (replay/base_mesh.h): primitive counts, placement, several components in
+// Base mesh specs (adapter/base_mesh.h): primitive counts, placement, several components in
 // one mesh, mesh files, and a clear error naming the spec for each bad one.
 
-#include "replay/base_mesh.h"
+#include "adapter/base_mesh.h"
 
 #include <gtest/gtest.h>
 
@@ -14,7 +14,7 @@
 #include "engine/mesh/mesh_io.h"
 #include "engine/mesh/primitives.h"
 
-namespace sculpt::replay {
+namespace sculpt::adapter {
 namespace {
 
 using engine::TriMesh;
@@ -165,4 +165,4 @@ TEST(BaseMesh, RejectsBadSpecs) {
 }
 
 }  // namespace
-}  // namespace sculpt::replay
+}  // namespace sculpt::adapter

@@ -1,4 +1,4 @@
-#include "replay/base_mesh.h"
+#include "adapter/base_mesh.h"
 
 #include <charconv>
 #include <cctype>
@@ -9,7 +9,7 @@
 #include "engine/mesh/mesh_io.h"
 #include "engine/mesh/primitives.h"
 
-namespace sculpt::replay {
+namespace sculpt::adapter {
 namespace {
 
 // The procedural shelf (base_mesh.h); sizes are part of the replay contract, so benchmark
@@ -195,4 +195,4 @@ engine::Status build_primitive_mesh(std::string_view spec, std::size_t max_faces
   return engine::Status::ok();
 }
 
-}  // namespace sculpt::replay
+}  // namespace sculpt::adapter

@@ -1,5 +1,6 @@
 #pragma once
-// Base meshes for `sculpt-server replay --base SPEC`: a procedural primitive or a mesh file.
+// Base meshes from a spec: a procedural primitive (the wire's CreateSession primitive,
+// `sculpt-server replay --base SPEC`) or a mesh file (the offline runner only).
 //
 // SPEC is one of
 //   icosphere:N[@x,y,z]  geodesic sphere of level N (0..9; 20 * 4^N faces), radius 1
@@ -18,7 +19,7 @@
 #include "engine/errors.h"
 #include "engine/mesh/trimesh.h"
 
-namespace sculpt::replay {
+namespace sculpt::adapter {
 
 inline constexpr int kMaxBaseIcosphereLevel = 9;  // 5'242'880 faces
 
@@ -40,4 +41,4 @@ engine::Status build_primitive_mesh(std::string_view spec, std::size_t max_faces
 // Appends every live vertex and face of `src` to `dst`, translated by `offset`.
 void append_mesh(const engine::TriMesh& src, const engine::Vec3& offset, engine::TriMesh& dst);
 
-}  // namespace sculpt::replay
+}  // namespace sculpt::adapter
