@@ -94,19 +94,8 @@ bool read_attribute(const draco::Mesh& mesh, draco::GeometryAttribute::Type type
 }
 
 bool decode_unchecked(std::string_view bytes, DecodedChunk& out, std::string* error) {
-  draco::DecoderBuffer buffer;
-  buffer.Init(bytes.data(), bytes.size());
-  draco::Decoder decoder;
-  auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
-  if (!decoded.ok()) {
-    set_error(error, std::string("Draco decode failed: ") + decoded.status().error_msg_string());
-    return false;
-  }
-  const std::unique_ptr<draco::Mesh> mesh = std::move(decoded).value();
-  if (mesh == nullptr) {
-    set_error(error, "Draco decode returned no mesh");
-    return false;
-  }
+  const std::unique_ptr<draco::Mesh> mesh = internal::decode_draco_mesh(bytes, error);
+  if (mesh == nullptr) return false;
   const std::size_t n_points = mesh->num_points();
   const std::size_t n_faces = mesh->num_faces();
   if (n_faces == 0) {

@@ -95,4 +95,18 @@ bool read_connectivity_counts(std::string_view bytes, std::uint8_t method, Draco
   return true;
 }
 
+std::unique_ptr<draco::Mesh> decode_draco_mesh(std::string_view bytes, std::string* error) {
+  draco::DecoderBuffer buffer;
+  buffer.Init(bytes.data(), bytes.size());
+  draco::Decoder decoder;
+  auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
+  if (!decoded.ok()) {
+    set_error(error, std::string("Draco decode failed: ") + decoded.status().error_msg_string());
+    return nullptr;
+  }
+  std::unique_ptr<draco::Mesh> mesh = std::move(decoded).value();
+  if (mesh == nullptr) set_error(error, "Draco decode returned no mesh");
+  return mesh;
+}
+
 }  // namespace sculpt::codec::internal

@@ -1,6 +1,7 @@
 #pragma once
 // Internal to server/codec/ (no other module includes it): Draco's headers, included once
-// with the project's warnings kept off them, and the guard that bounds hostile input.
+// with the project's warnings kept off them, the guard that bounds hostile input, and the
+// one call into Draco's mesh decoder.
 //
 // Draco sizes its tables from counts in the stream before it reads the data they describe
 // (the edgebreaker corner table from num_faces, the sequential attributes from num_points),
@@ -26,6 +27,7 @@
 #pragma GCC diagnostic pop
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <string_view>
 
@@ -55,5 +57,9 @@ struct DracoCounts {
 // the counts are the caller's.
 bool read_connectivity_counts(std::string_view bytes, std::uint8_t method, DracoCounts& out,
                               std::string* error);
+
+// Draco's decode of `bytes` (after the guard above has passed them): the mesh, or nullptr
+// with "Draco decode failed: why" or "Draco decode returned no mesh" in *error (when set).
+std::unique_ptr<draco::Mesh> decode_draco_mesh(std::string_view bytes, std::string* error);
 
 }  // namespace sculpt::codec::internal
