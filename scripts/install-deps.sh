@@ -13,6 +13,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libboost-dev libsqlite3-dev
   libgoogle-perftools-dev  # tcmalloc for sculpt-server
+  clang-format             # scripts/check-format.sh: CI fails on a difference from .clang-format
 )
 if [ "${SCULPT_NO_WEB:-0}" != 1 ]; then
   packages+=(chromium)  # the browser test drives Debian's Chromium (tests/e2e)
