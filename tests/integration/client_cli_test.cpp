@@ -16,9 +16,12 @@
 
 #include "integration/support.h"
 #include "lib/connection.h"
+#include "support/temp_dir.h"
 
 namespace sculpt::integration {
 namespace {
+
+using test::TempDir;
 
 // --- helpers --------------------------------------------------------------------------------
 
@@ -88,26 +91,6 @@ std::string json_field(const std::string& json, const std::string& key) {
 std::string show(const ProcessResult& r) {
   return r.status.describe() + "\n--- stdout ---\n" + r.out + "--- stderr ---\n" + r.err;
 }
-
-// A scratch directory removed at the end of the test.
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (std::filesystem::temp_directory_path() / "sculpt-cli-XXXXXX").string();
-    std::vector<char> buf(pattern.begin(), pattern.end());
-    buf.push_back('\0');
-    if (mkdtemp(buf.data()) != nullptr) path_ = buf.data();
-  }
-  ~TempDir() {
-    std::error_code ec;
-    if (!path_.empty()) std::filesystem::remove_all(path_, ec);
-  }
-  const std::string& path() const { return path_; }
-  std::string file(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
 
 // Connection options for a test: bounded everywhere, quick reconnects.
 client::ConnectionOptions connection_options(const std::string& target, const std::string& id,

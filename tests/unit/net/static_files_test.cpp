@@ -8,26 +8,16 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
-#include <random>
 #include <string>
 
 #include "net/http_server.h"
+#include "support/temp_dir.h"
 
 namespace sculpt::net {
 namespace {
 
 namespace fs = std::filesystem;
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    std::random_device rd;
-    path = fs::temp_directory_path() /
-           ("sculpt-static-test-" + std::to_string(rd()) + std::to_string(rd()));
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using test::TempDir;
 
 void write_file(const fs::path& p, const std::string& bytes) {
   fs::create_directories(p.parent_path());
@@ -50,7 +40,7 @@ HttpRequest get(const std::string& target) {
 class StaticFilesTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    root_ = tmp_.path / "root";
+    root_ = tmp_.path() / "root";
     write_file(root_ / "index.html", "<html>");
     write_file(root_ / "app.js", "export {}");
     write_file(root_ / "style.css", "body{}");
@@ -61,9 +51,9 @@ class StaticFilesTest : public ::testing::Test {
     write_file(root_ / "blob.bin", "?");
     write_file(root_ / "assets" / "app-ABC123.js", "hashed");
     write_file(root_ / "odd name.js", "spaced");
-    write_file(tmp_.path / "secret.txt", "secret");  // beside the root, not under it
-    fs::create_directory_symlink(tmp_.path, root_ / "escape");
-    fs::create_symlink(tmp_.path / "secret.txt", root_ / "secret-link.txt");
+    write_file(tmp_.path() / "secret.txt", "secret");  // beside the root, not under it
+    fs::create_directory_symlink(tmp_.path(), root_ / "escape");
+    fs::create_symlink(tmp_.path() / "secret.txt", root_ / "secret-link.txt");
     files_.emplace(root_);
   }
 
@@ -165,10 +155,10 @@ TEST_F(StaticFilesTest, OtherMethodsGet405) {
 }
 
 TEST_F(StaticFilesTest, AMissingRootAnswers404WithTheMessage) {
-  const StaticFiles missing(tmp_.path / "no-such-dir", "build the page first\n");
+  const StaticFiles missing(tmp_.path() / "no-such-dir", "build the page first\n");
   EXPECT_EQ(missing(get("/")).status, 404);
   EXPECT_EQ(missing(get("/")).body, "build the page first\n");
-  const StaticFiles unnamed(tmp_.path / "no-such-dir");
+  const StaticFiles unnamed(tmp_.path() / "no-such-dir");
   EXPECT_NE(unnamed(get("/index.html")).body.find("no web root"), std::string::npos);
 }
 

@@ -19,13 +19,13 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
-#include <random>
 #include <string>
 #include <thread>
 
 #include "net/server.h"
 #include "net/websocket_join.h"
 #include "sculpt/v1/sculpt.pb.h"
+#include "support/temp_dir.h"
 #include "telemetry/log.h"
 
 namespace sculpt::net {
@@ -38,17 +38,7 @@ namespace websocket = beast::websocket;
 namespace fs = std::filesystem;
 using tcp = asio::ip::tcp;
 using namespace std::chrono_literals;
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    std::random_device rd;
-    path = fs::temp_directory_path() /
-           ("sculpt-ws-test-" + std::to_string(rd()) + std::to_string(rd()));
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using test::TempDir;
 
 void write_file(const fs::path& p, const std::string& bytes) {
   fs::create_directories(p.parent_path());
@@ -218,13 +208,13 @@ class WebSocketServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
     telemetry::set_min_level(telemetry::Level::kWarn);
-    write_file(web_.path / "index.html", "<!doctype html><title>t</title>");
+    write_file(web_.path() / "index.html", "<!doctype html><title>t</title>");
     ServeOptions o;
     o.bind_address = "127.0.0.1";
     o.grpc_port = 0;
     o.http_port = 0;
-    o.web_dir = web_.path.string();
-    o.registry.data_dir = (data_.path / "data").string();
+    o.web_dir = web_.str();
+    o.registry.data_dir = (data_.path() / "data").string();
     o.registry.threads = 2;
     o.registry.max_sessions = 4;
     std::string error;

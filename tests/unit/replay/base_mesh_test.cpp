@@ -5,14 +5,13 @@
 
 #include <gtest/gtest.h>
 
-#include <cstdio>
 #include <string>
-#include <unistd.h>
 
 #include "engine/mesh/geometry.h"
 #include "engine/mesh/invariants.h"
 #include "engine/mesh/mesh_io.h"
 #include "engine/mesh/primitives.h"
+#include "support/temp_dir.h"
 
 namespace sculpt::replay {
 namespace {
@@ -119,17 +118,13 @@ TEST(BaseMesh, SameSpecsGiveBitIdenticalArrays) {
 }
 
 TEST(BaseMesh, ReadsMeshFiles) {
-  char dir_template[] = "/tmp/base_mesh_test_XXXXXX";
-  ASSERT_NE(mkdtemp(dir_template), nullptr);
-  const std::string dir = dir_template;
+  const test::TempDir dir("base-mesh-test");
   for (const char* ext : {"obj", "ply", "off"}) {
-    const std::string path = dir + "/ico." + ext;
+    const std::string path = dir.file(std::string("ico.") + ext);
     ASSERT_TRUE(engine::write_mesh(path, engine::make_icosphere(2)).is_ok()) << path;
     const TriMesh m = build({path, "cube@4,0,0"});
     EXPECT_EQ(m.n_faces(), 320u + 12u) << path;
-    std::remove(path.c_str());
   }
-  rmdir(dir.c_str());
 }
 
 TEST(BaseMesh, RejectsBadSpecs) {

@@ -18,20 +18,13 @@
 #include "replay/base_mesh.h"
 #include "replay/stroke_file.h"
 #include "session/registry.h"
+#include "support/temp_dir.h"
 
 namespace sculpt::session {
 namespace {
 
 namespace fs = std::filesystem;
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    char tmpl[] = "/tmp/sculpt-session-test-XXXXXX";
-    path = mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using test::TempDir;
 
 // A client's copy of the mesh, from snapshots and deltas (what client/ does, minimally).
 struct TestMirror {
@@ -204,7 +197,7 @@ v1::SessionInfo submit_and_describe(SessionRegistry& registry,
 
 TEST(Session, EventsAreAckedInOrderAndTheMirrorMatchesTheSession) {
   TempDir dir;
-  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto registry = SessionRegistry::open(registry_options(dir.path()), nullptr, nullptr);
   ASSERT_TRUE(registry);
   const auto events = stroke_events(40);
   TestMirror mirror;
@@ -240,7 +233,7 @@ TEST(Session, EventsAreAckedInOrderAndTheMirrorMatchesTheSession) {
 // would never end). Everything is still acked and published.
 TEST(Session, ASingleWorkerThreadEncodesWhatItWouldOtherwiseWaitFor) {
   TempDir dir;
-  RegistryOptions options = registry_options(dir.path);
+  RegistryOptions options = registry_options(dir.path());
   options.threads = 1;
   options.session.snapshot_every = 7;
   auto registry = SessionRegistry::open(options, nullptr, nullptr);
@@ -257,7 +250,7 @@ TEST(Session, ASingleWorkerThreadEncodesWhatItWouldOtherwiseWaitFor) {
 
 TEST(Session, RefusedEventsChangeNothingAndSayWhy) {
   TempDir dir;
-  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto registry = SessionRegistry::open(registry_options(dir.path()), nullptr, nullptr);
   auto session = create_session(*registry, "icosphere:2");
   auto p = session->join("bo", 0, false);
   const v1::SessionInfo before = describe(*session);
@@ -296,7 +289,7 @@ TEST(Session, RefusedEventsChangeNothingAndSayWhy) {
 
 TEST(Session, AFloodBeyondTheEventRateIsRefused) {
   TempDir dir;
-  RegistryOptions o = registry_options(dir.path);
+  RegistryOptions o = registry_options(dir.path());
   o.session.max_events_per_second = 20;
   auto registry = SessionRegistry::open(o, nullptr, nullptr);
   auto session = create_session(*registry, "icosphere:2");
@@ -315,7 +308,7 @@ TEST(Session, AFloodBeyondTheEventRateIsRefused) {
 
 TEST(Session, TwoParticipantsStrokeAtOnceAndBothMirrorsMatch) {
   TempDir dir;
-  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto registry = SessionRegistry::open(registry_options(dir.path()), nullptr, nullptr);
   auto session = create_session(*registry, "icosphere:3");
   auto a = session->join("a", 0, false);
   auto b = session->join("b", 0, false);
@@ -343,7 +336,7 @@ TEST(Session, TwoParticipantsStrokeAtOnceAndBothMirrorsMatch) {
 
 TEST(Session, ALateJoinerAndAResumeConvergeToTheSameChecksum) {
   TempDir dir;
-  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto registry = SessionRegistry::open(registry_options(dir.path()), nullptr, nullptr);
   auto session = create_session(*registry, "icosphere:3");
   auto a = session->join("a", 0, false);
   for (const auto& e : stroke_events(20)) session->submit(a, event_message(e, 0));
@@ -374,7 +367,7 @@ TEST(Session, ALateJoinerAndAResumeConvergeToTheSameChecksum) {
 
 TEST(Session, ARecipientThatNeverReadsHoldsAtMostOneUpdatePerChunk) {
   TempDir dir;
-  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto registry = SessionRegistry::open(registry_options(dir.path()), nullptr, nullptr);
   auto session = create_session(*registry, "icosphere:3");
   auto stalled = session->join("stalled", 0, false);
   auto active = session->join("active", 0, false);
@@ -410,7 +403,7 @@ TEST(Session, RestartReplaysTheLogBitIdentically) {
   events.push_back(begin_json());  // left open: the restart ends it
   events.push_back(dab_json(3, -0.2f));
   {
-    auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+    auto registry = SessionRegistry::open(registry_options(dir.path()), nullptr, nullptr);
     auto session = create_session(*registry, "icosphere:3");
     id = session->id();
     auto p = session->join("a", 0, false);
@@ -420,7 +413,7 @@ TEST(Session, RestartReplaysTheLogBitIdentically) {
     // no shutdown(): the registry is dropped as a crash would leave the store (the log
     // is durable at every ack; nothing else is written on the way out but a checkpoint)
   }
-  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto registry = SessionRegistry::open(registry_options(dir.path()), nullptr, nullptr);
   ASSERT_TRUE(registry);
   auto session = registry->find(id);
   ASSERT_TRUE(session);
@@ -439,7 +432,7 @@ TEST(Session, RestartReplaysTheLogBitIdentically) {
 
 TEST(Session, CheckpointsKeepLiveAndRestoredSessionsIdentical) {
   TempDir dir;
-  RegistryOptions o = registry_options(dir.path);
+  RegistryOptions o = registry_options(dir.path());
   o.session.snapshot_every = 30;
   std::string id;
   v1::SessionInfo live;
@@ -471,7 +464,7 @@ TEST(Session, CheckpointsKeepLiveAndRestoredSessionsIdentical) {
 // store holds, so nothing that was acked is contradicted and nothing unacked survives.
 TEST(Session, AFailedLogAppendRefusesTheTicksEventsAndReloadsWhatIsDurable) {
   TempDir dir;
-  auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
+  auto registry = SessionRegistry::open(registry_options(dir.path()), nullptr, nullptr);
   auto session = create_session(*registry, "icosphere:3");
   auto p = session->join("a", 0, false);
   const auto first = stroke_events(10);
@@ -480,7 +473,7 @@ TEST(Session, AFailedLogAppendRefusesTheTicksEventsAndReloadsWhatIsDurable) {
   ASSERT_EQ(durable.seq(), first.size());
   {
     std::string error;
-    auto other = store::SessionStore::open(dir.path.string(), &error);
+    auto other = store::SessionStore::open(dir.path().string(), &error);
     ASSERT_TRUE(other) << error;
     ASSERT_TRUE(other->close_session(session->id()).is_ok());
   }
@@ -508,7 +501,7 @@ TEST(Session, AFailedLogAppendRefusesTheTicksEventsAndReloadsWhatIsDurable) {
 
 TEST(Session, CreateRefusesBadBasesAndCreatesNothing) {
   TempDir dir;
-  RegistryOptions o = registry_options(dir.path);
+  RegistryOptions o = registry_options(dir.path());
   o.session.max_faces = 100'000;
   o.max_upload_bytes = 1000;
   auto registry = SessionRegistry::open(o, nullptr, nullptr);
