@@ -36,10 +36,12 @@ add_library(sculpt_replay STATIC
 target_include_directories(sculpt_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_replay PUBLIC sculpt_engine sculpt_proto)
 
-# store: sessions, stroke log and snapshots in one SQLite database; bytes in, bytes out
-# (no protobuf, no engine). Links SQLite publicly: the tests inspect the database file.
+# store: sessions, stroke log and snapshots behind one interface (session_store.h), bytes
+# in, bytes out (no protobuf, no engine); SQLite is its implementation (sqlite_store.h).
+# Links SQLite publicly: the tests inspect the database file.
 add_library(sculpt_store STATIC
-  store/session_store.cpp)
+  store/session_store.cpp
+  store/sqlite_store.cpp)
 target_include_directories(sculpt_store PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_store PUBLIC SQLite::SQLite3)
 

@@ -1,25 +1,16 @@
-#include "store/session_store.h"
+#include "store/sqlite_store.h"
 
 #include <sqlite3.h>
 
 #include <cassert>
 #include <chrono>
 #include <filesystem>
-#include <future>
 #include <system_error>
 #include <utility>
 
 namespace sculpt::store {
 
 namespace {
-
-Status invalid_argument(std::string m) { return {StoreCode::kInvalidArgument, std::move(m)}; }
-Status not_found(std::string m) { return {StoreCode::kNotFound, std::move(m)}; }
-Status already_exists(std::string m) { return {StoreCode::kAlreadyExists, std::move(m)}; }
-Status failed_precondition(std::string m) {
-  return {StoreCode::kFailedPrecondition, std::move(m)};
-}
-Status resource_exhausted(std::string m) { return {StoreCode::kResourceExhausted, std::move(m)}; }
 
 std::int64_t now_ms() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -38,22 +29,8 @@ std::string in_quotes(std::string_view id) {
   return out;
 }
 
-// Validates a session id for a message; only valid ids are ever echoed back verbatim.
-Status check_id(std::string_view id) {
-  if (is_valid_id(id)) return Status::ok();
-  return invalid_argument("session id must match [A-Za-z0-9_-]{1,64} (got " +
-                          std::to_string(id.size()) + " bytes)");
-}
-
-Status check_payload(std::string_view what, std::size_t size) {
-  if (size <= kMaxPayloadBytes) return Status::ok();
-  return resource_exhausted(std::string(what) + " of " + std::to_string(size) +
-                            " bytes exceeds the limit of " + std::to_string(kMaxPayloadBytes) +
-                            " bytes");
-}
-
 // note: sqlite3_bind_blob with a null pointer binds SQL NULL, not an empty blob; an empty
-// payload (a StrokeEvent with every field unset serializes to zero bytes) must stay a blob.
+// payload (a message with every field unset serializes to zero bytes) must stay a blob.
 int bind_blob(sqlite3_stmt* s, int index, std::string_view bytes) {
   if (bytes.empty()) return sqlite3_bind_zeroblob(s, index, 0);
   return sqlite3_bind_blob64(s, index, bytes.data(), bytes.size(), SQLITE_STATIC);
@@ -103,7 +80,7 @@ CREATE TABLE snapshots(
 }  // namespace
 
 // The cached statements; prepared once in open(), reset after every use.
-enum SessionStore::Stmt : int {
+enum SqliteStore::Stmt : int {
   kBegin,
   kCommit,
   kRollback,
@@ -124,7 +101,7 @@ enum SessionStore::Stmt : int {
 
 namespace {
 
-// note: the order follows SessionStore::Stmt.
+// note: the order follows SqliteStore::Stmt.
 constexpr const char* kStatementSql[] = {
     "BEGIN IMMEDIATE",
     "COMMIT",
@@ -156,7 +133,7 @@ constexpr const char* kStatementSql[] = {
 
 // One use of a cached statement: reset and unbound when the scope ends, so the next user
 // starts clean and no read transaction stays open.
-class SessionStore::Statement {
+class SqliteStore::Statement {
  public:
   explicit Statement(sqlite3_stmt* s) : s_(s) {}
   ~Statement() {
@@ -174,9 +151,9 @@ class SessionStore::Statement {
 
 // A write transaction (BEGIN IMMEDIATE: the write lock is taken up front, so no reader can
 // make the upgrade fail half-way). Rolled back unless commit() succeeded.
-class SessionStore::Transaction {
+class SqliteStore::Transaction {
  public:
-  explicit Transaction(SessionStore& store) : store_(store) {}
+  explicit Transaction(SqliteStore& store) : store_(store) {}
   ~Transaction() {
     if (begun_ && !done_) {
       Statement rb(store_.stmt(kRollback));
@@ -201,50 +178,31 @@ class SessionStore::Transaction {
   }
 
  private:
-  SessionStore& store_;
+  SqliteStore& store_;
   bool begun_ = false;
   bool done_ = false;
 };
 
-const char* store_code_name(StoreCode code) {
-  switch (code) {
-    case StoreCode::kOk: return "OK";
-    case StoreCode::kInvalidArgument: return "INVALID_ARGUMENT";
-    case StoreCode::kNotFound: return "NOT_FOUND";
-    case StoreCode::kAlreadyExists: return "ALREADY_EXISTS";
-    case StoreCode::kFailedPrecondition: return "FAILED_PRECONDITION";
-    case StoreCode::kResourceExhausted: return "RESOURCE_EXHAUSTED";
-    case StoreCode::kInternal: return "INTERNAL";
-  }
-  return "UNKNOWN";
-}
+namespace {
 
-bool is_valid_id(std::string_view id) {
-  if (id.empty() || id.size() > kMaxIdLength) return false;
-  for (const char c : id) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-                    c == '_' || c == '-';
-    if (!ok) return false;
-  }
-  return true;
-}
-
-std::unique_ptr<SessionStore> SessionStore::open(const std::string& data_dir, std::string* error) {
-  auto fail = [&](std::string m) -> std::unique_ptr<SessionStore> {
-    if (error) *error = std::move(m);
-    return nullptr;
-  };
-  if (data_dir.empty()) return fail("store: the data directory is empty");
-
-  // create the directory (and parents) if missing
+// Creates `data_dir` (and its parents) when missing; *db_path is the database file in it.
+Status make_data_dir(const std::string& data_dir, std::string* db_path) {
+  if (data_dir.empty()) return invalid_argument("store: the data directory is empty");
   std::error_code ec;
   std::filesystem::create_directories(data_dir, ec);
-  if (ec) return fail("store: cannot create data directory '" + data_dir + "': " + ec.message());
-  if (!std::filesystem::is_directory(data_dir, ec)) {
-    return fail("store: data directory '" + data_dir + "' is not a directory");
+  if (ec) {
+    return internal_error("store: cannot create data directory '" + data_dir +
+                          "': " + ec.message());
   }
-  const std::string path = (std::filesystem::path(data_dir) / "sculpt.db").string();
+  if (!std::filesystem::is_directory(data_dir, ec)) {
+    return invalid_argument("store: data directory '" + data_dir + "' is not a directory");
+  }
+  *db_path = (std::filesystem::path(data_dir) / "sculpt.db").string();
+  return Status::ok();
+}
 
+// Opens (or creates) the database file read-write.
+Status open_connection(const std::string& path, sqlite3** out) {
   // note: NOMUTEX: the store's own mutex serializes every use of the connection
   sqlite3* db = nullptr;
   const int rc = sqlite3_open_v2(path.c_str(), &db,
@@ -254,119 +212,111 @@ std::unique_ptr<SessionStore> SessionStore::open(const std::string& data_dir, st
     std::string m = "store: cannot open '" + path + "': " +
                     (db ? sqlite3_errmsg(db) : sqlite3_errstr(rc));
     sqlite3_close_v2(db);
-    return fail(std::move(m));
+    return internal_error(std::move(m));
   }
   sqlite3_extended_result_codes(db, 1);
   // another process (a sqlite3 shell, a checkpoint) may hold the lock briefly
   sqlite3_busy_timeout(db, 5000);
-
-  std::unique_ptr<SessionStore> store(new SessionStore(db, path));
-  auto fail_with = [&](const Status& s) {
-    std::string_view m = s.message();
-    if (m.starts_with("store: ")) m.remove_prefix(7);
-    return fail("store: '" + path + "': " + std::string(m));
-  };
-
-  // a foreign database is refused before anything is written into it
-  std::int64_t app_id = 0;
-  {
-    sqlite3_stmt* raw = nullptr;
-    int step = SQLITE_ERROR;
-    if (sqlite3_prepare_v2(db, "PRAGMA application_id", -1, &raw, nullptr) == SQLITE_OK) {
-      step = sqlite3_step(raw);
-      if (step == SQLITE_ROW) app_id = sqlite3_column_int64(raw, 0);
-    }
-    sqlite3_finalize(raw);
-    if (step != SQLITE_ROW) {
-      return fail_with(store->sqlite_error("read application_id (is it a SQLite database?)"));
-    }
-  }
-  if (app_id != 0 && app_id != kApplicationId) {
-    return fail("store: '" + path + "' belongs to another application (application_id " +
-                std::to_string(app_id) + "); refusing to use it");
-  }
-
-  // note: WAL + synchronous=FULL: an acknowledged event survives a process kill and a power
-  // loss; the price is one fsync of the WAL per commit (see the header)
-  {
-    sqlite3_stmt* raw = nullptr;
-    std::string mode;
-    if (sqlite3_prepare_v2(db, "PRAGMA journal_mode=WAL", -1, &raw, nullptr) == SQLITE_OK &&
-        sqlite3_step(raw) == SQLITE_ROW) {
-      mode = column_text(raw, 0);
-    }
-    sqlite3_finalize(raw);
-    if (mode != "wal") {
-      return fail("store: '" + path + "': cannot switch to WAL journal mode (got '" + mode +
-                  "': " + sqlite3_errmsg(db) + ")");
-    }
-  }
-  if (auto s = store->exec("PRAGMA synchronous=FULL", "set synchronous"); !s) return fail_with(s);
-  if (auto s = store->exec("PRAGMA foreign_keys=ON", "enable foreign keys"); !s) return fail_with(s);
-
-  // create the schema if absent; refuse a newer one
-  if (auto s = store->exec("BEGIN IMMEDIATE", "begin schema transaction"); !s) return fail_with(s);
-  int version = 0;
-  bool has_version_table = false;
-  {
-    sqlite3_stmt* raw = nullptr;
-    if (sqlite3_prepare_v2(db,
-                           "SELECT 1 FROM sqlite_master WHERE type = 'table' AND "
-                           "name = 'schema_version'",
-                           -1, &raw, nullptr) != SQLITE_OK) {
-      store->exec("ROLLBACK", "rollback");
-      return fail_with(store->sqlite_error("read the schema"));
-    }
-    has_version_table = sqlite3_step(raw) == SQLITE_ROW;
-    sqlite3_finalize(raw);
-  }
-  if (has_version_table) {
-    sqlite3_stmt* raw = nullptr;
-    int step = SQLITE_ERROR;
-    if (sqlite3_prepare_v2(db, "SELECT MAX(version) FROM schema_version", -1, &raw, nullptr) ==
-        SQLITE_OK) {
-      step = sqlite3_step(raw);
-      if (step == SQLITE_ROW) version = sqlite3_column_int(raw, 0);
-    }
-    sqlite3_finalize(raw);
-    if (step != SQLITE_ROW) {
-      store->exec("ROLLBACK", "rollback");
-      return fail_with(store->sqlite_error("read schema_version"));
-    }
-    if (version > kSchemaVersion) {
-      store->exec("ROLLBACK", "rollback");
-      return fail("store: '" + path + "' has schema version " + std::to_string(version) +
-                  ", newer than this build supports (" + std::to_string(kSchemaVersion) +
-                  "); it was written by a newer sculpt-server: upgrade instead of downgrading");
-    }
-    if (version < 1) {
-      store->exec("ROLLBACK", "rollback");
-      return fail("store: '" + path + "' has an invalid schema version " +
-                  std::to_string(version));
-    }
-  } else {
-    if (auto s = store->exec(kSchemaSql, "create the schema"); !s) {
-      store->exec("ROLLBACK", "rollback");
-      return fail_with(s);
-    }
-    const std::string init = "INSERT INTO schema_version(version) VALUES(" +
-                             std::to_string(kSchemaVersion) + "); PRAGMA application_id = " +
-                             std::to_string(kApplicationId) + ";";
-    if (auto s = store->exec(init.c_str(), "record the schema version"); !s) {
-      store->exec("ROLLBACK", "rollback");
-      return fail_with(s);
-    }
-  }
-  if (auto s = store->exec("COMMIT", "commit the schema"); !s) return fail_with(s);
-
-  if (auto s = store->prepare_all(); !s) return fail_with(s);
-  return store;
+  *out = db;
+  return Status::ok();
 }
 
-SessionStore::SessionStore(sqlite3* db, std::string path)
+}  // namespace
+
+std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& data_dir, std::string* error) {
+  std::string path;
+  sqlite3* db = nullptr;
+  Status s = make_data_dir(data_dir, &path);
+  if (s) s = open_connection(path, &db);
+  std::unique_ptr<SqliteStore> store(s ? new SqliteStore(db, path) : nullptr);
+  if (s) s = store->check_application_id();
+  if (s) s = store->configure_connection();
+  if (s) s = store->ensure_schema();
+  if (s) s = store->in_file(store->prepare_all());
+  if (s) return store;
+  if (error) *error = s.message();
+  return nullptr;
+}
+
+Status SqliteStore::check_application_id() {
+  std::int64_t app_id = 0;
+  if (auto s = query_value("PRAGMA application_id", "read application_id (is it a SQLite database?)",
+                           &app_id, nullptr);
+      !s) {
+    return in_file(s);
+  }
+  if (app_id != 0 && app_id != kApplicationId) {
+    return internal_error("store: '" + path_ + "' belongs to another application (application_id " +
+                          std::to_string(app_id) + "); refusing to use it");
+  }
+  return Status::ok();
+}
+
+// note: WAL + synchronous=FULL: an acknowledged event survives a process kill and a power
+// loss; the price is one fsync of the WAL per commit (see the header)
+Status SqliteStore::configure_connection() {
+  std::string mode;
+  if (const Status s = query_value("PRAGMA journal_mode=WAL", "switch to WAL", nullptr, &mode);
+      !s || mode != "wal") {
+    return internal_error("store: '" + path_ + "': cannot switch to WAL journal mode (got '" +
+                          mode + "': " + sqlite3_errmsg(db_) + ")");
+  }
+  if (auto s = exec("PRAGMA synchronous=FULL", "set synchronous"); !s) return in_file(s);
+  if (auto s = exec("PRAGMA foreign_keys=ON", "enable foreign keys"); !s) return in_file(s);
+  return Status::ok();
+}
+
+Status SqliteStore::ensure_schema() {
+  if (auto s = exec("BEGIN IMMEDIATE", "begin schema transaction"); !s) return in_file(s);
+  std::optional<int> version;
+  Status s = in_file(read_schema_version(&version));
+  if (s && !version) {
+    s = in_file(create_schema());
+  } else if (s && *version > kSchemaVersion) {
+    s = internal_error("store: '" + path_ + "' has schema version " + std::to_string(*version) +
+                       ", newer than this build supports (" + std::to_string(kSchemaVersion) +
+                       "); it was written by a newer sculpt-server: upgrade instead of "
+                       "downgrading");
+  } else if (s && *version < 1) {
+    s = internal_error("store: '" + path_ + "' has an invalid schema version " +
+                       std::to_string(*version));
+  }
+  if (s) s = in_file(exec("COMMIT", "commit the schema"));
+  if (!s) exec("ROLLBACK", "rollback");
+  return s;
+}
+
+Status SqliteStore::read_schema_version(std::optional<int>* version) {
+  version->reset();
+  bool present = false;
+  if (auto s = query_value("SELECT 1 FROM sqlite_master WHERE type = 'table' AND "
+                           "name = 'schema_version'",
+                           "read the schema", nullptr, nullptr, &present);
+      !s || !present) {
+    return s;
+  }
+  std::int64_t v = 0;
+  if (auto s = query_value("SELECT MAX(version) FROM schema_version", "read schema_version", &v,
+                           nullptr);
+      !s) {
+    return s;
+  }
+  *version = static_cast<int>(v);
+  return Status::ok();
+}
+
+Status SqliteStore::create_schema() {
+  if (auto s = exec(kSchemaSql, "create the schema"); !s) return s;
+  const std::string init = "INSERT INTO schema_version(version) VALUES(" +
+                           std::to_string(kSchemaVersion) + "); PRAGMA application_id = " +
+                           std::to_string(kApplicationId) + ";";
+  return exec(init.c_str(), "record the schema version");
+}
+
+SqliteStore::SqliteStore(sqlite3* db, std::string path)
     : db_(db), path_(std::move(path)), writer_([this] { run_writer(); }) {}
 
-SessionStore::~SessionStore() {
+SqliteStore::~SqliteStore() {
   {
     std::lock_guard lock(queue_mutex_);
     stopping_ = true;
@@ -378,7 +328,7 @@ SessionStore::~SessionStore() {
   sqlite3_close_v2(db_);
 }
 
-Status SessionStore::prepare_all() {
+Status SqliteStore::prepare_all() {
   static_assert(sizeof(kStatementSql) / sizeof(kStatementSql[0]) == kStmtCount,
                 "one SQL text per Stmt");
   stmts_.assign(kStmtCount, nullptr);
@@ -391,12 +341,12 @@ Status SessionStore::prepare_all() {
   return Status::ok();
 }
 
-sqlite3_stmt* SessionStore::stmt(Stmt s) {
+sqlite3_stmt* SqliteStore::stmt(Stmt s) {
   assert(s >= 0 && s < kStmtCount && stmts_[s] != nullptr);
   return stmts_[s];
 }
 
-Status SessionStore::sqlite_error(const char* what) const {
+Status SqliteStore::sqlite_error(const char* what) const {
   const int code = sqlite3_extended_errcode(db_);
   std::string m = std::string(what) + " failed: " + sqlite3_errmsg(db_) + " (sqlite code " +
                   std::to_string(code) + ")";
@@ -404,7 +354,7 @@ Status SessionStore::sqlite_error(const char* what) const {
   return {StoreCode::kInternal, "store: " + m};
 }
 
-Status SessionStore::exec(const char* sql, const char* what) {
+Status SqliteStore::exec(const char* sql, const char* what) {
   char* msg = nullptr;
   if (sqlite3_exec(db_, sql, nullptr, nullptr, &msg) != SQLITE_OK) {
     std::string m = std::string(what) + " failed: " + (msg ? msg : sqlite3_errmsg(db_));
@@ -414,7 +364,29 @@ Status SessionStore::exec(const char* sql, const char* what) {
   return Status::ok();
 }
 
-Status SessionStore::lookup(const std::string& session_id, bool* closed, std::int64_t* last_seq) {
+Status SqliteStore::in_file(const Status& s) const {
+  if (s) return s;
+  std::string_view m = s.message();
+  if (m.starts_with("store: ")) m.remove_prefix(7);
+  return {s.code(), "store: '" + path_ + "': " + std::string(m)};
+}
+
+Status SqliteStore::query_value(const char* sql, const char* what, std::int64_t* number,
+                                std::string* text, bool* found) {
+  sqlite3_stmt* raw = nullptr;
+  if (sqlite3_prepare_v2(db_, sql, -1, &raw, nullptr) != SQLITE_OK) return sqlite_error(what);
+  const int rc = sqlite3_step(raw);
+  if (rc == SQLITE_ROW) {
+    if (number) *number = sqlite3_column_int64(raw, 0);
+    if (text) *text = column_text(raw, 0);
+  }
+  sqlite3_finalize(raw);
+  if (found) *found = rc == SQLITE_ROW;
+  if (rc == SQLITE_ROW || (rc == SQLITE_DONE && found)) return Status::ok();
+  return sqlite_error(what);
+}
+
+Status SqliteStore::lookup(const std::string& session_id, bool* closed, std::int64_t* last_seq) {
   Statement s(stmt(kLookup));
   bind_text(s, 1, session_id);
   const int rc = sqlite3_step(s);
@@ -425,18 +397,8 @@ Status SessionStore::lookup(const std::string& session_id, bool* closed, std::in
   return Status::ok();
 }
 
-Status SessionStore::create_session(const std::string& id, const std::string& name,
-                                    const std::string& base_kind, std::string_view base) {
-  if (auto s = check_id(id); !s) return s;
-  if (!is_valid_id(base_kind)) {
-    return invalid_argument("store: base kind must match [A-Za-z0-9_-]{1,64}");
-  }
-  if (name.size() > kMaxNameBytes) {
-    return invalid_argument("store: session name of " + std::to_string(name.size()) +
-                            " bytes exceeds the limit of " + std::to_string(kMaxNameBytes));
-  }
-  if (auto s = check_payload("session base", base.size()); !s) return s;
-
+Status SqliteStore::do_create_session(const std::string& id, const std::string& name,
+                                      const std::string& base_kind, std::string_view base) {
   std::lock_guard lock(mutex_);
   Transaction tx(*this);
   if (auto s = tx.begin(); !s) return s;
@@ -457,8 +419,7 @@ Status SessionStore::create_session(const std::string& id, const std::string& na
   return tx.commit();
 }
 
-Status SessionStore::list_sessions(std::vector<SessionInfo>* out) {
-  out->clear();
+Status SqliteStore::do_list_sessions(std::vector<SessionInfo>* out) {
   std::lock_guard lock(mutex_);
   Statement s(stmt(kListSessions));
   int rc;
@@ -478,8 +439,7 @@ Status SessionStore::list_sessions(std::vector<SessionInfo>* out) {
   return Status::ok();
 }
 
-Status SessionStore::load_session(const std::string& id, StoredSession* out) {
-  if (auto s = check_id(id); !s) return s;
+Status SqliteStore::do_load_session(const std::string& id, StoredSession* out) {
   std::lock_guard lock(mutex_);
   Statement s(stmt(kLoadSession));
   bind_text(s, 1, id);
@@ -496,43 +456,8 @@ Status SessionStore::load_session(const std::string& id, StoredSession* out) {
   return Status::ok();
 }
 
-Status SessionStore::last_seq(const std::string& session_id, std::int64_t* out) {
-  if (auto s = check_id(session_id); !s) return s;
-  std::lock_guard lock(mutex_);
-  return lookup(session_id, nullptr, out);
-}
-
-Status SessionStore::append_event(const std::string& session_id, std::int64_t seq,
-                                  std::string_view payload) {
-  return append_and_wait(session_id, seq, {std::string(payload)});
-}
-
-Status SessionStore::append_events(const std::string& session_id, std::int64_t first_seq,
-                                   std::span<const std::string> payloads) {
-  return append_and_wait(session_id, first_seq,
-                         std::vector<std::string>(payloads.begin(), payloads.end()));
-}
-
-Status SessionStore::append_and_wait(const std::string& session_id, std::int64_t first_seq,
-                                     std::vector<std::string> payloads) {
-  std::promise<Status> promise;
-  std::future<Status> result = promise.get_future();
-  append_events_async(session_id, first_seq, std::move(payloads),
-                      [&promise](Status s) { promise.set_value(std::move(s)); });
-  return result.get();
-}
-
-void SessionStore::append_events_async(const std::string& session_id, std::int64_t first_seq,
-                                       std::vector<std::string> payloads, AppendDone done) {
-  // validate up front: a rejected batch writes nothing and never reaches the writer
-  Status checked = check_id(session_id);
-  for (std::size_t i = 0; checked && i < payloads.size(); ++i)
-    checked = check_payload("event payload", payloads[i].size());
-  if (checked && first_seq < 1) {
-    checked = invalid_argument("store: event seq " + std::to_string(first_seq) +
-                               " is not positive (seqs are 1-based)");
-  }
-  if (!checked) return done(std::move(checked));
+void SqliteStore::do_append_events_async(const std::string& session_id, std::int64_t first_seq,
+                                         std::vector<std::string> payloads, AppendDone done) {
   {
     std::lock_guard lock(queue_mutex_);
     queue_.push_back(PendingAppend{session_id, first_seq, std::move(payloads), std::move(done),
@@ -544,7 +469,7 @@ void SessionStore::append_events_async(const std::string& session_id, std::int64
 // The writer thread. Group commit: everything queued while a commit runs is committed
 // together in the next one, so concurrent sessions share one transaction and one fsync,
 // and a batch waits at most for the commit running when it arrived and then its own.
-void SessionStore::run_writer() {
+void SqliteStore::run_writer() {
   std::vector<PendingAppend> group;
   for (;;) {
     {
@@ -562,7 +487,7 @@ void SessionStore::run_writer() {
   }
 }
 
-void SessionStore::commit_group(std::span<PendingAppend> group) {
+void SqliteStore::commit_group(std::span<PendingAppend> group) {
   // the common case: every batch is valid, one transaction holds them all
   {
     Transaction tx(*this);
@@ -591,7 +516,7 @@ void SessionStore::commit_group(std::span<PendingAppend> group) {
   }
 }
 
-Status SessionStore::insert_batch(const PendingAppend& batch) {
+Status SqliteStore::insert_batch(const PendingAppend& batch) {
   const std::string& session_id = batch.session_id;
   const std::int64_t first_seq = batch.first_seq;
   bool closed = false;
@@ -617,14 +542,13 @@ Status SessionStore::insert_batch(const PendingAppend& batch) {
   return Status::ok();
 }
 
-std::uint64_t SessionStore::commits() const {
+std::uint64_t SqliteStore::commits() const {
   std::lock_guard lock(mutex_);
   return commits_;
 }
 
-Status SessionStore::read_events(const std::string& session_id, std::int64_t after_seq,
-                                 const EventVisitor& visit) {
-  if (auto s = check_id(session_id); !s) return s;
+Status SqliteStore::do_read_events(const std::string& session_id, std::int64_t after_seq,
+                                   const EventVisitor& visit) {
   std::lock_guard lock(mutex_);
   if (auto s = lookup(session_id, nullptr, nullptr); !s) return s;
   // note: one statement is one read transaction: the events visited are a consistent view
@@ -639,25 +563,10 @@ Status SessionStore::read_events(const std::string& session_id, std::int64_t aft
   return Status::ok();
 }
 
-Status SessionStore::read_events(const std::string& session_id, std::int64_t after_seq,
-                                 std::vector<StoredEvent>* out) {
-  out->clear();
-  Status st = read_events(session_id, after_seq, [&](std::int64_t seq, std::string_view payload) {
-    out->push_back({seq, std::string(payload)});
-    return true;
-  });
-  if (!st) out->clear();
-  return st;
-}
-
-Status SessionStore::put_snapshot(const std::string& session_id, std::int64_t seq,
-                                  std::string_view payload) {
-  if (auto s = check_id(session_id); !s) return s;
-  if (auto s = check_payload("snapshot", payload.size()); !s) return s;
+Status SqliteStore::do_put_snapshot(const std::string& session_id, std::int64_t seq,
+                                    std::string_view payload) {
   const std::string what = "store: session " + in_quotes(session_id) + ": snapshot at seq " +
                            std::to_string(seq) + " refused: ";
-  if (seq < 0) return invalid_argument(what + "the seq is negative");
-
   std::lock_guard lock(mutex_);
   Transaction tx(*this);
   if (auto s = tx.begin(); !s) return s;
@@ -696,10 +605,8 @@ Status SessionStore::put_snapshot(const std::string& session_id, std::int64_t se
   return tx.commit();
 }
 
-Status SessionStore::latest_snapshot(const std::string& session_id, std::optional<Snapshot>* out,
-                                     std::int64_t max_seq) {
-  out->reset();
-  if (auto s = check_id(session_id); !s) return s;
+Status SqliteStore::do_latest_snapshot(const std::string& session_id,
+                                       std::optional<Snapshot>* out, std::int64_t max_seq) {
   std::lock_guard lock(mutex_);
   if (auto s = lookup(session_id, nullptr, nullptr); !s) return s;
   Statement s(stmt(kLatestSnapshot));
@@ -716,8 +623,7 @@ Status SessionStore::latest_snapshot(const std::string& session_id, std::optiona
   return Status::ok();
 }
 
-Status SessionStore::close_session(const std::string& session_id) {
-  if (auto s = check_id(session_id); !s) return s;
+Status SqliteStore::do_close_session(const std::string& session_id) {
   std::lock_guard lock(mutex_);
   Transaction tx(*this);
   if (auto s = tx.begin(); !s) return s;
@@ -730,8 +636,7 @@ Status SessionStore::close_session(const std::string& session_id) {
   return tx.commit();
 }
 
-Status SessionStore::delete_session(const std::string& session_id) {
-  if (auto s = check_id(session_id); !s) return s;
+Status SqliteStore::do_delete_session(const std::string& session_id) {
   std::lock_guard lock(mutex_);
   Transaction tx(*this);
   if (auto s = tx.begin(); !s) return s;
@@ -745,28 +650,21 @@ Status SessionStore::delete_session(const std::string& session_id) {
   return tx.commit();
 }
 
-Status SessionStore::settings(StoreSettings* out) {
+Status SqliteStore::settings(StoreSettings* out) {
   std::lock_guard lock(mutex_);
   out->path = path_;
-  auto query = [&](const char* sql, std::string* text, std::int64_t* number) -> Status {
-    sqlite3_stmt* raw = nullptr;
-    if (sqlite3_prepare_v2(db_, sql, -1, &raw, nullptr) != SQLITE_OK) {
-      return sqlite_error("prepare settings query");
-    }
-    const int rc = sqlite3_step(raw);
-    if (rc == SQLITE_ROW) {
-      if (text) *text = column_text(raw, 0);
-      if (number) *number = sqlite3_column_int64(raw, 0);
-    }
-    sqlite3_finalize(raw);
-    if (rc != SQLITE_ROW) return sqlite_error("settings query");
-    return Status::ok();
-  };
   std::int64_t sync = 0, fk = 0, version = 0;
-  if (auto s = query("PRAGMA journal_mode", &out->journal_mode, nullptr); !s) return s;
-  if (auto s = query("PRAGMA synchronous", nullptr, &sync); !s) return s;
-  if (auto s = query("PRAGMA foreign_keys", nullptr, &fk); !s) return s;
-  if (auto s = query("SELECT MAX(version) FROM schema_version", nullptr, &version); !s) return s;
+  if (auto s = query_value("PRAGMA journal_mode", "settings query", nullptr, &out->journal_mode);
+      !s) {
+    return s;
+  }
+  if (auto s = query_value("PRAGMA synchronous", "settings query", &sync, nullptr); !s) return s;
+  if (auto s = query_value("PRAGMA foreign_keys", "settings query", &fk, nullptr); !s) return s;
+  if (auto s = query_value("SELECT MAX(version) FROM schema_version", "settings query", &version,
+                           nullptr);
+      !s) {
+    return s;
+  }
   out->synchronous = static_cast<int>(sync);
   out->foreign_keys = fk != 0;
   out->schema_version = static_cast<int>(version);

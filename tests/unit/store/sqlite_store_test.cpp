@@ -1,86 +1,48 @@
-// SessionStore on real files: sessions, the stroke log byte-exact, gaps and duplicates
-// refused, reopen, WAL, snapshot pruning, limits, and a SIGKILL in the middle of an append
-// stream that must lose nothing the child reported as appended.
+// SqliteStore on real files: the conformance suite, then what only the SQLite store
+// promises: the schema and the pragmas, rows really pruned and cascaded, foreign and newer
+// files refused, group commit counted, and a store written by an earlier build read back.
 
-#include "store/session_store.h"
+#include "store/sqlite_store.h"
 
-#include <fcntl.h>
-#include <poll.h>
-#include <signal.h>
 #include <sqlite3.h>
-#include <sys/types.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cstdint>
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <optional>
-#include <random>
 #include <string>
-#include <thread>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include "support/temp_dir.h"
+#include "unit/store/store_conformance.h"
 
 namespace sculpt::store {
 namespace {
 
 namespace fs = std::filesystem;
+using test::TempDir;
 
-// A unique directory under the system temp dir, removed at the end.
-class TempDir {
- public:
-  TempDir() {
-    static std::atomic<int> counter{0};
-    std::random_device rd;
-    path_ = fs::temp_directory_path() /
-            ("sculpt-store-test-" + std::to_string(::getpid()) + "-" +
-             std::to_string(counter++) + "-" + std::to_string(rd()));
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  const fs::path& path() const { return path_; }
-  std::string str() const { return path_.string(); }
-  std::string db() const { return (path_ / "sculpt.db").string(); }
+std::unique_ptr<SessionStore> open_sqlite(const std::string& dir, std::string* error) {
+  return SqliteStore::open(dir, error);
+}
 
- private:
-  fs::path path_;
-};
+INSTANTIATE_TEST_SUITE_P(Sqlite, StoreConformance,
+                         ::testing::Values(StoreFactory{"Sqlite", &open_sqlite, {}}));
 
-std::unique_ptr<SessionStore> open_or_die(const std::string& dir) {
+// The database file of a store opened on `dir`.
+std::string db_path(const TempDir& dir) { return dir.file("sculpt.db"); }
+
+std::unique_ptr<SqliteStore> open_or_die(const std::string& dir) {
   std::string error;
-  auto store = SessionStore::open(dir, &error);
+  auto store = SqliteStore::open(dir, &error);
   EXPECT_NE(store, nullptr) << error;
   return store;
-}
-
-// Deterministic binary payload for an event: lengths 0..299, every byte value, NULs.
-std::string payload_for(std::int64_t seq) {
-  const std::size_t n = static_cast<std::size_t>((seq * 37) % 300);
-  std::string p(n, '\0');
-  for (std::size_t i = 0; i < n; ++i) {
-    p[i] = static_cast<char>((static_cast<std::uint64_t>(seq) * 131u + i * 7u) & 0xffu);
-  }
-  return p;
-}
-
-std::string all_byte_values() {
-  std::string s;
-  for (int i = 0; i < 256; ++i) s.push_back(static_cast<char>(i));
-  s += std::string(5, '\0');  // trailing NULs must survive too
-  return s;
 }
 
 // One integer from a query on a separate raw connection (not the store's).
@@ -108,13 +70,30 @@ void raw_exec(const std::string& db_path, const char* sql) {
   sqlite3_close(db);
 }
 
-std::int64_t last_seq_of(SessionStore& store, const std::string& id) {
-  std::int64_t seq = -1;
-  EXPECT_TRUE(store.last_seq(id, &seq).is_ok());
-  return seq;
+// The schema as SQLite keeps it: "type name: sql" per object, in name order.
+std::vector<std::string> raw_schema(const std::string& db_path) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  sqlite3_stmt* s = nullptr;
+  std::vector<std::string> rows;
+  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT type, name, COALESCE(sql, '') FROM sqlite_master "
+                                   "ORDER BY name",
+                               -1, &s, nullptr),
+            SQLITE_OK);
+  while (sqlite3_step(s) == SQLITE_ROW) {
+    std::string row = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
+    row += ' ';
+    row += reinterpret_cast<const char*>(sqlite3_column_text(s, 1));
+    row += ": ";
+    row += reinterpret_cast<const char*>(sqlite3_column_text(s, 2));
+    rows.push_back(std::move(row));
+  }
+  sqlite3_finalize(s);
+  sqlite3_close(db);
+  return rows;
 }
 
-TEST(SessionStore, OpenCreatesTheDirectoryAndTheSchema) {
+TEST(SqliteStore, OpenCreatesTheDirectoryAndTheSchema) {
   TempDir tmp;
   const std::string nested = (tmp.path() / "a" / "b").string();
   auto store = open_or_die(nested);
@@ -125,193 +104,17 @@ TEST(SessionStore, OpenCreatesTheDirectoryAndTheSchema) {
   EXPECT_EQ(raw_int(store->path(), "PRAGMA application_id"), kApplicationId);
 }
 
-TEST(SessionStore, CreateListLoad) {
+TEST(SqliteStore, TheServersStoreOfADataDirectoryIsItsSqliteFile) {
   TempDir tmp;
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  const std::string mesh_bytes = all_byte_values();
-  ASSERT_TRUE(store->create_session("s1", "first", "primitive", "icosphere:3").is_ok());
-  ASSERT_TRUE(store->create_session("s-2_B", "second \xE2\x9C\x93", "mesh", mesh_bytes).is_ok());
-  ASSERT_TRUE(store->create_session("s3", "", "mesh", "").is_ok());  // an empty base stays a blob
-
-  const Status dup = store->create_session("s1", "again", "primitive", "x");
-  EXPECT_EQ(dup.code(), StoreCode::kAlreadyExists) << dup.message();
-  EXPECT_NE(dup.message().find("s1"), std::string::npos);
-
-  std::vector<SessionInfo> list;
-  ASSERT_TRUE(store->list_sessions(&list).is_ok());
-  ASSERT_EQ(list.size(), 3u);
-  std::vector<std::string> ids;
-  for (const auto& s : list) {
-    ids.push_back(s.id);
-    EXPECT_EQ(s.last_seq, 0);
-    EXPECT_FALSE(s.closed);
-    EXPECT_GT(s.created_at_ms, 1'600'000'000'000);  // after 2020: real epoch milliseconds
-  }
-  std::sort(ids.begin(), ids.end());
-  EXPECT_EQ(ids, (std::vector<std::string>{"s-2_B", "s1", "s3"}));
-
-  StoredSession loaded;
-  ASSERT_TRUE(store->load_session("s-2_B", &loaded).is_ok());
-  EXPECT_EQ(loaded.info.id, "s-2_B");
-  EXPECT_EQ(loaded.info.name, "second \xE2\x9C\x93");
-  EXPECT_EQ(loaded.base_kind, "mesh");
-  EXPECT_EQ(loaded.base, mesh_bytes);  // byte-exact, NULs included
-  ASSERT_TRUE(store->load_session("s3", &loaded).is_ok());
-  EXPECT_EQ(loaded.base, "");
-  EXPECT_EQ(raw_int(store->path(), "SELECT typeof(base) = 'blob' FROM sessions WHERE id = 's3'"), 1);
-
-  EXPECT_EQ(store->load_session("nope", &loaded).code(), StoreCode::kNotFound);
-  std::int64_t seq = 0;
-  EXPECT_EQ(store->last_seq("nope", &seq).code(), StoreCode::kNotFound);
+  std::string error;
+  auto store = SessionStore::open(tmp.str(), &error);
+  ASSERT_NE(store, nullptr) << error;
+  const auto* sqlite = dynamic_cast<const SqliteStore*>(store.get());
+  ASSERT_NE(sqlite, nullptr);
+  EXPECT_EQ(sqlite->path(), db_path(tmp));
 }
 
-TEST(SessionStore, EventsRoundTripByteExact) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
-
-  // singles, then a batch; payloads with NULs, every byte value, and an empty one
-  std::vector<std::string> expected = {all_byte_values(), std::string("\0\0\0", 3), "",
-                                       "plain"};
-  for (std::size_t i = 0; i < expected.size(); ++i) {
-    ASSERT_TRUE(store->append_event("s", static_cast<std::int64_t>(i + 1), expected[i]).is_ok());
-  }
-  std::vector<std::string> batch;
-  for (std::int64_t seq = 5; seq <= 14; ++seq) batch.push_back(payload_for(seq));
-  ASSERT_TRUE(store->append_events("s", 5, batch).is_ok());
-  expected.insert(expected.end(), batch.begin(), batch.end());
-  EXPECT_EQ(last_seq_of(*store, "s"), 14);
-
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(store->read_events("s", 0, &events).is_ok());
-  ASSERT_EQ(events.size(), expected.size());
-  for (std::size_t i = 0; i < events.size(); ++i) {
-    EXPECT_EQ(events[i].seq, static_cast<std::int64_t>(i + 1));
-    EXPECT_EQ(events[i].payload, expected[i]) << "seq " << i + 1;
-  }
-
-  // the tail after a snapshot point, in order
-  ASSERT_TRUE(store->read_events("s", 10, &events).is_ok());
-  ASSERT_EQ(events.size(), 4u);
-  EXPECT_EQ(events.front().seq, 11);
-  EXPECT_EQ(events.back().payload, expected[13]);
-  ASSERT_TRUE(store->read_events("s", 14, &events).is_ok());
-  EXPECT_TRUE(events.empty());
-
-  // a visitor may stop early
-  std::vector<std::int64_t> seen;
-  ASSERT_TRUE(store
-                  ->read_events("s", 2,
-                                [&](std::int64_t seq, std::string_view payload) {
-                                  EXPECT_EQ(payload, expected[static_cast<std::size_t>(seq - 1)]);
-                                  seen.push_back(seq);
-                                  return seen.size() < 3;
-                                })
-                  .is_ok());
-  EXPECT_EQ(seen, (std::vector<std::int64_t>{3, 4, 5}));
-
-  EXPECT_EQ(store->read_events("other", 0, &events).code(), StoreCode::kNotFound);
-}
-
-TEST(SessionStore, GapsAndDuplicatesAreRefusedAndNothingIsWritten) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
-  ASSERT_TRUE(store->append_event("s", 1, "one").is_ok());
-  ASSERT_TRUE(store->append_event("s", 2, "two").is_ok());
-
-  Status st = store->append_event("s", 2, "two again");
-  EXPECT_EQ(st.code(), StoreCode::kAlreadyExists) << st.message();
-  st = store->append_event("s", 1, "one again");
-  EXPECT_EQ(st.code(), StoreCode::kAlreadyExists) << st.message();
-  st = store->append_event("s", 4, "gap");
-  EXPECT_EQ(st.code(), StoreCode::kFailedPrecondition) << st.message();
-  EXPECT_NE(st.message().find("expected 3"), std::string::npos) << st.message();
-  EXPECT_EQ(store->append_event("s", 0, "zero").code(), StoreCode::kInvalidArgument);
-  EXPECT_EQ(store->append_event("s", -5, "neg").code(), StoreCode::kInvalidArgument);
-  // batches: overlapping the log, after a gap, and one with an oversized member
-  const std::vector<std::string> overlap = {"b", "c", "d"};
-  EXPECT_EQ(store->append_events("s", 2, overlap).code(), StoreCode::kAlreadyExists);
-  EXPECT_EQ(store->append_events("s", 5, overlap).code(), StoreCode::kFailedPrecondition);
-  const std::vector<std::string> with_huge = {"ok", std::string(kMaxPayloadBytes + 1, 'x')};
-  EXPECT_EQ(store->append_events("s", 3, with_huge).code(), StoreCode::kResourceExhausted);
-  EXPECT_EQ(store->append_event("nope", 1, "x").code(), StoreCode::kNotFound);
-  // an empty batch writes nothing but still checks the seq
-  EXPECT_TRUE(store->append_events("s", 3, std::vector<std::string>{}).is_ok());
-  EXPECT_EQ(store->append_events("s", 7, std::vector<std::string>{}).code(),
-            StoreCode::kFailedPrecondition);
-
-  EXPECT_EQ(last_seq_of(*store, "s"), 2);
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(store->read_events("s", 0, &events).is_ok());
-  ASSERT_EQ(events.size(), 2u);
-  EXPECT_EQ(events[0].payload, "one");
-  EXPECT_EQ(events[1].payload, "two");
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM events"), 2);
-
-  // and the log continues where it was
-  ASSERT_TRUE(store->append_events("s", 3, overlap).is_ok());
-  EXPECT_EQ(last_seq_of(*store, "s"), 5);
-}
-
-TEST(SessionStore, ReopenedStoreHasEverything) {
-  TempDir tmp;
-  const std::string base = all_byte_values();
-  {
-    auto store = open_or_die(tmp.str());
-    ASSERT_NE(store, nullptr);
-    ASSERT_TRUE(store->create_session("a", "alpha", "mesh", base).is_ok());
-    ASSERT_TRUE(store->create_session("b", "beta", "primitive", "torus").is_ok());
-    for (std::int64_t seq = 1; seq <= 20; ++seq) {
-      ASSERT_TRUE(store->append_event("a", seq, payload_for(seq)).is_ok());
-    }
-    ASSERT_TRUE(store->put_snapshot("a", 12, "snapshot@12").is_ok());
-    ASSERT_TRUE(store->append_event("b", 1, "b1").is_ok());
-    ASSERT_TRUE(store->close_session("b").is_ok());
-  }
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  std::vector<SessionInfo> list;
-  ASSERT_TRUE(store->list_sessions(&list).is_ok());
-  ASSERT_EQ(list.size(), 2u);
-  for (const auto& s : list) {
-    if (s.id == "a") {
-      EXPECT_EQ(s.name, "alpha");
-      EXPECT_EQ(s.last_seq, 20);
-      EXPECT_FALSE(s.closed);
-    } else {
-      EXPECT_EQ(s.id, "b");
-      EXPECT_EQ(s.last_seq, 1);
-      EXPECT_TRUE(s.closed);
-    }
-  }
-  StoredSession loaded;
-  ASSERT_TRUE(store->load_session("a", &loaded).is_ok());
-  EXPECT_EQ(loaded.base, base);
-  EXPECT_EQ(loaded.info.last_seq, 20);
-
-  // restart recovery as the server does it: newest snapshot, then the events after it
-  std::optional<Snapshot> snap;
-  ASSERT_TRUE(store->latest_snapshot("a", &snap).is_ok());
-  ASSERT_TRUE(snap.has_value());
-  EXPECT_EQ(snap->seq, 12);
-  EXPECT_EQ(snap->payload, "snapshot@12");
-  std::vector<StoredEvent> tail;
-  ASSERT_TRUE(store->read_events("a", snap->seq, &tail).is_ok());
-  ASSERT_EQ(tail.size(), 8u);
-  for (std::size_t i = 0; i < tail.size(); ++i) {
-    EXPECT_EQ(tail[i].seq, static_cast<std::int64_t>(13 + i));
-    EXPECT_EQ(tail[i].payload, payload_for(tail[i].seq));
-  }
-  // the log continues after a restart
-  EXPECT_TRUE(store->append_event("a", 21, "after restart").is_ok());
-  EXPECT_EQ(store->append_event("b", 2, "closed").code(), StoreCode::kFailedPrecondition);
-}
-
-TEST(SessionStore, RunsInWalModeWithFullSync) {
+TEST(SqliteStore, RunsInWalModeWithFullSync) {
   TempDir tmp;
   auto store = open_or_die(tmp.str());
   ASSERT_NE(store, nullptr);
@@ -321,476 +124,168 @@ TEST(SessionStore, RunsInWalModeWithFullSync) {
   EXPECT_EQ(settings.synchronous, 2);  // FULL
   EXPECT_TRUE(settings.foreign_keys);
   EXPECT_EQ(settings.schema_version, kSchemaVersion);
-  EXPECT_EQ(settings.path, tmp.db());
+  EXPECT_EQ(settings.path, db_path(tmp));
 
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
-  ASSERT_TRUE(store->append_event("s", 1, "x").is_ok());
+  ASSERT_TRUE(append_one(*store, "s", 1, "x").is_ok());
   // WAL is a property of the file: a separate connection sees it, and the -wal file exists
   sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open_v2(tmp.db().c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_open_v2(db_path(tmp).c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
   sqlite3_stmt* s = nullptr;
   ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA journal_mode", -1, &s, nullptr), SQLITE_OK);
   ASSERT_EQ(sqlite3_step(s), SQLITE_ROW);
   EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
   sqlite3_finalize(s);
   sqlite3_close(db);
-  EXPECT_TRUE(fs::exists(tmp.db() + "-wal"));
+  EXPECT_TRUE(fs::exists(db_path(tmp) + "-wal"));
 }
 
-TEST(SessionStore, SnapshotsKeepTheNewestTwo) {
+TEST(SqliteStore, EmptyBlobsAreStoredAsBlobs) {
+  // note: an empty payload bound carelessly becomes SQL NULL, which NOT NULL refuses
+  TempDir tmp;
+  auto store = open_or_die(tmp.str());
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "", "mesh", "").is_ok());
+  ASSERT_TRUE(append_one(*store, "s", 1, "").is_ok());
+  ASSERT_TRUE(store->put_snapshot("s", 1, "").is_ok());
+  EXPECT_EQ(raw_int(store->path(), "SELECT typeof(base) = 'blob' FROM sessions"), 1);
+  EXPECT_EQ(raw_int(store->path(), "SELECT typeof(payload) = 'blob' FROM events"), 1);
+  EXPECT_EQ(raw_int(store->path(), "SELECT typeof(payload) = 'blob' FROM snapshots"), 1);
+}
+
+TEST(SqliteStore, RefusedAppendsWriteNoRows) {
   TempDir tmp;
   auto store = open_or_die(tmp.str());
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
-  ASSERT_TRUE(store->create_session("t", "n", "primitive", "cube").is_ok());
-  std::optional<Snapshot> snap;
-  ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
-  EXPECT_FALSE(snap.has_value());
-
-  for (std::int64_t seq = 1; seq <= 10; ++seq) {
-    ASSERT_TRUE(store->append_event("s", seq, payload_for(seq)).is_ok());
-  }
-  ASSERT_TRUE(store->append_event("t", 1, "t1").is_ok());
-  ASSERT_TRUE(store->put_snapshot("t", 1, "t@1").is_ok());  // another session's, untouched
-
-  EXPECT_EQ(store->put_snapshot("s", 11, "beyond").code(), StoreCode::kFailedPrecondition);
-  const std::string big_snapshot = all_byte_values() + all_byte_values();
-  ASSERT_TRUE(store->put_snapshot("s", 0, "base").is_ok());
-  ASSERT_TRUE(store->put_snapshot("s", 3, "s@3").is_ok());
-  ASSERT_TRUE(store->put_snapshot("s", 6, "s@6").is_ok());
-  ASSERT_TRUE(store->put_snapshot("s", 9, big_snapshot).is_ok());
-  EXPECT_EQ(store->put_snapshot("s", 5, "backwards").code(), StoreCode::kFailedPrecondition);
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots WHERE session_id = 's'"), 2);
-
-  ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
-  ASSERT_TRUE(snap.has_value());
-  EXPECT_EQ(snap->seq, 9);
-  EXPECT_EQ(snap->payload, big_snapshot);
-  EXPECT_GT(snap->created_at_ms, 0);
-  // the fallback: the older kept snapshot
-  ASSERT_TRUE(store->latest_snapshot("s", &snap, 8).is_ok());
-  ASSERT_TRUE(snap.has_value());
-  EXPECT_EQ(snap->seq, 6);
-  EXPECT_EQ(snap->payload, "s@6");
-  ASSERT_TRUE(store->latest_snapshot("s", &snap, 5).is_ok());
-  EXPECT_FALSE(snap.has_value());  // 0 and 3 were pruned
-
-  // the same seq replaces, still two kept
-  ASSERT_TRUE(store->put_snapshot("s", 9, "s@9 again").is_ok());
-  ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
-  EXPECT_EQ(snap->payload, "s@9 again");
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots WHERE session_id = 's'"), 2);
-  ASSERT_TRUE(store->latest_snapshot("t", &snap).is_ok());
-  ASSERT_TRUE(snap.has_value());
-  EXPECT_EQ(snap->payload, "t@1");
-  EXPECT_EQ(store->latest_snapshot("nope", &snap).code(), StoreCode::kNotFound);
+  ASSERT_TRUE(store->append_events("s", 1, std::vector<std::string>{"one", "two"}).is_ok());
+  EXPECT_FALSE(store->append_events("s", 2, std::vector<std::string>{"b", "c"}).is_ok());
+  EXPECT_FALSE(store->append_events("s", 5, std::vector<std::string>{"b", "c"}).is_ok());
+  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM events"), 2);
 }
 
-TEST(SessionStore, InvalidIdsAndOversizedPayloadsAreRefused) {
+TEST(SqliteStore, SnapshotsBeyondTheNewestTwoArePruned) {
   TempDir tmp;
   auto store = open_or_die(tmp.str());
   ASSERT_NE(store, nullptr);
-  const std::string longest(kMaxIdLength, 'a');
-  EXPECT_TRUE(is_valid_id(longest));
-  EXPECT_TRUE(is_valid_id("Az09_-"));
-  const std::vector<std::string> bad = {"",          std::string(kMaxIdLength + 1, 'a'),
-                                        "a/b",       "../etc",
-                                        "a b",       "a.b",
-                                        "caf\xC3\xA9", std::string("a\0b", 3),
-                                        "a'; DROP TABLE sessions; --"};
-  for (const auto& id : bad) {
-    EXPECT_FALSE(is_valid_id(id)) << id;
-    EXPECT_EQ(store->create_session(id, "n", "primitive", "x").code(),
-              StoreCode::kInvalidArgument)
-        << id;
-    EXPECT_EQ(store->append_event(id, 1, "x").code(), StoreCode::kInvalidArgument) << id;
-    std::optional<Snapshot> snap;
-    EXPECT_EQ(store->latest_snapshot(id, &snap).code(), StoreCode::kInvalidArgument) << id;
-  }
-  EXPECT_EQ(store->create_session("ok", "n", "bad kind", "x").code(), StoreCode::kInvalidArgument);
-  EXPECT_EQ(store->create_session("ok", std::string(kMaxNameBytes + 1, 'n'), "primitive", "x")
-                .code(),
-            StoreCode::kInvalidArgument);
-
-  const std::string huge(kMaxPayloadBytes + 1, '\0');
-  const Status st = store->create_session("ok", "n", "mesh", huge);
-  EXPECT_EQ(st.code(), StoreCode::kResourceExhausted);
-  EXPECT_NE(st.message().find(std::to_string(kMaxPayloadBytes)), std::string::npos) << st.message();
-  std::vector<SessionInfo> list;
-  ASSERT_TRUE(store->list_sessions(&list).is_ok());
-  EXPECT_TRUE(list.empty());
-
-  ASSERT_TRUE(store->create_session(longest, "n", "primitive", "x").is_ok());
-  EXPECT_EQ(store->append_event(longest, 1, huge).code(), StoreCode::kResourceExhausted);
-  EXPECT_EQ(store->put_snapshot(longest, 0, huge).code(), StoreCode::kResourceExhausted);
-  EXPECT_EQ(last_seq_of(*store, longest), 0);
-  // exactly the limit is accepted
-  const std::string at_limit(kMaxPayloadBytes, '\x5a');
-  ASSERT_TRUE(store->append_event(longest, 1, at_limit).is_ok());
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(store->read_events(longest, 0, &events).is_ok());
-  ASSERT_EQ(events.size(), 1u);
-  EXPECT_TRUE(events[0].payload == at_limit);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
+  for (std::int64_t seq = 1; seq <= 10; ++seq) ASSERT_TRUE(append_one(*store, "s", seq, "e").is_ok());
+  for (std::int64_t seq : {0, 3, 6, 9, 9}) ASSERT_TRUE(store->put_snapshot("s", seq, "x").is_ok());
+  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots"), kSnapshotsKept);
 }
 
-TEST(SessionStore, CloseKeepsTheLogAndDeleteRemovesEverything) {
+TEST(SqliteStore, DeleteCascadesToEventsAndSnapshots) {
   TempDir tmp;
   auto store = open_or_die(tmp.str());
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
   ASSERT_TRUE(store->create_session("keep", "n", "primitive", "cube").is_ok());
   ASSERT_TRUE(store->append_events("s", 1, std::vector<std::string>{"a", "b", "c"}).is_ok());
-  ASSERT_TRUE(store->append_event("keep", 1, "k").is_ok());
+  ASSERT_TRUE(append_one(*store, "keep", 1, "k").is_ok());
   ASSERT_TRUE(store->put_snapshot("s", 2, "s@2").is_ok());
-
-  ASSERT_TRUE(store->close_session("s").is_ok());
-  EXPECT_TRUE(store->close_session("s").is_ok());  // idempotent
-  EXPECT_EQ(store->append_event("s", 4, "d").code(), StoreCode::kFailedPrecondition);
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(store->read_events("s", 0, &events).is_ok());
-  EXPECT_EQ(events.size(), 3u);
-  StoredSession loaded;
-  ASSERT_TRUE(store->load_session("s", &loaded).is_ok());
-  EXPECT_TRUE(loaded.info.closed);
-  EXPECT_EQ(loaded.info.last_seq, 3);
-  EXPECT_EQ(store->create_session("s", "n", "primitive", "cube").code(),
-            StoreCode::kAlreadyExists);
-
   ASSERT_TRUE(store->delete_session("s").is_ok());
-  EXPECT_EQ(store->delete_session("s").code(), StoreCode::kNotFound);
-  EXPECT_EQ(store->close_session("s").code(), StoreCode::kNotFound);
-  EXPECT_EQ(store->load_session("s", &loaded).code(), StoreCode::kNotFound);
   EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM events WHERE session_id = 's'"), 0);
   EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots WHERE session_id = 's'"), 0);
   EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM events"), 1);  // "keep" untouched
-  // the id is free again, with a fresh log
-  ASSERT_TRUE(store->create_session("s", "n2", "primitive", "cube").is_ok());
-  EXPECT_EQ(last_seq_of(*store, "s"), 0);
-  EXPECT_TRUE(store->append_event("s", 1, "new").is_ok());
 }
 
-TEST(SessionStore, RefusesNewerSchemaForeignAndCorruptFiles) {
+TEST(SqliteStore, RefusesNewerSchemaForeignAndCorruptFiles) {
   {
     TempDir tmp;
     { ASSERT_NE(open_or_die(tmp.str()), nullptr); }
-    raw_exec(tmp.db(), "UPDATE schema_version SET version = 2");
+    raw_exec(db_path(tmp), "UPDATE schema_version SET version = 2");
     std::string error;
-    EXPECT_EQ(SessionStore::open(tmp.str(), &error), nullptr);
+    EXPECT_EQ(SqliteStore::open(tmp.str(), &error), nullptr);
     EXPECT_NE(error.find("schema version 2"), std::string::npos) << error;
     EXPECT_NE(error.find("newer"), std::string::npos) << error;
   }
   {
-    TempDir tmp;  // some other application's SQLite database
-    raw_exec(tmp.db(), "PRAGMA application_id = 42; CREATE TABLE t(x);");
+    TempDir tmp;
+    { ASSERT_NE(open_or_die(tmp.str()), nullptr); }
+    raw_exec(db_path(tmp), "DELETE FROM schema_version");
     std::string error;
-    EXPECT_EQ(SessionStore::open(tmp.str(), &error), nullptr);
+    EXPECT_EQ(SqliteStore::open(tmp.str(), &error), nullptr);
+    EXPECT_NE(error.find("invalid schema version 0"), std::string::npos) << error;
+  }
+  {
+    TempDir tmp;  // some other application's SQLite database
+    raw_exec(db_path(tmp), "PRAGMA application_id = 42; CREATE TABLE t(x);");
+    std::string error;
+    EXPECT_EQ(SqliteStore::open(tmp.str(), &error), nullptr);
     EXPECT_NE(error.find("another application"), std::string::npos) << error;
   }
   {
     TempDir tmp;  // not a database at all
-    std::ofstream(tmp.db(), std::ios::binary) << std::string(4096, 'g');
+    std::ofstream(db_path(tmp), std::ios::binary) << std::string(4096, 'g');
     std::string error;
-    EXPECT_EQ(SessionStore::open(tmp.str(), &error), nullptr);
-    EXPECT_NE(error.find(tmp.db()), std::string::npos) << error;
+    EXPECT_EQ(SqliteStore::open(tmp.str(), &error), nullptr);
+    EXPECT_NE(error.find(db_path(tmp)), std::string::npos) << error;
   }
   {
     TempDir tmp;  // the data dir is a file
-    const std::string file = (tmp.path() / "file").string();
+    const std::string file = tmp.file("file");
     std::ofstream(file) << "x";
     std::string error;
-    EXPECT_EQ(SessionStore::open(file, &error), nullptr);
-    EXPECT_FALSE(error.empty());
-    EXPECT_EQ(SessionStore::open("", &error), nullptr);
+    EXPECT_EQ(SqliteStore::open(file, &error), nullptr);
+    EXPECT_NE(error.find(file), std::string::npos) << error;
+    EXPECT_EQ(SqliteStore::open("", &error), nullptr);
+    EXPECT_NE(error.find("empty"), std::string::npos) << error;
   }
 }
 
-// note: appended, not `"t" + std::to_string(t)`: GCC 12 reports a bogus -Wrestrict on that
-std::string thread_session_id(int t) {
-  std::string id = "t";
-  id += std::to_string(t);
-  return id;
-}
-
-TEST(SessionStore, SessionsOnSeveralThreadsShareOneStore) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  constexpr int kThreads = 4;
-  constexpr int kEvents = 40;
-  for (int t = 0; t < kThreads; ++t) {
-    ASSERT_TRUE(store->create_session(thread_session_id(t), "n", "primitive", "x").is_ok());
-  }
-  std::atomic<int> failures{0};
-  std::vector<std::thread> threads;
-  for (int t = 0; t < kThreads; ++t) {
-    threads.emplace_back([&, t] {
-      const std::string id = thread_session_id(t);
-      for (std::int64_t seq = 1; seq <= kEvents; ++seq) {
-        if (!store->append_event(id, seq, payload_for(seq * (t + 1))).is_ok()) ++failures;
-        std::int64_t last = 0;
-        if (!store->last_seq(id, &last).is_ok() || last != seq) ++failures;
-      }
-    });
-  }
-  for (auto& th : threads) th.join();
-  EXPECT_EQ(failures.load(), 0);
-  for (int t = 0; t < kThreads; ++t) {
-    std::vector<StoredEvent> events;
-    ASSERT_TRUE(store->read_events(thread_session_id(t), 0, &events).is_ok());
-    ASSERT_EQ(events.size(), static_cast<std::size_t>(kEvents));
-    for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq * (t + 1)));
-  }
-}
-
-TEST(SessionStore, ARefusedBatchInAGroupCommitRefusesOnlyItself) {
-  // threads append at once, so their batches share commits; one thread's batches are all
-  // refused (a gap, then a duplicate): every other batch must still be stored, and the
-  // refusals must be the ones the seq rule gives
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  constexpr int kThreads = 4;
-  constexpr int kEvents = 60;
-  for (int t = 0; t <= kThreads; ++t) {
-    ASSERT_TRUE(store->create_session(thread_session_id(t), "n", "primitive", "x").is_ok());
-  }
-  ASSERT_TRUE(store->append_event(thread_session_id(kThreads), 1, "one").is_ok());
-  std::atomic<int> failures{0};
-  std::vector<StoreCode> bad_codes;
-  std::vector<std::thread> threads;
-  for (int t = 0; t < kThreads; ++t) {
-    threads.emplace_back([&, t] {
-      const std::string id = thread_session_id(t);
-      for (std::int64_t seq = 1; seq <= kEvents; seq += 2) {
-        const std::vector<std::string> two = {payload_for(seq), payload_for(seq + 1)};
-        if (!store->append_events(id, seq, two).is_ok()) ++failures;
-      }
-    });
-  }
-  threads.emplace_back([&] {
-    const std::string id = thread_session_id(kThreads);
-    for (int k = 0; k < kEvents; ++k) {
-      bad_codes.push_back(store->append_event(id, k % 2 == 0 ? 5 : 1, "bad").code());
-    }
-  });
-  for (auto& th : threads) th.join();
-  EXPECT_EQ(failures.load(), 0);
-  for (int k = 0; k < kEvents; ++k) {
-    EXPECT_EQ(bad_codes[k], k % 2 == 0 ? StoreCode::kFailedPrecondition : StoreCode::kAlreadyExists)
-        << "bad append " << k;
-  }
-  for (int t = 0; t < kThreads; ++t) {
-    std::vector<StoredEvent> events;
-    ASSERT_TRUE(store->read_events(thread_session_id(t), 0, &events).is_ok());
-    ASSERT_EQ(events.size(), static_cast<std::size_t>(kEvents));
-    for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq));
-  }
-  std::vector<StoredEvent> bad;
-  ASSERT_TRUE(store->read_events(thread_session_id(kThreads), 0, &bad).is_ok());
-  ASSERT_EQ(bad.size(), 1u);
-  EXPECT_EQ(bad[0].payload, "one");
-}
-
-TEST(SessionStore, AsyncAppendsCommitInOrderAndTheDestructorCommitsWhatIsQueued) {
-  TempDir tmp;
-  std::vector<StoreCode> codes(4, StoreCode::kInternal);
-  std::atomic<int> called{0};
-  {
-    auto store = open_or_die(tmp.str());
-    ASSERT_NE(store, nullptr);
-    ASSERT_TRUE(store->create_session("a", "n", "primitive", "x").is_ok());
-    ASSERT_TRUE(store->create_session("b", "n", "primitive", "x").is_ok());
-    const auto record = [&](int i) {
-      return [&, i](Status s) {
-        codes[static_cast<std::size_t>(i)] = s.code();
-        ++called;
-      };
-    };
-    store->append_events_async("a", 1, {payload_for(1), payload_for(2)}, record(0));
-    store->append_events_async("b", 2, {payload_for(2)}, record(1));  // a gap: refused alone
-    store->append_events_async("a", 3, {payload_for(3)}, record(2));
-    store->append_events_async("a", 4, {payload_for(4), payload_for(5)}, record(3));
-    // destroyed here, without waiting: what is queued is committed first
-  }
-  EXPECT_EQ(called.load(), 4);
-  EXPECT_EQ(codes[0], StoreCode::kOk);
-  EXPECT_EQ(codes[1], StoreCode::kFailedPrecondition);
-  EXPECT_EQ(codes[2], StoreCode::kOk);
-  EXPECT_EQ(codes[3], StoreCode::kOk);
-  auto reopened = open_or_die(tmp.str());
-  ASSERT_NE(reopened, nullptr);
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(reopened->read_events("a", 0, &events).is_ok());
-  ASSERT_EQ(events.size(), 5u);
-  for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq));
-  ASSERT_TRUE(reopened->read_events("b", 0, &events).is_ok());
-  EXPECT_TRUE(events.empty());
-}
-
-TEST(SessionStore, AsyncAppendRefusedByValidationCallsBackAtOnce) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  std::optional<StoreCode> code;
-  store->append_events_async("bad id!", 1, {"x"}, [&](Status s) { code = s.code(); });
-  ASSERT_TRUE(code.has_value());  // on this thread, before the call returned
-  EXPECT_EQ(*code, StoreCode::kInvalidArgument);
-  code.reset();
-  store->append_events_async("s", 0, {"x"}, [&](Status s) { code = s.code(); });
-  ASSERT_TRUE(code.has_value());
-  EXPECT_EQ(*code, StoreCode::kInvalidArgument);
-}
-
-TEST(SessionStore, CommitsCountsOneTransactionPerLoneAppend) {
+TEST(SqliteStore, CommitsCountsOneTransactionPerLoneAppend) {
   TempDir tmp;
   auto store = open_or_die(tmp.str());
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
   EXPECT_EQ(store->commits(), 0u);
-  ASSERT_TRUE(store->append_event("s", 1, "a").is_ok());
+  ASSERT_TRUE(append_one(*store, "s", 1, "a").is_ok());
   const std::vector<std::string> two = {"b", "c"};
   ASSERT_TRUE(store->append_events("s", 2, two).is_ok());
-  EXPECT_FALSE(store->append_event("s", 9, "gap").is_ok());
+  EXPECT_FALSE(append_one(*store, "s", 9, "gap").is_ok());
   EXPECT_EQ(store->commits(), 2u);  // the refused one committed nothing
 }
 
-// The child's plan: step k appends one event when k is even, a batch of three when odd, so
-// the seqs that end a step are known and a batch is visible all-or-nothing.
-std::vector<std::int64_t> step_ends(std::int64_t n_events) {
-  std::vector<std::int64_t> ends;
-  std::int64_t seq = 0;
-  for (int k = 0; seq < n_events; ++k) {
-    seq = std::min<std::int64_t>(n_events, seq + (k % 2 == 0 ? 1 : 3));
-    ends.push_back(seq);
-  }
-  return ends;
-}
-
-// Runs in the forked child: never returns, never touches gtest. Reports every seq whose
-// append returned ok, as 8 bytes on the pipe; -seq on a failure.
-[[noreturn]] void crash_child(const std::string& dir, std::int64_t n_events, int fd) {
-  std::string error;
-  auto store = SessionStore::open(dir, &error);
-  if (!store) _exit(3);
-  std::int64_t next = 1;
-  for (const std::int64_t end : step_ends(n_events)) {
-    std::vector<std::string> batch;
-    for (std::int64_t s = next; s <= end; ++s) batch.push_back(payload_for(s));
-    const Status st = batch.size() == 1 ? store->append_event("crash", next, batch[0])
-                                        : store->append_events("crash", next, batch);
-    for (std::int64_t s = next; s <= end; ++s) {
-      const std::int64_t msg = st.is_ok() ? s : -s;
-      if (::write(fd, &msg, sizeof msg) != static_cast<ssize_t>(sizeof msg)) _exit(4);
-    }
-    if (!st.is_ok()) _exit(2);
-    next = end + 1;
-  }
-  _exit(0);
-}
-
-TEST(SessionStore, SigkillMidStreamLosesNothingAcknowledged) {
-  // note: SIGKILL tests the process-crash half of the durability promise (the OS keeps what
-  // write() handed it); the power-loss half rests on synchronous=FULL's fsync per commit
-  std::uint64_t seed = std::random_device{}();
-  if (const char* env = std::getenv("SCULPT_STORE_CRASH_SEED")) seed = std::strtoull(env, nullptr, 10);
-  std::cout << "[ crash    ] seed " << seed << " (SCULPT_STORE_CRASH_SEED to repeat)\n";
-  SCOPED_TRACE("seed " + std::to_string(seed));
-  std::mt19937_64 rng(seed);
-
-  constexpr std::int64_t kEvents = 4000;  // more than the child can append before the kill
-  constexpr int kRounds = 4;
+// tests/data/store/v1.db was written by sculpt-server at 2e8c0fb, before the store had an
+// interface (how: tests/data/store/README.md). It must open as it is: same schema as a new
+// file, every row readable. (tests/unit/session/restore_compat_test.cpp restores it.)
+TEST(SqliteStore, ReadsAStoreWrittenByAnEarlierBuild) {
   TempDir tmp;
-  {
-    auto store = open_or_die(tmp.str());
-    ASSERT_NE(store, nullptr);
-    ASSERT_TRUE(store->create_session("crash", "n", "primitive", "cube").is_ok());
-  }
-  const auto ends = step_ends(kEvents);
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-  std::int64_t acked_total = 0;
-  for (int round = 0; round < kRounds; ++round) {
-    // each round starts from a fresh log, so every round kills a stream in progress
-    {
-      auto store = open_or_die(tmp.str());
-      ASSERT_NE(store, nullptr);
-      ASSERT_TRUE(store->delete_session("crash").is_ok());
-      ASSERT_TRUE(store->create_session("crash", "n", "primitive", "cube").is_ok());
-    }
-    const std::int64_t kill_after = std::uniform_int_distribution<std::int64_t>(1, 150)(rng);
-    int fds[2];
-    ASSERT_EQ(::pipe(fds), 0);
-    std::cout.flush();
-    const pid_t pid = ::fork();
-    ASSERT_GE(pid, 0);
-    if (pid == 0) {
-      ::close(fds[0]);
-      crash_child(tmp.str(), kEvents, fds[1]);
-    }
-    ::close(fds[1]);
+  fs::copy_file(fs::path(SCULPT_TEST_DATA_DIR) / "store" / "v1.db", db_path(tmp));
+  const std::vector<std::string> old_schema = raw_schema(db_path(tmp));
+  TempDir fresh;
+  { ASSERT_NE(open_or_die(fresh.str()), nullptr); }
+  EXPECT_EQ(raw_schema(db_path(fresh)), old_schema) << "a schema change needs a migration";
 
-    // read reports until kill_after events were acknowledged, then kill mid-stream
-    std::int64_t acked = 0;
-    bool child_failed = false;
-    auto read_one = [&](int timeout_ms) -> int {  // 1 read, 0 EOF, -1 timeout
-      pollfd p{fds[0], POLLIN, 0};
-      if (::poll(&p, 1, timeout_ms) <= 0) return -1;
-      std::int64_t msg = 0;
-      const ssize_t n = ::read(fds[0], &msg, sizeof msg);
-      if (n == 0) return 0;
-      if (n != static_cast<ssize_t>(sizeof msg)) return -1;
-      if (msg <= 0) {
-        child_failed = true;
-      } else {
-        EXPECT_EQ(msg, acked + 1) << "reports arrive in seq order";
-        acked = msg;
-      }
-      return 1;
-    };
-    while (acked < kill_after && !child_failed && std::chrono::steady_clock::now() < deadline) {
-      if (read_one(1000) != 1) break;
-    }
-    ::kill(pid, SIGKILL);
-    int wstatus = 0;
-    ASSERT_EQ(::waitpid(pid, &wstatus, 0), pid);
-    // reports written before the kill are acknowledged too
-    while (read_one(0) == 1) {
-    }
-    ::close(fds[0]);
-    ASSERT_FALSE(child_failed) << "an append failed in the child";
-    ASSERT_TRUE(WIFSIGNALED(wstatus) && WTERMSIG(wstatus) == SIGKILL)
-        << "the child finished before the kill (status " << wstatus << ")";
-    ASSERT_GE(acked, kill_after);
-
-    // restart: every acknowledged event is there byte-exact, no gaps, nothing beyond the plan
-    auto store = open_or_die(tmp.str());
-    ASSERT_NE(store, nullptr);
-    const std::int64_t last = last_seq_of(*store, "crash");
-    std::cout << "[ crash    ] round " << round << ": killed after " << acked
-              << " acknowledged, " << last << " stored\n";
-    EXPECT_GE(last, acked);
-    EXPECT_LE(last, kEvents);
-    EXPECT_LE(last, acked + 3);
-    // note: a commit may land just before the kill and its report not: one step at most
-    EXPECT_TRUE(std::binary_search(ends.begin(), ends.end(), last))
-        << "seq " << last << " ends no step: a batch was stored in part";
-    std::vector<StoredEvent> events;
-    ASSERT_TRUE(store->read_events("crash", 0, &events).is_ok());
-    ASSERT_EQ(events.size(), static_cast<std::size_t>(last));
-    for (std::size_t i = 0; i < events.size(); ++i) {
-      ASSERT_EQ(events[i].seq, static_cast<std::int64_t>(i + 1));
-      ASSERT_EQ(events[i].payload, payload_for(events[i].seq)) << "seq " << i + 1;
-    }
-    // and the log is writable again after the crash
-    ASSERT_TRUE(store->append_event("crash", last + 1, payload_for(last + 1)).is_ok());
-    acked_total += acked;
-  }
-  EXPECT_GT(acked_total, 0);
+  auto store = open_or_die(tmp.str());
+  ASSERT_NE(store, nullptr);
+  std::vector<SessionInfo> list;
+  ASSERT_TRUE(store->list_sessions(&list).is_ok());
+  ASSERT_EQ(list.size(), 1u);
+  EXPECT_EQ(list[0].id, "YUgOshA5CEWNv5vx");
+  EXPECT_EQ(list[0].name, "golden");
+  EXPECT_EQ(list[0].last_seq, 18);
+  EXPECT_FALSE(list[0].closed);
+  StoredSession loaded;
+  ASSERT_TRUE(store->load_session(list[0].id, &loaded).is_ok());
+  EXPECT_EQ(loaded.base_kind, "mesh");
+  EXPECT_EQ(loaded.base.size(), 5808u);
+  std::optional<Snapshot> snap;
+  ASSERT_TRUE(store->latest_snapshot(list[0].id, &snap).is_ok());
+  ASSERT_TRUE(snap.has_value());
+  EXPECT_EQ(snap->seq, 10);
+  EXPECT_EQ(snap->payload.size(), 44184u);
+  std::vector<Event> events;
+  ASSERT_TRUE(read_all(*store, list[0].id, 0, &events).is_ok());
+  ASSERT_EQ(events.size(), 18u);
+  for (std::size_t i = 0; i < events.size(); ++i)
+    EXPECT_EQ(events[i].seq, static_cast<std::int64_t>(i + 1));
 }
 
 // Not a test: the cost of a durable append on this machine. Run with
 //   sculpt_unit_tests --gtest_also_run_disabled_tests --gtest_filter='*DurableAppendCost*'
 // (figures go into notes, never into assertions: STYLE.md, "Performance habits").
-TEST(SessionStoreTiming, DISABLED_DurableAppendCost) {
+TEST(SqliteStoreTiming, DISABLED_DurableAppendCost) {
   TempDir tmp;
   auto store = open_or_die(tmp.str());
   ASSERT_NE(store, nullptr);
@@ -804,7 +299,7 @@ TEST(SessionStoreTiming, DISABLED_DurableAppendCost) {
   std::vector<double> single;
   for (int i = 0; i < 1000; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
-    ASSERT_TRUE(store->append_event("bench", ++seq, payload).is_ok());
+    ASSERT_TRUE(append_one(*store, "bench", ++seq, payload).is_ok());
     single.push_back(std::chrono::duration<double, std::micro>(
                          std::chrono::steady_clock::now() - t0)
                          .count());
@@ -821,9 +316,9 @@ TEST(SessionStoreTiming, DISABLED_DurableAppendCost) {
   }
   const auto [s50, s90] = median_us(single);
   const auto [b50, b90] = median_us(batched);
-  std::cout << "store: append_event (200 B, durable): median " << s50 << " us, p90 " << s90
+  std::cout << "store: one-event append (200 B, durable): median " << s50 << " us, p90 " << s90
             << " us over 1000\n"
-            << "store: append_events (10 x 200 B, one transaction): median " << b50
+            << "store: 10-event append (10 x 200 B, one transaction): median " << b50
             << " us, p90 " << b90 << " us over 300 (" << b50 / 10 << " us per event)\n"
             << "store: on " << tmp.str() << "\n";
 }

@@ -1,0 +1,130 @@
+#include "store/session_store.h"
+
+#include <future>
+#include <utility>
+
+#include "store/sqlite_store.h"
+
+namespace sculpt::store {
+
+namespace {
+
+// Validates a session id for a message; only valid ids are ever echoed back verbatim.
+Status check_id(std::string_view id) {
+  if (is_valid_id(id)) return Status::ok();
+  return invalid_argument("session id must match [A-Za-z0-9_-]{1,64} (got " +
+                          std::to_string(id.size()) + " bytes)");
+}
+
+Status check_payload(std::string_view what, std::size_t size) {
+  if (size <= kMaxPayloadBytes) return Status::ok();
+  return resource_exhausted(std::string(what) + " of " + std::to_string(size) +
+                            " bytes exceeds the limit of " + std::to_string(kMaxPayloadBytes) +
+                            " bytes");
+}
+
+}  // namespace
+
+bool is_valid_id(std::string_view id) {
+  if (id.empty() || id.size() > kMaxIdLength) return false;
+  for (const char c : id) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '_' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+// note: the one place that picks the backend; a store URL would be parsed here
+std::unique_ptr<SessionStore> SessionStore::open(const std::string& data_dir, std::string* error) {
+  return SqliteStore::open(data_dir, error);
+}
+
+SessionStore::~SessionStore() = default;
+
+Status SessionStore::create_session(const std::string& id, const std::string& name,
+                                    const std::string& base_kind, std::string_view base) {
+  if (auto s = check_id(id); !s) return s;
+  if (!is_valid_id(base_kind)) {
+    return invalid_argument("store: base kind must match [A-Za-z0-9_-]{1,64}");
+  }
+  if (name.size() > kMaxNameBytes) {
+    return invalid_argument("store: session name of " + std::to_string(name.size()) +
+                            " bytes exceeds the limit of " + std::to_string(kMaxNameBytes));
+  }
+  if (auto s = check_payload("session base", base.size()); !s) return s;
+  return do_create_session(id, name, base_kind, base);
+}
+
+Status SessionStore::list_sessions(std::vector<SessionInfo>* out) {
+  out->clear();
+  return do_list_sessions(out);
+}
+
+Status SessionStore::load_session(const std::string& id, StoredSession* out) {
+  if (auto s = check_id(id); !s) return s;
+  return do_load_session(id, out);
+}
+
+Status SessionStore::close_session(const std::string& session_id) {
+  if (auto s = check_id(session_id); !s) return s;
+  return do_close_session(session_id);
+}
+
+Status SessionStore::delete_session(const std::string& session_id) {
+  if (auto s = check_id(session_id); !s) return s;
+  return do_delete_session(session_id);
+}
+
+void SessionStore::append_events_async(const std::string& session_id, std::int64_t first_seq,
+                                       std::vector<std::string> payloads, AppendDone done) {
+  // a refused batch writes nothing and never reaches the implementation
+  Status checked = check_id(session_id);
+  for (std::size_t i = 0; checked && i < payloads.size(); ++i)
+    checked = check_payload("event payload", payloads[i].size());
+  if (checked && first_seq < 1) {
+    checked = invalid_argument("store: event seq " + std::to_string(first_seq) +
+                               " is not positive (seqs are 1-based)");
+  }
+  if (!checked) return done(std::move(checked));
+  do_append_events_async(session_id, first_seq, std::move(payloads), std::move(done));
+}
+
+Status SessionStore::append_events(const std::string& session_id, std::int64_t first_seq,
+                                   std::span<const std::string> payloads) {
+  std::promise<Status> promise;
+  std::future<Status> result = promise.get_future();
+  append_events_async(session_id, first_seq,
+                      std::vector<std::string>(payloads.begin(), payloads.end()),
+                      [&promise](Status s) { promise.set_value(std::move(s)); });
+  return result.get();
+}
+
+Status SessionStore::read_events(const std::string& session_id, std::int64_t after_seq,
+                                 const EventVisitor& visit) {
+  if (auto s = check_id(session_id); !s) return s;
+  return do_read_events(session_id, after_seq, visit);
+}
+
+Status SessionStore::put_snapshot(const std::string& session_id, std::int64_t seq,
+                                  std::string_view payload) {
+  if (auto s = check_id(session_id); !s) return s;
+  if (auto s = check_payload("snapshot", payload.size()); !s) return s;
+  if (seq < 0) {
+    // note: appended, not one `+` chain: GCC 12 reports a bogus -Wrestrict on that at -O2
+    std::string m = "store: session '";
+    m += session_id;
+    m += "': snapshot at seq " + std::to_string(seq) + " refused: the seq is negative";
+    return invalid_argument(std::move(m));
+  }
+  return do_put_snapshot(session_id, seq, payload);
+}
+
+Status SessionStore::latest_snapshot(const std::string& session_id, std::optional<Snapshot>* out,
+                                     std::int64_t max_seq) {
+  out->reset();
+  if (auto s = check_id(session_id); !s) return s;
+  return do_latest_snapshot(session_id, out, max_seq);
+}
+
+}  // namespace sculpt::store
