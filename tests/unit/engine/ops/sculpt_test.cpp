@@ -316,16 +316,24 @@ TEST(SculptOp, SmoothIgnoresInvert) {
 }
 
 TEST(SculptOp, SmoothKeepsStraightBoundaryOnItself) {
-  // a ball over the open border of a flat grid: boundary vertices average along the border
-  // (a straight line), so they stay on it instead of shrinking inward
-  AdaptiveMesh mesh(make_grid());
+  // a ball over the open border x = 1 of a grid with one border vertex lifted: boundary
+  // vertices average only their border neighbours, so the lifted one comes down toward
+  // theirs and every border vertex keeps x = 1 exactly, instead of shrinking inward toward
+  // the interior neighbours (x = 0.875) as a whole-ring average would
+  auto lift = [](float x, float y) { return (x == 1.0f && y == 0.0f) ? 0.1f : 0.0f; };
+  AdaptiveMesh mesh(make_grid(lift));
   const std::vector<Vec3> before = positions(mesh);
+  const VertexHandle lifted = nearest_vertex(mesh, Vec3(1.0f, 0.0f, 0.1f));
   dab(mesh, BrushTool::kSmooth, input_at(Vec3(1.0f, 0.0f, 0.0f), 1.0f));
   for (const VertexHandle v : mesh.mesh().vertices())
     if (before[static_cast<std::size_t>(v.idx())][0] == 1.0f &&
         std::fabs(before[static_cast<std::size_t>(v.idx())][1]) < 0.3f) {
       EXPECT_EQ(mesh.mesh().point(v)[0], 1.0f) << "vertex " << v.idx();
     }
+  // Jacobi along the border: both border neighbours are at z = 0, the centre 0.1 below it
+  const float w = brush_falloff(0.1f / kRadius);
+  EXPECT_NEAR(mesh.mesh().point(lifted)[2], 0.1f * (1.0f - w), 1e-6f);
+  EXPECT_LT(mesh.mesh().point(lifted)[2], 0.09f);
 }
 
 TEST(SculptOp, PinchPullsTangentiallyTowardCentre) {
@@ -351,11 +359,17 @@ TEST(SculptOp, PinchInvertPushesAway) {
   AdaptiveMesh mesh(make_grid());
   const std::vector<Vec3> before = positions(mesh);
   const Vec3 c(0.0625f, 0.03f, 0.0f);
-  dab(mesh, BrushTool::kPinch, input_at(c, 1.0f, /*invert=*/true));
+  const SculptStats stats = dab(mesh, BrushTool::kPinch, input_at(c, 1.0f, /*invert=*/true));
+  EXPECT_GT(stats.vertices_moved, 10u);
   for (const VertexHandle v : mesh.mesh().vertices()) {
     const Vec3& old = before[static_cast<std::size_t>(v.idx())];
+    const Vec3& now = mesh.mesh().point(v);
+    EXPECT_EQ(now[2], 0.0f);
     if ((old - c).norm() < kRadius) {
-      EXPECT_GE((mesh.mesh().point(v) - c).norm(), (old - c).norm()) << "vertex " << v.idx();
+      // the pull of PinchPullsTangentiallyTowardCentre, reversed: away by 0.5 w
+      EXPECT_GT((now - c).norm(), (old - c).norm()) << "vertex " << v.idx();
+      const float w = brush_falloff((old - c).norm() / kRadius);
+      EXPECT_NEAR((now - (old - (c - old) * (0.5f * w))).norm(), 0.0f, 1e-6f);
     }
   }
 }
@@ -406,10 +420,13 @@ TEST(SculptOp, ClayLeavesVerticesAboveThePlane) {
   AdaptiveMesh mesh(make_grid(spike));
   const std::vector<Vec3> before = positions(mesh);
   const VertexHandle top = nearest_vertex(mesh, Vec3(0.25f, 0, 0.3f));
+  const VertexHandle centre = nearest_vertex(mesh, Vec3(0, 0, 0));
   dab(mesh, BrushTool::kClay, input_at(Vec3(0, 0, 0), 1.0f));
   EXPECT_TRUE(bit_identical(mesh.mesh().point(top), before[static_cast<std::size_t>(top.idx())]));
   for (const VertexHandle v : mesh.mesh().vertices())
     EXPECT_GE(mesh.mesh().point(v)[2], before[static_cast<std::size_t>(v.idx())][2]);
+  // while the vertices below the plane were filled up to it (w = 1 at the centre)
+  EXPECT_GT(mesh.mesh().point(centre)[2], 0.5f * depth());
 }
 
 TEST(SculptOp, GrabCapturesOnFirstDabThenMovesByDeltaTimesWeight) {
