@@ -374,6 +374,84 @@ TEST(ChunkCodecRoundTrip, EncodedSizeOfTheTestPatch) {
               static_cast<double>(raw) / static_cast<double>(bytes.size()));
 }
 
+// --- golden bytes ------------------------------------------------------------------------------
+
+// A fixed 3 x 2-cell chunk whose every value is exact in binary (positions on multiples of
+// 1/8, normals (0, 0, 1) and 3-4-5 tilts), on a fixed grid: what it encodes to depends on
+// the codec alone.
+ChunkData golden_chunk() {
+  static const float kNormals[4][3] = {{0, 0, 1}, {0.6f, 0, 0.8f}, {0, 0.6f, 0.8f}, {-0.6f, 0, 0.8f}};
+  ChunkData c;
+  c.chunk_id = 7;
+  c.version = 1;
+  for (int j = 0; j <= 2; ++j)
+    for (int i = 0; i <= 3; ++i) {
+      c.positions.insert(c.positions.end(), {0.25f * static_cast<float>(i),
+                                             0.25f * static_cast<float>(j),
+                                             0.125f * static_cast<float>((i + 2 * j) % 3)});
+      const float* n = kNormals[(i + j) % 4];
+      c.normals.insert(c.normals.end(), {n[0], n[1], n[2]});
+    }
+  const auto v = [](int i, int j) { return static_cast<std::uint32_t>(j * 4 + i); };
+  for (int j = 0; j < 2; ++j)
+    for (int i = 0; i < 3; ++i) {
+      c.indices.insert(c.indices.end(), {v(i, j), v(i + 1, j), v(i + 1, j + 1)});
+      c.indices.insert(c.indices.end(), {v(i, j), v(i + 1, j + 1), v(i, j + 1)});
+    }
+  return c;
+}
+
+QuantizationGrid golden_grid() {
+  QuantizationGrid grid;
+  grid.origin[0] = grid.origin[1] = grid.origin[2] = -1.0f;
+  grid.range = 2.0f;  // position_bits 14, normal_bits 10: the session defaults
+  return grid;
+}
+
+std::string to_hex(const std::string& bytes) {
+  static const char kDigits[] = "0123456789abcdef";
+  std::string out;
+  for (const unsigned char b : bytes) {
+    out.push_back(kDigits[b >> 4]);
+    out.push_back(kDigits[b & 15]);
+  }
+  return out;
+}
+
+// golden_chunk() on golden_grid() at speed 7 (the live default), Draco 1.5.5. These are the
+// bytes every client decodes (the C++ library, draco3d in the page): if an encoder change
+// moves them, the wire changed; update them deliberately, after checking that the clients
+// still decode the new bytes.
+constexpr const char* kGoldenChunkHex =
+    "445241434f020201010000000c0c000c0200047fbaf629ff011101ff000002000903000001090300"
+    "010203010101000e03ad0a01101f55055515ad0a062ac827defa80feefff00d0ff00e0ff00d0fffd"
+    "0f0000f85f0001000040ff45000000e0ff000000f45f00200000ff3700000003010101a5065515ff"
+    "ffff67ad1aff1fad02fffffffffffffffb550d08fe6a393ca08e5780ff030000ff010000000080bf"
+    "000080bf000080bf000000400e0a";
+
+TEST(ChunkCodecGolden, TheFixedChunkEncodesToTheGoldenBytes) {
+  EXPECT_EQ(to_hex(encode_or_die(golden_chunk(), golden_grid(), 7)), kGoldenChunkHex);
+}
+
+TEST(ChunkCodecGolden, TheGoldenBytesDecodeToTheFixedChunk) {
+  // the decoder keeps reading what was sent before: every triangle, positions on the grid
+  std::string bytes;
+  for (std::size_t i = 0; i + 1 < std::strlen(kGoldenChunkHex); i += 2)
+    bytes.push_back(static_cast<char>(std::stoi(std::string(kGoldenChunkHex + i, 2), nullptr, 16)));
+  const ChunkData chunk = golden_chunk();
+  const DecodedChunk d = decode_or_die(bytes);
+  const std::vector<std::size_t> match = match_points(d, chunk.positions);
+  EXPECT_EQ(triangle_set(d.indices, &match), triangle_set(chunk.indices));
+  for (std::size_t i = 0; i < match.size(); ++i) {
+    EXPECT_LE(distance(&d.positions[3 * i], &chunk.positions[3 * match[i]]),
+              position_tolerance(golden_grid()));
+    EXPECT_LE(distance(&d.normals[3 * i], &chunk.normals[3 * match[i]]),
+              normal_tolerance(golden_grid()));
+  }
+  EXPECT_EQ(geometry_checksum(d),
+            geometry_checksum(decode_or_die(encode_or_die(chunk, golden_grid(), 7))));
+}
+
 // --- checksums ---------------------------------------------------------------------------------
 
 // The same chunk with vertices renumbered by `perm` (new index of old vertex v is perm[v]),
