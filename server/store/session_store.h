@@ -6,13 +6,14 @@
 //
 // What is stored, per session: its row (id, display name, creation time, closed flag), its
 // base (a primitive spec or mesh bytes, read as `base_kind` says), its event log (seq 1, 2,
-// ...: one serialized `sculpt.v1.LoggedEvent` each) and its newest kSnapshotsKept
-// checkpoints (opaque engine bytes, each tagged with the last event it includes). On a
-// restart a session comes back as its newest checkpoint + the events after it, replayed;
-// the engine's determinism makes the result bit-identical to what was acknowledged.
+// ...: one serialized `sculpt.v1.LoggedEvent` each) and its newest kSnapshotsKept snapshots
+// (the session's checkpoints: opaque mesh bytes, each tagged with the last event it
+// includes). On a restart a session comes back as its newest checkpoint + the events after
+// it, replayed; the engine's determinism makes the result bit-identical to what was
+// acknowledged.
 //
 // Guarantees every implementation gives:
-// - Bytes in, bytes out: bases, events and checkpoints are opaque blobs; any byte value (NUL
+// - Bytes in, bytes out: bases, events and snapshots are opaque blobs; any byte value (NUL
 //   included) round-trips exactly, and an empty blob stays an empty blob. The store depends
 //   on neither protobuf nor the engine.
 // - Atomic: every write is all-or-nothing; a refused call writes nothing.
@@ -22,11 +23,11 @@
 // - Thread-safe: every method may be called from any thread, concurrently. A synchronous
 //   call has taken effect when it returns, an async append when its `done` is called.
 //   Callbacks (AppendDone, EventVisitor) must not call back into the same store.
-// - Typed errors: store-local `Status` codes (same shape as `sculpt::engine::Status`, so
-//   the store does not depend on the engine library); net/ maps them to gRPC statuses like
-//   the engine's. No method throws. The argument checks (ids, names, sizes, seqs below 1)
-//   are made here, before an implementation sees the call, so every implementation refuses
-//   a bad argument with the same code and message.
+// - Typed errors: store-local `Status` codes (same shape as `sculpt::engine::Status`, so the
+//   store does not depend on the engine library); the session turns them into its own
+//   errors. No method throws. The argument checks (ids, names, sizes, seqs below 1) are
+//   made here, before an implementation sees the call, so every implementation refuses a
+//   bad argument with the same code and message.
 //
 // One process per store: two servers on one store would each keep it consistent but
 // interleave session ids and seqs meaninglessly.
@@ -45,8 +46,8 @@
 namespace sculpt::store {
 
 inline constexpr std::size_t kMaxPayloadBytes = std::size_t{64} << 20;  // 64 MiB, per blob
-inline constexpr std::size_t kMaxIdLength = 64;      // session ids and base kinds
-inline constexpr std::size_t kMaxNameBytes = 1024;   // session display names
+inline constexpr std::size_t kMaxIdLength = 64;     // session ids and base kinds
+inline constexpr std::size_t kMaxNameBytes = 1024;  // session display names
 inline constexpr int kSnapshotsKept = 2;  // newest two: the older one is a fallback when the
                                           // newest cannot be loaded
 
@@ -77,7 +78,9 @@ class Status {
   std::string message_;
 };
 
-inline Status invalid_argument(std::string m) { return {StoreCode::kInvalidArgument, std::move(m)}; }
+inline Status invalid_argument(std::string m) {
+  return {StoreCode::kInvalidArgument, std::move(m)};
+}
 inline Status not_found(std::string m) { return {StoreCode::kNotFound, std::move(m)}; }
 inline Status already_exists(std::string m) { return {StoreCode::kAlreadyExists, std::move(m)}; }
 inline Status failed_precondition(std::string m) {
@@ -135,8 +138,9 @@ class SessionStore {
   // Stores a new open session with no events, no snapshots, the creation time now, and
   // `base` byte-exact. `base_kind` names how `base` is to be read (for example "primitive"
   // or "mesh"); it follows the id rule. Fails with kAlreadyExists when `id` is taken (also
-  // by a closed session), kInvalidArgument for a bad id, base kind or a name above
-  // kMaxNameBytes, kResourceExhausted for a base above kMaxPayloadBytes.
+  // by a closed session; the message names the id), kInvalidArgument for a bad id, base
+  // kind or a name above kMaxNameBytes, kResourceExhausted for a base above
+  // kMaxPayloadBytes.
   Status create_session(const std::string& id, const std::string& name,
                         const std::string& base_kind, std::string_view base);
 
@@ -156,12 +160,13 @@ class SessionStore {
 
   // Appends payloads[i] as seq first_seq + i, atomically (all are stored or none), without
   // waiting. first_seq must be exactly the session's last seq + 1: a seq already stored is
-  // refused with kAlreadyExists, a gap with kFailedPrecondition; a closed session refuses
-  // with kFailedPrecondition. An empty batch stores nothing but is still checked. `done`
-  // is called exactly once: when the batch is durable, or with the refusal. Batches are
-  // committed in the order queued, so one session's batches must be queued in seq order;
-  // a refused batch refuses nothing queued beside it. Implementations may commit batches
-  // queued together (by any sessions) in one transaction: that is the point of this call.
+  // refused with kAlreadyExists, a gap with kFailedPrecondition (the message says
+  // "expected <last seq + 1>"); a closed session refuses with kFailedPrecondition. An empty
+  // batch stores nothing but is still checked. `done` is called exactly once: when the
+  // batch is durable, or with the refusal. Batches are committed in the order queued, so
+  // one session's batches must be queued in seq order; a refused batch refuses nothing
+  // queued beside it. Implementations may commit batches queued together (by any
+  // sessions) in one transaction: that is the point of this call.
   void append_events_async(const std::string& session_id, std::int64_t first_seq,
                            std::vector<std::string> payloads, AppendDone done);
 

@@ -205,12 +205,11 @@ Status make_data_dir(const std::string& data_dir, std::string* db_path) {
 Status open_connection(const std::string& path, sqlite3** out) {
   // note: NOMUTEX: the store's own mutex serializes every use of the connection
   sqlite3* db = nullptr;
-  const int rc = sqlite3_open_v2(path.c_str(), &db,
-                                 SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX,
-                                 nullptr);
+  const int rc = sqlite3_open_v2(
+      path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
   if (rc != SQLITE_OK) {
-    std::string m = "store: cannot open '" + path + "': " +
-                    (db ? sqlite3_errmsg(db) : sqlite3_errstr(rc));
+    std::string m =
+        "store: cannot open '" + path + "': " + (db ? sqlite3_errmsg(db) : sqlite3_errstr(rc));
     sqlite3_close_v2(db);
     return internal_error(std::move(m));
   }
@@ -240,8 +239,8 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& data_dir, std:
 
 Status SqliteStore::check_application_id() {
   std::int64_t app_id = 0;
-  if (auto s = query_value("PRAGMA application_id", "read application_id (is it a SQLite database?)",
-                           &app_id, nullptr);
+  if (auto s = query_value("PRAGMA application_id",
+                           "read application_id (is it a SQLite database?)", &app_id, nullptr);
       !s) {
     return in_file(s);
   }
@@ -308,8 +307,8 @@ Status SqliteStore::read_schema_version(std::optional<int>* version) {
 Status SqliteStore::create_schema() {
   if (auto s = exec(kSchemaSql, "create the schema"); !s) return s;
   const std::string init = "INSERT INTO schema_version(version) VALUES(" +
-                           std::to_string(kSchemaVersion) + "); PRAGMA application_id = " +
-                           std::to_string(kApplicationId) + ";";
+                           std::to_string(kSchemaVersion) +
+                           "); PRAGMA application_id = " + std::to_string(kApplicationId) + ";";
   return exec(init.c_str(), "record the schema version");
 }
 
@@ -460,8 +459,8 @@ void SqliteStore::do_append_events_async(const std::string& session_id, std::int
                                          std::vector<std::string> payloads, AppendDone done) {
   {
     std::lock_guard lock(queue_mutex_);
-    queue_.push_back(PendingAppend{session_id, first_seq, std::move(payloads), std::move(done),
-                                   Status::ok()});
+    queue_.push_back(
+        PendingAppend{session_id, first_seq, std::move(payloads), std::move(done), Status::ok()});
   }
   queue_ready_.notify_one();
 }
@@ -605,8 +604,8 @@ Status SqliteStore::do_put_snapshot(const std::string& session_id, std::int64_t 
   return tx.commit();
 }
 
-Status SqliteStore::do_latest_snapshot(const std::string& session_id,
-                                       std::optional<Snapshot>* out, std::int64_t max_seq) {
+Status SqliteStore::do_latest_snapshot(const std::string& session_id, std::optional<Snapshot>* out,
+                                       std::int64_t max_seq) {
   std::lock_guard lock(mutex_);
   if (auto s = lookup(session_id, nullptr, nullptr); !s) return s;
   Statement s(stmt(kLatestSnapshot));

@@ -2,12 +2,12 @@
 // LoggedEvent bytes, the base's and the checkpoint's mesh bytes, and the checkpoint rule all
 // still mean what they meant (tests/data/store/README.md).
 
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <future>
 #include <string>
 #include <utility>
-
-#include <gtest/gtest.h>
 
 #include "session/registry.h"
 #include "support/temp_dir.h"

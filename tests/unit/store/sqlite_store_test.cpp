@@ -4,6 +4,7 @@
 
 #include "store/sqlite_store.h"
 
+#include <gtest/gtest.h>
 #include <sqlite3.h>
 
 #include <algorithm>
@@ -16,8 +17,6 @@
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "support/temp_dir.h"
 #include "unit/store/store_conformance.h"
@@ -61,9 +60,9 @@ std::int64_t raw_int(const std::string& db_path, const char* sql) {
 
 void raw_exec(const std::string& db_path, const char* sql) {
   sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE,
-                            nullptr),
-            SQLITE_OK);
+  ASSERT_EQ(
+      sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr),
+      SQLITE_OK);
   char* msg = nullptr;
   EXPECT_EQ(sqlite3_exec(db, sql, nullptr, nullptr, &msg), SQLITE_OK) << (msg ? msg : "");
   sqlite3_free(msg);
@@ -76,8 +75,9 @@ std::vector<std::string> raw_schema(const std::string& db_path) {
   EXPECT_EQ(sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
   sqlite3_stmt* s = nullptr;
   std::vector<std::string> rows;
-  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT type, name, COALESCE(sql, '') FROM sqlite_master "
-                                   "ORDER BY name",
+  EXPECT_EQ(sqlite3_prepare_v2(db,
+                               "SELECT type, name, COALESCE(sql, '') FROM sqlite_master "
+                               "ORDER BY name",
                                -1, &s, nullptr),
             SQLITE_OK);
   while (sqlite3_step(s) == SQLITE_ROW) {
@@ -169,7 +169,8 @@ TEST(SqliteStore, SnapshotsBeyondTheNewestTwoArePruned) {
   auto store = open_or_die(tmp.str());
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
-  for (std::int64_t seq = 1; seq <= 10; ++seq) ASSERT_TRUE(append_one(*store, "s", seq, "e").is_ok());
+  for (std::int64_t seq = 1; seq <= 10; ++seq)
+    ASSERT_TRUE(append_one(*store, "s", seq, "e").is_ok());
   for (std::int64_t seq : {0, 3, 6, 9, 9}) ASSERT_TRUE(store->put_snapshot("s", seq, "x").is_ok());
   EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots"), kSnapshotsKept);
 }
@@ -300,9 +301,8 @@ TEST(SqliteStoreTiming, DISABLED_DurableAppendCost) {
   for (int i = 0; i < 1000; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
     ASSERT_TRUE(append_one(*store, "bench", ++seq, payload).is_ok());
-    single.push_back(std::chrono::duration<double, std::micro>(
-                         std::chrono::steady_clock::now() - t0)
-                         .count());
+    single.push_back(
+        std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
   }
   std::vector<double> batched;
   const std::vector<std::string> batch(10, payload);
@@ -310,16 +310,15 @@ TEST(SqliteStoreTiming, DISABLED_DurableAppendCost) {
     const auto t0 = std::chrono::steady_clock::now();
     ASSERT_TRUE(store->append_events("bench", seq + 1, batch).is_ok());
     seq += 10;
-    batched.push_back(std::chrono::duration<double, std::micro>(
-                          std::chrono::steady_clock::now() - t0)
-                          .count());
+    batched.push_back(
+        std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
   }
   const auto [s50, s90] = median_us(single);
   const auto [b50, b90] = median_us(batched);
   std::cout << "store: one-event append (200 B, durable): median " << s50 << " us, p90 " << s90
             << " us over 1000\n"
-            << "store: 10-event append (10 x 200 B, one transaction): median " << b50
-            << " us, p90 " << b90 << " us over 300 (" << b50 / 10 << " us per event)\n"
+            << "store: 10-event append (10 x 200 B, one transaction): median " << b50 << " us, p90 "
+            << b90 << " us over 300 (" << b50 / 10 << " us per event)\n"
             << "store: on " << tmp.str() << "\n";
 }
 

@@ -9,14 +9,14 @@
 //
 // The suite itself is in store_conformance_test.cpp.
 
+#include <gtest/gtest.h>
+
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <ostream>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "store/session_store.h"
 #include "support/temp_dir.h"

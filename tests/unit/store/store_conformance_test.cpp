@@ -5,8 +5,8 @@
 
 #include "unit/store/store_conformance.h"
 
-#include <signal.h>
 #include <poll.h>
+#include <signal.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -151,8 +151,7 @@ TEST_P(StoreConformance, EventsRoundTripByteExact) {
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
 
   // singles, then a batch; payloads with NULs, every byte value, and an empty one
-  std::vector<std::string> expected = {all_byte_values(), std::string("\0\0\0", 3), "",
-                                       "plain"};
+  std::vector<std::string> expected = {all_byte_values(), std::string("\0\0\0", 3), "", "plain"};
   for (std::size_t i = 0; i < expected.size(); ++i) {
     ASSERT_TRUE(append_one(*store, "s", static_cast<std::int64_t>(i + 1), expected[i]).is_ok());
   }
@@ -341,24 +340,27 @@ TEST_P(StoreConformance, InvalidIdsAndOversizedPayloadsAreRefused) {
   const std::string longest(kMaxIdLength, 'a');
   EXPECT_TRUE(is_valid_id(longest));
   EXPECT_TRUE(is_valid_id("Az09_-"));
-  const std::vector<std::string> bad = {"",          std::string(kMaxIdLength + 1, 'a'),
-                                        "a/b",       "../etc",
-                                        "a b",       "a.b",
-                                        "caf\xC3\xA9", std::string("a\0b", 3),
+  const std::vector<std::string> bad = {"",
+                                        std::string(kMaxIdLength + 1, 'a'),
+                                        "a/b",
+                                        "../etc",
+                                        "a b",
+                                        "a.b",
+                                        "caf\xC3\xA9",
+                                        std::string("a\0b", 3),
                                         "a'; DROP TABLE sessions; --"};
   for (const auto& id : bad) {
     EXPECT_FALSE(is_valid_id(id)) << id;
-    EXPECT_EQ(store->create_session(id, "n", "primitive", "x").code(),
-              StoreCode::kInvalidArgument)
+    EXPECT_EQ(store->create_session(id, "n", "primitive", "x").code(), StoreCode::kInvalidArgument)
         << id;
     EXPECT_EQ(append_one(*store, id, 1, "x").code(), StoreCode::kInvalidArgument) << id;
     std::optional<Snapshot> snap;
     EXPECT_EQ(store->latest_snapshot(id, &snap).code(), StoreCode::kInvalidArgument) << id;
   }
   EXPECT_EQ(store->create_session("ok", "n", "bad kind", "x").code(), StoreCode::kInvalidArgument);
-  EXPECT_EQ(store->create_session("ok", std::string(kMaxNameBytes + 1, 'n'), "primitive", "x")
-                .code(),
-            StoreCode::kInvalidArgument);
+  EXPECT_EQ(
+      store->create_session("ok", std::string(kMaxNameBytes + 1, 'n'), "primitive", "x").code(),
+      StoreCode::kInvalidArgument);
 
   const std::string huge(kMaxPayloadBytes + 1, '\0');
   const Status st = store->create_session("ok", "n", "mesh", huge);
@@ -400,8 +402,7 @@ TEST_P(StoreConformance, CloseKeepsTheLogAndDeleteRemovesEverything) {
   ASSERT_TRUE(store->load_session("s", &loaded).is_ok());
   EXPECT_TRUE(loaded.info.closed);
   EXPECT_EQ(loaded.info.last_seq, 3);
-  EXPECT_EQ(store->create_session("s", "n", "primitive", "cube").code(),
-            StoreCode::kAlreadyExists);
+  EXPECT_EQ(store->create_session("s", "n", "primitive", "cube").code(), StoreCode::kAlreadyExists);
 
   ASSERT_TRUE(store->delete_session("s").is_ok());
   EXPECT_EQ(store->delete_session("s").code(), StoreCode::kNotFound);
@@ -552,7 +553,8 @@ TEST_P(StoreConformance, SigkillMidStreamLosesNothingAcknowledged) {
   // write() handed it); the power-loss half rests on the backend (SQLite: synchronous=FULL's
   // fsync per commit)
   std::uint64_t seed = std::random_device{}();
-  if (const char* env = std::getenv("SCULPT_STORE_CRASH_SEED")) seed = std::strtoull(env, nullptr, 10);
+  if (const char* env = std::getenv("SCULPT_STORE_CRASH_SEED"))
+    seed = std::strtoull(env, nullptr, 10);
   std::cout << "[ crash    ] seed " << seed << " (SCULPT_STORE_CRASH_SEED to repeat)\n";
   SCOPED_TRACE("seed " + std::to_string(seed));
   std::mt19937_64 rng(seed);
@@ -624,8 +626,8 @@ TEST_P(StoreConformance, SigkillMidStreamLosesNothingAcknowledged) {
     auto store = open_store();
     ASSERT_NE(store, nullptr);
     const std::int64_t last = last_seq_of(*store, "crash");
-    std::cout << "[ crash    ] round " << round << ": killed after " << acked
-              << " acknowledged, " << last << " stored\n";
+    std::cout << "[ crash    ] round " << round << ": killed after " << acked << " acknowledged, "
+              << last << " stored\n";
     EXPECT_GE(last, acked);
     EXPECT_LE(last, kEvents);
     EXPECT_LE(last, acked + 3);

@@ -4,6 +4,8 @@
 
 #include "engine/ops/flip.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <array>
 #include <cstdint>
@@ -11,8 +13,6 @@
 #include <random>
 #include <set>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "engine/mesh/geometry.h"
 #include "engine/mesh/primitives.h"

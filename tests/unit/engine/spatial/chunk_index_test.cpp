@@ -4,14 +4,14 @@
 
 #include "engine/spatial/chunk_index.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cstdint>
 #include <iostream>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 namespace sculpt::engine {
 namespace {
@@ -71,8 +71,8 @@ TEST(ChunkIndex, IdsAreNeverReused) {
 
 TEST(ChunkIndex, RemovedChunksAreNotFoundAndRestoredOnesAre) {
   ChunkIndex index;
-  const ChunkId a = index.create({FaceHandle(4), FaceHandle(7)}, 2,
-                                 box(Vec3(0, 0, 0), Vec3(1, 1, 1)));
+  const ChunkId a =
+      index.create({FaceHandle(4), FaceHandle(7)}, 2, box(Vec3(0, 0, 0), Vec3(1, 1, 1)));
   const ChunkId b = index.create({}, 0, box(Vec3(5, 0, 0), Vec3(6, 1, 1)));
   index.remove(a);
   EXPECT_TRUE(index.at(a).faces.empty());
