@@ -1,13 +1,12 @@
-// SessionStore on real files: sessions, the stroke log byte-exact, gaps and duplicates
-// refused, reopen, WAL, snapshot pruning, limits, and a SIGKILL in the middle of an append
-// stream that must lose nothing the child reported as appended.
+// The SessionStore contract (store/session_store.h), run against every implementation that
+// instantiates it (store_conformance.h): sessions, the log byte-exact, gaps and duplicates
+// refused, reopen, snapshot pruning, limits, concurrent and async appends, and a SIGKILL in
+// the middle of an append stream that must lose nothing the child reported as appended.
 
-#include "store/session_store.h"
+#include "unit/store/store_conformance.h"
 
-#include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
-#include <sqlite3.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -16,10 +15,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
-#include <cstdio>
 #include <cstdlib>
-#include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <optional>
 #include <random>
@@ -27,46 +23,32 @@
 #include <thread>
 #include <vector>
 
-#include <gtest/gtest.h>
-
 namespace sculpt::store {
-namespace {
 
-namespace fs = std::filesystem;
-
-// A unique directory under the system temp dir, removed at the end.
-class TempDir {
- public:
-  TempDir() {
-    static std::atomic<int> counter{0};
-    std::random_device rd;
-    path_ = fs::temp_directory_path() /
-            ("sculpt-store-test-" + std::to_string(::getpid()) + "-" +
-             std::to_string(counter++) + "-" + std::to_string(rd()));
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  const fs::path& path() const { return path_; }
-  std::string str() const { return path_.string(); }
-  std::string db() const { return (path_ / "sculpt.db").string(); }
-
- private:
-  fs::path path_;
-};
-
-std::unique_ptr<SessionStore> open_or_die(const std::string& dir) {
-  std::string error;
-  auto store = SessionStore::open(dir, &error);
-  EXPECT_NE(store, nullptr) << error;
-  return store;
+Status append_one(SessionStore& store, const std::string& id, std::int64_t seq,
+                  std::string payload) {
+  const std::vector<std::string> one{std::move(payload)};
+  return store.append_events(id, seq, one);
 }
 
-// Deterministic binary payload for an event: lengths 0..299, every byte value, NULs.
+Status read_all(SessionStore& store, const std::string& id, std::int64_t after_seq,
+                std::vector<Event>* out) {
+  out->clear();
+  const Status st = store.read_events(id, after_seq, [&](std::int64_t seq, std::string_view p) {
+    out->push_back({seq, std::string(p)});
+    return true;
+  });
+  if (!st) out->clear();
+  return st;
+}
+
+std::int64_t last_seq_of(SessionStore& store, const std::string& id) {
+  StoredSession loaded;
+  const Status st = store.load_session(id, &loaded);
+  EXPECT_TRUE(st.is_ok()) << st.message();
+  return st ? loaded.info.last_seq : -1;
+}
+
 std::string payload_for(std::int64_t seq) {
   const std::size_t n = static_cast<std::size_t>((seq * 37) % 300);
   std::string p(n, '\0');
@@ -79,55 +61,55 @@ std::string payload_for(std::int64_t seq) {
 std::string all_byte_values() {
   std::string s;
   for (int i = 0; i < 256; ++i) s.push_back(static_cast<char>(i));
-  s += std::string(5, '\0');  // trailing NULs must survive too
+  s += std::string(5, '\0');
   return s;
 }
 
-// One integer from a query on a separate raw connection (not the store's).
-std::int64_t raw_int(const std::string& db_path, const char* sql) {
-  sqlite3* db = nullptr;
-  EXPECT_EQ(sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READWRITE, nullptr), SQLITE_OK);
-  sqlite3_stmt* s = nullptr;
-  std::int64_t v = -1;
-  if (sqlite3_prepare_v2(db, sql, -1, &s, nullptr) == SQLITE_OK && sqlite3_step(s) == SQLITE_ROW) {
-    v = sqlite3_column_int64(s, 0);
+namespace {
+
+// note: appended, not `"t" + std::to_string(t)`: GCC 12 reports a bogus -Wrestrict on that
+std::string thread_session_id(int t) {
+  std::string id = "t";
+  id += std::to_string(t);
+  return id;
+}
+
+// The child's plan: step k appends one event when k is even, a batch of three when odd, so
+// the seqs that end a step are known and a batch is visible all-or-nothing.
+std::vector<std::int64_t> step_ends(std::int64_t n_events) {
+  std::vector<std::int64_t> ends;
+  std::int64_t seq = 0;
+  for (int k = 0; seq < n_events; ++k) {
+    seq = std::min<std::int64_t>(n_events, seq + (k % 2 == 0 ? 1 : 3));
+    ends.push_back(seq);
   }
-  sqlite3_finalize(s);
-  sqlite3_close(db);
-  return v;
+  return ends;
 }
 
-void raw_exec(const std::string& db_path, const char* sql) {
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE,
-                            nullptr),
-            SQLITE_OK);
-  char* msg = nullptr;
-  EXPECT_EQ(sqlite3_exec(db, sql, nullptr, nullptr, &msg), SQLITE_OK) << (msg ? msg : "");
-  sqlite3_free(msg);
-  sqlite3_close(db);
+// Runs in the forked child: never returns, never touches gtest. Reports every seq whose
+// append returned ok, as 8 bytes on the pipe; -seq on a failure.
+[[noreturn]] void crash_child(const StoreFactory& factory, const std::string& location,
+                              std::int64_t n_events, int fd) {
+  std::string error;
+  auto store = factory.open(location, &error);
+  if (!store) _exit(3);
+  std::int64_t next = 1;
+  for (const std::int64_t end : step_ends(n_events)) {
+    std::vector<std::string> batch;
+    for (std::int64_t s = next; s <= end; ++s) batch.push_back(payload_for(s));
+    const Status st = store->append_events("crash", next, batch);
+    for (std::int64_t s = next; s <= end; ++s) {
+      const std::int64_t msg = st.is_ok() ? s : -s;
+      if (::write(fd, &msg, sizeof msg) != static_cast<ssize_t>(sizeof msg)) _exit(4);
+    }
+    if (!st.is_ok()) _exit(2);
+    next = end + 1;
+  }
+  _exit(0);
 }
 
-std::int64_t last_seq_of(SessionStore& store, const std::string& id) {
-  std::int64_t seq = -1;
-  EXPECT_TRUE(store.last_seq(id, &seq).is_ok());
-  return seq;
-}
-
-TEST(SessionStore, OpenCreatesTheDirectoryAndTheSchema) {
-  TempDir tmp;
-  const std::string nested = (tmp.path() / "a" / "b").string();
-  auto store = open_or_die(nested);
-  ASSERT_NE(store, nullptr);
-  EXPECT_TRUE(fs::exists(fs::path(nested) / "sculpt.db"));
-  EXPECT_EQ(store->path(), (fs::path(nested) / "sculpt.db").string());
-  EXPECT_EQ(raw_int(store->path(), "SELECT version FROM schema_version"), kSchemaVersion);
-  EXPECT_EQ(raw_int(store->path(), "PRAGMA application_id"), kApplicationId);
-}
-
-TEST(SessionStore, CreateListLoad) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
+TEST_P(StoreConformance, CreateListLoad) {
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   const std::string mesh_bytes = all_byte_values();
   ASSERT_TRUE(store->create_session("s1", "first", "primitive", "icosphere:3").is_ok());
@@ -159,24 +141,19 @@ TEST(SessionStore, CreateListLoad) {
   EXPECT_EQ(loaded.base, mesh_bytes);  // byte-exact, NULs included
   ASSERT_TRUE(store->load_session("s3", &loaded).is_ok());
   EXPECT_EQ(loaded.base, "");
-  EXPECT_EQ(raw_int(store->path(), "SELECT typeof(base) = 'blob' FROM sessions WHERE id = 's3'"), 1);
 
   EXPECT_EQ(store->load_session("nope", &loaded).code(), StoreCode::kNotFound);
-  std::int64_t seq = 0;
-  EXPECT_EQ(store->last_seq("nope", &seq).code(), StoreCode::kNotFound);
 }
 
-TEST(SessionStore, EventsRoundTripByteExact) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
+TEST_P(StoreConformance, EventsRoundTripByteExact) {
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
 
   // singles, then a batch; payloads with NULs, every byte value, and an empty one
-  std::vector<std::string> expected = {all_byte_values(), std::string("\0\0\0", 3), "",
-                                       "plain"};
+  std::vector<std::string> expected = {all_byte_values(), std::string("\0\0\0", 3), "", "plain"};
   for (std::size_t i = 0; i < expected.size(); ++i) {
-    ASSERT_TRUE(store->append_event("s", static_cast<std::int64_t>(i + 1), expected[i]).is_ok());
+    ASSERT_TRUE(append_one(*store, "s", static_cast<std::int64_t>(i + 1), expected[i]).is_ok());
   }
   std::vector<std::string> batch;
   for (std::int64_t seq = 5; seq <= 14; ++seq) batch.push_back(payload_for(seq));
@@ -184,8 +161,8 @@ TEST(SessionStore, EventsRoundTripByteExact) {
   expected.insert(expected.end(), batch.begin(), batch.end());
   EXPECT_EQ(last_seq_of(*store, "s"), 14);
 
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(store->read_events("s", 0, &events).is_ok());
+  std::vector<Event> events;
+  ASSERT_TRUE(read_all(*store, "s", 0, &events).is_ok());
   ASSERT_EQ(events.size(), expected.size());
   for (std::size_t i = 0; i < events.size(); ++i) {
     EXPECT_EQ(events[i].seq, static_cast<std::int64_t>(i + 1));
@@ -193,11 +170,11 @@ TEST(SessionStore, EventsRoundTripByteExact) {
   }
 
   // the tail after a snapshot point, in order
-  ASSERT_TRUE(store->read_events("s", 10, &events).is_ok());
+  ASSERT_TRUE(read_all(*store, "s", 10, &events).is_ok());
   ASSERT_EQ(events.size(), 4u);
   EXPECT_EQ(events.front().seq, 11);
   EXPECT_EQ(events.back().payload, expected[13]);
-  ASSERT_TRUE(store->read_events("s", 14, &events).is_ok());
+  ASSERT_TRUE(read_all(*store, "s", 14, &events).is_ok());
   EXPECT_TRUE(events.empty());
 
   // a visitor may stop early
@@ -212,67 +189,64 @@ TEST(SessionStore, EventsRoundTripByteExact) {
                   .is_ok());
   EXPECT_EQ(seen, (std::vector<std::int64_t>{3, 4, 5}));
 
-  EXPECT_EQ(store->read_events("other", 0, &events).code(), StoreCode::kNotFound);
+  EXPECT_EQ(read_all(*store, "other", 0, &events).code(), StoreCode::kNotFound);
 }
 
-TEST(SessionStore, GapsAndDuplicatesAreRefusedAndNothingIsWritten) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
+TEST_P(StoreConformance, GapsAndDuplicatesAreRefusedAndNothingIsWritten) {
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
-  ASSERT_TRUE(store->append_event("s", 1, "one").is_ok());
-  ASSERT_TRUE(store->append_event("s", 2, "two").is_ok());
+  ASSERT_TRUE(append_one(*store, "s", 1, "one").is_ok());
+  ASSERT_TRUE(append_one(*store, "s", 2, "two").is_ok());
 
-  Status st = store->append_event("s", 2, "two again");
+  Status st = append_one(*store, "s", 2, "two again");
   EXPECT_EQ(st.code(), StoreCode::kAlreadyExists) << st.message();
-  st = store->append_event("s", 1, "one again");
+  st = append_one(*store, "s", 1, "one again");
   EXPECT_EQ(st.code(), StoreCode::kAlreadyExists) << st.message();
-  st = store->append_event("s", 4, "gap");
+  st = append_one(*store, "s", 4, "gap");
   EXPECT_EQ(st.code(), StoreCode::kFailedPrecondition) << st.message();
   EXPECT_NE(st.message().find("expected 3"), std::string::npos) << st.message();
-  EXPECT_EQ(store->append_event("s", 0, "zero").code(), StoreCode::kInvalidArgument);
-  EXPECT_EQ(store->append_event("s", -5, "neg").code(), StoreCode::kInvalidArgument);
+  EXPECT_EQ(append_one(*store, "s", 0, "zero").code(), StoreCode::kInvalidArgument);
+  EXPECT_EQ(append_one(*store, "s", -5, "neg").code(), StoreCode::kInvalidArgument);
   // batches: overlapping the log, after a gap, and one with an oversized member
   const std::vector<std::string> overlap = {"b", "c", "d"};
   EXPECT_EQ(store->append_events("s", 2, overlap).code(), StoreCode::kAlreadyExists);
   EXPECT_EQ(store->append_events("s", 5, overlap).code(), StoreCode::kFailedPrecondition);
   const std::vector<std::string> with_huge = {"ok", std::string(kMaxPayloadBytes + 1, 'x')};
   EXPECT_EQ(store->append_events("s", 3, with_huge).code(), StoreCode::kResourceExhausted);
-  EXPECT_EQ(store->append_event("nope", 1, "x").code(), StoreCode::kNotFound);
+  EXPECT_EQ(append_one(*store, "nope", 1, "x").code(), StoreCode::kNotFound);
   // an empty batch writes nothing but still checks the seq
   EXPECT_TRUE(store->append_events("s", 3, std::vector<std::string>{}).is_ok());
   EXPECT_EQ(store->append_events("s", 7, std::vector<std::string>{}).code(),
             StoreCode::kFailedPrecondition);
 
   EXPECT_EQ(last_seq_of(*store, "s"), 2);
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(store->read_events("s", 0, &events).is_ok());
+  std::vector<Event> events;
+  ASSERT_TRUE(read_all(*store, "s", 0, &events).is_ok());
   ASSERT_EQ(events.size(), 2u);
   EXPECT_EQ(events[0].payload, "one");
   EXPECT_EQ(events[1].payload, "two");
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM events"), 2);
 
   // and the log continues where it was
   ASSERT_TRUE(store->append_events("s", 3, overlap).is_ok());
   EXPECT_EQ(last_seq_of(*store, "s"), 5);
 }
 
-TEST(SessionStore, ReopenedStoreHasEverything) {
-  TempDir tmp;
+TEST_P(StoreConformance, ReopenedStoreHasEverything) {
   const std::string base = all_byte_values();
   {
-    auto store = open_or_die(tmp.str());
+    auto store = open_store();
     ASSERT_NE(store, nullptr);
     ASSERT_TRUE(store->create_session("a", "alpha", "mesh", base).is_ok());
     ASSERT_TRUE(store->create_session("b", "beta", "primitive", "torus").is_ok());
     for (std::int64_t seq = 1; seq <= 20; ++seq) {
-      ASSERT_TRUE(store->append_event("a", seq, payload_for(seq)).is_ok());
+      ASSERT_TRUE(append_one(*store, "a", seq, payload_for(seq)).is_ok());
     }
     ASSERT_TRUE(store->put_snapshot("a", 12, "snapshot@12").is_ok());
-    ASSERT_TRUE(store->append_event("b", 1, "b1").is_ok());
+    ASSERT_TRUE(append_one(*store, "b", 1, "b1").is_ok());
     ASSERT_TRUE(store->close_session("b").is_ok());
   }
-  auto store = open_or_die(tmp.str());
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   std::vector<SessionInfo> list;
   ASSERT_TRUE(store->list_sessions(&list).is_ok());
@@ -299,47 +273,20 @@ TEST(SessionStore, ReopenedStoreHasEverything) {
   ASSERT_TRUE(snap.has_value());
   EXPECT_EQ(snap->seq, 12);
   EXPECT_EQ(snap->payload, "snapshot@12");
-  std::vector<StoredEvent> tail;
-  ASSERT_TRUE(store->read_events("a", snap->seq, &tail).is_ok());
+  std::vector<Event> tail;
+  ASSERT_TRUE(read_all(*store, "a", snap->seq, &tail).is_ok());
   ASSERT_EQ(tail.size(), 8u);
   for (std::size_t i = 0; i < tail.size(); ++i) {
     EXPECT_EQ(tail[i].seq, static_cast<std::int64_t>(13 + i));
     EXPECT_EQ(tail[i].payload, payload_for(tail[i].seq));
   }
   // the log continues after a restart
-  EXPECT_TRUE(store->append_event("a", 21, "after restart").is_ok());
-  EXPECT_EQ(store->append_event("b", 2, "closed").code(), StoreCode::kFailedPrecondition);
+  EXPECT_TRUE(append_one(*store, "a", 21, "after restart").is_ok());
+  EXPECT_EQ(append_one(*store, "b", 2, "closed").code(), StoreCode::kFailedPrecondition);
 }
 
-TEST(SessionStore, RunsInWalModeWithFullSync) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  StoreSettings settings;
-  ASSERT_TRUE(store->settings(&settings).is_ok());
-  EXPECT_EQ(settings.journal_mode, "wal");
-  EXPECT_EQ(settings.synchronous, 2);  // FULL
-  EXPECT_TRUE(settings.foreign_keys);
-  EXPECT_EQ(settings.schema_version, kSchemaVersion);
-  EXPECT_EQ(settings.path, tmp.db());
-
-  ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
-  ASSERT_TRUE(store->append_event("s", 1, "x").is_ok());
-  // WAL is a property of the file: a separate connection sees it, and the -wal file exists
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open_v2(tmp.db().c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
-  sqlite3_stmt* s = nullptr;
-  ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA journal_mode", -1, &s, nullptr), SQLITE_OK);
-  ASSERT_EQ(sqlite3_step(s), SQLITE_ROW);
-  EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
-  sqlite3_finalize(s);
-  sqlite3_close(db);
-  EXPECT_TRUE(fs::exists(tmp.db() + "-wal"));
-}
-
-TEST(SessionStore, SnapshotsKeepTheNewestTwo) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
+TEST_P(StoreConformance, SnapshotsKeepTheNewestTwo) {
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
   ASSERT_TRUE(store->create_session("t", "n", "primitive", "cube").is_ok());
@@ -348,9 +295,9 @@ TEST(SessionStore, SnapshotsKeepTheNewestTwo) {
   EXPECT_FALSE(snap.has_value());
 
   for (std::int64_t seq = 1; seq <= 10; ++seq) {
-    ASSERT_TRUE(store->append_event("s", seq, payload_for(seq)).is_ok());
+    ASSERT_TRUE(append_one(*store, "s", seq, payload_for(seq)).is_ok());
   }
-  ASSERT_TRUE(store->append_event("t", 1, "t1").is_ok());
+  ASSERT_TRUE(append_one(*store, "t", 1, "t1").is_ok());
   ASSERT_TRUE(store->put_snapshot("t", 1, "t@1").is_ok());  // another session's, untouched
 
   EXPECT_EQ(store->put_snapshot("s", 11, "beyond").code(), StoreCode::kFailedPrecondition);
@@ -360,7 +307,6 @@ TEST(SessionStore, SnapshotsKeepTheNewestTwo) {
   ASSERT_TRUE(store->put_snapshot("s", 6, "s@6").is_ok());
   ASSERT_TRUE(store->put_snapshot("s", 9, big_snapshot).is_ok());
   EXPECT_EQ(store->put_snapshot("s", 5, "backwards").code(), StoreCode::kFailedPrecondition);
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots WHERE session_id = 's'"), 2);
 
   ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
   ASSERT_TRUE(snap.has_value());
@@ -379,38 +325,42 @@ TEST(SessionStore, SnapshotsKeepTheNewestTwo) {
   ASSERT_TRUE(store->put_snapshot("s", 9, "s@9 again").is_ok());
   ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
   EXPECT_EQ(snap->payload, "s@9 again");
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots WHERE session_id = 's'"), 2);
+  ASSERT_TRUE(store->latest_snapshot("s", &snap, 8).is_ok());
+  ASSERT_TRUE(snap.has_value());
+  EXPECT_EQ(snap->seq, 6);  // still the two newest
   ASSERT_TRUE(store->latest_snapshot("t", &snap).is_ok());
   ASSERT_TRUE(snap.has_value());
   EXPECT_EQ(snap->payload, "t@1");
   EXPECT_EQ(store->latest_snapshot("nope", &snap).code(), StoreCode::kNotFound);
 }
 
-TEST(SessionStore, InvalidIdsAndOversizedPayloadsAreRefused) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
+TEST_P(StoreConformance, InvalidIdsAndOversizedPayloadsAreRefused) {
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   const std::string longest(kMaxIdLength, 'a');
   EXPECT_TRUE(is_valid_id(longest));
   EXPECT_TRUE(is_valid_id("Az09_-"));
-  const std::vector<std::string> bad = {"",          std::string(kMaxIdLength + 1, 'a'),
-                                        "a/b",       "../etc",
-                                        "a b",       "a.b",
-                                        "caf\xC3\xA9", std::string("a\0b", 3),
+  const std::vector<std::string> bad = {"",
+                                        std::string(kMaxIdLength + 1, 'a'),
+                                        "a/b",
+                                        "../etc",
+                                        "a b",
+                                        "a.b",
+                                        "caf\xC3\xA9",
+                                        std::string("a\0b", 3),
                                         "a'; DROP TABLE sessions; --"};
   for (const auto& id : bad) {
     EXPECT_FALSE(is_valid_id(id)) << id;
-    EXPECT_EQ(store->create_session(id, "n", "primitive", "x").code(),
-              StoreCode::kInvalidArgument)
+    EXPECT_EQ(store->create_session(id, "n", "primitive", "x").code(), StoreCode::kInvalidArgument)
         << id;
-    EXPECT_EQ(store->append_event(id, 1, "x").code(), StoreCode::kInvalidArgument) << id;
+    EXPECT_EQ(append_one(*store, id, 1, "x").code(), StoreCode::kInvalidArgument) << id;
     std::optional<Snapshot> snap;
     EXPECT_EQ(store->latest_snapshot(id, &snap).code(), StoreCode::kInvalidArgument) << id;
   }
   EXPECT_EQ(store->create_session("ok", "n", "bad kind", "x").code(), StoreCode::kInvalidArgument);
-  EXPECT_EQ(store->create_session("ok", std::string(kMaxNameBytes + 1, 'n'), "primitive", "x")
-                .code(),
-            StoreCode::kInvalidArgument);
+  EXPECT_EQ(
+      store->create_session("ok", std::string(kMaxNameBytes + 1, 'n'), "primitive", "x").code(),
+      StoreCode::kInvalidArgument);
 
   const std::string huge(kMaxPayloadBytes + 1, '\0');
   const Status st = store->create_session("ok", "n", "mesh", huge);
@@ -421,99 +371,59 @@ TEST(SessionStore, InvalidIdsAndOversizedPayloadsAreRefused) {
   EXPECT_TRUE(list.empty());
 
   ASSERT_TRUE(store->create_session(longest, "n", "primitive", "x").is_ok());
-  EXPECT_EQ(store->append_event(longest, 1, huge).code(), StoreCode::kResourceExhausted);
+  EXPECT_EQ(append_one(*store, longest, 1, huge).code(), StoreCode::kResourceExhausted);
   EXPECT_EQ(store->put_snapshot(longest, 0, huge).code(), StoreCode::kResourceExhausted);
   EXPECT_EQ(last_seq_of(*store, longest), 0);
   // exactly the limit is accepted
   const std::string at_limit(kMaxPayloadBytes, '\x5a');
-  ASSERT_TRUE(store->append_event(longest, 1, at_limit).is_ok());
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(store->read_events(longest, 0, &events).is_ok());
+  ASSERT_TRUE(append_one(*store, longest, 1, at_limit).is_ok());
+  std::vector<Event> events;
+  ASSERT_TRUE(read_all(*store, longest, 0, &events).is_ok());
   ASSERT_EQ(events.size(), 1u);
   EXPECT_TRUE(events[0].payload == at_limit);
 }
 
-TEST(SessionStore, CloseKeepsTheLogAndDeleteRemovesEverything) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
+TEST_P(StoreConformance, CloseKeepsTheLogAndDeleteRemovesEverything) {
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
   ASSERT_TRUE(store->create_session("keep", "n", "primitive", "cube").is_ok());
   ASSERT_TRUE(store->append_events("s", 1, std::vector<std::string>{"a", "b", "c"}).is_ok());
-  ASSERT_TRUE(store->append_event("keep", 1, "k").is_ok());
+  ASSERT_TRUE(append_one(*store, "keep", 1, "k").is_ok());
   ASSERT_TRUE(store->put_snapshot("s", 2, "s@2").is_ok());
 
   ASSERT_TRUE(store->close_session("s").is_ok());
   EXPECT_TRUE(store->close_session("s").is_ok());  // idempotent
-  EXPECT_EQ(store->append_event("s", 4, "d").code(), StoreCode::kFailedPrecondition);
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(store->read_events("s", 0, &events).is_ok());
+  EXPECT_EQ(append_one(*store, "s", 4, "d").code(), StoreCode::kFailedPrecondition);
+  std::vector<Event> events;
+  ASSERT_TRUE(read_all(*store, "s", 0, &events).is_ok());
   EXPECT_EQ(events.size(), 3u);
   StoredSession loaded;
   ASSERT_TRUE(store->load_session("s", &loaded).is_ok());
   EXPECT_TRUE(loaded.info.closed);
   EXPECT_EQ(loaded.info.last_seq, 3);
-  EXPECT_EQ(store->create_session("s", "n", "primitive", "cube").code(),
-            StoreCode::kAlreadyExists);
+  EXPECT_EQ(store->create_session("s", "n", "primitive", "cube").code(), StoreCode::kAlreadyExists);
 
   ASSERT_TRUE(store->delete_session("s").is_ok());
   EXPECT_EQ(store->delete_session("s").code(), StoreCode::kNotFound);
   EXPECT_EQ(store->close_session("s").code(), StoreCode::kNotFound);
   EXPECT_EQ(store->load_session("s", &loaded).code(), StoreCode::kNotFound);
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM events WHERE session_id = 's'"), 0);
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots WHERE session_id = 's'"), 0);
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM events"), 1);  // "keep" untouched
-  // the id is free again, with a fresh log
+  EXPECT_EQ(read_all(*store, "s", 0, &events).code(), StoreCode::kNotFound);
+  ASSERT_TRUE(read_all(*store, "keep", 0, &events).is_ok());
+  EXPECT_EQ(events.size(), 1u);  // "keep" untouched
+  // the id is free again, with a fresh log and no snapshots
   ASSERT_TRUE(store->create_session("s", "n2", "primitive", "cube").is_ok());
   EXPECT_EQ(last_seq_of(*store, "s"), 0);
-  EXPECT_TRUE(store->append_event("s", 1, "new").is_ok());
+  ASSERT_TRUE(read_all(*store, "s", 0, &events).is_ok());
+  EXPECT_TRUE(events.empty());
+  std::optional<Snapshot> snap;
+  ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
+  EXPECT_FALSE(snap.has_value());
+  EXPECT_TRUE(append_one(*store, "s", 1, "new").is_ok());
 }
 
-TEST(SessionStore, RefusesNewerSchemaForeignAndCorruptFiles) {
-  {
-    TempDir tmp;
-    { ASSERT_NE(open_or_die(tmp.str()), nullptr); }
-    raw_exec(tmp.db(), "UPDATE schema_version SET version = 2");
-    std::string error;
-    EXPECT_EQ(SessionStore::open(tmp.str(), &error), nullptr);
-    EXPECT_NE(error.find("schema version 2"), std::string::npos) << error;
-    EXPECT_NE(error.find("newer"), std::string::npos) << error;
-  }
-  {
-    TempDir tmp;  // some other application's SQLite database
-    raw_exec(tmp.db(), "PRAGMA application_id = 42; CREATE TABLE t(x);");
-    std::string error;
-    EXPECT_EQ(SessionStore::open(tmp.str(), &error), nullptr);
-    EXPECT_NE(error.find("another application"), std::string::npos) << error;
-  }
-  {
-    TempDir tmp;  // not a database at all
-    std::ofstream(tmp.db(), std::ios::binary) << std::string(4096, 'g');
-    std::string error;
-    EXPECT_EQ(SessionStore::open(tmp.str(), &error), nullptr);
-    EXPECT_NE(error.find(tmp.db()), std::string::npos) << error;
-  }
-  {
-    TempDir tmp;  // the data dir is a file
-    const std::string file = (tmp.path() / "file").string();
-    std::ofstream(file) << "x";
-    std::string error;
-    EXPECT_EQ(SessionStore::open(file, &error), nullptr);
-    EXPECT_FALSE(error.empty());
-    EXPECT_EQ(SessionStore::open("", &error), nullptr);
-  }
-}
-
-// note: appended, not `"t" + std::to_string(t)`: GCC 12 reports a bogus -Wrestrict on that
-std::string thread_session_id(int t) {
-  std::string id = "t";
-  id += std::to_string(t);
-  return id;
-}
-
-TEST(SessionStore, SessionsOnSeveralThreadsShareOneStore) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
+TEST_P(StoreConformance, SessionsOnSeveralThreadsShareOneStore) {
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   constexpr int kThreads = 4;
   constexpr int kEvents = 40;
@@ -526,35 +436,34 @@ TEST(SessionStore, SessionsOnSeveralThreadsShareOneStore) {
     threads.emplace_back([&, t] {
       const std::string id = thread_session_id(t);
       for (std::int64_t seq = 1; seq <= kEvents; ++seq) {
-        if (!store->append_event(id, seq, payload_for(seq * (t + 1))).is_ok()) ++failures;
-        std::int64_t last = 0;
-        if (!store->last_seq(id, &last).is_ok() || last != seq) ++failures;
+        if (!append_one(*store, id, seq, payload_for(seq * (t + 1))).is_ok()) ++failures;
+        StoredSession loaded;
+        if (!store->load_session(id, &loaded).is_ok() || loaded.info.last_seq != seq) ++failures;
       }
     });
   }
   for (auto& th : threads) th.join();
   EXPECT_EQ(failures.load(), 0);
   for (int t = 0; t < kThreads; ++t) {
-    std::vector<StoredEvent> events;
-    ASSERT_TRUE(store->read_events(thread_session_id(t), 0, &events).is_ok());
+    std::vector<Event> events;
+    ASSERT_TRUE(read_all(*store, thread_session_id(t), 0, &events).is_ok());
     ASSERT_EQ(events.size(), static_cast<std::size_t>(kEvents));
     for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq * (t + 1)));
   }
 }
 
-TEST(SessionStore, ARefusedBatchInAGroupCommitRefusesOnlyItself) {
+TEST_P(StoreConformance, ARefusedBatchInAGroupCommitRefusesOnlyItself) {
   // threads append at once, so their batches share commits; one thread's batches are all
   // refused (a gap, then a duplicate): every other batch must still be stored, and the
   // refusals must be the ones the seq rule gives
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   constexpr int kThreads = 4;
   constexpr int kEvents = 60;
   for (int t = 0; t <= kThreads; ++t) {
     ASSERT_TRUE(store->create_session(thread_session_id(t), "n", "primitive", "x").is_ok());
   }
-  ASSERT_TRUE(store->append_event(thread_session_id(kThreads), 1, "one").is_ok());
+  ASSERT_TRUE(append_one(*store, thread_session_id(kThreads), 1, "one").is_ok());
   std::atomic<int> failures{0};
   std::vector<StoreCode> bad_codes;
   std::vector<std::thread> threads;
@@ -570,7 +479,7 @@ TEST(SessionStore, ARefusedBatchInAGroupCommitRefusesOnlyItself) {
   threads.emplace_back([&] {
     const std::string id = thread_session_id(kThreads);
     for (int k = 0; k < kEvents; ++k) {
-      bad_codes.push_back(store->append_event(id, k % 2 == 0 ? 5 : 1, "bad").code());
+      bad_codes.push_back(append_one(*store, id, k % 2 == 0 ? 5 : 1, "bad").code());
     }
   });
   for (auto& th : threads) th.join();
@@ -580,23 +489,22 @@ TEST(SessionStore, ARefusedBatchInAGroupCommitRefusesOnlyItself) {
         << "bad append " << k;
   }
   for (int t = 0; t < kThreads; ++t) {
-    std::vector<StoredEvent> events;
-    ASSERT_TRUE(store->read_events(thread_session_id(t), 0, &events).is_ok());
+    std::vector<Event> events;
+    ASSERT_TRUE(read_all(*store, thread_session_id(t), 0, &events).is_ok());
     ASSERT_EQ(events.size(), static_cast<std::size_t>(kEvents));
     for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq));
   }
-  std::vector<StoredEvent> bad;
-  ASSERT_TRUE(store->read_events(thread_session_id(kThreads), 0, &bad).is_ok());
+  std::vector<Event> bad;
+  ASSERT_TRUE(read_all(*store, thread_session_id(kThreads), 0, &bad).is_ok());
   ASSERT_EQ(bad.size(), 1u);
   EXPECT_EQ(bad[0].payload, "one");
 }
 
-TEST(SessionStore, AsyncAppendsCommitInOrderAndTheDestructorCommitsWhatIsQueued) {
-  TempDir tmp;
+TEST_P(StoreConformance, AsyncAppendsCommitInOrderAndTheDestructorCommitsWhatIsQueued) {
   std::vector<StoreCode> codes(4, StoreCode::kInternal);
   std::atomic<int> called{0};
   {
-    auto store = open_or_die(tmp.str());
+    auto store = open_store();
     ASSERT_NE(store, nullptr);
     ASSERT_TRUE(store->create_session("a", "n", "primitive", "x").is_ok());
     ASSERT_TRUE(store->create_session("b", "n", "primitive", "x").is_ok());
@@ -617,19 +525,18 @@ TEST(SessionStore, AsyncAppendsCommitInOrderAndTheDestructorCommitsWhatIsQueued)
   EXPECT_EQ(codes[1], StoreCode::kFailedPrecondition);
   EXPECT_EQ(codes[2], StoreCode::kOk);
   EXPECT_EQ(codes[3], StoreCode::kOk);
-  auto reopened = open_or_die(tmp.str());
+  auto reopened = open_store();
   ASSERT_NE(reopened, nullptr);
-  std::vector<StoredEvent> events;
-  ASSERT_TRUE(reopened->read_events("a", 0, &events).is_ok());
+  std::vector<Event> events;
+  ASSERT_TRUE(read_all(*reopened, "a", 0, &events).is_ok());
   ASSERT_EQ(events.size(), 5u);
   for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq));
-  ASSERT_TRUE(reopened->read_events("b", 0, &events).is_ok());
+  ASSERT_TRUE(read_all(*reopened, "b", 0, &events).is_ok());
   EXPECT_TRUE(events.empty());
 }
 
-TEST(SessionStore, AsyncAppendRefusedByValidationCallsBackAtOnce) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
+TEST_P(StoreConformance, AsyncAppendRefusedByValidationCallsBackAtOnce) {
+  auto store = open_store();
   ASSERT_NE(store, nullptr);
   std::optional<StoreCode> code;
   store->append_events_async("bad id!", 1, {"x"}, [&](Status s) { code = s.code(); });
@@ -641,67 +548,21 @@ TEST(SessionStore, AsyncAppendRefusedByValidationCallsBackAtOnce) {
   EXPECT_EQ(*code, StoreCode::kInvalidArgument);
 }
 
-TEST(SessionStore, CommitsCountsOneTransactionPerLoneAppend) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
-  EXPECT_EQ(store->commits(), 0u);
-  ASSERT_TRUE(store->append_event("s", 1, "a").is_ok());
-  const std::vector<std::string> two = {"b", "c"};
-  ASSERT_TRUE(store->append_events("s", 2, two).is_ok());
-  EXPECT_FALSE(store->append_event("s", 9, "gap").is_ok());
-  EXPECT_EQ(store->commits(), 2u);  // the refused one committed nothing
-}
-
-// The child's plan: step k appends one event when k is even, a batch of three when odd, so
-// the seqs that end a step are known and a batch is visible all-or-nothing.
-std::vector<std::int64_t> step_ends(std::int64_t n_events) {
-  std::vector<std::int64_t> ends;
-  std::int64_t seq = 0;
-  for (int k = 0; seq < n_events; ++k) {
-    seq = std::min<std::int64_t>(n_events, seq + (k % 2 == 0 ? 1 : 3));
-    ends.push_back(seq);
-  }
-  return ends;
-}
-
-// Runs in the forked child: never returns, never touches gtest. Reports every seq whose
-// append returned ok, as 8 bytes on the pipe; -seq on a failure.
-[[noreturn]] void crash_child(const std::string& dir, std::int64_t n_events, int fd) {
-  std::string error;
-  auto store = SessionStore::open(dir, &error);
-  if (!store) _exit(3);
-  std::int64_t next = 1;
-  for (const std::int64_t end : step_ends(n_events)) {
-    std::vector<std::string> batch;
-    for (std::int64_t s = next; s <= end; ++s) batch.push_back(payload_for(s));
-    const Status st = batch.size() == 1 ? store->append_event("crash", next, batch[0])
-                                        : store->append_events("crash", next, batch);
-    for (std::int64_t s = next; s <= end; ++s) {
-      const std::int64_t msg = st.is_ok() ? s : -s;
-      if (::write(fd, &msg, sizeof msg) != static_cast<ssize_t>(sizeof msg)) _exit(4);
-    }
-    if (!st.is_ok()) _exit(2);
-    next = end + 1;
-  }
-  _exit(0);
-}
-
-TEST(SessionStore, SigkillMidStreamLosesNothingAcknowledged) {
+TEST_P(StoreConformance, SigkillMidStreamLosesNothingAcknowledged) {
   // note: SIGKILL tests the process-crash half of the durability promise (the OS keeps what
-  // write() handed it); the power-loss half rests on synchronous=FULL's fsync per commit
+  // write() handed it); the power-loss half rests on the backend (SQLite: synchronous=FULL's
+  // fsync per commit)
   std::uint64_t seed = std::random_device{}();
-  if (const char* env = std::getenv("SCULPT_STORE_CRASH_SEED")) seed = std::strtoull(env, nullptr, 10);
+  if (const char* env = std::getenv("SCULPT_STORE_CRASH_SEED"))
+    seed = std::strtoull(env, nullptr, 10);
   std::cout << "[ crash    ] seed " << seed << " (SCULPT_STORE_CRASH_SEED to repeat)\n";
   SCOPED_TRACE("seed " + std::to_string(seed));
   std::mt19937_64 rng(seed);
 
   constexpr std::int64_t kEvents = 4000;  // more than the child can append before the kill
   constexpr int kRounds = 4;
-  TempDir tmp;
   {
-    auto store = open_or_die(tmp.str());
+    auto store = open_store();
     ASSERT_NE(store, nullptr);
     ASSERT_TRUE(store->create_session("crash", "n", "primitive", "cube").is_ok());
   }
@@ -711,7 +572,7 @@ TEST(SessionStore, SigkillMidStreamLosesNothingAcknowledged) {
   for (int round = 0; round < kRounds; ++round) {
     // each round starts from a fresh log, so every round kills a stream in progress
     {
-      auto store = open_or_die(tmp.str());
+      auto store = open_store();
       ASSERT_NE(store, nullptr);
       ASSERT_TRUE(store->delete_session("crash").is_ok());
       ASSERT_TRUE(store->create_session("crash", "n", "primitive", "cube").is_ok());
@@ -724,7 +585,7 @@ TEST(SessionStore, SigkillMidStreamLosesNothingAcknowledged) {
     ASSERT_GE(pid, 0);
     if (pid == 0) {
       ::close(fds[0]);
-      crash_child(tmp.str(), kEvents, fds[1]);
+      crash_child(GetParam(), location(), kEvents, fds[1]);
     }
     ::close(fds[1]);
 
@@ -762,70 +623,29 @@ TEST(SessionStore, SigkillMidStreamLosesNothingAcknowledged) {
     ASSERT_GE(acked, kill_after);
 
     // restart: every acknowledged event is there byte-exact, no gaps, nothing beyond the plan
-    auto store = open_or_die(tmp.str());
+    auto store = open_store();
     ASSERT_NE(store, nullptr);
     const std::int64_t last = last_seq_of(*store, "crash");
-    std::cout << "[ crash    ] round " << round << ": killed after " << acked
-              << " acknowledged, " << last << " stored\n";
+    std::cout << "[ crash    ] round " << round << ": killed after " << acked << " acknowledged, "
+              << last << " stored\n";
     EXPECT_GE(last, acked);
     EXPECT_LE(last, kEvents);
     EXPECT_LE(last, acked + 3);
     // note: a commit may land just before the kill and its report not: one step at most
     EXPECT_TRUE(std::binary_search(ends.begin(), ends.end(), last))
         << "seq " << last << " ends no step: a batch was stored in part";
-    std::vector<StoredEvent> events;
-    ASSERT_TRUE(store->read_events("crash", 0, &events).is_ok());
+    std::vector<Event> events;
+    ASSERT_TRUE(read_all(*store, "crash", 0, &events).is_ok());
     ASSERT_EQ(events.size(), static_cast<std::size_t>(last));
     for (std::size_t i = 0; i < events.size(); ++i) {
       ASSERT_EQ(events[i].seq, static_cast<std::int64_t>(i + 1));
       ASSERT_EQ(events[i].payload, payload_for(events[i].seq)) << "seq " << i + 1;
     }
     // and the log is writable again after the crash
-    ASSERT_TRUE(store->append_event("crash", last + 1, payload_for(last + 1)).is_ok());
+    ASSERT_TRUE(append_one(*store, "crash", last + 1, payload_for(last + 1)).is_ok());
     acked_total += acked;
   }
   EXPECT_GT(acked_total, 0);
-}
-
-// Not a test: the cost of a durable append on this machine. Run with
-//   sculpt_unit_tests --gtest_also_run_disabled_tests --gtest_filter='*DurableAppendCost*'
-// (figures go into notes, never into assertions: STYLE.md, "Performance habits").
-TEST(SessionStoreTiming, DISABLED_DurableAppendCost) {
-  TempDir tmp;
-  auto store = open_or_die(tmp.str());
-  ASSERT_NE(store, nullptr);
-  ASSERT_TRUE(store->create_session("bench", "n", "primitive", "cube").is_ok());
-  auto median_us = [](std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    return std::pair{v[v.size() / 2], v[v.size() * 9 / 10]};
-  };
-  const std::string payload(200, '\x42');  // about one serialized StrokeEvent dab
-  std::int64_t seq = 0;
-  std::vector<double> single;
-  for (int i = 0; i < 1000; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
-    ASSERT_TRUE(store->append_event("bench", ++seq, payload).is_ok());
-    single.push_back(std::chrono::duration<double, std::micro>(
-                         std::chrono::steady_clock::now() - t0)
-                         .count());
-  }
-  std::vector<double> batched;
-  const std::vector<std::string> batch(10, payload);
-  for (int i = 0; i < 300; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
-    ASSERT_TRUE(store->append_events("bench", seq + 1, batch).is_ok());
-    seq += 10;
-    batched.push_back(std::chrono::duration<double, std::micro>(
-                          std::chrono::steady_clock::now() - t0)
-                          .count());
-  }
-  const auto [s50, s90] = median_us(single);
-  const auto [b50, b90] = median_us(batched);
-  std::cout << "store: append_event (200 B, durable): median " << s50 << " us, p90 " << s90
-            << " us over 1000\n"
-            << "store: append_events (10 x 200 B, one transaction): median " << b50
-            << " us, p90 " << b90 << " us over 300 (" << b50 / 10 << " us per event)\n"
-            << "store: on " << tmp.str() << "\n";
 }
 
 }  // namespace
