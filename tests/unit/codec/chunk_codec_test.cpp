@@ -374,6 +374,52 @@ TEST(ChunkCodecRoundTrip, EncodedSizeOfTheTestPatch) {
               static_cast<double>(raw) / static_cast<double>(bytes.size()));
 }
 
+// FNV-1a over the bytes: a short stand-in for a whole encoded buffer in an assertion.
+std::uint64_t fnv1a(const std::string& bytes) {
+  std::uint64_t h = 14695981039346656037ull;
+  for (const char c : bytes) h = (h ^ static_cast<unsigned char>(c)) * 1099511628211ull;
+  return h;
+}
+
+TEST(ChunkCodec, EncodedBytesArePinned) {
+  // why: the encoded bytes are the wire format, and the codec's internals may be refactored;
+  // a change that alters one byte must show up here (and be deliberate). The 3x3-cell patch
+  // uses only arithmetic and sqrt (no libm sin/cos), on an explicit grid. Labelled
+  // regression (Draco 1.5.5): re-pin only with a wire-format change.
+  const Patch patch = [] {
+    Patch p;
+    p.nx = p.ny = 3;
+    for (int j = 0; j <= 3; ++j) {
+      for (int i = 0; i <= 3; ++i) {
+        const std::uint64_t v = static_cast<std::uint64_t>(p.vertex(i, j));
+        p.positions.insert(p.positions.end(),
+                           {-0.5f + i / 3.0f, -0.5f + j / 3.0f, 0.05f * hash_noise(v)});
+        const float nx = 0.2f * hash_noise(v + 100), ny = 0.2f * hash_noise(v + 200);
+        const float len = std::sqrt(nx * nx + ny * ny + 1.0f);
+        p.normals.insert(p.normals.end(), {nx / len, ny / len, 1.0f / len});
+      }
+    }
+    return p;
+  }();
+  QuantizationGrid grid;
+  grid.origin[0] = grid.origin[1] = grid.origin[2] = -1.0f;
+  grid.range = 2.0f;
+  const ChunkData chunk = make_chunk(patch, 0, 3, 1);
+  struct Pin {
+    int speed;
+    std::size_t size;
+    std::uint64_t fnv;
+  };
+  const Pin pins[] = {{0, 234, 0x0747f58d3f6b75fbull},    // edgebreaker, slowest
+                      {7, 224, 0xfcd8c62be981bb78ull},    // edgebreaker, the live default
+                      {10, 260, 0xaee904edc02b1e70ull}};  // sequential
+  for (const Pin& pin : pins) {
+    const std::string bytes = encode_or_die(chunk, grid, pin.speed);
+    EXPECT_EQ(bytes.size(), pin.size) << "speed " << pin.speed;
+    EXPECT_EQ(fnv1a(bytes), pin.fnv) << "speed " << pin.speed << std::hex << ": 0x" << fnv1a(bytes);
+  }
+}
+
 // --- checksums ---------------------------------------------------------------------------------
 
 // The same chunk with vertices renumbered by `perm` (new index of old vertex v is perm[v]),

@@ -254,6 +254,34 @@ TEST(MeshCodecRoundTrip, EncodingIsDeterministic) {
   EXPECT_EQ(encode_or_die(input, 12), encode_or_die(input, 12));
 }
 
+// FNV-1a over the bytes: a short stand-in for a whole encoded buffer in an assertion.
+std::uint64_t fnv1a(const std::string& bytes) {
+  std::uint64_t h = 14695981039346656037ull;
+  for (const char c : bytes) h = (h ^ static_cast<unsigned char>(c)) * 1099511628211ull;
+  return h;
+}
+
+TEST(MeshCodec, EncodedBytesArePinned) {
+  // why: the exported bytes are a wire format, and the codec's internals may be refactored;
+  // a change that alters one byte must show up here (and be deliberate). An inline
+  // octahedron with uneven coordinates (no engine primitive, no libm). Labelled regression
+  // (Draco 1.5.5): re-pin only with a wire-format change.
+  const Arrays octahedron{{1.0f, 0.1f, -0.2f, -0.9f, 0.0f, 0.3f, 0.05f, 1.1f, 0.0f, 0.0f, -1.2f,
+                           0.1f, 0.2f, 0.0f, 0.8f, -0.1f, 0.15f, -1.0f},
+                          {0, 2, 4, 2, 1, 4, 1, 3, 4, 3, 0, 4, 2, 0, 5, 1, 2, 5, 3, 1, 5, 0, 3, 5}};
+  struct Pin {
+    int bits;
+    std::size_t size;
+    std::uint64_t fnv;
+  };
+  const Pin pins[] = {{10, 93, 0xce9ca7037e733b5full}, {14, 102, 0x8e11cdd45f5809fbull}};
+  for (const Pin& pin : pins) {
+    const std::string bytes = encode_or_die(octahedron, pin.bits);
+    EXPECT_EQ(bytes.size(), pin.size) << pin.bits << " bits";
+    EXPECT_EQ(fnv1a(bytes), pin.fnv) << pin.bits << " bits" << std::hex << ": 0x" << fnv1a(bytes);
+  }
+}
+
 // --- decode: what uploads may be ------------------------------------------------------------
 
 TEST(MeshCodecDecode, UnquantizedPositionsDecodeBitExactly) {
