@@ -28,11 +28,11 @@ target_link_libraries(sculpt_engine PUBLIC OpenMeshCore)
 target_compile_definitions(sculpt_engine PUBLIC _USE_MATH_DEFINES)
 
 # codec: dirty chunks <-> Draco bytes; depends on Draco only (the client reuses the decoder
-# and never links the engine). Draco is PRIVATE: only the internal codec/draco_header.h
+# and never links the engine). Draco is PRIVATE: only the internal codec/draco_support.h
 # includes it, and no public codec header includes that.
 add_library(sculpt_codec STATIC
   codec/chunk_codec.cpp
-  codec/draco_header.cpp
+  codec/draco_support.cpp
   codec/mesh_codec.cpp)
 target_include_directories(sculpt_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_codec PRIVATE draco::draco)

@@ -4,19 +4,15 @@
 #include <array>
 #include <cmath>
 #include <cstring>
-#include <exception>
-#include <new>
 #include <tuple>
 #include <utility>
 
-#include "codec/draco_header.h"
+#include "codec/draco_support.h"
 
 namespace sculpt::codec {
 namespace {
 
-void set_error(std::string* error, std::string message) {
-  if (error) *error = std::move(message);
-}
+using internal::set_error;
 
 bool all_finite(const std::vector<float>& values) {
   return std::all_of(values.begin(), values.end(), [](float v) { return std::isfinite(v); });
@@ -24,70 +20,30 @@ bool all_finite(const std::vector<float>& values) {
 
 // --- the header check ------------------------------------------------------------------
 
-// The guard of draco_header.h against the chunk limits; chunks are written as 2.2 meshes
+// The guard of draco_support.h against the chunk limits; chunks are written as 2.2 meshes
 // without metadata, so anything else is refused before Draco reads it.
 bool check_header(std::string_view bytes, std::string* error) {
   internal::DracoFixedHeader h;
-  if (!internal::read_fixed_header(bytes, h, error)) return false;
-  if (h.major != draco::kDracoMeshBitstreamVersionMajor ||
-      h.minor != draco::kDracoMeshBitstreamVersionMinor) {
-    set_error(error, "unsupported Draco bitstream version " + std::to_string(h.major) + "." +
-                         std::to_string(h.minor) + " (chunks are written as 2.2)");
-    return false;
-  }
-  if (h.type != draco::TRIANGULAR_MESH) {
-    set_error(error,
-              "Draco buffer is not a triangular mesh (geometry type " + std::to_string(h.type) + ")");
-    return false;
-  }
-  if (h.flags != 0) {
-    set_error(error, "Draco buffer has header flags " + std::to_string(h.flags) +
-                         " (chunks carry no metadata)");
-    return false;
-  }
-  internal::DracoCounts counts;
-  if (!internal::read_connectivity_counts(bytes, h.method, counts, error)) return false;
-  if (counts.num_faces > kMaxChunkFaces || counts.num_points > kMaxChunkPoints) {
-    set_error(error, "Draco header counts " + std::to_string(counts.num_faces) + " faces and " +
-                         std::to_string(counts.num_points) + " points, over the chunk limit of " +
-                         std::to_string(kMaxChunkFaces) + " faces, " +
-                         std::to_string(kMaxChunkPoints) + " points");
-    return false;
-  }
-  return true;
+  return internal::read_fixed_header(bytes, h, error) &&
+         internal::check_mesh_version(h, "chunks are written as 2.2", error) &&
+         internal::check_triangular_mesh(h, error) &&
+         internal::check_no_flags(h, "chunks carry no metadata", error) &&
+         internal::check_connectivity_counts(
+             bytes, h.method, {kMaxChunkFaces, kMaxChunkPoints, "the chunk limit"}, error);
 }
 
 // Copies one float32 x3 attribute out per point; false if it is not one.
 bool read_attribute(const draco::Mesh& mesh, draco::GeometryAttribute::Type type, const char* name,
                     std::vector<float>& values, std::string* error) {
-  const draco::PointAttribute* attr = mesh.GetNamedAttribute(type);
-  if (attr == nullptr) {
-    set_error(error, std::string("decoded mesh has no ") + name + " attribute");
-    return false;
-  }
-  if (attr->data_type() != draco::DT_FLOAT32 || attr->num_components() != 3) {
-    set_error(error, std::string("decoded ") + name + " attribute is not float32 x3");
-    return false;
-  }
+  const draco::PointAttribute* attr = internal::float3_attribute(mesh, type, name, error);
+  if (attr == nullptr) return false;
   const std::size_t n = mesh.num_points();
-  if (!attr->is_mapping_identity() && attr->indices_map_size() < n) {
-    set_error(error, std::string("decoded ") + name + " attribute maps too few points");
-    return false;
-  }
   values.resize(3 * n);
   std::array<float, 3> v;
   for (std::size_t i = 0; i < n; ++i) {
     const draco::AttributeValueIndex avi =
         attr->mapped_index(draco::PointIndex(static_cast<std::uint32_t>(i)));
-    // note: GetValue with an output array checks the read against the buffer size
-    if (avi.value() >= attr->size() || !attr->GetValue<float, 3>(avi, &v)) {
-      set_error(error, std::string("decoded ") + name + " attribute index out of range");
-      return false;
-    }
-    if (!std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2])) {
-      set_error(error, std::string("decoded ") + name + " attribute has a non-finite value");
-      return false;
-    }
+    if (!internal::read_float3(*attr, avi, name, v, error)) return false;
     std::memcpy(&values[3 * i], v.data(), sizeof(v));
   }
   return true;
@@ -98,10 +54,6 @@ bool decode_unchecked(std::string_view bytes, DecodedChunk& out, std::string* er
   if (mesh == nullptr) return false;
   const std::size_t n_points = mesh->num_points();
   const std::size_t n_faces = mesh->num_faces();
-  if (n_faces == 0) {
-    set_error(error, "decoded mesh has no triangles");
-    return false;
-  }
   if (n_points > kMaxChunkPoints || n_faces > kMaxChunkFaces) {
     set_error(error, "decoded mesh has " + std::to_string(n_faces) + " faces and " +
                          std::to_string(n_points) + " points, over the chunk limit");
@@ -206,21 +158,13 @@ bool ChunkEncoder::encode(const ChunkData& chunk, std::string& out_bytes, std::s
     set_error(error, "encode speed " + std::to_string(options_.speed) + " outside [0, 10]");
     return false;
   }
-  if (chunk.positions.size() % 3 != 0) {
-    set_error(error, "positions size " + std::to_string(chunk.positions.size()) +
-                         " is not a multiple of 3");
-    return false;
-  }
+  if (!internal::check_multiple_of_3(chunk.positions.size(), "positions", error)) return false;
   if (chunk.normals.size() != chunk.positions.size()) {
     set_error(error, "normals size " + std::to_string(chunk.normals.size()) +
                          " differs from positions size " + std::to_string(chunk.positions.size()));
     return false;
   }
-  if (chunk.indices.size() % 3 != 0) {
-    set_error(error,
-              "indices size " + std::to_string(chunk.indices.size()) + " is not a multiple of 3");
-    return false;
-  }
+  if (!internal::check_multiple_of_3(chunk.indices.size(), "indices", error)) return false;
   const std::size_t n_points = chunk.positions.size() / 3;
   const std::size_t n_faces = chunk.indices.size() / 3;
   if (n_faces == 0 || n_points == 0) {
@@ -232,19 +176,7 @@ bool ChunkEncoder::encode(const ChunkData& chunk, std::string& out_bytes, std::s
                          std::to_string(n_points) + " points, over the chunk limit");
     return false;
   }
-  for (std::size_t f = 0; f < n_faces; ++f) {
-    const std::uint32_t a = chunk.indices[3 * f], b = chunk.indices[3 * f + 1],
-                        c = chunk.indices[3 * f + 2];
-    if (a >= n_points || b >= n_points || c >= n_points) {
-      set_error(error, "triangle " + std::to_string(f) + " has an index >= vertex count " +
-                           std::to_string(n_points));
-      return false;
-    }
-    if (a == b || b == c || a == c) {
-      set_error(error, "triangle " + std::to_string(f) + " repeats a vertex index");
-      return false;
-    }
-  }
+  if (!internal::check_triangles(chunk.indices, n_points, error)) return false;
   if (!all_finite(chunk.positions) || !all_finite(chunk.normals)) {
     set_error(error, "chunk has a non-finite position or normal");
     return false;
@@ -257,37 +189,11 @@ bool ChunkEncoder::encode(const ChunkData& chunk, std::string& out_bytes, std::s
     }
   }
 
-  try {
-    // build the Draco mesh: one point per vertex, identity-mapped attributes
-    draco::Mesh mesh;
-    mesh.set_num_points(static_cast<std::uint32_t>(n_points));
-    draco::GeometryAttribute ga;
-    ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
-            3 * sizeof(float), 0);
-    const int pos_id = mesh.AddAttribute(ga, true, static_cast<std::uint32_t>(n_points));
-    ga.Init(draco::GeometryAttribute::NORMAL, nullptr, 3, draco::DT_FLOAT32, false,
-            3 * sizeof(float), 0);
-    const int nrm_id = mesh.AddAttribute(ga, true, static_cast<std::uint32_t>(n_points));
-    if (pos_id < 0 || nrm_id < 0) {
-      set_error(error, "Draco could not add the mesh attributes");
-      return false;
-    }
-    mesh.attribute(pos_id)->buffer()->Write(0, chunk.positions.data(),
-                                            chunk.positions.size() * sizeof(float));
-    mesh.attribute(nrm_id)->buffer()->Write(0, chunk.normals.data(),
-                                            chunk.normals.size() * sizeof(float));
-    mesh.SetNumFaces(n_faces);
-    for (std::size_t f = 0; f < n_faces; ++f) {
-      mesh.SetFace(
-          draco::FaceIndex(static_cast<std::uint32_t>(f)),
-          {draco::PointIndex(chunk.indices[3 * f]), draco::PointIndex(chunk.indices[3 * f + 1]),
-           draco::PointIndex(chunk.indices[3 * f + 2])});
-    }
-
+  return internal::contain_draco_exceptions(internal::DracoCall::kEncode, "chunk", error, [&] {
     draco::EncoderBuffer buffer;
-    const draco::Status status = impl_->encoder.EncodeMeshToBuffer(mesh, &buffer);
-    if (!status.ok()) {
-      set_error(error, std::string("Draco encode failed: ") + status.error_msg_string());
+    if (!internal::encode_draco_mesh(impl_->encoder,
+                                     {chunk.positions, chunk.normals, chunk.indices},
+                                     "Draco could not add the mesh attributes", buffer, error)) {
       return false;
     }
     if (buffer.size() > kMaxEncodedChunkBytes) {
@@ -297,13 +203,7 @@ bool ChunkEncoder::encode(const ChunkData& chunk, std::string& out_bytes, std::s
     }
     out_bytes.assign(buffer.data(), buffer.size());
     return true;
-  } catch (const std::bad_alloc&) {
-    set_error(error, "out of memory while encoding a chunk");
-    return false;
-  } catch (const std::exception& e) {
-    set_error(error, std::string("Draco encode threw: ") + e.what());
-    return false;
-  }
+  });
 }
 
 bool encode_chunk(const ChunkData& chunk, const QuantizationGrid& grid,
@@ -325,16 +225,8 @@ bool decode_chunk(std::string_view bytes, DecodedChunk& out, std::string* error)
     return false;
   }
   if (!check_header(bytes, error)) return false;
-  try {
-    return decode_unchecked(bytes, out, error);
-  } catch (const std::bad_alloc&) {
-    set_error(error, "out of memory while decoding a chunk");
-    return false;
-  } catch (const std::exception& e) {
-    // note: e.g. std::length_error from a vector sized by a corrupt count
-    set_error(error, std::string("Draco decode threw: ") + e.what());
-    return false;
-  }
+  return internal::contain_draco_exceptions(internal::DracoCall::kDecode, "chunk", error,
+                                            [&] { return decode_unchecked(bytes, out, error); });
 }
 
 // --- checksums ---------------------------------------------------------------------------
