@@ -3,8 +3,8 @@
 // 10 (sequential).
 //
 // The chunk is a height-field patch, 25 x 40 cells = 2,000 triangles and 1,066 vertices,
-// z = 0.05 sin(3x) cos(2y) plus deterministic noise of +-0.002 (the deps.md section 4 patch
-// was an icosphere patch with the same noise; sizes come out close). Grid: 14-bit
+// z = 0.05 sin(3x) cos(2y) plus deterministic noise of +-0.002 (the patch Draco was first
+// measured on was an icosphere patch with the same noise; sizes come out close). Grid: 14-bit
 // positions on a cube twice the patch's extent, 10-bit normals. Counters:
 //   bytes     encoded size
 //   raw       float32 positions + float32 normals + uint32 indices

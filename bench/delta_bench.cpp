@@ -1,9 +1,10 @@
 // Delta benchmarks: what one tick of a live session costs and sends (docs/benchmarks.md).
 //
-// A tick drains the dirty chunks and encodes each on the session grid (session/session.cpp,
-// Session::publish_changes). Here the standard stroke (Draw, radius 0.1, constant detail
-// 0.01, 128 dabs on icosphere:3) is applied one dab per tick, as one client at 60 dabs/s
-// against a 60 Hz tick gives; only the tick's work is timed:
+// A tick drains the dirty chunks and encodes each on the session grid
+// (session/session_flush.cpp: Session::prepare_changes, then ChunkCache::encode). Here the
+// standard stroke (Draw, radius 0.1, constant detail 0.01, 128 dabs on icosphere:3) is
+// applied one dab per tick, as one client at 60 dabs/s against a 60 Hz tick gives; only the
+// tick's work is timed:
 //   BM_TickEncode        drain_dirty + chunk_geometry + ChunkEncoder::encode of every
 //                        dirty chunk, per dab of the stroke. Counters:
 //     chunks_per_tick    dirty chunks per dab
@@ -67,7 +68,7 @@ struct Tick {
   double seconds = 0;
 };
 
-// Drains and encodes the dirty chunks, as Session::publish_changes does.
+// Drains and encodes the dirty chunks, as a session's flush does.
 Tick encode_tick(engine::AdaptiveMesh& mesh, codec::ChunkEncoder& encoder) {
   Tick t;
   const auto t0 = Clock::now();
@@ -156,7 +157,8 @@ int run_scenario(int speed, const engine::ChunkOptions& chunks) {
       "standard stroke, one dab per tick, speed %d, chunks of %zu..%zu faces: %zu ticks; median "
       "per tick: %.0f chunks, delta %.0f B, raw %.0f B, ratio %.1fx, encode %.0f us/chunk "
       "(%.2f ms/tick); faces after %zu\n",
-      speed, chunks.min_faces, chunks.max_faces, delta.size(), median(chunk_counts), median(delta), median(raw), median(ratio),
+      speed, chunks.min_faces_per_chunk, chunks.max_faces_per_chunk, delta.size(),
+      median(chunk_counts), median(delta), median(raw), median(ratio),
       median(us_per_chunk), median(tick_ms), s.mesh().n_live_faces());
   return 0;
 }
@@ -172,8 +174,8 @@ int main(int argc, char** argv) {
     if (a == "--scenario=standard") scenario = true;
     else if (a.starts_with("--speed=")) speed = std::atoi(argv[i] + 8);
     else if (a.starts_with("--max-chunk-faces=")) {
-      chunks.max_faces = static_cast<std::size_t>(std::atol(argv[i] + 18));
-      chunks.min_faces = chunks.max_faces / 8;
+      chunks.max_faces_per_chunk = static_cast<std::size_t>(std::atol(argv[i] + 18));
+      chunks.min_faces_per_chunk = chunks.max_faces_per_chunk / 8;
     }
   }
   if (scenario) return run_scenario(speed, chunks);

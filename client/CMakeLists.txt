@@ -1,4 +1,4 @@
-# client: the C++ client library (mirror of a session's mesh, gRPC streams); reuses the
+# client: the C++ client library (replica of a session's mesh, gRPC streams); reuses the
 # codec's decoder and never links the engine.
 file(GLOB CLIENT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lib/*.cpp)
 add_library(sculpt_client STATIC ${CLIENT_SOURCES})

@@ -1,4 +1,4 @@
-# Generated protobuf + gRPC code for proto/sculpt.proto, in one target.
+# Generated protobuf + gRPC code for proto/sculpt/v1/sculpt.proto, in one target.
 set(GEN ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${GEN}/sculpt/v1)
 set(PROTO ${CMAKE_CURRENT_SOURCE_DIR}/sculpt/v1/sculpt.proto)

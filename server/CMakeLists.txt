@@ -5,7 +5,7 @@ add_library(sculpt_engine STATIC
   engine/mesh/adaptive_mesh.cpp
   engine/mesh/invariants.cpp
   engine/mesh/mesh_io.cpp
-  engine/mesh/mesh_snapshot.cpp
+  engine/mesh/mesh_bytes.cpp
   engine/mesh/io/mesh_sink.cpp
   engine/mesh/io/obj.cpp
   engine/mesh/io/off.cpp

@@ -41,7 +41,8 @@ constexpr std::string_view kUsage =
     "  --max-faces N               faces per session (default 5000000)\n"
     "  --max-upload-bytes N        uploaded base mesh size (default 67108864)\n"
     "  --max-events-per-second N   per client (default 1000, burst of the same size)\n"
-    "  --snapshot-every N          events between checkpoints (default 20000)\n"
+    "  --checkpoint-every N        events between checkpoints (default 20000;\n"
+    "                              --snapshot-every N is its deprecated old name)\n"
     "  --position-bits N           quantization of delta positions, 14..24 (default 14)\n"
     "  --encode-speed N            Draco speed of chunk encodes, 0..10 (default 7; 10 is about\n"
     "                              2x faster to encode and 2.5x to 5x bigger)\n"
@@ -55,7 +56,7 @@ constexpr std::string_view kUsage =
     "  --strokes FILE  the stroke file\n"
     "  --out FILE      write the result mesh (.obj, .ply or .off)\n"
     "  --stats         add per-operator times, operator counts and stroked-region quality\n"
-    "  --checkpoint-every N  rebase the mesh where serve --snapshot-every N checkpoints a\n"
+    "  --checkpoint-every N  rebase the mesh where serve --checkpoint-every N checkpoints a\n"
     "                  session, to reproduce that session's mesh bit for bit\n"
     "\n"
     "exit status: 0 ok, 1 the result could not be written, 2 bad usage or bad input\n";
@@ -193,13 +194,17 @@ int serve_main(const std::vector<std::string_view>& args) {
     } else if (f == "--max-sessions") {
       ok = r.number<std::size_t>(o.registry.max_sessions, 1, 1'000'000);
     } else if (f == "--max-faces") {
-      ok = r.number<std::size_t>(o.registry.session.max_faces, 1, 100'000'000);
+      ok = r.number<std::size_t>(o.registry.session.max_session_faces, 1, 100'000'000);
     } else if (f == "--max-upload-bytes") {
       ok = r.number<std::size_t>(o.registry.max_upload_bytes, 1, std::size_t{1} << 30);
     } else if (f == "--max-events-per-second") {
       ok = r.number<double>(o.registry.session.max_events_per_second, 1.0, 1e6);
-    } else if (f == "--snapshot-every") {
-      ok = r.number<std::uint64_t>(o.registry.session.snapshot_every, 1, UINT64_MAX);
+    } else if (f == "--checkpoint-every" || f == "--snapshot-every") {
+      // note: --snapshot-every is the old name, kept so existing command lines still work
+      if (f == "--snapshot-every")
+        sculpt::telemetry::log(sculpt::telemetry::Level::kWarn, "deprecated flag",
+                               {{"flag", "--snapshot-every"}, {"use", "--checkpoint-every"}});
+      ok = r.number<std::uint64_t>(o.registry.session.checkpoint_every, 1, UINT64_MAX);
     } else if (f == "--position-bits") {
       ok = r.number<int>(o.registry.session.position_bits, 14, 24);
     } else if (f == "--encode-speed") {

@@ -1,4 +1,4 @@
-// replay: stream a stroke file into a session and verify the mirror against the server.
+// replay: stream a stroke file into a session and verify the replica against the server.
 
 #include <cmath>
 #include <iostream>
@@ -24,8 +24,8 @@ constexpr const char* kReplayUsage =
     "Streams a stroke file (JSON Lines of sculpt.v1.StrokeEvent, docs/stroke-files.md) into\n"
     "session ID as participant NAME (default sculpt-client): dabs paced at DABS_PER_S\n"
     "(default 60; 0 sends as fast as the answers come, at most 64 unanswered), every other\n"
-    "event at once. Then waits for every Ack/EventError, waits until the mirror reaches the\n"
-    "session's seq and compares the mirror's checksum with the server's. Prints a summary:\n"
+    "event at once. Then waits for every Ack/EventError, waits until the replica reaches the\n"
+    "session's seq and compares the replica's checksum with the server's. Prints a summary:\n"
     "events, answers, dab latency (send -> the delta naming the dab) p50/p90/p99/max in ms,\n"
     "bytes received.\n"
     "  --json  print the summary as one JSON object\n"
@@ -143,21 +143,21 @@ int cmd_replay(const GlobalOptions& g, Args args) {
   const auto sent_done = Clock::now();
   const bool all_answered = conn->wait_all_answered(g.timeout);
 
-  // converge: the mirror at the session's seq, then compare checksums (when someone else
+  // converge: the replica at the session's seq, then compare checksums (when someone else
   // sculpts meanwhile the seq moves on: ask again)
   v1::SessionInfo info;
-  std::uint64_t mirror_seq = 0, mirror_sum = 0;
+  std::uint64_t replica_seq = 0, replica_sum = 0;
   bool compared = false;
   for (int attempt = 0; attempt < 5 && !compared; ++attempt) {
     const auto r = c.get_session(id, g.timeout);
     if (!r.ok()) return report_status(g, "GetSession " + id, r.status, c.channel().get());
     info = r.value;
     conn->wait_seq(info.seq(), g.timeout);
-    std::tie(mirror_seq, mirror_sum) = conn->with_mirror(
-        [](const client::Mirror& m) { return std::pair(m.seq(), m.checksum()); });
-    compared = mirror_seq == info.seq();
+    std::tie(replica_seq, replica_sum) = conn->with_replica(
+        [](const client::Replica& m) { return std::pair(m.seq(), m.checksum()); });
+    compared = replica_seq == info.seq();
   }
-  const bool match = compared && mirror_sum == info.mirror_checksum();
+  const bool match = compared && replica_sum == info.mirror_checksum();
   const double seconds = std::chrono::duration<double>(sent_done - started).count();
 
   // what went wrong, by file line
@@ -191,8 +191,9 @@ int cmd_replay(const GlobalOptions& g, Args args) {
     std::cerr << "sculpt-client: " << problems[i] << "\n";
   if (problems.size() > kShown)
     std::cerr << "sculpt-client: ... and " << problems.size() - kShown << " more\n";
-  for (const std::string& e : conn->mirror_errors())
-    std::cerr << "sculpt-client: warning: the mirror refused a message and resynced: " << e << "\n";
+  for (const std::string& e : conn->replica_errors())
+    std::cerr << "sculpt-client: warning: the replica refused a message and resynced: " << e
+              << "\n";
 
   const client::ConnectionStats s = conn->stats();
   const Latency dab_ms = summarize(conn->dab_latencies_ms());
@@ -200,6 +201,7 @@ int cmd_replay(const GlobalOptions& g, Args args) {
   conn->close(std::chrono::seconds(5));
 
   if (json) {
+    // note: "mirror_seq" and "mirror_checksum" keep the old word for the replica (readers)
     std::cout << "{\"session\":" << json_string(id) << ",\"strokes\":" << json_string(*strokes_path)
               << ",\"events\":" << file.events.size() << ",\"sent\":" << s.events_sent
               << ",\"acked\":" << acked << ",\"refused\":" << refused << ",\"lost\":" << lost
@@ -214,9 +216,9 @@ int cmd_replay(const GlobalOptions& g, Args args) {
               << ",\"resumed_with_delta\":" << s.resumed_with_delta
               << ",\"resumed_with_snapshot\":" << s.resumed_with_snapshot
               << ",\"resyncs\":" << s.resyncs << ",\"seq\":" << info.seq()
-              << ",\"mirror_seq\":" << mirror_seq << ",\"faces\":" << info.faces()
+              << ",\"mirror_seq\":" << replica_seq << ",\"faces\":" << info.faces()
               << ",\"mesh_fingerprint\":\"" << hex64(info.mesh_fingerprint())
-              << "\",\"mirror_checksum\":\"" << hex64(mirror_sum) << "\",\"server_checksum\":\""
+              << "\",\"mirror_checksum\":\"" << hex64(replica_sum) << "\",\"server_checksum\":\""
               << hex64(info.mirror_checksum()) << "\",\"match\":" << (match ? "true" : "false")
               << "}\n";
   } else {
@@ -239,15 +241,15 @@ int cmd_replay(const GlobalOptions& g, Args args) {
               << s.resyncs << " resyncs\n"
               << "session   seq " << info.seq() << ", " << info.faces() << " faces, fingerprint "
               << hex64(info.mesh_fingerprint()) << "\n"
-              << "checksum  mirror " << hex64(mirror_sum) << " at seq " << mirror_seq
+              << "checksum  replica " << hex64(replica_sum) << " at seq " << replica_seq
               << ", server " << hex64(info.mirror_checksum()) << " at seq " << info.seq() << ": "
               << (match ? "match" : compared ? "MISMATCH" : "NOT COMPARED") << "\n";
   }
   if (!compared)
-    std::cerr << "sculpt-client: the mirror did not reach the session's seq " << info.seq()
-              << " (it is at " << mirror_seq << ")\n";
+    std::cerr << "sculpt-client: the replica did not reach the session's seq " << info.seq()
+              << " (it is at " << replica_seq << ")\n";
   else if (!match)
-    std::cerr << "sculpt-client: checksum mismatch: the mirror has " << hex64(mirror_sum)
+    std::cerr << "sculpt-client: checksum mismatch: the replica has " << hex64(replica_sum)
               << ", the server " << hex64(info.mirror_checksum()) << " at seq " << info.seq() << "\n";
   if (!all_answered)
     std::cerr << "sculpt-client: not every event was answered within the timeout\n";

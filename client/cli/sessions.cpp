@@ -29,7 +29,7 @@ constexpr const char* kListUsage =
 constexpr const char* kInfoUsage =
     "usage: sculpt-client [--server HOST:PORT] info ID [--json]\n"
     "The session's name, creation time, seq, faces, participants, mesh fingerprint (as\n"
-    "`sculpt-server replay` prints it) and mirror checksum, one `key value` per line.\n"
+    "`sculpt-server replay` prints it) and replica checksum, one `key value` per line.\n"
     "  --json  the SessionInfo in the proto3 JSON mapping\n";
 constexpr const char* kExportUsage =
     "usage: sculpt-client [--server HOST:PORT] export ID --format ply|obj|draco --out FILE\n"

@@ -22,7 +22,7 @@ constexpr const char* kWatchUsage =
     "Follows session ID as a viewer and prints one line per second on stdout:\n"
     "  t=SECONDS seq=SEQ deltas=N chunks=N bytes=N faces=N\n"
     "(deltas, chunks updated and bytes received in that second; seq and faces of the\n"
-    "mirror). Stops after N seconds, or on Ctrl+C. Reconnects after a dropped stream.\n";
+    "replica). Stops after N seconds, or on Ctrl+C. Reconnects after a dropped stream.\n";
 
 std::atomic<bool> g_stop{false};
 

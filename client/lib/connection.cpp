@@ -161,7 +161,7 @@ std::shared_ptr<Connection::Stream> Connection::attach(std::uint64_t resume_afte
       std::lock_guard<std::mutex> lock(mutex_);
       if (!handle_locked(*r, *s)) {
         *status = grpc::Status(grpc::StatusCode::ABORTED,
-                               "the mirror refused the first message: " + mirror_errors_.back());
+                               "the replica refused the first message: " + replica_errors_.back());
         return nullptr;
       }
     } else if (s->base().ended() && s->base().queued() == 0) {
@@ -180,22 +180,22 @@ std::shared_ptr<Connection::Stream> Connection::attach(std::uint64_t resume_afte
 bool Connection::verify_resume(Stream& s, milliseconds timeout, grpc::Status* status) {
   const auto info = s.client.get_session(options_.session_id, std::min(timeout, milliseconds(5000)));
   std::lock_guard<std::mutex> lock(mutex_);
-  if (!info.ok() || info.value.seq() != mirror_.seq()) {
+  if (!info.ok() || info.value.seq() != replica_.seq()) {
     ++stats_.resumes_unverified;  // note: someone sculpted meanwhile; the next delta may tell
     return true;
   }
-  const std::uint64_t mine = mirror_.checksum();
+  const std::uint64_t mine = replica_.checksum();
   if (mine == info.value.mirror_checksum()) {
     ++stats_.resumes_verified;
     return true;
   }
-  mirror_errors_.push_back("resume from seq " + std::to_string(s.resume_after_seq) +
-                           " answered by a Delta to seq " + std::to_string(mirror_.seq()) +
-                           " left the mirror at checksum " + hex(mine) + ", the session has " +
+  replica_errors_.push_back("resume from seq " + std::to_string(s.resume_after_seq) +
+                           " answered by a Delta to seq " + std::to_string(replica_.seq()) +
+                           " left the replica at checksum " + hex(mine) + ", the session has " +
                            hex(info.value.mirror_checksum()) + "; resyncing with a snapshot");
   ++stats_.resume_mismatches;
   need_resync_ = true;
-  *status = grpc::Status(grpc::StatusCode::ABORTED, mirror_errors_.back());
+  *status = grpc::Status(grpc::StatusCode::ABORTED, replica_errors_.back());
   return false;
 }
 
@@ -207,7 +207,7 @@ void Connection::run() {
   }
   const ReconnectPolicy& policy = options_.reconnect;
   for (;;) {
-    // pump the live stream until it ends, the mirror refuses a message, or close()
+    // pump the live stream until it ends, the replica refuses a message, or close()
     bool resync = false;
     for (;;) {
       bool closing = false, drop = false;
@@ -258,7 +258,7 @@ void Connection::run() {
 
     // the stream is over (or must be replaced)
     const grpc::Status st =
-        resync ? grpc::Status(grpc::StatusCode::ABORTED, "mirror refused a message; resyncing")
+        resync ? grpc::Status(grpc::StatusCode::ABORTED, "replica refused a message; resyncing")
                : s->base().status().value_or(
                      grpc::Status(grpc::StatusCode::UNKNOWN, "stream ended without a status"));
     {
@@ -309,7 +309,7 @@ void Connection::run() {
       std::uint64_t resume = 0;
       {
         std::lock_guard<std::mutex> lock(mutex_);
-        resume = need_resync_ || !mirror_.has_snapshot() ? 0 : mirror_.seq();
+        resume = need_resync_ || !replica_.has_snapshot() ? 0 : replica_.seq();
         ++stats_.reconnect_attempts;
       }
       const milliseconds timeout =
@@ -364,11 +364,11 @@ bool Connection::handle_locked(const Received& r, Stream& s) {
     case v1::ServerMessage::kSnapshot:
     case v1::ServerMessage::kDelta: {
       std::string error;
-      if (!mirror_.apply(m, &error)) {
-        mirror_errors_.push_back(std::string(m.has_snapshot() ? "snapshot" : "delta") + " seq " +
+      if (!replica_.apply(m, &error)) {
+        replica_errors_.push_back(std::string(m.has_snapshot() ? "snapshot" : "delta") + " seq " +
                                  std::to_string(m.has_snapshot() ? m.snapshot().seq()
                                                                  : m.delta().seq()) +
-                                 " (mirror seq " + std::to_string(mirror_.seq()) + "): " + error);
+                                 " (replica seq " + std::to_string(replica_.seq()) + "): " + error);
         ++stats_.resyncs;
         need_resync_ = true;
         ok = false;
@@ -401,9 +401,9 @@ bool Connection::handle_locked(const Received& r, Stream& s) {
           }
         }
       }
-      stats_.seq = mirror_.seq();
-      stats_.faces = mirror_.face_count();
-      stats_.chunks = mirror_.chunk_count();
+      stats_.seq = replica_.seq();
+      stats_.faces = replica_.face_count();
+      stats_.chunks = replica_.chunk_count();
       break;
     }
     case v1::ServerMessage::kAck: {
@@ -560,7 +560,8 @@ bool Connection::wait_all_dabs_seen(milliseconds timeout) const {
 
 bool Connection::wait_seq(std::uint64_t seq, milliseconds timeout) const {
   std::unique_lock<std::mutex> lock(mutex_);
-  return cv_.wait_for(lock, timeout, [&] { return mirror_.has_snapshot() && mirror_.seq() >= seq; });
+  return cv_.wait_for(lock, timeout,
+                      [&] { return replica_.has_snapshot() && replica_.seq() >= seq; });
 }
 
 bool Connection::wait_until(const std::function<bool(const ConnectionStats&)>& done,
@@ -569,9 +570,9 @@ bool Connection::wait_until(const std::function<bool(const ConnectionStats&)>& d
   return cv_.wait_for(lock, timeout, [&] { return done(stats_); });
 }
 
-Mirror Connection::mirror_copy() const {
+Replica Connection::replica_copy() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return mirror_;
+  return replica_;
 }
 
 ConnectionState Connection::state() const {
@@ -632,9 +633,9 @@ std::vector<double> Connection::ack_latencies_ms() const {
   return out;
 }
 
-std::vector<std::string> Connection::mirror_errors() const {
+std::vector<std::string> Connection::replica_errors() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return mirror_errors_;
+  return replica_errors_;
 }
 
 bool Connection::simulate_drop() {

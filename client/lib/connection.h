@@ -1,9 +1,9 @@
 #pragma once
 // A live connection to one session: a Join (participant) or Watch (viewer) stream whose
-// every Snapshot and Delta is applied to a Mirror on the connection's own thread, the
+// every Snapshot and Delta is applied to a Replica on the connection's own thread, the
 // answers (Ack / EventError) to the caller's events recorded by client_seq with their
 // receive times, the latency of each own dab (send -> the Delta naming it in `dabs`), and
-// reconnection with backoff after a dropped stream, resuming from the mirror's seq.
+// reconnection with backoff after a dropped stream, resuming from the replica's seq.
 //
 //   ConnectionOptions o;
 //   o.target = "127.0.0.1:50051";
@@ -15,14 +15,14 @@
 //   for (...) c->send(make_dab(p, n));                          // client_seq assigned here
 //   c->send(make_end());
 //   c->wait_all_answered(std::chrono::seconds(10));
-//   std::uint64_t sum = c->with_mirror([](const Mirror& m) { return m.checksum(); });
+//   std::uint64_t sum = c->with_replica([](const Replica& m) { return m.checksum(); });
 //   c->close();
 //
 // Reconnection. When the stream ends with UNAVAILABLE, CANCELLED, UNKNOWN, INTERNAL or
 // ABORTED (a network drop, a server killed or restarted, "server shutting down") and the
 // connection was not closed, the thread reconnects on a fresh channel with exponential
 // backoff, bounded by ReconnectPolicy (attempts and total time), sending
-// Hello.resume_after_seq (WatchRequest.resume_after_seq) = mirror.seq(). The server answers
+// Hello.resume_after_seq (WatchRequest.resume_after_seq) = replica.seq(). The server answers
 // with a Delta of what changed since (counted in ConnectionStats::resumed_with_delta) or a
 // Snapshot (resumed_with_snapshot). Any other end (NOT_FOUND, INVALID_ARGUMENT, OK after
 // close(), exhausted reconnect bounds) is final: state() becomes kFailed or kClosed and
@@ -32,24 +32,24 @@
 // the connection is not live it refuses the event at once (SendResult::status UNAVAILABLE,
 // nothing sent, no client_seq used). An event sent on a stream that then dropped before its
 // answer came is recorded as EventOutcome::kLost: the server may or may not have applied it
-// (if it did, and it was persisted, the mirror shows it after the resume). A stroke open at
+// (if it did, and it was persisted, the replica shows it after the resume). A stroke open at
 // the drop is ended by the server when the stream goes away, so after a reconnect the caller
 // must begin a new one: until it sends a StrokeBegin, send() refuses a Dab or StrokeEnd
 // locally with FAILED_PRECONDITION ("stroke interrupted by a reconnect").
 //
-// A mirror that refuses a message (a Delta that does not fit it) is never left diverged:
-// the connection records the refusal (mirror_errors(), ConnectionStats::resyncs) and
+// A replica that refuses a message (a Delta that does not fit it) is never left diverged:
+// the connection records the refusal (replica_errors(), ConnectionStats::resyncs) and
 // rejoins without a resume point, i.e. with a full snapshot.
 //
 // Verified resumes (ConnectionOptions::verify_resume, on by default). A resume Delta carries
 // no checksum, so after one the connection asks GetSession and, when the session is still
-// at the mirror's seq, compares checksums; a mismatch is recorded (mirror_errors(),
+// at the replica's seq, compares checksums; a mismatch is recorded (replica_errors(),
 // ConnectionStats::resume_mismatches) and answered by a rejoin with a full snapshot before
 // the connection counts as live again. This guards against a server that answers a resume
-// with a Delta its mirror cannot follow (seen: the seq of a restart, docs/client.md).
+// with a Delta its replica cannot follow (seen: the seq of a restart, docs/client.md).
 //
 // Threads: every public method may be called from any thread; each takes one internal lock
-// briefly (with_mirror() holds it while its function runs: keep that short). Every wait is
+// briefly (with_replica() holds it while its function runs: keep that short). Every wait is
 // bounded by its timeout. The destructor closes the connection (bounded).
 
 #include <chrono>
@@ -67,7 +67,7 @@
 
 #include <grpcpp/grpcpp.h>
 
-#include "lib/mirror.h"
+#include "lib/replica.h"
 #include "lib/session_client.h"
 #include "sculpt/v1/sculpt.pb.h"
 
@@ -105,7 +105,7 @@ struct ConnectionOptions {
   // A first open that fails is not retried (open() returns its status).
   std::chrono::milliseconds open_timeout{10000};
   ReconnectPolicy reconnect;
-  // After a resume answered by a Delta, check the mirror against GetSession (see above).
+  // After a resume answered by a Delta, check the replica against GetSession (see above).
   bool verify_resume = true;
   // Overall deadline of each stream; zero = none. Tests set one as a backstop.
   std::chrono::milliseconds stream_deadline{0};
@@ -159,13 +159,13 @@ struct ConnectionStats {
   std::uint64_t reconnect_attempts = 0;
   std::uint64_t resumed_with_delta = 0;     // rejoins (with resume_after_seq > 0) answered
   std::uint64_t resumed_with_snapshot = 0;  // ... by a Delta / by a Snapshot
-  std::uint64_t resyncs = 0;            // mirror refusals that forced a full snapshot
+  std::uint64_t resyncs = 0;            // replica refusals that forced a full snapshot
   std::uint64_t resumes_verified = 0;   // resume Deltas whose result matched GetSession
   std::uint64_t resumes_unverified = 0;  // ... that could not be checked (the seq moved on)
-  std::uint64_t resume_mismatches = 0;  // ... that left the mirror different: resynced
-  std::uint64_t seq = 0;                // mirror seq
-  std::size_t faces = 0;                // mirror faces
-  std::size_t chunks = 0;               // mirror chunks
+  std::uint64_t resume_mismatches = 0;  // ... that left the replica different: resynced
+  std::uint64_t seq = 0;                // replica seq
+  std::size_t faces = 0;                // replica faces
+  std::size_t chunks = 0;               // replica chunks
 };
 
 class Connection {
@@ -196,19 +196,19 @@ class Connection {
   bool wait_all_answered(std::chrono::milliseconds timeout) const;
   // Every sent dab named by a Delta (or refused / lost).
   bool wait_all_dabs_seen(std::chrono::milliseconds timeout) const;
-  // The mirror at seq >= `seq`.
+  // The replica at seq >= `seq`.
   bool wait_seq(std::uint64_t seq, std::chrono::milliseconds timeout) const;
   // Waits until `done(stats())` is true (re-checked after every applied message).
   bool wait_until(const std::function<bool(const ConnectionStats&)>& done,
                   std::chrono::milliseconds timeout) const;
 
-  // Runs `f(const Mirror&)` under the lock and returns its result.
+  // Runs `f(const Replica&)` under the lock and returns its result.
   template <class F>
-  auto with_mirror(F&& f) const {
+  auto with_replica(F&& f) const {
     std::lock_guard<std::mutex> lock(mutex_);
-    return f(mirror_);
+    return f(replica_);
   }
-  Mirror mirror_copy() const;
+  Replica replica_copy() const;
 
   ConnectionState state() const;
   // Why the connection is closed or failed (OK before that, and after close()).
@@ -228,11 +228,11 @@ class Connection {
   std::vector<double> dab_latencies_ms() const;
   // Send -> Ack latency of every acked event, ms, in client_seq order.
   std::vector<double> ack_latencies_ms() const;
-  // Every mirror refusal, oldest first (each forced a resync).
-  std::vector<std::string> mirror_errors() const;
+  // Every replica refusal, oldest first (each forced a resync).
+  std::vector<std::string> replica_errors() const;
 
   // Simulates a network drop: cancels the current stream from the client side; the
-  // connection then reconnects as after any drop (resume_after_seq = mirror seq). False
+  // connection then reconnects as after any drop (resume_after_seq = replica seq). False
   // when not live.
   bool simulate_drop();
 
@@ -250,10 +250,10 @@ class Connection {
   // Snapshot/Delta (applying what comes). Returns the stream, or null with *status.
   std::shared_ptr<Stream> attach(std::uint64_t resume_after_seq,
                                  std::chrono::milliseconds timeout, grpc::Status* status);
-  // After a resume Delta: the mirror against GetSession (verify_resume). False with *status
+  // After a resume Delta: the replica against GetSession (verify_resume). False with *status
   // (and need_resync_ set) on a mismatch.
   bool verify_resume(Stream& stream, std::chrono::milliseconds timeout, grpc::Status* status);
-  // Applies one message under the lock; false when the mirror refused it.
+  // Applies one message under the lock; false when the replica refused it.
   bool handle_locked(const Received& r, Stream& stream);
   void mark_unanswered_lost_locked(const std::string& why);
 
@@ -261,7 +261,7 @@ class Connection {
 
   mutable std::mutex mutex_;
   mutable std::condition_variable cv_;
-  Mirror mirror_;
+  Replica replica_;
   ConnectionState state_ = ConnectionState::kReconnecting;
   grpc::Status final_status_;
   grpc::Status last_drop_status_;
@@ -274,12 +274,12 @@ class Connection {
   std::uint64_t dabs_unseen_ = 0;
   bool stroke_open_ = false;         // the caller's stroke, as sent on the current stream
   bool stroke_interrupted_ = false;  // a drop ended it; a Begin clears this
-  std::vector<std::string> mirror_errors_;
+  std::vector<std::string> replica_errors_;
   std::shared_ptr<Stream> stream_;   // the current stream (null while reconnecting)
   bool closing_ = false;
   std::chrono::milliseconds close_timeout_{5000};
   bool drop_requested_ = false;
-  bool need_resync_ = false;  // the mirror refused a message: the next join asks for a snapshot
+  bool need_resync_ = false;  // the replica refused a message: the next join asks for a snapshot
 
   std::mutex close_mutex_;  // serializes close() (it joins the thread)
   std::thread thread_;

@@ -10,7 +10,7 @@
 //   hello.set_display_name("ada");
 //   auto join = client.join(hello);
 //   join->send_event(make_begin(brush), 1);
-//   while (auto m = join->next(std::chrono::milliseconds(100))) mirror.apply(*m, &error);
+//   while (auto m = join->next(std::chrono::milliseconds(100))) replica.apply(*m, &error);
 //   grpc::Status status = join->finish();
 //
 // Threads: a stream's send_*() may be called from any thread (writes are serialized); next()

@@ -119,9 +119,9 @@ JoinOutcome LoadClient::join(milliseconds connect_timeout, milliseconds ready_ti
   hello.set_session_id(setup_.session_id);
   hello.set_display_name("load-" + std::to_string(setup_.index));
   client::StreamOptions stream_options;
-  // note: without a mirror there is nothing slow to do per message, so the stream's reader
+  // note: without a replica there is nothing slow to do per message, so the stream's reader
   // thread handles each one itself: one thread wake per message instead of two
-  if (!setup_.keep_mirror)
+  if (!setup_.keep_replica)
     stream_options.on_message = [this](client::Received&& r) { handle(r); };
   stream_ = client_->join(hello, stream_options);
   consumer_ = std::thread([this] { consume(); });
@@ -152,7 +152,7 @@ JoinOutcome LoadClient::join(milliseconds connect_timeout, milliseconds ready_ti
 
 void LoadClient::consume() {
   for (;;) {
-    // note: with a mirror-less client's handler, next_timed() only waits for the end
+    // note: with a replica-less client's handler, next_timed() only waits for the end
     std::optional<client::Received> r = stream_->next_timed(milliseconds(100));
     if (!r) {
       if (stream_->ended()) break;
@@ -231,12 +231,12 @@ void LoadClient::handle(const client::Received& r) {
                   " dab numbers this client did not send (or named twice)",
               unknown);
       }
-      apply_to_mirror(m, m.delta().seq(), false);
+      apply_to_replica(m, m.delta().seq(), false);
       break;
     }
     case v1::ServerMessage::kSnapshot:
       snapshots_.fetch_add(1, std::memory_order_relaxed);
-      apply_to_mirror(m, m.snapshot().seq(), true);
+      apply_to_replica(m, m.snapshot().seq(), true);
       break;
     default:
       return;  // presence: nothing to count
@@ -244,18 +244,18 @@ void LoadClient::handle(const client::Received& r) {
   cv_.notify_all();
 }
 
-void LoadClient::apply_to_mirror(const v1::ServerMessage& m, std::uint64_t seq, bool snapshot) {
-  if (setup_.keep_mirror) {
+void LoadClient::apply_to_replica(const v1::ServerMessage& m, std::uint64_t seq, bool snapshot) {
+  if (setup_.keep_replica) {
     std::string why;
     bool ok = false;
     {
-      std::lock_guard<std::mutex> lock(mirror_mutex_);
-      ok = mirror_.apply(m, &why);
+      std::lock_guard<std::mutex> lock(replica_mutex_);
+      ok = replica_.apply(m, &why);
     }
     if (!ok) error("mirror_apply", "seq " + std::to_string(seq) + ": " + why);
   }
   std::lock_guard<std::mutex> lock(mutex_);
-  // note: a snapshot may be older than what was seen (it replaces the mirror)
+  // note: a snapshot may be older than what was seen (it replaces the replica)
   seen_seq_ = snapshot ? seq : std::max(seen_seq_, seq);
   has_seq_ = true;
 }
@@ -390,15 +390,15 @@ std::uint64_t LoadClient::seen_seq() const {
   return seen_seq_;
 }
 
-std::optional<std::uint64_t> LoadClient::mirror_checksum() const {
-  if (!setup_.keep_mirror) return std::nullopt;
-  std::lock_guard<std::mutex> lock(mirror_mutex_);
-  return mirror_.checksum();
+std::optional<std::uint64_t> LoadClient::replica_checksum() const {
+  if (!setup_.keep_replica) return std::nullopt;
+  std::lock_guard<std::mutex> lock(replica_mutex_);
+  return replica_.checksum();
 }
 
-std::size_t LoadClient::mirror_faces() const {
-  std::lock_guard<std::mutex> lock(mirror_mutex_);
-  return mirror_.face_count();
+std::size_t LoadClient::replica_faces() const {
+  std::lock_guard<std::mutex> lock(replica_mutex_);
+  return replica_.face_count();
 }
 
 void LoadClient::finish(milliseconds timeout) {

@@ -2,8 +2,8 @@
 // One simulated sculptor of `sculpt-load`: its own channel (own TCP connection) and Join
 // stream, a seeded stroke generator, a sender that paces dabs on an absolute schedule, and a
 // consumer thread that takes every server message as soon as the stream's reader thread
-// has it (latency from Received::received_at), keeps the mirror and the counters. A client
-// without a mirror has nothing slow to do per message: its reader thread handles each
+// has it (latency from Received::received_at), keeps the replica and the counters. A client
+// without a replica has nothing slow to do per message: its reader thread handles each
 // message itself (StreamOptions::on_message), and the consumer thread only waits for the
 // end.
 //
@@ -24,7 +24,7 @@
 #include <unordered_map>
 #include <vector>
 
-#include "lib/mirror.h"
+#include "lib/replica.h"
 #include "lib/session_client.h"
 #include "load/options.h"
 #include "load/strokes.h"
@@ -91,7 +91,7 @@ struct ClientSetup {
   std::string session_id;
   std::uint64_t seed = 0;  // the stroke generator's (client_seed(run seed, index))
   StrokeOptions strokes;
-  bool keep_mirror = true;
+  bool keep_replica = true;
 };
 
 enum class JoinOutcome { kOk, kUnreachable, kRefused, kFailed };
@@ -128,11 +128,11 @@ class LoadClient {
   // A snapshot or delta of seq >= `seq` applied, by `deadline`.
   bool wait_seq(std::uint64_t seq, Clock::time_point deadline);
 
-  // The newest seq seen, and the mirror's checksum at it (nullopt without a mirror).
+  // The newest seq seen, and the replica's checksum at it (nullopt without a replica).
   std::uint64_t seen_seq() const;
-  std::optional<std::uint64_t> mirror_checksum() const;
-  std::size_t mirror_faces() const;
-  bool keeps_mirror() const { return setup_.keep_mirror; }
+  std::optional<std::uint64_t> replica_checksum() const;
+  std::size_t replica_faces() const;
+  bool keeps_replica() const { return setup_.keep_replica; }
 
   // Half-closes the stream, drains it (up to `timeout`) and joins the consumer; a final
   // status other than OK is an error.
@@ -155,8 +155,8 @@ class LoadClient {
 
   void consume();
   void handle(const client::Received& r);
-  // Applies a snapshot or delta to the mirror (when kept) and records its seq.
-  void apply_to_mirror(const sculpt::v1::ServerMessage& m, std::uint64_t seq, bool snapshot);
+  // Applies a snapshot or delta to the replica (when kept) and records its seq.
+  void apply_to_replica(const sculpt::v1::ServerMessage& m, std::uint64_t seq, bool snapshot);
   bool send_event(sculpt::v1::StrokeEvent event, bool is_dab, int phase);
   // Waits until `until` or stop(); false when stopped.
   bool sleep_until(Clock::time_point until);
@@ -191,8 +191,8 @@ class LoadClient {
   std::vector<float> recent_;
   std::vector<std::vector<float>> by_phase_;
 
-  mutable std::mutex mirror_mutex_;
-  client::Mirror mirror_;
+  mutable std::mutex replica_mutex_;
+  client::Replica replica_;
 
   // counters (each written by one thread)
   std::atomic<std::uint64_t> events_sent_{0}, dabs_sent_{0}, strokes_{0}, bytes_out_{0};

@@ -5,7 +5,7 @@
 //
 // N clients over M sessions stream seeded, plausible strokes at R dabs per second each; the
 // latency of every dab (sent -> the Delta that names it) goes into the report, every
-// client's mirror is checked against the session's checksum at the end. Progress on
+// client's replica is checked against the session's checksum at the end. Progress on
 // stderr, the table on stdout, the JSON report in --json FILE.
 
 #include <signal.h>

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <functional>
+#include <iostream>
 #include <map>
 #include <sstream>
 
@@ -106,13 +107,13 @@ const char* tool_name(v1::BrushTool tool) {
 
 const char* dab_kind_name(DabKind kind) { return kind == DabKind::kRay ? "ray" : "point"; }
 
-const char* mirror_mode_name(MirrorMode mode) {
+const char* replica_mode_name(ReplicaMode mode) {
   switch (mode) {
-    case MirrorMode::kAll:
+    case ReplicaMode::kAll:
       return "all";
-    case MirrorMode::kFirst:
+    case ReplicaMode::kFirst:
       return "first";
-    case MirrorMode::kNone:
+    case ReplicaMode::kNone:
       return "none";
   }
   return "all";
@@ -122,7 +123,7 @@ std::string usage() {
   return R"(usage: sculpt-load [flags]
 
 Streams plausible brush strokes from N clients over M sessions of a running sculpt-server,
-measures each dab's latency (sent -> the Delta that names it), checks every client's mirror
+measures each dab's latency (sent -> the Delta that names it), checks every client's replica
 against the session's checksum at the end, and reports (docs/load.md).
 
 connection and sessions
@@ -148,7 +149,8 @@ load
                            larger is coarser: fewer new faces per dab)
   --dab-kind ray|point     ray: picks from radius 3 toward the centre, hitting the
                            sculpted surface (default); point: unit-sphere points
-  --mirror all|first|none  clients that keep and check a mirror (default all)
+  --replica all|first|none clients that keep and check a replica (default all;
+                           --mirror is its deprecated old name)
 
 ramp
   --ramp                   raise the rate step by step while p99 holds; report the highest
@@ -163,11 +165,11 @@ report
   --json FILE              write the machine-readable report to FILE
   --max-p99-ms X           fail (exit 1) when p99 latency exceeds X ms
   --server-pid PID         report the server's CPU use (/proc/PID/stat; same machine)
-  --drain-timeout S        seconds to wait at the end for acks, deltas, mirrors (30)
+  --drain-timeout S        seconds to wait at the end for acks, deltas, replicas (30)
   --quiet                  no progress line
   --help                   this text
 
-Exit status: 0 ok; 1 a bound broken, an error or a mirror mismatch; 2 bad usage (also an
+Exit status: 0 ok; 1 a bound broken, an error or a replica mismatch; 2 bad usage (also an
 unknown --session or a refused --base); 3 server unreachable.
 )";
 }
@@ -194,6 +196,17 @@ std::optional<Options> parse_options(int argc, char** argv, bool* help, std::str
       *target = d;
       return true;
     };
+  };
+  const Setter replica_mode = [&](const std::string& v) {
+    if (v == "all")
+      o.replica = ReplicaMode::kAll;
+    else if (v == "first")
+      o.replica = ReplicaMode::kFirst;
+    else if (v == "none")
+      o.replica = ReplicaMode::kNone;
+    else
+      return false;
+    return true;
   };
   const std::map<std::string, Setter> with_value = {
       {"--server",
@@ -251,17 +264,12 @@ std::optional<Options> parse_options(int argc, char** argv, bool* help, std::str
            return false;
          return true;
        }},
+      {"--replica", replica_mode},
+      // note: --mirror is the old name, kept so existing command lines still work
       {"--mirror",
        [&](const std::string& v) {
-         if (v == "all")
-           o.mirror = MirrorMode::kAll;
-         else if (v == "first")
-           o.mirror = MirrorMode::kFirst;
-         else if (v == "none")
-           o.mirror = MirrorMode::kNone;
-         else
-           return false;
-         return true;
+         std::cerr << "sculpt-load: warning: --mirror is deprecated, use --replica\n";
+         return replica_mode(v);
        }},
       {"--ramp-p99-ms", positive_optional(&o.ramp_p99_ms)},
       {"--ramp-factor",

@@ -15,7 +15,7 @@ namespace sculpt::load {
 
 // Exit statuses (docs/load.md, "Exit status").
 inline constexpr int kExitOk = 0;
-inline constexpr int kExitFailed = 1;       // a bound broken, an error, a mirror mismatch
+inline constexpr int kExitFailed = 1;       // a bound broken, an error, a replica mismatch
 inline constexpr int kExitUsage = 2;        // bad flags, an unknown --session, a bad --base
 inline constexpr int kExitUnreachable = 3;  // the server did not answer
 
@@ -25,10 +25,10 @@ enum class DabKind {
   kPoint,  // a point on the unit sphere with its outward normal
 };
 
-// Which clients keep a mirror of their session and have its checksum compared at the end.
-enum class MirrorMode {
+// Which clients keep a replica of their session and have its checksum compared at the end.
+enum class ReplicaMode {
   kAll,    // every client (default)
-  kFirst,  // the first client of each session (the mirror's decoding costs client CPU)
+  kFirst,  // the first client of each session (the replica's decoding costs client CPU)
   kNone,   // none: latency only, mismatches are not checked
 };
 
@@ -72,7 +72,7 @@ struct Options {
   double ramp_max_rate = 5000.0;  // per client
   int ramp_max_steps = 30;
   std::optional<pid_t> server_pid;
-  MirrorMode mirror = MirrorMode::kAll;
+  ReplicaMode replica = ReplicaMode::kAll;
   double connect_timeout_s = 5.0;
   double drain_timeout_s = 30.0;
   bool progress = true;
@@ -93,6 +93,6 @@ std::optional<Options> parse_options(int argc, char** argv, bool* help, std::str
 // "draw", "clay", ... as the flags spell them.
 const char* tool_name(sculpt::v1::BrushTool tool);
 const char* dab_kind_name(DabKind kind);
-const char* mirror_mode_name(MirrorMode mode);
+const char* replica_mode_name(ReplicaMode mode);
 
 }  // namespace sculpt::load

@@ -236,8 +236,8 @@ std::string format_table(const Report& r) {
   for (const auto& [kind, n] : r.errors_by_kind)
     out << fmt("    %-34s %" PRIu64 "\n", kind.c_str(), n);
   for (const std::string& s : r.error_samples) out << "    e.g. " << s << "\n";
-  out << fmt("  mirror mismatches       %d (%d mirrors checked)\n", r.mismatches,
-             r.mirrors_checked);
+  out << fmt("  replica mismatches      %d (%d replicas checked)\n", r.mismatches,
+             r.replicas_checked);
   for (const SessionReport& s : r.sessions) {
     out << fmt("  session %-15s seq %" PRIu64 ", %" PRIu64 " faces, %d clients\n", s.id.c_str(),
                s.seq, s.faces, s.clients);
@@ -291,7 +291,7 @@ std::string format_json(const Report& r) {
       .value("pause_ms", range_text(o.strokes.pause_ms))
       .value("detail_per_radius", range_text(o.strokes.detail_per_radius))
       .value("dab_kind", dab_kind_name(o.strokes.dab_kind))
-      .value("mirror", mirror_mode_name(o.mirror))
+      .value("mirror", replica_mode_name(o.replica))  // note: the key predates "replica"
       .end_object();
   j.begin_object("machine");
   j.begin_array("loadavg_start");
@@ -324,7 +324,7 @@ std::string format_json(const Report& r) {
       .value("max_schedule_lag_ms", t.max_lag_ms)
       .value("errors", r.errors)
       .value("mismatches", r.mismatches)
-      .value("mirrors_checked", r.mirrors_checked)
+      .value("mirrors_checked", r.replicas_checked)
       .end_object();
   window_json(j, "rates", r.measured);
   latency_json(j, "latency_ms", r.latency, true);
@@ -343,7 +343,7 @@ std::string format_json(const Report& r) {
         .value("seq", s.seq)
         .value("faces", s.faces)
         .value("clients", s.clients)
-        .value("mirrors_checked", s.mirrors_checked)
+        .value("mirrors_checked", s.replicas_checked)
         .value("mismatches", s.mismatches)
         .end_object();
   }

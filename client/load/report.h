@@ -41,7 +41,7 @@ struct SessionReport {
   std::uint64_t seq = 0;
   std::uint64_t faces = 0;
   int clients = 0;
-  int mirrors_checked = 0;
+  int replicas_checked = 0;
   int mismatches = 0;
 };
 
@@ -57,7 +57,7 @@ struct Report {
   std::uint64_t errors = 0;
   std::map<std::string, std::uint64_t> errors_by_kind;
   std::vector<std::string> error_samples;
-  int mirrors_checked = 0;
+  int replicas_checked = 0;
   int mismatches = 0;
   std::vector<SessionReport> sessions;
 

@@ -202,7 +202,8 @@ int Coordinator::connect_clients() {
     setup.session_id = session_ids_[static_cast<std::size_t>(i % m)];
     setup.seed = client_seed(o_.seed, static_cast<std::uint64_t>(i));
     setup.strokes = o_.strokes;
-    setup.keep_mirror = o_.mirror == MirrorMode::kAll || (o_.mirror == MirrorMode::kFirst && i < m);
+    setup.keep_replica =
+        o_.replica == ReplicaMode::kAll || (o_.replica == ReplicaMode::kFirst && i < m);
     clients_.push_back(std::make_unique<LoadClient>(std::move(setup), context_));
   }
   // note: in parallel: each join waits for its snapshot, and a big session takes a while
@@ -370,21 +371,21 @@ void Coordinator::verify() {
                                 std::to_string(s.seq));
         continue;
       }
-      const std::optional<std::uint64_t> checksum = c->mirror_checksum();
+      const std::optional<std::uint64_t> checksum = c->replica_checksum();
       if (!checksum) continue;
-      ++s.mirrors_checked;
+      ++s.replicas_checked;
       if (*checksum != info.value.mirror_checksum()) {
         ++s.mismatches;
         char buf[200];
         std::snprintf(buf, sizeof(buf),
-                      "client %d: mirror checksum %016llx, session %s %016llx at seq %llu",
+                      "client %d: replica checksum %016llx, session %s %016llx at seq %llu",
                       c->setup().index, static_cast<unsigned long long>(*checksum), id.c_str(),
                       static_cast<unsigned long long>(info.value.mirror_checksum()),
                       static_cast<unsigned long long>(s.seq));
         err_ << "sculpt-load: mismatch: " << buf << "\n";
       }
     }
-    report_.mirrors_checked += s.mirrors_checked;
+    report_.replicas_checked += s.replicas_checked;
     report_.mismatches += s.mismatches;
     report_.sessions.push_back(s);
   }
@@ -417,7 +418,7 @@ int Coordinator::decide() {
   };
   if (g_interrupted.load()) failed("interrupted");
   if (report_.mismatches > 0)
-    failed(std::to_string(report_.mismatches) + " mirror checksum mismatches");
+    failed(std::to_string(report_.mismatches) + " replica checksum mismatches");
   if (o_.ramp) {
     // note: the step that breaks the bound ends the ramp; its errors are part of finding
     // the limit, not a failure of the run

@@ -1,6 +1,6 @@
 #pragma once
 // A whole `sculpt-load` run: sessions, clients, the sending phases (one, or the ramp's
-// steps), the drain and the mirror check at the end, the report.
+// steps), the drain and the replica check at the end, the report.
 
 #include <ostream>
 
@@ -16,7 +16,7 @@ int run_load(const Options& options, Report& report, std::ostream& progress, boo
              std::ostream& err);
 
 // Ends the sending early, as if the duration had passed (async-signal-safe: SIGINT's
-// handler calls it); the run still drains, checks the mirrors and reports, and fails with
+// handler calls it); the run still drains, checks the replicas and reports, and fails with
 // "interrupted".
 void interrupt_load();
 

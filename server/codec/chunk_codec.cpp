@@ -364,7 +364,7 @@ std::uint64_t geometry_checksum(const DecodedChunk& chunk) {
   return mix64(mix64(sum) ^ (count * kFnvPrime));
 }
 
-std::uint64_t mirror_checksum(const std::map<std::uint32_t, std::uint64_t>& checksum_by_chunk) {
+std::uint64_t replica_checksum(const std::map<std::uint32_t, std::uint64_t>& checksum_by_chunk) {
   // note: std::map iterates by increasing chunk id, so the order is fixed
   std::uint64_t h = kFnvOffset;
   for (const auto& [chunk_id, checksum] : checksum_by_chunk) {
@@ -374,11 +374,11 @@ std::uint64_t mirror_checksum(const std::map<std::uint32_t, std::uint64_t>& chec
   return mix64(h ^ (checksum_by_chunk.size() * kFnvPrime));
 }
 
-std::uint64_t mirror_checksum(const std::map<std::uint32_t, DecodedChunk>& chunks) {
+std::uint64_t replica_checksum(const std::map<std::uint32_t, DecodedChunk>& chunks) {
   std::map<std::uint32_t, std::uint64_t> checksums;
   for (const auto& [chunk_id, chunk] : chunks)
     checksums.emplace_hint(checksums.end(), chunk_id, geometry_checksum(chunk));
-  return mirror_checksum(checksums);
+  return replica_checksum(checksums);
 }
 
 }  // namespace sculpt::codec

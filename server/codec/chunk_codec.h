@@ -1,5 +1,6 @@
 #pragma once
-// Chunk codec: one dirty chunk <-> one Draco mesh (DESIGN.md, "Data flow", "Chunks").
+// Chunk codec: one dirty chunk <-> one Draco mesh (docs/server.md, "Flushes", "Chunks on one
+// grid").
 //
 // The server encodes every dirty chunk on the session's QuantizationGrid; clients (the C++
 // client library and, through draco3d, the browser) decode. This module depends on Draco
@@ -36,9 +37,10 @@
 namespace sculpt::codec {
 
 // Size limits, the same for encode and decode (so a chunk the server could encode always
-// decodes). Engine chunks split above a few thousand faces (AdaptiveMesh's max_faces, 2048),
-// so these leave 500x headroom while bounding what a hostile 30-byte header can make the
-// decoder allocate (Draco sizes its tables from the counts in the header) to tens of MB.
+// decodes). Engine chunks split once they pass 512 faces (ChunkOptions::max_faces_per_chunk,
+// engine/mesh/adaptive_mesh.h), so these leave 2000x headroom while bounding what a hostile
+// 30-byte header can make the decoder allocate (Draco sizes its tables from the counts in
+// the header) to tens of MB.
 inline constexpr std::size_t kMaxChunkPoints = std::size_t{1} << 20;
 inline constexpr std::size_t kMaxChunkFaces = std::size_t{1} << 20;
 inline constexpr std::size_t kMaxEncodedChunkBytes = std::size_t{1} << 26;  // 64 MiB
@@ -56,7 +58,7 @@ struct EncodeOptions {
   // Draco speed, 0 (smallest, slowest) to 10 (fastest). 0-9 select edgebreaker, 10 the
   // sequential coder (keeps vertex order, about 3.7x bigger). 7 is the measured default for
   // live deltas: 10-16x smaller than raw, 0.15-0.3 us per triangle to encode
-  // (notes/deps.md section 4, bench/codec_bench.cpp).
+  // (bench/codec_bench.cpp).
   int speed = 7;
 };
 
@@ -129,16 +131,16 @@ bool decode_chunk(std::string_view bytes, DecodedChunk& out, std::string* error)
 // change of a decoded bit changes its triangle's hash, so a vertex moved by more than one
 // quantization step changes the checksum (up to 2^-64 collisions; this is a consistency
 // check, not a defence against crafted collisions). The server hashes its own
-// encoded-then-decoded chunks, the client its decoded mirror: equal when the mirror holds
+// encoded-then-decoded chunks, the client its decoded replica: equal when the replica holds
 // the server's bytes. Triangles with an index out of range are skipped (decode_chunk never
 // returns one).
 std::uint64_t geometry_checksum(const DecodedChunk& chunk);
 
-// A checksum of a whole mirror from each chunk's geometry_checksum: FNV-1a over 64-bit
+// A checksum of a whole replica from each chunk's geometry_checksum: FNV-1a over 64-bit
 // words, (chunk id, checksum) per chunk in increasing chunk id order (a std::map iterates
 // in that order), then mixed with the chunk count.
-std::uint64_t mirror_checksum(const std::map<std::uint32_t, std::uint64_t>& checksum_by_chunk);
+std::uint64_t replica_checksum(const std::map<std::uint32_t, std::uint64_t>& checksum_by_chunk);
 // The same, hashing each chunk first: equal to the overload above fed geometry_checksum.
-std::uint64_t mirror_checksum(const std::map<std::uint32_t, DecodedChunk>& chunks);
+std::uint64_t replica_checksum(const std::map<std::uint32_t, DecodedChunk>& chunks);
 
 }  // namespace sculpt::codec

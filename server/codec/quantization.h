@@ -5,8 +5,9 @@
 // Why one grid: Draco quantizes POSITION to integers q = round((p - origin) * (2^bits - 1) /
 // range). When every chunk uses the same origin and range, a vertex shared by two chunks
 // maps to the same integer in both, so it decodes to the same float bits in both: no cracks
-// between chunks (measured, notes/deps.md section 3: 109/109 shared vertices
-// bit-identical; with per-chunk boxes 0/109).
+// between chunks (measured when the codec was chosen: 109/109 shared vertices
+// bit-identical; with per-chunk boxes 0/109; tests/unit/codec/chunk_codec_test.cpp,
+// SharedBoundaryVerticesDecodeBitIdentically).
 //
 // Precision: the step is range / (2^position_bits - 1) world units per axis; a decoded
 // position is within step / 2 of the input on each axis, so within sqrt(3) * step / 2 in
@@ -14,7 +15,7 @@
 // Above about 22 bits the float32 output can no longer resolve the step.
 //
 // Positions outside the cube are not rejected by Draco, only coded with more bits (3.6x the
-// size, deps.md); encode_chunk refuses them so that the caller re-grids (a new session grid
+// size, measured); encode_chunk refuses them so that the caller re-grids (a new session grid
 // means re-encoding every chunk: the grid belongs in the snapshot).
 
 #include <algorithm>

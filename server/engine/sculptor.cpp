@@ -80,9 +80,10 @@ Status Sculptor::dab(const Dab& d, DabResult* result, StrokeKey key) {
   if (it == open_.end()) return failed_precondition("dab outside a stroke");
   OpenStroke& stroke = it->second;
   if (Status s = validate(d, stroke.brush); !s) return s;
-  if (mesh_.n_live_faces() > options_.max_faces)
+  if (mesh_.n_live_faces() > options_.max_mesh_faces)
     return resource_exhausted("mesh has " + std::to_string(mesh_.n_live_faces()) +
-                              " faces, above the limit of " + std::to_string(options_.max_faces));
+                              " faces, above the limit of " +
+                              std::to_string(options_.max_mesh_faces));
   DabResult local;
   pipeline_.apply(mesh_, stroke.brush, d, stroke.state, result ? *result : local);
   return Status::ok();
@@ -106,13 +107,13 @@ Status Sculptor::end_stroke(StrokeKey key) {
 
 Status Sculptor::rebase(std::string* bytes) {
   if (in_stroke()) return failed_precondition("cannot rebase while a stroke is open");
-  std::string snapshot = encode_mesh_snapshot(mesh_.export_mesh());
+  std::string image = encode_mesh_bytes(mesh_.export_mesh());
   TriMesh rebuilt;
-  if (Status s = decode_mesh_snapshot(snapshot, rebuilt, MeshLimits{SIZE_MAX, SIZE_MAX, UINT64_MAX}); !s)
+  if (Status s = decode_mesh_bytes(image, rebuilt, MeshLimits{SIZE_MAX, SIZE_MAX, UINT64_MAX}); !s)
     return s;
   const ChunkOptions chunk_options = mesh_.chunk_options();
   *this = Sculptor(AdaptiveMesh(std::move(rebuilt), chunk_options), std::move(options_));
-  if (bytes) *bytes = std::move(snapshot);
+  if (bytes) *bytes = std::move(image);
   return Status::ok();
 }
 

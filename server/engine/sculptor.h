@@ -26,7 +26,7 @@ using StrokeKey = std::uint64_t;
 struct SculptorOptions {
   PipelineOptions pipeline;
   std::size_t history_budget_bytes = std::size_t{256} << 20;  // undo memory; oldest dropped
-  std::size_t max_faces = 20'000'000;  // a dab that would pass this is refused
+  std::size_t max_mesh_faces = 20'000'000;  // a dab on a mesh above this is refused
 };
 
 class Sculptor {
@@ -54,11 +54,11 @@ class Sculptor {
   Status undo();
   Status redo();
 
-  // Rebuilds the mesh from its exact snapshot bytes (mesh_io.h: encode_mesh_snapshot of
+  // Rebuilds the mesh from its exact mesh bytes (mesh_bytes.h: encode_mesh_bytes of
   // export_mesh()) and starts afresh from them: deleted elements gone, handles and chunks
   // renumbered, history dropped. This is the state a restart from those bytes reaches, so a
   // server that checkpoints this way and a restart from its checkpoint stay bit-identical.
-  // Fails (changing nothing) while a stroke is open. `bytes` receives the snapshot.
+  // Fails (changing nothing) while a stroke is open. `bytes` receives the mesh bytes.
   Status rebase(std::string* bytes = nullptr);
 
   bool in_stroke() const { return !open_.empty(); }

@@ -17,7 +17,7 @@ struct ReplayOptions {
                                    // whole_mesh and seconds_stats
   // --checkpoint-every N: rebase (engine::Sculptor::rebase) after the first event that leaves
   // no stroke open N or more events after the previous rebase, as `sculpt-server serve
-  // --snapshot-every N` checkpoints a session; 0: never
+  // --checkpoint-every N` checkpoints a session; 0: never
   std::uint64_t checkpoint_every = 0;
 };
 

@@ -146,7 +146,7 @@ void ChunkCache::reencode_all(engine::AdaptiveMesh& mesh, std::uint64_t seq) {
 bool ChunkCache::changes_since(std::uint64_t after_seq, std::uint64_t published_seq,
                                std::vector<EncodedChunk>* updates,
                                std::vector<std::uint32_t>* removed) const {
-  // note: strictly after the floor: a mirror at the floor's very seq may hold the chunks
+  // note: strictly after the floor: a replica at the floor's very seq may hold the chunks
   // from before the re-grid, checkpoint or restart that renumbered them
   if (after_seq <= resume_floor_ || after_seq > published_seq) return false;
   for (const auto& [id, c] : chunks_)
@@ -157,7 +157,7 @@ bool ChunkCache::changes_since(std::uint64_t after_seq, std::uint64_t published_
   return true;
 }
 
-std::uint64_t ChunkCache::mirror_checksum() {
+std::uint64_t ChunkCache::replica_checksum() {
   std::map<std::uint32_t, std::uint64_t> sums;
   for (auto& [id, c] : chunks_) {
     if (!c.checksum) {
@@ -173,7 +173,7 @@ std::uint64_t ChunkCache::mirror_checksum() {
     }
     sums[static_cast<std::uint32_t>(id)] = *c.checksum;
   }
-  return codec::mirror_checksum(sums);
+  return codec::replica_checksum(sums);
 }
 
 std::shared_ptr<const v1::Snapshot> ChunkCache::snapshot(std::uint64_t seq) {
@@ -192,7 +192,7 @@ std::shared_ptr<const v1::Snapshot> ChunkCache::snapshot(std::uint64_t seq) {
     u->set_version(c.version);
     u->set_draco(*c.draco);
   }
-  snapshot->set_mirror_checksum(mirror_checksum());
+  snapshot->set_mirror_checksum(replica_checksum());
   return snapshot;
 }
 

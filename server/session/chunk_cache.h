@@ -74,10 +74,10 @@ class ChunkCache {
   bool changes_since(std::uint64_t after_seq, std::uint64_t published_seq,
                      std::vector<EncodedChunk>* updates,
                      std::vector<std::uint32_t>* removed) const;
-  // Every chunk, the grid and the mirror checksum, as of `seq`.
+  // Every chunk, the grid and the replica checksum, as of `seq`.
   std::shared_ptr<const v1::Snapshot> snapshot(std::uint64_t seq);
-  // codec::mirror_checksum of the chunks as a recipient decodes them (cached per chunk).
-  std::uint64_t mirror_checksum();
+  // codec::replica_checksum of the chunks as a recipient decodes them (cached per chunk).
+  std::uint64_t replica_checksum();
 
  private:
   struct ChunkState {

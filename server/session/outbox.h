@@ -1,6 +1,6 @@
 #pragma once
 // Outbox: what one recipient (a participant or a viewer) has yet to be sent, coalesced
-// (DESIGN.md, "Data flow": a slow subscriber never stalls the session).
+// (docs/server.md, "Slow consumers": a slow subscriber never stalls the session).
 //
 // The session's strand pushes; the recipient's connection takes whatever is pending when
 // its previous write has finished. Pending chunk updates are keyed by chunk id and only the

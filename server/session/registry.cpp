@@ -77,9 +77,9 @@ SessionRegistry::~SessionRegistry() {
 }
 
 engine::Status SessionRegistry::build_base(const v1::BaseMesh& base, engine::TriMesh& out) const {
-  const std::size_t max_faces = options_.session.max_faces;
+  const std::size_t max_faces = options_.session.max_session_faces;
   engine::MeshLimits limits;
-  limits.max_faces = max_faces;
+  limits.max_input_faces = max_faces;
   limits.max_file_bytes = options_.max_upload_bytes;
   switch (base.source_case()) {
     case v1::BaseMesh::kPrimitive:

@@ -1,6 +1,6 @@
 #pragma once
 // SessionRegistry: every live session of the server, the store they persist to, the
-// thread pool their strands run on, and the ticker that flushes them (DESIGN.md, "Layout":
+// thread pool their strands run on, and the ticker that flushes them (docs/server.md, "Module map":
 // session/). net/ calls it; it never calls net/.
 
 #include <atomic>

@@ -59,7 +59,7 @@ void Session::describe(std::function<void(v1::SessionInfo)> done) {
     info.set_faces(static_cast<std::uint32_t>(self->sculptor_->mesh().n_live_faces()));
     info.set_participants(static_cast<std::uint32_t>(self->participants_.size()));
     info.set_mesh_fingerprint(self->sculptor_->mesh().fingerprint());
-    info.set_mirror_checksum(self->chunks_.mirror_checksum());
+    info.set_mirror_checksum(self->chunks_.replica_checksum());
     done(std::move(info));
   });
 }

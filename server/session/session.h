@@ -1,5 +1,5 @@
 #pragma once
-// Session: one live sculpting session (DESIGN.md, "Data flow"). It owns the authoritative
+// Session: one live sculpting session (docs/server.md, "A session"). It owns the authoritative
 // mesh (an engine::Sculptor), applies the events of every participant in arrival order on
 // its strand, logs each applied event durably before acknowledging it, and at each flush
 // encodes every chunk that changed (once per flush) and hands the delta to every
@@ -16,7 +16,7 @@
 // lone dab goes out at once and, under load, the events queued meanwhile share a flush),
 // or a tick period after the last one.
 //
-// Checkpoints: after the first event that leaves no stroke open at least `snapshot_every`
+// Checkpoints: after the first event that leaves no stroke open at least `checkpoint_every`
 // events after the previous checkpoint (a rule on the event sequence alone, never on tick
 // timing), the session rebases (engine::Sculptor::rebase: the mesh rebuilt from its exact
 // bytes) and stores those bytes. A restart (Session::restore) loads the newest checkpoint
@@ -59,9 +59,9 @@
 namespace sculpt::session {
 
 struct SessionOptions {
-  std::size_t max_faces = 5'000'000;        // per session; a dab beyond it is refused
+  std::size_t max_session_faces = 5'000'000;  // a base above it is refused, so is a dab beyond it
   double max_events_per_second = 1000.0;    // per participant; burst of the same size
-  std::uint64_t snapshot_every = 20'000;    // events between checkpoints
+  std::uint64_t checkpoint_every = 20'000;  // events between checkpoints
   int position_bits = 14;                   // the session grid's quantization
   int normal_bits = 10;
   int encode_speed = 7;                     // Draco speed for live deltas
@@ -81,7 +81,7 @@ struct SessionSummary {
   std::uint32_t participants = 0;
 };
 
-// The summary on the wire (GetSession adds the fingerprint and the mirror checksum).
+// The summary on the wire (GetSession adds the fingerprint and the replica checksum).
 v1::SessionInfo to_session_info(const SessionSummary& summary);
 
 class Session : public std::enable_shared_from_this<Session> {
@@ -119,7 +119,7 @@ class Session : public std::enable_shared_from_this<Session> {
   void tick();
 
   // GetSession: flushes, then reports the published state with its mesh fingerprint and
-  // mirror checksum.
+  // replica checksum.
   void describe(std::function<void(v1::SessionInfo)> done);
   // Export: flushes, then the current mesh in `format`.
   void export_mesh(v1::UploadedMesh::Format format,

@@ -23,7 +23,7 @@ constexpr const char* kBaseKind = "mesh";  // the base is stored as exact mesh b
 
 engine::SculptorOptions sculptor_options(const SessionOptions& o) {
   engine::SculptorOptions s;
-  s.max_faces = o.max_faces;
+  s.max_mesh_faces = o.max_session_faces;
   return s;
 }
 
@@ -33,8 +33,8 @@ engine::Status mesh_from_bytes(std::string_view bytes, std::size_t max_faces,
                                std::optional<engine::Sculptor>& out, const SessionOptions& o) {
   engine::TriMesh mesh;
   engine::MeshLimits limits;
-  limits.max_faces = std::max<std::size_t>(max_faces, 1);
-  if (engine::Status s = engine::decode_mesh_snapshot(bytes, mesh, limits); !s) return s;
+  limits.max_input_faces = std::max<std::size_t>(max_faces, 1);
+  if (engine::Status s = engine::decode_mesh_bytes(bytes, mesh, limits); !s) return s;
   out.emplace(engine::AdaptiveMesh(std::move(mesh)), sculptor_options(o));
   return engine::Status::ok();
 }
@@ -63,7 +63,7 @@ engine::Status Session::create(const std::string& id, const std::string& name,
                                engine::TriMesh base, store::SessionStore& store, ThreadPool& pool,
                                const SessionOptions& options, SessionMetrics* metrics,
                                std::shared_ptr<Session>* out) {
-  const std::string bytes = engine::encode_mesh_snapshot(base);
+  const std::string bytes = engine::encode_mesh_bytes(base);
   if (store::Status s = store.create_session(id, name, kBaseKind, bytes); !s) return from_store(s);
   std::shared_ptr<Session> session(
       new Session(id, name, now_ms(), store, pool, options, metrics));
@@ -180,7 +180,7 @@ engine::Status Session::load_from_store() {
 }
 
 bool Session::checkpoint_due() const {
-  return !sculptor_->in_stroke() && seq_ - checkpoint_seq_ >= options_.snapshot_every;
+  return !sculptor_->in_stroke() && seq_ - checkpoint_seq_ >= options_.checkpoint_every;
 }
 
 void Session::rebase() {

@@ -166,7 +166,7 @@ void Session::prepare_changes(Publication& pub) {
       pub.removed.clear();
       return;
     }
-    // an alive chunk without faces is not a mesh: for a mirror it is gone
+    // an alive chunk without faces is not a mesh: for a replica it is gone
     pub.removed.push_back(id);
   }
   pub.removed.insert(pub.removed.end(), changes.removed.begin(), changes.removed.end());

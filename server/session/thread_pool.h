@@ -1,5 +1,5 @@
 #pragma once
-// A fixed pool of worker threads and strands on it (DESIGN.md, "Data flow": one strand per
+// A fixed pool of worker threads and strands on it (docs/server.md, "A session": one strand per
 // session). A strand runs its tasks one at a time, in the order they were posted (urgent
 // ones ahead of the queued ones), on whichever pool thread is free: the events of one
 // session are applied in arrival order while many sessions run in parallel.

@@ -1,5 +1,5 @@
-// Bad input gets a clear status and changes nothing (DESIGN.md, "Properties the tests must
-// guard"): table-driven over stroke events, streams and requests.
+// Bad input gets a clear status and changes nothing (docs/server.md, "Errors"): table-driven
+// over stroke events, streams and requests.
 
 #include <unistd.h>
 

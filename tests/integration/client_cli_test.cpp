@@ -1,5 +1,5 @@
 // The client library's Connection (client/lib/connection.h) and the sculpt-client CLI
-// (client/cli/) against the real server: mirrors that converge to GetSession's checksum,
+// (client/cli/) against the real server: replicas that converge to GetSession's checksum,
 // reconnection after a client-side drop (resumed with a Delta), after SIGKILL + restart and
 // after a graceful restart (resumed, converged), and every CLI command with its exit codes.
 
@@ -156,26 +156,26 @@ bool send_events(client::Connection& c, const std::vector<v1::StrokeEvent>& even
 
 class Connection : public ServerTest {
  protected:
-  // The mirror at the session's seq with the session's checksum.
+  // The replica at the session's seq with the session's checksum.
   void expect_converged(client::Connection& c, const std::string& id) {
     const v1::SessionInfo info = get_session(id);
     ASSERT_TRUE(c.wait_seq(info.seq(), kWait))
-        << "mirror at seq " << c.stats().seq << ", session at " << info.seq();
+        << "replica at seq " << c.stats().seq << ", session at " << info.seq();
     const auto [seq, sum] =
-        c.with_mirror([](const client::Mirror& m) { return std::pair(m.seq(), m.checksum()); });
+        c.with_replica([](const client::Replica& m) { return std::pair(m.seq(), m.checksum()); });
     EXPECT_EQ(seq, info.seq());
     const client::ConnectionStats s = c.stats();
     std::string refusals;
-    for (const std::string& e : c.mirror_errors()) refusals += "\n  mirror refused: " + e;
+    for (const std::string& e : c.replica_errors()) refusals += "\n  replica refused: " + e;
     EXPECT_EQ(hex64(sum), hex64(info.mirror_checksum()))
-        << "the connection's mirror differs from the session at seq " << info.seq() << " ("
+        << "the connection's replica differs from the session at seq " << info.seq() << " ("
         << s.snapshots << " snapshots, " << s.deltas << " deltas, " << s.reconnects
         << " reconnects: " << s.resumed_with_delta << " resumed with a delta, "
         << s.resumed_with_snapshot << " with a snapshot, " << s.resyncs << " resyncs)" << refusals;
   }
 };
 
-TEST_F(Connection, SculptsAndItsMirrorMatchesTheServer) {
+TEST_F(Connection, SculptsAndItsReplicaMatchesTheServer) {
   ASSERT_NO_FATAL_FAILURE(start_server());
   const std::string id = create_session().session_id();
   grpc::Status st;
@@ -202,7 +202,7 @@ TEST_F(Connection, SculptsAndItsMirrorMatchesTheServer) {
   ASSERT_TRUE(o.has_value());
   EXPECT_EQ(o->kind, client::EventOutcome::kRefused);
   EXPECT_EQ(o->error.code(), static_cast<int>(grpc::StatusCode::FAILED_PRECONDITION));
-  EXPECT_TRUE(c->mirror_errors().empty());
+  EXPECT_TRUE(c->replica_errors().empty());
   EXPECT_TRUE(c->close().ok()) << describe(c->final_status());
   EXPECT_EQ(c->state(), client::ConnectionState::kClosed);
   EXPECT_FALSE(c->send(client::make_undo()).ok()) << "a closed connection refuses events";
@@ -225,10 +225,10 @@ TEST_F(Connection, OpenReportsAnUnknownSessionAndAServerThatIsDown) {
 }
 
 // The server stays up; the client cancels its own stream (as a network drop would end it).
-// The connection rejoins with resume_after_seq = its mirror's seq and gets a Delta.
+// The connection rejoins with resume_after_seq = its replica's seq and gets a Delta.
 TEST_F(Connection, ClientSideDropResumesWithADeltaNotASnapshot) {
   auto args = default_args();
-  args.insert(args.end(), {"--snapshot-every", "1000000"});  // no checkpoint: a delta is possible
+  args.insert(args.end(), {"--checkpoint-every", "1000000"});  // no checkpoint: a delta is possible
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   const std::string id = create_session().session_id();
   grpc::Status st;
@@ -270,12 +270,12 @@ TEST_F(Connection, ClientSideDropResumesWithADeltaNotASnapshot) {
   ASSERT_TRUE(send_events(*c, stroke(test_brush(), arc_dabs(10, -0.3, 1.0, 2.0))));
   EXPECT_TRUE(all_acked(*c));
   ASSERT_NO_FATAL_FAILURE(expect_converged(*c, id));
-  EXPECT_TRUE(c->mirror_errors().empty());
+  EXPECT_TRUE(c->replica_errors().empty());
   EXPECT_TRUE(c->close().ok());
 }
 
 // SIGKILL, then the server comes back on the same port and data directory: the connection
-// reconnects by itself and its mirror converges to the restored session.
+// reconnects by itself and its replica converges to the restored session.
 TEST_F(Connection, ServerKilledAndRestartedReconnectsAndConverges) {
   const int port = free_port();
   ASSERT_GT(port, 0);
@@ -317,21 +317,21 @@ TEST_F(Connection, ServerKilledAndRestartedReconnectsAndConverges) {
             << "): " << s.resumed_with_delta << " delta, " << s.resumed_with_snapshot
             << " snapshot, " << s.resyncs << " resyncs, " << s.resume_mismatches
             << " resume mismatches\n";
-  for (const std::string& e : c->mirror_errors()) std::cerr << "[ info ] mirror: " << e << "\n";
+  for (const std::string& e : c->replica_errors()) std::cerr << "[ info ] replica: " << e << "\n";
   EXPECT_EQ(s.reconnects, 1u);
-  EXPECT_EQ(s.resyncs, 0u) << "a later delta did not fit the mirror";
+  EXPECT_EQ(s.resyncs, 0u) << "a later delta did not fit the replica";
   // note: the server answers resume_after_seq == the restored seq with an empty Delta, but
   // the restored session re-made its grid from the current mesh and renumbered chunk
-  // versions from 1: the old mirror is not the session's mirror. The connection detects it
+  // versions from 1: the old replica is not the session's replica. The connection detects it
   // (verify_resume) and resyncs; the server should answer a Snapshot (docs/client.md).
   EXPECT_EQ(s.resume_mismatches, 0u)
-      << "SERVER: a resume at the restart seq was answered by a Delta the mirror cannot follow: "
-      << (c->mirror_errors().empty() ? "" : c->mirror_errors()[0]);
+      << "SERVER: a resume at the restart seq was answered by a Delta the replica cannot follow: "
+      << (c->replica_errors().empty() ? "" : c->replica_errors()[0]);
   c->close();
 }
 
 // SIGKILL in the middle of a stroke: the events without an answer are marked lost, every
-// acked one survives, the open stroke is interrupted, and the mirror converges.
+// acked one survives, the open stroke is interrupted, and the replica converges.
 TEST_F(Connection, KillDuringAStrokeMarksUnansweredEventsLostAndConverges) {
   const int port = free_port();
   ASSERT_GT(port, 0);
@@ -420,12 +420,12 @@ TEST_F(Connection, GracefulRestartReconnectsAndConverges) {
   std::cerr << "[ info ] resume after a graceful restart: " << s.resumed_with_delta << " delta, "
             << s.resumed_with_snapshot << " snapshot, " << s.resyncs << " resyncs, "
             << s.resume_mismatches << " resume mismatches\n";
-  for (const std::string& e : c->mirror_errors()) std::cerr << "[ info ] mirror: " << e << "\n";
+  for (const std::string& e : c->replica_errors()) std::cerr << "[ info ] replica: " << e << "\n";
   EXPECT_EQ(s.reconnects, 1u);
-  EXPECT_EQ(s.resyncs, 0u) << "a later delta did not fit the mirror";
+  EXPECT_EQ(s.resyncs, 0u) << "a later delta did not fit the replica";
   EXPECT_EQ(s.resume_mismatches, 0u)
-      << "SERVER: a resume at the restart seq was answered by a Delta the mirror cannot follow: "
-      << (c->mirror_errors().empty() ? "" : c->mirror_errors()[0]);
+      << "SERVER: a resume at the restart seq was answered by a Delta the replica cannot follow: "
+      << (c->replica_errors().empty() ? "" : c->replica_errors()[0]);
   c->close();
 }
 
@@ -564,7 +564,7 @@ TEST_F(ClientCli, ReplayWithARefusedEventExitsOneNamingTheLine) {
   const ProcessResult r = cli({"replay", id, "--strokes", path, "--rate", "0"});
   EXPECT_TRUE(exited_with(r, 1)) << show(r);
   EXPECT_NE(r.err.find(path + ":2: refused: FAILED_PRECONDITION"), std::string::npos) << show(r);
-  EXPECT_NE(r.out.find(": match"), std::string::npos) << "the mirror still matches: " << show(r);
+  EXPECT_NE(r.out.find(": match"), std::string::npos) << "the replica still matches: " << show(r);
 }
 
 TEST_F(ClientCli, ServerDownExitsThreeNamingTheAddress) {

@@ -10,19 +10,20 @@ namespace {
 
 class Collaboration : public ServerTest {};
 
-// Everything both mirrors must agree on once they reached the session's seq.
+// Everything both replicas must agree on once they reached the session's seq.
 void expect_converged(Participant& p, const std::string& session_id, client::SessionClient& client,
                       const char* who) {
   const auto info = client.get_session(session_id);
   ASSERT_TRUE(info.ok()) << describe(info.status);
-  ASSERT_TRUE(p.wait_mirror_seq(info.value.seq()))
-      << who << ": mirror stuck at seq " << p.mirror().seq() << ", session at " << info.value.seq();
-  EXPECT_EQ(p.mirror().seq(), info.value.seq()) << who;
-  EXPECT_EQ(hex64(p.mirror().checksum()), hex64(info.value.mirror_checksum()))
-      << who << ": mirror checksum differs from GetSession.mirror_checksum at seq "
+  ASSERT_TRUE(p.wait_replica_seq(info.value.seq()))
+      << who << ": replica stuck at seq " << p.replica().seq() << ", session at "
       << info.value.seq();
-  EXPECT_EQ(p.mirror().face_count(), info.value.faces())
-      << who << ": the mirror's chunks do not hold exactly the session's faces";
+  EXPECT_EQ(p.replica().seq(), info.value.seq()) << who;
+  EXPECT_EQ(hex64(p.replica().checksum()), hex64(info.value.mirror_checksum()))
+      << who << ": replica checksum differs from GetSession.mirror_checksum at seq "
+      << info.value.seq();
+  EXPECT_EQ(p.replica().face_count(), info.value.faces())
+      << who << ": the replica's chunks do not hold exactly the session's faces";
 }
 
 TEST_F(Collaboration, TwoClientsSculptOneSessionAtOnce) {
@@ -42,8 +43,8 @@ TEST_F(Collaboration, TwoClientsSculptOneSessionAtOnce) {
     ASSERT_GE(p->order.size(), 2u);
     EXPECT_EQ(p->order[0], v1::ServerMessage::kJoined);
     EXPECT_EQ(p->order[1], v1::ServerMessage::kSnapshot);
-    EXPECT_EQ(p->mirror().seq(), 0u);
-    EXPECT_EQ(hex64(p->mirror().checksum()), hex64(at0.mirror_checksum()));
+    EXPECT_EQ(p->replica().seq(), 0u);
+    EXPECT_EQ(hex64(p->replica().checksum()), hex64(at0.mirror_checksum()));
     EXPECT_EQ(p->joined->session().session_id(), created.session_id());
   }
   EXPECT_NE(a.joined->participant_id(), 0u);
@@ -174,7 +175,7 @@ TEST_F(Collaboration, UndoIsSessionWideAndOverlappingStrokesAreOneStep) {
   EXPECT_TRUE(b.errors.empty());
   EXPECT_EQ(hex64(get_session(id).mesh_fingerprint()), hex64(fp_ab))
       << "one undo must take back both overlapping strokes";
-  // the mirrors follow the undo too
+  // the replicas follow the undo too
   ASSERT_NO_FATAL_FAILURE(expect_converged(a, id, *client_, "ada"));
   ASSERT_NO_FATAL_FAILURE(expect_converged(b, id, *client_, "bob"));
 }
@@ -198,18 +199,18 @@ TEST_F(Collaboration, LateJoinerAndViewerGetASnapshotThenFollowLiveDeltas) {
   EXPECT_EQ(late.order[1], v1::ServerMessage::kSnapshot)
       << "a joiner without resume gets a snapshot";
   EXPECT_EQ(late.joined->session().seq(), mid.seq());
-  EXPECT_EQ(late.mirror().seq(), mid.seq());
-  EXPECT_EQ(hex64(late.mirror().checksum()), hex64(mid.mirror_checksum()))
+  EXPECT_EQ(late.replica().seq(), mid.seq());
+  EXPECT_EQ(hex64(late.replica().checksum()), hex64(mid.mirror_checksum()))
       << "snapshot checksum differs from GetSession.mirror_checksum at the same seq";
-  EXPECT_EQ(late.mirror().face_count(), mid.faces());
+  EXPECT_EQ(late.replica().face_count(), mid.faces());
 
   // the viewer: Joined (participant 0), Snapshot, Presence
-  client::Mirror view_mirror;
+  client::Replica view_replica;
   std::vector<v1::ServerMessage::MessageCase> view_order;
   const auto pump_viewer = [&](std::uint64_t until_seq) {
     const auto deadline = Clock::now() + kWait;
     while (Clock::now() < deadline &&
-           !(view_mirror.has_snapshot() && view_mirror.seq() >= until_seq)) {
+           !(view_replica.has_snapshot() && view_replica.seq() >= until_seq)) {
       auto m = viewer->next(milliseconds(50));
       if (!m) {
         if (viewer->ended()) break;
@@ -220,27 +221,27 @@ TEST_F(Collaboration, LateJoinerAndViewerGetASnapshotThenFollowLiveDeltas) {
         EXPECT_EQ(m->joined().participant_id(), 0u);
       }
       std::string error;
-      EXPECT_TRUE(view_mirror.apply(*m, &error)) << "viewer: " << error;
+      EXPECT_TRUE(view_replica.apply(*m, &error)) << "viewer: " << error;
     }
   };
   pump_viewer(mid.seq());
   ASSERT_GE(view_order.size(), 2u);
   EXPECT_EQ(view_order[0], v1::ServerMessage::kJoined);
   EXPECT_EQ(view_order[1], v1::ServerMessage::kSnapshot);
-  EXPECT_EQ(hex64(view_mirror.checksum()), hex64(mid.mirror_checksum()));
+  EXPECT_EQ(hex64(view_replica.checksum()), hex64(mid.mirror_checksum()));
 
   // live: more strokes by ada; the late joiner and the viewer follow with deltas only
   ASSERT_TRUE(send_all(a, stroke(test_brush(), arc_dabs(80, -0.4, 1.0, 4.0))));
   const v1::SessionInfo end = get_session(id);
-  ASSERT_TRUE(late.wait_mirror_seq(end.seq()));
-  EXPECT_EQ(hex64(late.mirror().checksum()), hex64(end.mirror_checksum()));
+  ASSERT_TRUE(late.wait_replica_seq(end.seq()));
+  EXPECT_EQ(hex64(late.replica().checksum()), hex64(end.mirror_checksum()));
   EXPECT_EQ(late.snapshots, 1u) << "no re-grid expected: live changes come as deltas";
   EXPECT_GT(late.deltas, 0u);
   EXPECT_TRUE(late.delta_dabs.empty()) << "the late joiner sent no dabs";
   EXPECT_TRUE(late.presence.has_value());
   pump_viewer(end.seq());
-  EXPECT_EQ(view_mirror.seq(), end.seq());
-  EXPECT_EQ(hex64(view_mirror.checksum()), hex64(end.mirror_checksum()));
+  EXPECT_EQ(view_replica.seq(), end.seq());
+  EXPECT_EQ(hex64(view_replica.checksum()), hex64(end.mirror_checksum()));
   EXPECT_NE(std::find(view_order.begin(), view_order.end(), v1::ServerMessage::kPresence),
             view_order.end())
       << "the viewer got no Presence";

@@ -31,7 +31,7 @@ std::vector<v1::StrokeEvent> prefix_with_end(const std::vector<v1::StrokeEvent>&
 TEST_F(Durability, KillDuringAStrokeKeepsEveryAckedEvent) {
   // note: checkpoints every 50 events, so recovery is a checkpoint plus the log after it
   auto args = default_args();
-  args.insert(args.end(), {"--snapshot-every", "50"});
+  args.insert(args.end(), {"--checkpoint-every", "50"});
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   const std::string base = "icosphere:3";
   const std::string id = create_session(base).session_id();
@@ -97,8 +97,8 @@ TEST_F(Durability, KillDuringAStrokeKeepsEveryAckedEvent) {
   // the stroke left open was ended: a new one begins; a fresh joiner's snapshot matches
   Participant b(*client_, id, "ada-again", 100000);
   ASSERT_TRUE(b.wait_ready());
-  EXPECT_EQ(b.mirror().seq(), info.seq());
-  EXPECT_EQ(hex64(b.mirror().checksum()), hex64(info.mirror_checksum()));
+  EXPECT_EQ(b.replica().seq(), info.seq());
+  EXPECT_EQ(hex64(b.replica().checksum()), hex64(info.mirror_checksum()));
   ASSERT_TRUE(send_all(b, stroke(test_brush(), arc_dabs(5, -0.5, 0.0, 1.0))));
   EXPECT_TRUE(b.errors.empty()) << "after recovery: " << b.errors.begin()->second.message();
   EXPECT_EQ(b.acks.begin()->second, info.seq() + 1) << "seq continues after recovery";
@@ -150,7 +150,7 @@ void kill_after_every_ack(ServerTest& t, ServerProcess& server, client::SessionC
         << "session matched before the kill (" << hex64(live.value.mesh_fingerprint()) << ")";
     Participant b(*client, id, "after", 1000);
     ASSERT_TRUE(b.wait_ready());
-    EXPECT_EQ(hex64(b.mirror().checksum()), hex64(got.value.mirror_checksum()));
+    EXPECT_EQ(hex64(b.replica().checksum()), hex64(got.value.mirror_checksum()));
   }
   (void)t;
 }
@@ -171,7 +171,7 @@ TEST_F(Durability, KillWithAStrokeOpenAfterEveryAckRestoresTheReplay) {
 // (not between strokes) and recovery replays the whole log from the base
 TEST_F(Durability, KillPastTheCheckpointIntervalMidStrokeRestoresTheReplay) {
   auto args = default_args();
-  args.insert(args.end(), {"--snapshot-every", "50"});
+  args.insert(args.end(), {"--checkpoint-every", "50"});
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   client::SessionClient* c = client_.get();
   kill_after_every_ack(*this, *server_, c,
@@ -186,7 +186,7 @@ TEST_F(Durability, KillPastTheCheckpointIntervalMidStrokeRestoresTheReplay) {
 // session after several checkpoints still equals the replay of its events.
 TEST_F(Durability, CheckpointsKeepTheMeshTheReplayGives) {
   auto args = default_args();
-  args.insert(args.end(), {"--snapshot-every", "10"});
+  args.insert(args.end(), {"--checkpoint-every", "10"});
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   const std::string base = "icosphere:3";
   const std::string id = create_session(base).session_id();
@@ -208,14 +208,14 @@ TEST_F(Durability, CheckpointsKeepTheMeshTheReplayGives) {
     ASSERT_TRUE(fp.has_value()) << error;
     EXPECT_EQ(hex64(info.mesh_fingerprint()), hex64(*fp))
         << "live session differs from the replay of its events after a checkpoint";
-    // the mirror must hold the chunks as the session now encodes them (a checkpoint that
+    // the replica must hold the chunks as the session now encodes them (a checkpoint that
     // re-encodes chunks at the same seq has to send them)
-    ASSERT_TRUE(a.wait_mirror_seq(info.seq()));
+    ASSERT_TRUE(a.wait_replica_seq(info.seq()));
     const std::uint64_t snapshots_before = a.snapshots;
-    a.pump_until([&] { return a.mirror().checksum() == get_session(id).mirror_checksum(); },
+    a.pump_until([&] { return a.replica().checksum() == get_session(id).mirror_checksum(); },
                  milliseconds(2000));
-    EXPECT_EQ(hex64(a.mirror().checksum()), hex64(get_session(id).mirror_checksum()))
-        << "mirror at seq " << a.mirror().seq() << " never matched GetSession.mirror_checksum"
+    EXPECT_EQ(hex64(a.replica().checksum()), hex64(get_session(id).mirror_checksum()))
+        << "replica at seq " << a.replica().seq() << " never matched GetSession.mirror_checksum"
         << (checkpointed ? " after the checkpoint at this seq" : "");
     std::cerr << "[ info ] stroke " << s + 1 << ": checkpoint "
               << (checkpointed ? "taken" : "not seen") << ", snapshots received since "
@@ -226,6 +226,37 @@ TEST_F(Durability, CheckpointsKeepTheMeshTheReplayGives) {
     if (parse_logfmt(line)["msg"] == "checkpoint") ++checkpoints;
   }
   EXPECT_GT(checkpoints, 0u) << "no checkpoint was taken (test setup)";
+  for (const std::string& line : server_->log_lines())
+    EXPECT_NE(parse_logfmt(line)["msg"], "deprecated flag") << line;
+}
+
+// --snapshot-every, the old name of --checkpoint-every, still sets the interval (a stroke
+// of 22 events checkpoints at seq 22, and the replay with the same interval agrees), with a
+// warning that names the new flag.
+TEST_F(Durability, TheOldSnapshotEveryFlagStillSetsTheCheckpointInterval) {
+  auto args = default_args();
+  args.insert(args.end(), {"--snapshot-every", "10"});
+  ASSERT_NO_FATAL_FAILURE(start_server(args));
+  EXPECT_TRUE(server_
+                  ->wait_for_log({{"msg", "deprecated flag"},
+                                  {"flag", "--snapshot-every"},
+                                  {"use", "--checkpoint-every"}},
+                                 milliseconds(2000))
+                  .has_value())
+      << "no deprecation warning for --snapshot-every";
+  const std::string base = "icosphere:3";
+  const std::string id = create_session(base).session_id();
+  Participant a(*client_, id, "ada", 1);
+  ASSERT_TRUE(a.wait_ready());
+  ASSERT_TRUE(send_all(a, stroke(test_brush(), arc_dabs(20, 0.3, 0.0, 2.0))));
+  ASSERT_EQ(a.sent_events.size(), 22u);
+  EXPECT_TRUE(server_->wait_for_log({{"msg", "checkpoint"}, {"seq", "22"}}, milliseconds(5000))
+                  .has_value())
+      << "no checkpoint after 22 events with --snapshot-every 10";
+  std::string error;
+  const auto fp = replay_fingerprint(base, a.sent_events, server_->data_dir(), &error, 10);
+  ASSERT_TRUE(fp.has_value()) << error;
+  EXPECT_EQ(hex64(get_session(id).mesh_fingerprint()), hex64(*fp));
 }
 
 TEST_F(Durability, SigtermEndsStreamsUnavailableExitsZeroAndKeepsEverything) {

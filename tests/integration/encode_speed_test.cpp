@@ -1,6 +1,6 @@
 // `serve --encode-speed N`: the Draco speed of every chunk encode, an operator's trade of
 // bytes on the wire for server CPU. Two real servers sculpt the same stroke, one at the
-// default (7, edgebreaker) and one at 10 (sequential): the geometry every mirror decodes
+// default (7, edgebreaker) and one at 10 (sequential): the geometry every replica decodes
 // must be the same, only the size of the chunks differs.
 
 #include "integration/support.h"
@@ -12,12 +12,12 @@ class EncodeSpeed : public ServerTest {};
 
 struct Sculpted {
   v1::SessionInfo info;
-  std::uint64_t mirror_checksum = 0;
+  std::uint64_t replica_checksum = 0;
   double bytes_per_chunk = 0;
 };
 
 // Creates an icosphere:3 session on the server behind `client`, sculpts one stroke into it
-// and reads back its state, its mirror's checksum and the server's encoded bytes per chunk.
+// and reads back its state, its replica's checksum and the server's encoded bytes per chunk.
 void sculpt_one_stroke(client::SessionClient& client, int http_port, Sculpted& out) {
   const auto created = client.create_session("speed", "icosphere:3");
   ASSERT_TRUE(created.ok()) << describe(created.status);
@@ -26,12 +26,12 @@ void sculpt_one_stroke(client::SessionClient& client, int http_port, Sculpted& o
   ASSERT_TRUE(send_all(p, stroke(test_brush(), arc_dabs(24, 0.3, -0.6, 0.6))));
   const auto info = client.get_session(created.value.session_id());
   ASSERT_TRUE(info.ok()) << describe(info.status);
-  ASSERT_TRUE(p.wait_mirror_seq(info.value.seq()));
+  ASSERT_TRUE(p.wait_replica_seq(info.value.seq()));
   EXPECT_TRUE(p.apply_errors.empty()) << p.apply_errors.front();
-  EXPECT_EQ(hex64(p.mirror().checksum()), hex64(info.value.mirror_checksum()))
-      << "the mirror does not decode what the server encoded";
+  EXPECT_EQ(hex64(p.replica().checksum()), hex64(info.value.mirror_checksum()))
+      << "the replica does not decode what the server encoded";
   out.info = info.value;
-  out.mirror_checksum = p.mirror().checksum();
+  out.replica_checksum = p.replica().checksum();
   const HttpResponse metrics = http_get(http_port, "/metrics");
   const auto bytes = metric_sum(metrics.body, "sculpt_chunk_bytes_encoded_total");
   const auto chunks = metric_sum(metrics.body, "sculpt_chunks_encoded_total");
@@ -53,8 +53,8 @@ TEST_F(EncodeSpeed, SequentialChunksCarryTheSameGeometryInMoreBytes) {
   EXPECT_EQ(sequential.info.seq(), standard.info.seq());
   EXPECT_EQ(sequential.info.faces(), standard.info.faces());
   EXPECT_GT(standard.info.faces(), 1280u) << "the stroke refined nothing";
-  EXPECT_EQ(hex64(sequential.mirror_checksum), hex64(standard.mirror_checksum))
-      << "the encode speed changed the geometry the mirrors see";
+  EXPECT_EQ(hex64(sequential.replica_checksum), hex64(standard.replica_checksum))
+      << "the encode speed changed the geometry the replicas see";
   // sequential connectivity keeps every index: measured 2.4x to 6x bigger than edgebreaker
   EXPECT_GT(sequential.bytes_per_chunk, 1.5 * standard.bytes_per_chunk);
 }

@@ -1,5 +1,5 @@
 // Export gives the session's mesh as PLY, OBJ and Draco; the PLY parses, has GetSession's
-// faces, agrees with a mirror, and uploads back into a new session.
+// faces, agrees with a replica, and uploads back into a new session.
 
 #include "integration/support.h"
 
@@ -25,11 +25,11 @@ TEST_F(Export, PlyObjAndDracoOfASculptedSession) {
   EXPECT_EQ(parsed.faces, info.faces()) << "PLY face count vs GetSession.faces";
   EXPECT_EQ(parsed.non_triangles, 0u);
 
-  // the mirror holds the same surface: same faces; welded across chunk borders, the same vertices
-  ASSERT_TRUE(a.wait_mirror_seq(info.seq()));
-  EXPECT_EQ(a.mirror().face_count(), info.faces());
-  EXPECT_EQ(a.mirror().welded_mesh().positions.size() / 3, parsed.vertices)
-      << "welded mirror points vs exported vertices";
+  // the replica holds the same surface: same faces; welded across chunk borders, the same vertices
+  ASSERT_TRUE(a.wait_replica_seq(info.seq()));
+  EXPECT_EQ(a.replica().face_count(), info.faces());
+  EXPECT_EQ(a.replica().welded_mesh().positions.size() / 3, parsed.vertices)
+      << "welded replica points vs exported vertices";
 
   const auto obj = client_->export_mesh(id, v1::UploadedMesh::FORMAT_OBJ);
   ASSERT_TRUE(obj.ok()) << describe(obj.status);

@@ -1,5 +1,5 @@
 // The load generator as an operator runs it: the real `sculpt-load` binary against the real
-// server on loopback. These tests check behaviour (no errors, no mirror mismatches, the
+// server on loopback. These tests check behaviour (no errors, no replica mismatches, the
 // counts add up, the exit statuses, a repeatable seed), never speed: every latency bound
 // they pass is either impossible on purpose or generous.
 
@@ -151,7 +151,7 @@ TEST_F(Load, ShortRunOfSeveralClientsHasNoErrorsAndNoMismatches) {
 
   EXPECT_EQ(rep.number("totals.errors"), 0) << rep.text;
   EXPECT_EQ(rep.number("totals.mismatches"), 0);
-  EXPECT_EQ(rep.number("totals.mirrors_checked"), 4) << "every client keeps a mirror by default";
+  EXPECT_EQ(rep.number("totals.mirrors_checked"), 4) << "every client keeps a replica by default";
   EXPECT_EQ(rep.number("totals.clients_connected"), 4);
   const double sent = rep.number("totals.dabs_sent");
   EXPECT_GE(sent, 0.9 * 360) << "4 clients x 30 dabs/s x 3 s";
@@ -183,7 +183,7 @@ TEST_F(Load, ShortRunOfSeveralClientsHasNoErrorsAndNoMismatches) {
     EXPECT_EQ(static_cast<double>(info.seq()), f.at("seq").number_value());
   }
   // the human table on stdout
-  EXPECT_NE(r.out.find("mirror mismatches       0"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("replica mismatches      0"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("result                  OK"), std::string::npos) << r.out;
 }
 
@@ -222,6 +222,36 @@ TEST_F(Load, SameSeedSculptsTheSameMesh) {
                       c = fingerprint("12", "c");
   EXPECT_EQ(hex64(a), hex64(b)) << "the same seed must send the same strokes";
   EXPECT_NE(hex64(a), hex64(c)) << "another seed must send other strokes";
+}
+
+// --replica first and --mirror first (the flag's old name) choose the same clients: one
+// replica per session is checked; only the old name prints a deprecation warning.
+TEST_F(Load, ReplicaFlagAndItsOldNameMirrorChooseTheSameClients) {
+  ASSERT_NO_FATAL_FAILURE(start_server());
+  for (const std::string flag : {"--replica", "--mirror"}) {
+    SCOPED_TRACE(flag);
+    const std::string json = json_path(flag.substr(2));
+    const ProcessResult r = run_load({"--server",        server_->grpc_target(),
+                                      "--clients",       "2",
+                                      "--base",          kBase,
+                                      "--detail",        kDetail,
+                                      "--dabs",          "10",
+                                      "--rate",          "100",
+                                      "--pause-ms",      "0",
+                                      flag,              "first",
+                                      "--drain-timeout", "120",
+                                      "--json",          json,
+                                      "--quiet"},
+                                     kRunBound);
+    ASSERT_TRUE(r.status.exited) << r.status.describe();
+    EXPECT_EQ(r.status.code, 0) << r.out << r.err;
+    JsonReport rep;
+    ASSERT_TRUE(parse_report(json, &rep));
+    EXPECT_EQ(rep.number("totals.mirrors_checked"), 1) << "the first client of the one session";
+    EXPECT_EQ(rep.number("totals.mismatches"), 0);
+    const bool warned = r.err.find("--mirror is deprecated, use --replica") != std::string::npos;
+    EXPECT_EQ(warned, flag == "--mirror") << r.err;
+  }
 }
 
 TEST_F(Load, RampReportsTheHighestSustainedRate) {

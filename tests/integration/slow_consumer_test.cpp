@@ -1,5 +1,6 @@
 // A participant that stops reading must not slow the others, and the server must hold a
-// bounded amount for it (coalescing, DESIGN.md "Data flow"); once it reads again it converges.
+// bounded amount for it (coalescing, docs/server.md "Slow consumers"); once it reads again it
+// converges.
 
 #include <iostream>
 
@@ -43,7 +44,7 @@ TEST_F(SlowConsumer, StalledReaderDoesNotSlowOthersAndConverges) {
   Participant stalled(slow_client, id, "stalled", 9000);
   ASSERT_TRUE(live.wait_ready());
   ASSERT_TRUE(stalled.wait_ready());
-  const std::size_t mesh_bytes = stalled.mirror().encoded_bytes();
+  const std::size_t mesh_bytes = stalled.replica().encoded_bytes();
   ASSERT_GT(mesh_bytes, 0u);
 
   int stroke_no = 0;
@@ -66,7 +67,7 @@ TEST_F(SlowConsumer, StalledReaderDoesNotSlowOthersAndConverges) {
   const double base_ack_p50 = quantile(live.ack_ms, 0.5);
   const double base_delta_p50 = quantile(live.delta_ms, 0.5);
   const std::size_t base_acks = live.ack_ms.size(), base_deltas = live.delta_ms.size();
-  ASSERT_TRUE(stalled.wait_mirror_seq(get_session(id).seq()));
+  ASSERT_TRUE(stalled.wait_replica_seq(get_session(id).seq()));
 
   // stall: stop reading, keep sculpting
   stalled.stream().pause_reading();
@@ -126,14 +127,14 @@ TEST_F(SlowConsumer, StalledReaderDoesNotSlowOthersAndConverges) {
   // resume: what was held for it is about one coalesced mesh, not the whole history
   stalled.stream().resume_reading();
   const v1::SessionInfo final_info = get_session(id);
-  ASSERT_TRUE(stalled.wait_mirror_seq(final_info.seq(), milliseconds(30000)))
-      << "stalled participant stuck at seq " << stalled.mirror().seq() << " of "
+  ASSERT_TRUE(stalled.wait_replica_seq(final_info.seq(), milliseconds(30000)))
+      << "stalled participant stuck at seq " << stalled.replica().seq() << " of "
       << final_info.seq();
   const std::uint64_t stalled_after = stalled.stream().received_bytes() - stalled_bytes_before;
   std::cerr << "[ info ] stalled participant received " << stalled_after
             << " B from the stall to convergence (bound " << bound << ")\n";
   EXPECT_LE(stalled_after, bound) << "the stalled participant was sent the uncoalesced history";
-  EXPECT_EQ(hex64(stalled.mirror().checksum()), hex64(final_info.mirror_checksum()));
+  EXPECT_EQ(hex64(stalled.replica().checksum()), hex64(final_info.mirror_checksum()));
   EXPECT_TRUE(stalled.apply_errors.empty());
 }
 

@@ -1,6 +1,6 @@
 // StreamOptions::on_message (client/lib/session_client.h): a stream whose reader thread
 // hands every message to a handler instead of queueing it, as the load generator's clients
-// without a mirror do. Against the real server: the handler sees the whole conversation in
+// without a replica do. Against the real server: the handler sees the whole conversation in
 // order on one thread that is not the caller's, next() only reports the end, and the
 // stream's counts and final status are what a queueing stream would give.
 

@@ -378,13 +378,13 @@ Participant::Participant(client::SessionClient& client, const std::string& sessi
                          const std::string& display_name, std::uint64_t first_client_seq,
                          std::uint64_t resume_after_seq, const client::StreamOptions& options)
     : Participant(client, session_id, display_name, first_client_seq, resume_after_seq,
-                  client::Mirror(), options) {}
+                  client::Replica(), options) {}
 
 Participant::Participant(client::SessionClient& client, const std::string& session_id,
                          const std::string& display_name, std::uint64_t first_client_seq,
-                         std::uint64_t resume_after_seq, client::Mirror mirror,
+                         std::uint64_t resume_after_seq, client::Replica replica,
                          const client::StreamOptions& options)
-    : mirror_(std::move(mirror)), next_client_seq_(first_client_seq) {
+    : replica_(std::move(replica)), next_client_seq_(first_client_seq) {
   v1::Hello hello;
   hello.set_session_id(session_id);
   hello.set_display_name(display_name);
@@ -417,9 +417,9 @@ void Participant::handle(client::Received r) {
     case v1::ServerMessage::kSnapshot:
     case v1::ServerMessage::kDelta: {
       std::string error;
-      if (!mirror_.apply(m, &error)) {
+      if (!replica_.apply(m, &error)) {
         apply_errors.push_back(error);
-        ADD_FAILURE() << "mirror refused a " << (m.has_snapshot() ? "snapshot" : "delta") << ": "
+        ADD_FAILURE() << "replica refused a " << (m.has_snapshot() ? "snapshot" : "delta") << ": "
                       << error;
       }
       if (m.has_snapshot()) {
@@ -480,8 +480,8 @@ bool Participant::wait_all_answered(milliseconds timeout) {
   return pump_until([&] { return answered() >= sent_client_seqs.size(); }, timeout);
 }
 
-bool Participant::wait_mirror_seq(std::uint64_t seq, milliseconds timeout) {
-  return pump_until([&] { return mirror_.has_snapshot() && mirror_.seq() >= seq; }, timeout);
+bool Participant::wait_replica_seq(std::uint64_t seq, milliseconds timeout) {
+  return pump_until([&] { return replica_.has_snapshot() && replica_.seq() >= seq; }, timeout);
 }
 
 bool send_all(Participant& p, const std::vector<v1::StrokeEvent>& events, std::size_t window,

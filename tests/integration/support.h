@@ -1,6 +1,6 @@
 #pragma once
 // What the integration tests share: a fixture that runs one real server per test, a
-// participant (a Join stream + a mirror + its acks, errors and latencies), procedurally
+// participant (a Join stream + a replica + its acks, errors and latencies), procedurally
 // generated strokes on the unit sphere, the offline replay's fingerprint, a tiny HTTP GET
 // and a PLY reader.
 //
@@ -21,7 +21,7 @@
 
 #include "integration/server_process.h"
 #include "lib/events.h"
-#include "lib/mirror.h"
+#include "lib/replica.h"
 #include "lib/session_client.h"
 #include "sculpt/v1/sculpt.pb.h"
 
@@ -58,7 +58,7 @@ bool write_stroke_file(const std::string& path, const std::vector<v1::StrokeEven
                        std::string* error);
 // Runs `sculpt-server replay --base SPEC --strokes FILE [--checkpoint-every N]` (the binary
 // under test) and returns the "fingerprint" of its JSON report as a number; nullopt with a
-// message on failure. Pass the server's --snapshot-every as `checkpoint_every` to reproduce
+// message on failure. Pass the server's --checkpoint-every as `checkpoint_every` to reproduce
 // a session that checkpointed (0: the server never did).
 std::optional<std::uint64_t> replay_fingerprint(const std::string& base_spec,
                                                 const std::vector<v1::StrokeEvent>& events,
@@ -110,10 +110,10 @@ class Participant {
               const std::string& display_name, std::uint64_t first_client_seq = 1,
               std::uint64_t resume_after_seq = 0,
               const client::StreamOptions& options = test_stream_options());
-  // With an existing mirror (a resume keeps the mirror of the previous connection).
+  // With an existing replica (a resume keeps the replica of the previous connection).
   Participant(client::SessionClient& client, const std::string& session_id,
               const std::string& display_name, std::uint64_t first_client_seq,
-              std::uint64_t resume_after_seq, client::Mirror mirror,
+              std::uint64_t resume_after_seq, client::Replica replica,
               const client::StreamOptions& options = test_stream_options());
 
   // Sends one event with the next client number (a dab also gets it as Dab.client_seq);
@@ -122,7 +122,7 @@ class Participant {
 
   // Takes messages until `done()` is true or `timeout` passes (or the stream ends and
   // nothing is queued); true when done() became true. Applies snapshots and deltas to the
-  // mirror (a refused one is a test failure, recorded in apply_errors).
+  // replica (a refused one is a test failure, recorded in apply_errors).
   bool pump_until(const std::function<bool()>& done, milliseconds timeout = kWait);
   // Takes whatever arrives within `duration`.
   void pump_for(milliseconds duration);
@@ -132,12 +132,12 @@ class Participant {
   bool wait_answered(std::uint64_t client_seq, milliseconds timeout = kWait);
   // Every event sent so far answered.
   bool wait_all_answered(milliseconds timeout = kWait);
-  // The mirror at seq >= `seq`.
-  bool wait_mirror_seq(std::uint64_t seq, milliseconds timeout = kWait);
+  // The replica at seq >= `seq`.
+  bool wait_replica_seq(std::uint64_t seq, milliseconds timeout = kWait);
 
   client::JoinStream& stream() { return *stream_; }
-  client::Mirror& mirror() { return mirror_; }
-  const client::Mirror& mirror() const { return mirror_; }
+  client::Replica& replica() { return replica_; }
+  const client::Replica& replica() const { return replica_; }
 
   // What was received.
   std::optional<v1::Joined> joined;
@@ -160,7 +160,7 @@ class Participant {
   void handle(client::Received r);
 
   std::unique_ptr<client::JoinStream> stream_;
-  client::Mirror mirror_;
+  client::Replica replica_;
   std::uint64_t next_client_seq_;
   std::map<std::uint64_t, Clock::time_point> sent_at_;
 };

@@ -5,7 +5,7 @@
 //
 // note: SurfacePoint, not Ray dabs: the page already holds and draws the mesh, so its
 // raycast puts the dab exactly where the user sees the brush ring, and the session's strand
-// does no ray query per dab. The mirror may be a tick behind the server; the brush sphere
+// does no ray query per dab. The replica may be a tick behind the server; the brush sphere
 // selects the server's own faces around the point, so that offset is harmless.
 
 import { pb } from './net.js';

@@ -1,10 +1,10 @@
 // The browser client of sculpt-server (docs/web.md): the session list and create form, and
-// with ?session=ID the live session: mirror, viewer, brush, status overlay.
+// with ?session=ID the live session: replica, viewer, brush, status overlay.
 
 import './style.css';
 import { BrushPanel, Stroker } from './brush.js';
 import { loadDecoder } from './draco.js';
-import { Mirror } from './mirror.js';
+import { Replica } from './replica.js';
 import { Connection, num } from './net.js';
 import { Viewer } from './viewer.js';
 
@@ -107,7 +107,7 @@ function escapeHtml(s) {
 const viewer = new Viewer($('#stage'));
 const panel = new BrushPanel($('#brush'), () => {});
 let net = null;
-let mirror = null;
+let replica = null;
 let ownId = 0;
 let framed = false;
 let lastError = '';
@@ -147,7 +147,7 @@ function onMessage(m) {
       document.title = `${$('#session-name').textContent} · sculpt`;
       break;
     case 'snapshot':
-      mirror.applySnapshot(m.snapshot);
+      replica.applySnapshot(m.snapshot);
       if (!framed) {
         viewer.frame(m.snapshot.grid || {});
         panel.setScale(viewer.scale);
@@ -155,7 +155,7 @@ function onMessage(m) {
       }
       break;
     case 'delta': {
-      mirror.applyDelta(m.delta);
+      replica.applyDelta(m.delta);
       const now = performance.now();
       for (const d of m.delta.dabs) {
         const seq = num(d);
@@ -190,7 +190,7 @@ async function join() {
     setState('closed', `cannot load the Draco decoder: ${err.message}`);
     return;
   }
-  mirror = new Mirror(decoder, {
+  replica = new Replica(decoder, {
     onAdd: (id, geometry) => viewer.setChunk(id, geometry),
     onRemove: (id) => viewer.removeChunk(id),
     onReset: () => {},
@@ -198,7 +198,7 @@ async function join() {
   net = new Connection({
     sessionId,
     displayName: clampName(nameInput.value.trim()) || 'guest',
-    resumeSeq: () => (mirror ? mirror.seq : 0),
+    resumeSeq: () => (replica ? replica.seq : 0),
     onMessage,
     onState: setState,
   });
@@ -248,8 +248,8 @@ setInterval(() => {
   rate = ((bytes - lastBytes) * 1000) / Math.max(1, now - lastT);
   lastBytes = bytes;
   lastT = now;
-  $('#faces').textContent = String(mirror ? mirror.faces : 0);
-  $('#seq').textContent = String(mirror ? mirror.seq : 0);
+  $('#faces').textContent = String(replica ? replica.faces : 0);
+  $('#seq').textContent = String(replica ? replica.seq : 0);
   $('#latency').textContent = Number.isNaN(latencyMs) ? '–' : `${latencyMs.toFixed(0)} ms`;
   $('#rate').textContent = formatRate(rate);
 }, 250);
@@ -263,7 +263,7 @@ function formatRate(r) {
 // leaving the page: a clean close (the server ends our stroke at once), GPU memory freed
 window.addEventListener('pagehide', () => {
   if (net) net.dispose();
-  if (mirror) mirror.dispose();
+  if (replica) replica.dispose();
   viewer.dispose();
 });
 // back from the back/forward cache: everything was disposed, start over
@@ -271,10 +271,10 @@ window.addEventListener('pageshow', (e) => { if (e.persisted) location.reload();
 
 // --- the hook the end-to-end test reads (tests/e2e) -----------------------------------
 window.sculptTest = {
-  faces: () => (mirror ? mirror.faces : 0),
-  seq: () => (mirror ? mirror.seq : 0),
-  chunks: () => (mirror ? mirror.chunks.size : 0),
-  hash: () => (mirror ? mirror.hash() : ''),
+  faces: () => (replica ? replica.faces : 0),
+  seq: () => (replica ? replica.seq : 0),
+  chunks: () => (replica ? replica.chunks.size : 0),
+  hash: () => (replica ? replica.hash() : ''),
   connected: () => !!(net && net.connected),
   state: () => (net ? net.state : 'none'),
   participantId: () => ownId,

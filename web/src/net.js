@@ -2,7 +2,7 @@
 // one serialized protobuf per binary message. Reconnects with backoff, resuming from the
 // newest seq the page applied (Hello.resume_after_seq).
 //
-//   const net = new Connection({ sessionId, displayName, resumeSeq: () => mirror.seq,
+//   const net = new Connection({ sessionId, displayName, resumeSeq: () => replica.seq,
 //                                onMessage: (m) => ..., onState: (state, detail) => ... });
 //   net.connect();
 //   net.send({ event: { dab: {...} } });      // a ClientMessage; returns its client_seq

@@ -64,7 +64,8 @@ AdaptiveMesh& AdaptiveMesh::operator=(AdaptiveMesh&&) noexcept = default;
 AdaptiveMesh::~AdaptiveMesh() = default;
 
 // Initial partition: recursive median split of face centroids along the longest axis until
-// each chunk holds at most half of max_faces, so refinement has room before the first split.
+// each chunk holds at most half of max_faces_per_chunk, so refinement has room before the
+// first split.
 void AdaptiveMesh::build_chunks() {
   struct Item {
     FaceHandle f;
@@ -80,7 +81,7 @@ void AdaptiveMesh::build_chunks() {
     const Vec3 c = mesh_->point(mesh_->from_vertex_handle(mesh_->halfedge_handle(f)));
     items.push_back({f, (a + b + c) / 3.0f});
   }
-  const std::size_t leaf = std::max<std::size_t>(1, chunk_options_.max_faces / 2);
+  const std::size_t leaf = std::max<std::size_t>(1, chunk_options_.max_faces_per_chunk / 2);
   struct Range {
     std::size_t begin, end;
   };
@@ -623,9 +624,9 @@ void AdaptiveMesh::rebalance_chunks() {
   for (ChunkId id : candidates) {
     if (!chunks_.is_alive(id)) continue;
     const Chunk& c = chunks_.at(id);
-    if (c.live_faces > chunk_options_.max_faces) {
+    if (c.live_faces > chunk_options_.max_faces_per_chunk) {
       split_chunk(id);
-    } else if (c.live_faces < chunk_options_.min_faces && chunks_.alive_count() > 1) {
+    } else if (c.live_faces < chunk_options_.min_faces_per_chunk && chunks_.alive_count() > 1) {
       merge_chunk(id);
     } else if (c.faces.size() > 2 * c.live_faces + 64) {
       // drop deleted members so queries do not walk them
@@ -818,7 +819,9 @@ void AdaptiveMesh::compact() {
 namespace {
 
 struct Hasher {
-  std::uint64_t h = 1469598103934665603ull;  // FNV-1a 64
+  // note: FNV-1a 64 with the offset basis missing its last digit (14695981039346656037 is
+  // the standard one); every stored fingerprint depends on this value, so it stays
+  std::uint64_t h = 1469598103934665603ull;
   void bytes(const void* p, std::size_t n) {
     const auto* b = static_cast<const unsigned char*>(p);
     for (std::size_t i = 0; i < n; ++i) {

@@ -22,8 +22,8 @@
 namespace sculpt::engine {
 
 struct ChunkOptions {
-  std::size_t max_faces = 512;   // a chunk above this splits in two (median of centroids)
-  std::size_t min_faces = 64;    // a chunk below this merges into a neighbour
+  std::size_t max_faces_per_chunk = 512;  // a chunk above this splits in two (median of centroids)
+  std::size_t min_faces_per_chunk = 64;   // a chunk below this merges into a neighbour
 };
 
 // What split_edge created: the new vertex, the faces added (one per non-boundary side) and
@@ -115,8 +115,8 @@ class AdaptiveMesh {
   // Recomputes the normals marked stale by the gateway (area-weighted face normals).
   void refresh_normals();
 
-  // Splits chunks that grew past max_faces and merges those below min_faces; touches only
-  // chunks changed since the last call.
+  // Splits chunks that grew past max_faces_per_chunk and merges those below
+  // min_faces_per_chunk; touches only chunks changed since the last call.
   void rebalance_chunks();
 
   // --- queries -----------------------------------------------------------------------

@@ -16,8 +16,8 @@
 #include "engine/mesh/io/support.h"
 
 // One file per format under io/ (as geometry libraries lay out their readers); this file
-// chooses the format, loads files and builds meshes from index arrays. The snapshot format
-// is in mesh_snapshot.cpp.
+// chooses the format, loads files and builds meshes from index arrays. The exact mesh
+// bytes are in mesh_bytes.cpp.
 
 namespace sculpt::engine {
 namespace {
@@ -117,13 +117,14 @@ Status build_mesh(std::span<const float> positions_xyz, std::span<const std::uin
     return invalid_argument(name + ": " + std::to_string(indices.size()) +
                             " indices, not a multiple of 3");
   const std::size_t n_vertices = positions_xyz.size() / 3, n_faces = indices.size() / 3;
-  if (n_vertices > limits.max_vertices)
+  if (n_vertices > limits.max_input_vertices)
     return resource_exhausted(name + ": " + std::to_string(n_vertices) +
                               " vertices, more than the limit " +
-                              std::to_string(limits.max_vertices));
-  if (n_faces > limits.max_faces)
+                              std::to_string(limits.max_input_vertices));
+  if (n_faces > limits.max_input_faces)
     return resource_exhausted(name + ": " + std::to_string(n_faces) +
-                              " faces, more than the limit " + std::to_string(limits.max_faces));
+                              " faces, more than the limit " +
+                              std::to_string(limits.max_input_faces));
   MeshSink sink(limits);
   sink.reserve(n_vertices, n_faces);
   for (std::size_t v = 0; v < n_vertices; ++v) {

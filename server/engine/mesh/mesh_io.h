@@ -1,7 +1,7 @@
 #pragma once
 // Meshes in and out: OBJ, PLY and OFF files (chosen by the file extension, case-insensitive)
 // or bytes in memory (uploads and exports), index arrays (meshes decoded from Draco), and
-// an exact binary snapshot for persistence (declared in mesh_snapshot.h, included here).
+// the exact mesh bytes for persistence (declared in mesh_bytes.h, included here).
 // Everything that reads validates the mesh at the engine boundary (STYLE.md, "Errors in
 // three layers"), so an AdaptiveMesh is only ever built from a 2-manifold triangle mesh
 // (closed or open) with finite coordinates.
@@ -22,7 +22,7 @@
 
 #include "engine/errors.h"
 #include "engine/mesh/mesh_limits.h"
-#include "engine/mesh/mesh_snapshot.h"  // the snapshot format, for callers of this umbrella
+#include "engine/mesh/mesh_bytes.h"  // the exact format, for callers of this umbrella
 #include "engine/mesh/trimesh.h"
 
 namespace sculpt::engine {
@@ -47,8 +47,8 @@ namespace sculpt::engine {
 //                      non-manifold or inconsistently oriented input ("non-manifold ...");
 //                      duplicate faces. Messages start with the path, and give the line
 //                      (text formats) or the element number;
-//   kResourceExhausted more than limits.max_faces triangles, limits.max_vertices vertices
-//                      or limits.max_file_bytes bytes.
+//   kResourceExhausted more than limits.max_input_faces triangles,
+//                      limits.max_input_vertices vertices or limits.max_file_bytes bytes.
 // Degenerate (zero-area) or folded faces are accepted: they are geometry, not topology.
 // On any error `out` is unchanged (the mesh is built in a temporary). On success `out` is
 // compacted (no deleted elements) and handles follow file order.
@@ -73,11 +73,11 @@ Status read_mesh_data(std::string_view bytes, MeshFormat format, const std::stri
 // seen from outside). Validated as read_mesh validates a file: sizes that are not multiples
 // of 3, no faces, a non-finite coordinate, an index >= the vertex count, a triangle that
 // repeats a vertex, non-manifold or inconsistently oriented input, duplicate faces ->
-// kInvalidArgument; more than limits.max_vertices vertices or limits.max_faces triangles ->
-// kResourceExhausted (checked before anything is allocated). Messages start with `name` and
-// give the vertex or face number. Vertices no triangle uses are removed; the others keep
-// their order, and faces keep theirs (face j's corners are indices[3j..3j+2] from its
-// halfedge). On any error `out` is unchanged; on success it is compacted, normals zero.
+// kInvalidArgument; more than limits.max_input_vertices vertices or limits.max_input_faces
+// triangles -> kResourceExhausted (checked before anything is allocated). Messages start
+// with `name` and give the vertex or face number. Vertices no triangle uses are removed; the
+// others keep their order, and faces keep theirs (face j's corners are indices[3j..3j+2]
+// from its halfedge). On any error `out` is unchanged; on success it is compacted, normals zero.
 // Thread-safe; cost: linear in the input.
 Status build_mesh(std::span<const float> positions_xyz, std::span<const std::uint32_t> indices,
                   const std::string& name, TriMesh& out, const MeshLimits& limits = {});

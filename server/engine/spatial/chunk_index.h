@@ -2,9 +2,10 @@
 // The chunk partition of a mesh's faces and the bounding-volume tree over the chunks.
 //
 // A chunk is the unit of dirtiness, of Draco encoding, of client geometry buffers and of
-// undo (DESIGN.md, "Chunks"). Chunk ids are never reused within a session. The tree is a
-// dynamic AABB tree over chunk bounds: inserting or removing a chunk, or growing its
-// bounds, touches one root path, so its cost follows the change, not the mesh.
+// undo (docs/engine.md, "Chunks and the tree"). Chunk ids are never reused within a
+// session. The tree is a dynamic AABB tree over chunk bounds: inserting or removing a chunk,
+// or growing its bounds, touches one root path, so its cost follows the change, not the
+// mesh.
 
 #include <algorithm>
 #include <cstddef>

@@ -173,7 +173,7 @@ TEST(CodecQuantization, StepIsRangeOverTwoToTheBitsMinusOne) {
   g.range = 2.2f;
   g.position_bits = 14;
   EXPECT_DOUBLE_EQ(position_step(g), static_cast<double>(2.2f) / 16383.0);
-  EXPECT_NEAR(max_position_error(g), 1.163e-4, 1e-7);  // deps.md measured 1.13e-4
+  EXPECT_NEAR(max_position_error(g), 1.163e-4, 1e-7);  // sqrt(3) step / 2 (measured: 1.13e-4)
 }
 
 TEST(CodecQuantization, GridForBoundsIsACentredCubeWithHeadroom) {
@@ -448,23 +448,23 @@ TEST(ChunkCodecChecksum, ChangesWhenOneVertexMovesMoreThanAStep) {
   EXPECT_EQ(geometry_checksum(n), geometry_checksum(o));
 }
 
-TEST(ChunkCodecChecksum, MirrorChecksumCombinesChunksById) {
+TEST(ChunkCodecChecksum, ReplicaChecksumCombinesChunksById) {
   const Patch patch = make_patch(10, 10);
   const QuantizationGrid grid = grid_for(patch);
   const DecodedChunk a = decode_or_die(encode_or_die(make_chunk(patch, 0, 5, 1), grid));
   const DecodedChunk b = decode_or_die(encode_or_die(make_chunk(patch, 5, 10, 2), grid));
-  const std::map<std::uint32_t, DecodedChunk> mirror{{1, a}, {2, b}};
+  const std::map<std::uint32_t, DecodedChunk> replica{{1, a}, {2, b}};
   const std::map<std::uint32_t, std::uint64_t> sums{{1, geometry_checksum(a)},
                                                     {2, geometry_checksum(b)}};
-  EXPECT_EQ(mirror_checksum(mirror), mirror_checksum(sums));
-  // swapping which id holds which geometry is a different mirror
-  EXPECT_NE(mirror_checksum(mirror),
-            mirror_checksum(std::map<std::uint32_t, DecodedChunk>{{1, b}, {2, a}}));
-  // a missing chunk is a different mirror
-  EXPECT_NE(mirror_checksum(mirror),
-            mirror_checksum(std::map<std::uint32_t, DecodedChunk>{{1, a}}));
-  EXPECT_EQ(mirror_checksum(std::map<std::uint32_t, std::uint64_t>{}),
-            mirror_checksum(std::map<std::uint32_t, DecodedChunk>{}));
+  EXPECT_EQ(replica_checksum(replica), replica_checksum(sums));
+  // swapping which id holds which geometry is a different replica
+  EXPECT_NE(replica_checksum(replica),
+            replica_checksum(std::map<std::uint32_t, DecodedChunk>{{1, b}, {2, a}}));
+  // a missing chunk is a different replica
+  EXPECT_NE(replica_checksum(replica),
+            replica_checksum(std::map<std::uint32_t, DecodedChunk>{{1, a}}));
+  EXPECT_EQ(replica_checksum(std::map<std::uint32_t, std::uint64_t>{}),
+            replica_checksum(std::map<std::uint32_t, DecodedChunk>{}));
 }
 
 // --- untrusted bytes -----------------------------------------------------------------------------

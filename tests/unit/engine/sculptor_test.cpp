@@ -166,7 +166,7 @@ TEST(Sculptor, OverlappingStrokesOfTwoKeysShareOneUndoStep) {
   EXPECT_FALSE(a.end_stroke(7).is_ok());
 }
 
-// rebase() reaches exactly the state a restart from the snapshot bytes reaches, and the
+// rebase() reaches exactly the state a restart from the mesh bytes reaches, and the
 // mesh is the same surface: same face count, same exported positions.
 TEST(Sculptor, RebaseIsTheStateARestartFromItsBytesReaches) {
   Sculptor s{AdaptiveMesh(make_icosphere(3))};
@@ -180,7 +180,7 @@ TEST(Sculptor, RebaseIsTheStateARestartFromItsBytesReaches) {
   EXPECT_EQ(s.undo_depth(), 0u);
   EXPECT_EQ(s.mesh().n_deleted_faces(), 0u);
   TriMesh restarted;
-  ASSERT_TRUE(decode_mesh_snapshot(bytes, restarted).is_ok());
+  ASSERT_TRUE(decode_mesh_bytes(bytes, restarted).is_ok());
   EXPECT_EQ(AdaptiveMesh(std::move(restarted)).fingerprint(), s.mesh().fingerprint());
   const TriMesh after = s.mesh().export_mesh();
   ASSERT_EQ(after.n_vertices(), before.n_vertices());
@@ -189,7 +189,7 @@ TEST(Sculptor, RebaseIsTheStateARestartFromItsBytesReaches) {
   // and it goes on sculpting like the restarted one
   Sculptor r{[&] {
     TriMesh t;
-    EXPECT_TRUE(decode_mesh_snapshot(bytes, t).is_ok());
+    EXPECT_TRUE(decode_mesh_bytes(bytes, t).is_ok());
     return AdaptiveMesh(std::move(t));
   }()};
   run_standard_stroke(s);

@@ -1,5 +1,5 @@
 // The session layer against a real store in a temporary directory: events in arrival
-// order, acks after the log, deltas a mirror can follow to the session's checksum,
+// order, acks after the log, deltas a replica can follow to the session's checksum,
 // determinism against the engine alone, restore (log replay and checkpoints), refusals
 // that change nothing, and the bounded outbox of a recipient that never reads.
 
@@ -35,7 +35,7 @@ struct TempDir {
 };
 
 // A client's copy of the mesh, from snapshots and deltas (what client/ does, minimally).
-struct TestMirror {
+struct TestReplica {
   std::map<std::uint32_t, std::uint64_t> checksums;
   std::map<std::uint32_t, std::uint64_t> versions;
   std::uint64_t seq = 0;
@@ -64,7 +64,7 @@ struct TestMirror {
         for (const auto& c : m.snapshot().chunks()) put(c);
         seq = m.snapshot().seq();
         ++snapshots;
-        EXPECT_EQ(codec::mirror_checksum(checksums), m.snapshot().mirror_checksum());
+        EXPECT_EQ(codec::replica_checksum(checksums), m.snapshot().mirror_checksum());
         break;
       case v1::ServerMessage::kDelta:
         for (const auto& c : m.delta().updates()) put(c);
@@ -99,7 +99,7 @@ struct TestMirror {
       batch.clear();
     }
   }
-  std::uint64_t checksum() const { return codec::mirror_checksum(checksums); }
+  std::uint64_t checksum() const { return codec::replica_checksum(checksums); }
 };
 
 v1::SessionInfo describe(Session& s) {
@@ -186,10 +186,10 @@ std::vector<std::string> stroke_events(int dabs, float lat = 0.3f) {
 }
 
 // A new icosphere:3 session of `registry` where one participant, "ana", submits `events`
-// (client numbers from 100) in a burst; `mirror` gets everything she received by the time
+// (client numbers from 100) in a burst; `replica` gets everything she received by the time
 // GetSession answers, and GetSession's answer is returned.
 v1::SessionInfo submit_and_describe(SessionRegistry& registry,
-                                    const std::vector<std::string>& events, TestMirror& mirror) {
+                                    const std::vector<std::string>& events, TestReplica& replica) {
   auto session = create_session(registry, "icosphere:3");
   if (!session) {
     ADD_FAILURE() << "no session";
@@ -199,37 +199,37 @@ v1::SessionInfo submit_and_describe(SessionRegistry& registry,
   for (std::size_t i = 0; i < events.size(); ++i)
     session->submit(p, event_message(events[i], 100 + i));
   const v1::SessionInfo info = describe(*session);
-  mirror.drain(*p);
+  replica.drain(*p);
   return info;
 }
 
-TEST(Session, EventsAreAckedInOrderAndTheMirrorMatchesTheSession) {
+TEST(Session, EventsAreAckedInOrderAndTheReplicaMatchesTheSession) {
   TempDir dir;
   auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
   ASSERT_TRUE(registry);
   const auto events = stroke_events(40);
-  TestMirror mirror;
-  const v1::SessionInfo info = submit_and_describe(*registry, events, mirror);
-  ASSERT_TRUE(mirror.joined.has_value());
-  EXPECT_EQ(mirror.joined->participant_id(), 1u);
-  EXPECT_EQ(mirror.snapshots, 1);
-  EXPECT_TRUE(mirror.errors.empty());
-  ASSERT_EQ(mirror.acks.size(), events.size());
+  TestReplica replica;
+  const v1::SessionInfo info = submit_and_describe(*registry, events, replica);
+  ASSERT_TRUE(replica.joined.has_value());
+  EXPECT_EQ(replica.joined->participant_id(), 1u);
+  EXPECT_EQ(replica.snapshots, 1);
+  EXPECT_TRUE(replica.errors.empty());
+  ASSERT_EQ(replica.acks.size(), events.size());
   for (std::size_t i = 0; i < events.size(); ++i) {
-    EXPECT_EQ(mirror.acks[i].seq(), i + 1);
-    EXPECT_EQ(mirror.acks[i].client_seq(), 100 + i);
+    EXPECT_EQ(replica.acks[i].seq(), i + 1);
+    EXPECT_EQ(replica.acks[i].client_seq(), 100 + i);
   }
   EXPECT_EQ(info.seq(), events.size());
-  EXPECT_EQ(mirror.seq, info.seq());
-  EXPECT_EQ(mirror.checksum(), info.mirror_checksum());
+  EXPECT_EQ(replica.seq, info.seq());
+  EXPECT_EQ(replica.checksum(), info.mirror_checksum());
   EXPECT_GT(info.faces(), 1280u);  // refined under the stroke
   // every own dab is named in some delta, once
   std::vector<std::uint64_t> expected;
   for (int i = 0; i < 40; ++i) expected.push_back(static_cast<std::uint64_t>(i + 1));
-  EXPECT_EQ(mirror.dabs, expected);
-  ASSERT_TRUE(mirror.presence.has_value());
-  ASSERT_EQ(mirror.presence->participants_size(), 1);
-  EXPECT_EQ(mirror.presence->participants(0).display_name(), "ana");
+  EXPECT_EQ(replica.dabs, expected);
+  ASSERT_TRUE(replica.presence.has_value());
+  ASSERT_EQ(replica.presence->participants_size(), 1);
+  EXPECT_EQ(replica.presence->participants(0).display_name(), "ana");
   // the engine alone, same events, same stroke key: the same mesh, bit for bit
   EXPECT_EQ(info.mesh_fingerprint(), offline_fingerprint("icosphere:3", events, 1));
 }
@@ -243,17 +243,17 @@ TEST(Session, ASingleWorkerThreadEncodesWhatItWouldOtherwiseWaitFor) {
   TempDir dir;
   RegistryOptions options = registry_options(dir.path);
   options.threads = 1;
-  options.session.snapshot_every = 7;
+  options.session.checkpoint_every = 7;
   auto registry = SessionRegistry::open(options, nullptr, nullptr);
   ASSERT_TRUE(registry);
   const auto events = stroke_events(40);
-  TestMirror mirror;
-  const v1::SessionInfo info = submit_and_describe(*registry, events, mirror);
-  EXPECT_TRUE(mirror.errors.empty());
-  ASSERT_EQ(mirror.acks.size(), events.size());
+  TestReplica replica;
+  const v1::SessionInfo info = submit_and_describe(*registry, events, replica);
+  EXPECT_TRUE(replica.errors.empty());
+  ASSERT_EQ(replica.acks.size(), events.size());
   EXPECT_EQ(info.seq(), events.size());
-  EXPECT_EQ(mirror.seq, info.seq());
-  EXPECT_EQ(mirror.checksum(), info.mirror_checksum());
+  EXPECT_EQ(replica.seq, info.seq());
+  EXPECT_EQ(replica.checksum(), info.mirror_checksum());
 }
 
 TEST(Session, RefusedEventsChangeNothingAndSayWhy) {
@@ -279,17 +279,17 @@ TEST(Session, RefusedEventsChangeNothingAndSayWhy) {
   empty.set_client_seq(51);
   session->submit(p, empty);
   const v1::SessionInfo after = describe(*session);
-  TestMirror mirror;
-  mirror.drain(*p);
-  EXPECT_TRUE(mirror.acks.empty());
-  ASSERT_EQ(mirror.errors.size(), bad.size() + 2);
+  TestReplica replica;
+  replica.drain(*p);
+  EXPECT_TRUE(replica.acks.empty());
+  ASSERT_EQ(replica.errors.size(), bad.size() + 2);
   for (std::size_t i = 0; i < bad.size(); ++i) {
-    EXPECT_EQ(mirror.errors[i].code(), bad[i].second) << bad[i].first;
-    EXPECT_EQ(mirror.errors[i].client_seq(), i + 1);
-    EXPECT_FALSE(mirror.errors[i].message().empty());
+    EXPECT_EQ(replica.errors[i].code(), bad[i].second) << bad[i].first;
+    EXPECT_EQ(replica.errors[i].client_seq(), i + 1);
+    EXPECT_FALSE(replica.errors[i].message().empty());
   }
-  EXPECT_EQ(mirror.errors[bad.size()].code(), 3);
-  EXPECT_EQ(mirror.errors[bad.size() + 1].code(), 3);
+  EXPECT_EQ(replica.errors[bad.size()].code(), 3);
+  EXPECT_EQ(replica.errors[bad.size() + 1].code(), 3);
   EXPECT_EQ(after.seq(), 0u);
   EXPECT_EQ(after.mesh_fingerprint(), before.mesh_fingerprint());
   EXPECT_EQ(after.mirror_checksum(), before.mirror_checksum());
@@ -305,16 +305,16 @@ TEST(Session, AFloodBeyondTheEventRateIsRefused) {
   session->submit(p, event_message(begin_json(), 1));
   for (int i = 0; i < 200; ++i) session->submit(p, event_message(dab_json(i), 2 + i));
   describe(*session);
-  TestMirror mirror;
-  mirror.drain(*p);
+  TestReplica replica;
+  replica.drain(*p);
   // the burst (20) passes; the rest within these few milliseconds is refused
-  EXPECT_GE(mirror.acks.size(), 20u);
-  EXPECT_LT(mirror.acks.size(), 40u);
-  ASSERT_GT(mirror.errors.size(), 150u);
-  for (const auto& e : mirror.errors) EXPECT_EQ(e.code(), 8);
+  EXPECT_GE(replica.acks.size(), 20u);
+  EXPECT_LT(replica.acks.size(), 40u);
+  ASSERT_GT(replica.errors.size(), 150u);
+  for (const auto& e : replica.errors) EXPECT_EQ(e.code(), 8);
 }
 
-TEST(Session, TwoParticipantsStrokeAtOnceAndBothMirrorsMatch) {
+TEST(Session, TwoParticipantsStrokeAtOnceAndBothReplicasMatch) {
   TempDir dir;
   auto registry = SessionRegistry::open(registry_options(dir.path), nullptr, nullptr);
   auto session = create_session(*registry, "icosphere:3");
@@ -326,7 +326,7 @@ TEST(Session, TwoParticipantsStrokeAtOnceAndBothMirrorsMatch) {
     session->submit(b, event_message(eb[i], i + 1));
   }
   const v1::SessionInfo info = describe(*session);
-  TestMirror ma, mb;
+  TestReplica ma, mb;
   ma.drain(*a);
   mb.drain(*b);
   EXPECT_EQ(info.seq(), ea.size() + eb.size());
@@ -349,7 +349,7 @@ TEST(Session, ALateJoinerAndAResumeConvergeToTheSameChecksum) {
   auto a = session->join("a", 0, false);
   for (const auto& e : stroke_events(20)) session->submit(a, event_message(e, 0));
   describe(*session);
-  TestMirror ma;
+  TestReplica ma;
   ma.drain(*a);
   const std::uint64_t resume_at = ma.seq;
   session->leave(a);
@@ -362,7 +362,7 @@ TEST(Session, ALateJoinerAndAResumeConvergeToTheSameChecksum) {
   // `a` comes back and resumes: a delta, no snapshot
   auto back = session->join("a", resume_at, false);
   const v1::SessionInfo info = describe(*session);
-  TestMirror ml;
+  TestReplica ml;
   ml.drain(*late);
   EXPECT_EQ(ml.snapshots, 1);
   EXPECT_EQ(ml.checksum(), info.mirror_checksum());
@@ -379,7 +379,7 @@ TEST(Session, ARecipientThatNeverReadsHoldsAtMostOneUpdatePerChunk) {
   auto session = create_session(*registry, "icosphere:3");
   auto stalled = session->join("stalled", 0, false);
   auto active = session->join("active", 0, false);
-  TestMirror ma;
+  TestReplica ma;
   std::size_t max_pending = 0;
   for (int round = 0; round < 8; ++round) {
     for (const auto& e : stroke_events(15, 0.2f * static_cast<float>(round % 3)))
@@ -390,7 +390,7 @@ TEST(Session, ARecipientThatNeverReadsHoldsAtMostOneUpdatePerChunk) {
     max_pending = std::max(max_pending, stalled->outbox().pending_chunk_bytes());
   }
   // bound: one snapshot (the join) + one update per chunk; the mesh's encoded size,
-  // measured from the active mirror's newest state, times two
+  // measured from the active replica's newest state, times two
   const v1::SessionInfo info = describe(*session);
   auto fresh = session->join("fresh", 0, false);
   describe(*session);
@@ -398,7 +398,7 @@ TEST(Session, ARecipientThatNeverReadsHoldsAtMostOneUpdatePerChunk) {
   EXPECT_LE(stalled->outbox().pending_chunk_bytes(), 2 * mesh_bytes);
   EXPECT_LE(max_pending, 3 * mesh_bytes);
   // and once it reads, it converges
-  TestMirror ms;
+  TestReplica ms;
   ms.drain(*stalled);
   EXPECT_EQ(ms.checksum(), info.mirror_checksum());
 }
@@ -432,7 +432,7 @@ TEST(Session, RestartReplaysTheLogBitIdentically) {
   // session's grid and chunk versions are its own
   auto back = session->join("a", live.seq(), false);
   const v1::SessionInfo now = describe(*session);
-  TestMirror m;
+  TestReplica m;
   m.drain(*back);
   EXPECT_EQ(m.snapshots, 1);
   EXPECT_EQ(m.checksum(), now.mirror_checksum());
@@ -441,7 +441,7 @@ TEST(Session, RestartReplaysTheLogBitIdentically) {
 TEST(Session, CheckpointsKeepLiveAndRestoredSessionsIdentical) {
   TempDir dir;
   RegistryOptions o = registry_options(dir.path);
-  o.session.snapshot_every = 30;
+  o.session.checkpoint_every = 30;
   std::string id;
   v1::SessionInfo live;
   {
@@ -449,7 +449,7 @@ TEST(Session, CheckpointsKeepLiveAndRestoredSessionsIdentical) {
     auto session = create_session(*registry, "icosphere:3");
     id = session->id();
     auto p = session->join("a", 0, false);
-    TestMirror m;
+    TestReplica m;
     for (int s = 0; s < 4; ++s) {
       for (const auto& e : stroke_events(20, -0.6f + 0.4f * static_cast<float>(s)))
         session->submit(p, event_message(e, 0));
@@ -489,7 +489,7 @@ TEST(Session, AFailedLogAppendRefusesTheTicksEventsAndReloadsWhatIsDurable) {
   for (std::size_t i = 0; i < second.size(); ++i)
     session->submit(p, event_message(second[i], 100 + i));
   const v1::SessionInfo after = describe(*session);
-  TestMirror m;
+  TestReplica m;
   m.drain(*p);
   EXPECT_EQ(m.acks.size(), first.size());
   for (const auto& a : m.acks) EXPECT_LT(a.client_seq(), 100u);
@@ -510,7 +510,7 @@ TEST(Session, AFailedLogAppendRefusesTheTicksEventsAndReloadsWhatIsDurable) {
 TEST(Session, CreateRefusesBadBasesAndCreatesNothing) {
   TempDir dir;
   RegistryOptions o = registry_options(dir.path);
-  o.session.max_faces = 100'000;
+  o.session.max_session_faces = 100'000;
   o.max_upload_bytes = 1000;
   auto registry = SessionRegistry::open(o, nullptr, nullptr);
   const auto create = [&](const v1::CreateSessionRequest& r) {

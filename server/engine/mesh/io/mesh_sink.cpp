@@ -36,8 +36,8 @@ std::string first_problem(const InvariantReport& report, std::string_view needle
 Status MeshSink::add_vertex(const Vec3& p) {
   if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]))
     return invalid_argument("non-finite coordinate");
-  if (points_.size() >= limits_.max_vertices)
-    return resource_exhausted("more than " + std::to_string(limits_.max_vertices) +
+  if (points_.size() >= limits_.max_input_vertices)
+    return resource_exhausted("more than " + std::to_string(limits_.max_input_vertices) +
                               " vertices (limit)");
   points_.push_back(p);
   return Status::ok();
@@ -54,8 +54,8 @@ Status MeshSink::add_face(const std::vector<std::int64_t>& idx) {
       return invalid_argument("vertex index " + std::to_string(i) + " out of range");
   }
   if (has_repeat(idx)) return invalid_argument("face with a repeated vertex");
-  if (triangles_.size() + (n - 2) > limits_.max_faces)
-    return resource_exhausted("more than " + std::to_string(limits_.max_faces) +
+  if (triangles_.size() + (n - 2) > limits_.max_input_faces)
+    return resource_exhausted("more than " + std::to_string(limits_.max_input_faces) +
                               " faces (limit)");
   // fan from the first corner, as OpenMesh triangulates
   const auto face = static_cast<std::uint32_t>(n_faces_++);

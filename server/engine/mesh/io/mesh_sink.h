@@ -30,13 +30,13 @@ class MeshSink {
   std::size_t n_faces() const { return n_faces_; }
 
   // Appends vertex n_vertices(). kInvalidArgument for a non-finite coordinate,
-  // kResourceExhausted past limits.max_vertices.
+  // kResourceExhausted past limits.max_input_vertices.
   Status add_vertex(const Vec3& p);
 
   // `idx`: 0-based vertex indices of one polygon, in file order; fan-triangulated from its
   // first corner. kInvalidArgument for fewer than 3 or more than kMaxPolygonVertices
   // corners, a negative or huge index or a repeated one; kResourceExhausted past
-  // limits.max_faces triangles. Indices are checked against the vertex count by build().
+  // limits.max_input_faces triangles. Indices are checked against the vertex count by build().
   Status add_face(const std::vector<std::int64_t>& idx);
 
   enum class Unused { kRemove, kReject };

@@ -39,14 +39,14 @@ Status read_off(std::string_view text, const std::string& path, const MeshLimits
     if (!parse_int(in.token_on_line(), n_edges) || !in.at_line_end(true))
       return at(where(), invalid_argument("malformed counts line"));
   }
-  if (static_cast<std::uint64_t>(n_vertices) > limits.max_vertices)
+  if (static_cast<std::uint64_t>(n_vertices) > limits.max_input_vertices)
     return at(path, resource_exhausted("declares " + std::to_string(n_vertices) +
                                        " vertices, more than the limit " +
-                                       std::to_string(limits.max_vertices)));
-  if (static_cast<std::uint64_t>(n_faces) > limits.max_faces)
+                                       std::to_string(limits.max_input_vertices)));
+  if (static_cast<std::uint64_t>(n_faces) > limits.max_input_faces)
     return at(path, resource_exhausted("declares " + std::to_string(n_faces) +
                                        " faces, more than the limit " +
-                                       std::to_string(limits.max_faces)));
+                                       std::to_string(limits.max_input_faces)));
   // note: never reserve more than the file can hold (a vertex line takes at least 6 bytes,
   // a face line 8), whatever the header claims
   sink.reserve(std::min<std::size_t>(n_vertices, text.size() / 6),

@@ -382,14 +382,14 @@ Status read_ply(std::string_view text, const std::string& path, const MeshLimits
   if (Status s = parse_ply_header(text, path, h); !s) return s;
   const PlyElement& vertices = h.elements[h.vertex_element];
   const PlyElement& faces = h.elements[h.face_element];
-  if (vertices.count > limits.max_vertices)
+  if (vertices.count > limits.max_input_vertices)
     return at(path, resource_exhausted("declares " + std::to_string(vertices.count) +
                                        " vertices, more than the limit " +
-                                       std::to_string(limits.max_vertices)));
-  if (faces.count > limits.max_faces)
+                                       std::to_string(limits.max_input_vertices)));
+  if (faces.count > limits.max_input_faces)
     return at(path, resource_exhausted("declares " + std::to_string(faces.count) +
                                        " faces, more than the limit " +
-                                       std::to_string(limits.max_faces)));
+                                       std::to_string(limits.max_input_faces)));
   const std::string_view data = text.substr(h.data_offset);
   // note: never reserve more than the data can hold, whatever the header claims (every
   // element takes at least 2 bytes in ascii and 1 in binary)

@@ -1,5 +1,5 @@
 #pragma once
-// Internal to engine/mesh/ (the format files and the snapshot; callers use mesh_io.h): what
+// Internal to engine/mesh/ (the format files and mesh_bytes; callers use mesh_io.h): what
 // the readers and writers of every format share. Numbers are parsed strictly (the whole
 // token, correctly rounded) and printed as OpenMesh 9's writers print them.
 

@@ -60,7 +60,7 @@ void expect_chunks_consistent(const AdaptiveMesh& am) {
 TEST(AdaptiveMesh, IcospherePartitionCoversEveryFaceOnce) {
   AdaptiveMesh am(make_icosphere(5));  // 20480 faces
   EXPECT_EQ(am.n_live_faces(), 20480u);
-  EXPECT_GE(am.chunks().alive_count(), 20u);  // leaves of at most max_faces / 2
+  EXPECT_GE(am.chunks().alive_count(), 20u);  // leaves of at most max_faces_per_chunk / 2
   expect_chunks_consistent(am);
   // normals of a sphere point outward
   for (auto v : am.mesh().vertices()) {

@@ -1,5 +1,5 @@
 // Meshes as bytes: read_mesh_data (uploads), build_mesh (index arrays from Draco),
-// write_mesh_data (exports) and the exact snapshot format (persistence).
+// write_mesh_data (exports) and the exact mesh bytes (persistence).
 //
 // note: OpenMesh wants its IO header before the mesh type header; the writers' bytes are
 // compared with OpenMesh's own writers below
@@ -34,7 +34,7 @@ using test::TempFile;
 
 // Every connectivity array of two meshes is identical: counts, positions (bit patterns),
 // each vertex's outgoing halfedge, each halfedge's to-vertex, next, prev and face, each
-// face's halfedge. Normals are not compared (snapshots do not carry them; AdaptiveMesh
+// face's halfedge. Normals are not compared (mesh bytes do not carry them; AdaptiveMesh
 // computes them).
 ::testing::AssertionResult identical(const TriMesh& a, const TriMesh& b) {
   if (a.n_vertices() != b.n_vertices() || a.n_edges() != b.n_edges() || a.n_faces() != b.n_faces())
@@ -72,9 +72,9 @@ std::uint64_t fingerprint_of(const TriMesh& mesh) {
   return AdaptiveMesh(TriMesh(mesh)).fingerprint();
 }
 
-TriMesh snapshot_round_trip(const TriMesh& mesh) {
+TriMesh bytes_round_trip(const TriMesh& mesh) {
   TriMesh out;
-  const Status s = decode_mesh_snapshot(encode_mesh_snapshot(mesh), out);
+  const Status s = decode_mesh_bytes(encode_mesh_bytes(mesh), out);
   EXPECT_TRUE(s) << s.message();
   return out;
 }
@@ -134,10 +134,11 @@ std::vector<float> positions_of(const TriMesh& mesh) {
   return out;
 }
 
-// An independent writer of the snapshot layout (the header's table), for crafting inputs
+// An independent writer of the mesh bytes layout (the header's table), for crafting inputs
 // the encoder never makes: wrong contents under a valid checksum.
-std::string craft_snapshot(const std::vector<float>& xyz, const std::vector<std::uint32_t>& corners,
-                           std::uint32_t n_vertices, std::uint32_t n_faces) {
+std::string craft_mesh_bytes(const std::vector<float>& xyz,
+                             const std::vector<std::uint32_t>& corners, std::uint32_t n_vertices,
+                             std::uint32_t n_faces) {
   std::string s = "SCLPMSH1";
   const auto put = [&s](const void* p, std::size_t n) { s.append(static_cast<const char*>(p), n); };
   put(&n_vertices, 4);
@@ -150,20 +151,20 @@ std::string craft_snapshot(const std::vector<float>& xyz, const std::vector<std:
   return s;
 }
 
-std::string craft_snapshot(const std::vector<float>& xyz,
-                           const std::vector<std::uint32_t>& corners) {
-  return craft_snapshot(xyz, corners, static_cast<std::uint32_t>(xyz.size() / 3),
-                        static_cast<std::uint32_t>(corners.size() / 3));
+std::string craft_mesh_bytes(const std::vector<float>& xyz,
+                             const std::vector<std::uint32_t>& corners) {
+  return craft_mesh_bytes(xyz, corners, static_cast<std::uint32_t>(xyz.size() / 3),
+                          static_cast<std::uint32_t>(corners.size() / 3));
 }
 
-// --- snapshots: the format ------------------------------------------------------------------
+// --- exact mesh bytes: the format ---------------------------------------------------------
 
-TEST(MeshBytesSnapshot, GoldenBytesOfOneTriangle) {
+TEST(MeshBytesExact, GoldenBytesOfOneTriangle) {
   // why: the bytes are persisted; this pins the layout and the checksum (the value was
   // computed independently, in Python, from the header's description)
   const TriMesh tri =
       test::mesh_from_arrays({Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)}, {{0, 1, 2}});
-  const std::string bytes = encode_mesh_snapshot(tri);
+  const std::string bytes = encode_mesh_bytes(tri);
   std::string expected("SCLPMSH1\x03\x00\x00\x00\x01\x00\x00\x00", 16);
   const char one[4] = {0x00, 0x00, static_cast<char>(0x80), 0x3f};  // 1.0f
   const std::string zero(4, '\0');
@@ -177,11 +178,11 @@ TEST(MeshBytesSnapshot, GoldenBytesOfOneTriangle) {
   EXPECT_EQ(bytes.size(), 16u + 12u * 3 + 12u * 1 + 8u);
 }
 
-TEST(MeshBytesSnapshot, FacesAreWrittenFromTheirHalfedge) {
+TEST(MeshBytesExact, FacesAreWrittenFromTheirHalfedge) {
   // why: add_face(a, b, c) points the face's halfedge at c -> a; writing the corners in
   // any other rotation would rotate halfedge_handle(f) on decode
   const TriMesh cube = make_cube();
-  const std::string bytes = encode_mesh_snapshot(cube);
+  const std::string bytes = encode_mesh_bytes(cube);
   const std::vector<std::uint32_t> corners = corner_indices(cube);
   ASSERT_EQ(bytes.size(), 16 + 12 * cube.n_vertices() + 4 * corners.size() + 8);
   std::vector<std::uint32_t> stored(corners.size());
@@ -189,27 +190,27 @@ TEST(MeshBytesSnapshot, FacesAreWrittenFromTheirHalfedge) {
   EXPECT_EQ(stored, corners);
 }
 
-// --- snapshots: exactness -------------------------------------------------------------------
+// --- exact mesh bytes: exactness ----------------------------------------------------------
 
-TEST(MeshBytesSnapshot, RoundTripIsExactForEveryPrimitive) {
+TEST(MeshBytesExact, RoundTripIsExactForEveryPrimitive) {
   for (const Named& shape : shelf()) {
     SCOPED_TRACE(shape.name);
-    const TriMesh back = snapshot_round_trip(shape.mesh);
+    const TriMesh back = bytes_round_trip(shape.mesh);
     EXPECT_TRUE(identical(shape.mesh, back));
     EXPECT_EQ(fingerprint_of(back), fingerprint_of(shape.mesh));
-    EXPECT_EQ(encode_mesh_snapshot(back), encode_mesh_snapshot(shape.mesh));
+    EXPECT_EQ(encode_mesh_bytes(back), encode_mesh_bytes(shape.mesh));
     EXPECT_TRUE(check_invariants(back).ok) << check_invariants(back).summary();
   }
 }
 
-TEST(MeshBytesSnapshot, RoundTripIsExactForASculptedExport) {
+TEST(MeshBytesExact, RoundTripIsExactForASculptedExport) {
   // why: this is what the server persists: export_mesh() of a mesh dynamic topology has
   // split, collapsed and flipped (and whose live array holds deleted elements)
   Sculptor s = sculpted();
   ASSERT_GT(s.mesh().n_live_faces(), 3000u);
   ASSERT_GT(s.mesh().n_deleted_faces(), 0u) << "the stroke should have collapsed edges";
   const TriMesh exported = s.mesh().export_mesh();
-  const TriMesh back = snapshot_round_trip(exported);
+  const TriMesh back = bytes_round_trip(exported);
   EXPECT_TRUE(identical(exported, back));
   EXPECT_EQ(fingerprint_of(back), fingerprint_of(exported));
   // and the export of a session restarted from the bytes is the export it was saved from
@@ -218,13 +219,13 @@ TEST(MeshBytesSnapshot, RoundTripIsExactForASculptedExport) {
   EXPECT_EQ(restarted.fingerprint(), AdaptiveMesh(TriMesh(exported)).fingerprint());
 }
 
-TEST(MeshBytesSnapshot, ARestartedSessionSculptsBitIdentically) {
+TEST(MeshBytesExact, ARestartedSessionSculptsBitIdentically) {
   // why: the point of exactness; a session that continued from its export and one
-  // restarted from the snapshot bytes must stay identical through further strokes
+  // restarted from the mesh bytes must stay identical through further strokes
   const TriMesh exported = sculpted().mesh().export_mesh();
   Sculptor live{AdaptiveMesh(TriMesh(exported))};
   TriMesh decoded;
-  ASSERT_TRUE(decode_mesh_snapshot(encode_mesh_snapshot(exported), decoded));
+  ASSERT_TRUE(decode_mesh_bytes(encode_mesh_bytes(exported), decoded));
   Sculptor restarted{AdaptiveMesh(std::move(decoded))};
   ASSERT_EQ(live.mesh().fingerprint(), restarted.mesh().fingerprint());
   test::run_standard_stroke(live);
@@ -233,16 +234,16 @@ TEST(MeshBytesSnapshot, ARestartedSessionSculptsBitIdentically) {
   EXPECT_GT(live.mesh().n_live_faces(), exported.n_faces());
 }
 
-TEST(MeshBytesSnapshot, AnInPlaceCompactedMeshDecodesToTheCanonicalForm) {
+TEST(MeshBytesExact, AnInPlaceCompactedMeshDecodesToTheCanonicalForm) {
   // why: garbage_collection() numbers edges by their history, which the format does not
   // carry; the documented guarantee for such a mesh is the canonical (add_face) form,
   // reached in one round trip and then fixed
   Sculptor s = sculpted();
   s.mesh().compact();
   const TriMesh& compacted = s.mesh().mesh();
-  const std::string bytes = encode_mesh_snapshot(compacted);
+  const std::string bytes = encode_mesh_bytes(compacted);
   TriMesh once;
-  ASSERT_TRUE(decode_mesh_snapshot(bytes, once));
+  ASSERT_TRUE(decode_mesh_bytes(bytes, once));
   // what is kept: vertices (order, bits) and faces (order, corners from the halfedge)
   EXPECT_EQ(positions_of(once), positions_of(compacted));
   EXPECT_EQ(corner_indices(once), corner_indices(compacted));
@@ -251,48 +252,48 @@ TEST(MeshBytesSnapshot, AnInPlaceCompactedMeshDecodesToTheCanonicalForm) {
   // header's guarantee can be strengthened)
   EXPECT_FALSE(identical(once, compacted));
   // idempotent: the canonical form is a fixed point, bytes and arrays
-  EXPECT_EQ(encode_mesh_snapshot(once), bytes);
-  const TriMesh twice = snapshot_round_trip(once);
+  EXPECT_EQ(encode_mesh_bytes(once), bytes);
+  const TriMesh twice = bytes_round_trip(once);
   EXPECT_TRUE(identical(twice, once));
   EXPECT_EQ(fingerprint_of(twice), fingerprint_of(once));
   EXPECT_TRUE(check_invariants(once).ok);
 }
 
-// --- snapshots: untrusted bytes -------------------------------------------------------------
+// --- exact mesh bytes: untrusted bytes ----------------------------------------------------
 
-TEST(MeshBytesSnapshot, EveryTruncatedPrefixIsRejected) {
+TEST(MeshBytesExact, EveryTruncatedPrefixIsRejected) {
   // why: a write cut short by a crash leaves a prefix in the store; every one must be
   // refused with out unchanged (runs under ASan + UBSan in CI)
   for (const TriMesh& mesh : {make_cube(), make_icosphere(1)}) {
-    const std::string bytes = encode_mesh_snapshot(mesh);
+    const std::string bytes = encode_mesh_bytes(mesh);
     const TriMesh sentinel = test::make_tetrahedron();
     for (std::size_t n = 0; n < bytes.size(); ++n) {
       const std::string prefix = bytes.substr(0, n);  // its own allocation: ASan sees overreads
       TriMesh out = sentinel;
-      const Status s = decode_mesh_snapshot(prefix, out);
+      const Status s = decode_mesh_bytes(prefix, out);
       ASSERT_FALSE(s) << "prefix of " << n << "/" << bytes.size() << " bytes decoded";
       EXPECT_EQ(s.code(), ErrorCode::kInvalidArgument);
       // every prefix is shorter than the header, or than what its (intact) counts need
       EXPECT_NE(s.message().find("truncated"), std::string::npos) << n << ": " << s.message();
-      EXPECT_EQ(s.message().rfind("mesh snapshot: ", 0), 0u) << s.message();
+      EXPECT_EQ(s.message().rfind("mesh bytes: ", 0), 0u) << s.message();
       EXPECT_TRUE(identical(out, sentinel));
     }
     TriMesh whole;
-    EXPECT_TRUE(decode_mesh_snapshot(bytes, whole));
+    EXPECT_TRUE(decode_mesh_bytes(bytes, whole));
   }
 }
 
-TEST(MeshBytesSnapshot, EveryFlippedBitIsRejected) {
+TEST(MeshBytesExact, EveryFlippedBitIsRejected) {
   // why: the checksum covers every byte before it, and the checksum's own bits are
   // checked against it; a flip in the counts is caught by the length first
-  const std::string bytes = encode_mesh_snapshot(make_cube());
+  const std::string bytes = encode_mesh_bytes(make_cube());
   const TriMesh sentinel = test::make_tetrahedron();
   for (std::size_t i = 0; i < bytes.size(); ++i) {
     for (int bit = 0; bit < 8; ++bit) {
       std::string m = bytes;
       m[i] = static_cast<char>(m[i] ^ (1 << bit));
       TriMesh out = sentinel;
-      const Status s = decode_mesh_snapshot(m, out);
+      const Status s = decode_mesh_bytes(m, out);
       ASSERT_FALSE(s) << "byte " << i << " bit " << bit;
       EXPECT_EQ(s.code(), ErrorCode::kInvalidArgument);
       if (i < 8) {
@@ -305,53 +306,53 @@ TEST(MeshBytesSnapshot, EveryFlippedBitIsRejected) {
   }
 }
 
-TEST(MeshBytesSnapshot, TrailingBytesAndBadMagicAreRejected) {
-  const std::string bytes = encode_mesh_snapshot(make_cube());
+TEST(MeshBytesExact, TrailingBytesAndBadMagicAreRejected) {
+  const std::string bytes = encode_mesh_bytes(make_cube());
   TriMesh out;
-  Status s = decode_mesh_snapshot(bytes + '\0', out);
+  Status s = decode_mesh_bytes(bytes + '\0', out);
   EXPECT_EQ(s.code(), ErrorCode::kInvalidArgument);
   EXPECT_NE(s.message().find("after the checksum"), std::string::npos) << s.message();
   std::string other = bytes;
   other[7] = '2';  // "SCLPMSH2": a future version is not silently read
-  s = decode_mesh_snapshot(other, out);
+  s = decode_mesh_bytes(other, out);
   EXPECT_EQ(s.code(), ErrorCode::kInvalidArgument);
   EXPECT_NE(s.message().find("magic"), std::string::npos) << s.message();
   EXPECT_EQ(out.n_vertices(), 0u);
 }
 
-TEST(MeshBytesSnapshot, HugeCountsAreRejectedBeforeAnythingIsAllocated) {
+TEST(MeshBytesExact, HugeCountsAreRejectedBeforeAnythingIsAllocated) {
   // why: 24 hostile bytes must not make the decoder reserve gigabytes
   const std::uint32_t huge = 0xffffffffu;
   const std::string cases[] = {
-      craft_snapshot({}, {}, huge, 1),
-      craft_snapshot({}, {}, 3, huge),
-      craft_snapshot({}, {}, huge, huge),
+      craft_mesh_bytes({}, {}, huge, 1),
+      craft_mesh_bytes({}, {}, 3, huge),
+      craft_mesh_bytes({}, {}, huge, huge),
   };
   for (const std::string& bytes : cases) {
     TriMesh out;
-    const Status s = decode_mesh_snapshot(bytes, out);
+    const Status s = decode_mesh_bytes(bytes, out);
     EXPECT_EQ(s.code(), ErrorCode::kInvalidArgument);
     EXPECT_NE(s.message().find("more than the limit"), std::string::npos) << s.message();
   }
   // counts within the limits but far beyond the data: truncated, not allocated
   TriMesh out;
-  const Status s = decode_mesh_snapshot(craft_snapshot({}, {}, 50'000'000, 1), out);
+  const Status s = decode_mesh_bytes(craft_mesh_bytes({}, {}, 50'000'000, 1), out);
   EXPECT_EQ(s.code(), ErrorCode::kInvalidArgument);
   EXPECT_NE(s.message().find("truncated"), std::string::npos) << s.message();
   // the caller's limits apply, on both counts
-  const std::string cube = encode_mesh_snapshot(make_cube());
+  const std::string cube = encode_mesh_bytes(make_cube());
   MeshLimits limits;
-  limits.max_faces = 11;
-  EXPECT_EQ(decode_mesh_snapshot(cube, out, limits).code(), ErrorCode::kInvalidArgument);
+  limits.max_input_faces = 11;
+  EXPECT_EQ(decode_mesh_bytes(cube, out, limits).code(), ErrorCode::kInvalidArgument);
   limits = {};
-  limits.max_vertices = 7;
-  EXPECT_EQ(decode_mesh_snapshot(cube, out, limits).code(), ErrorCode::kInvalidArgument);
-  limits.max_vertices = 8;
-  limits.max_faces = 12;
-  EXPECT_TRUE(decode_mesh_snapshot(cube, out, limits));
+  limits.max_input_vertices = 7;
+  EXPECT_EQ(decode_mesh_bytes(cube, out, limits).code(), ErrorCode::kInvalidArgument);
+  limits.max_input_vertices = 8;
+  limits.max_input_faces = 12;
+  EXPECT_TRUE(decode_mesh_bytes(cube, out, limits));
 }
 
-TEST(MeshBytesSnapshot, BadContentUnderAValidChecksumIsRejected) {
+TEST(MeshBytesExact, BadContentUnderAValidChecksumIsRejected) {
   // why: the checksum catches corruption, not a buggy or hostile writer; the contents are
   // validated as a mesh file's are
   const std::vector<float> tet = positions_of(test::make_tetrahedron());
@@ -382,29 +383,29 @@ TEST(MeshBytesSnapshot, BadContentUnderAValidChecksumIsRejected) {
     const char* message;
   };
   const Case cases[] = {
-      {"NaN coordinate", craft_snapshot(with_nan, tet_faces), "vertex 1: non-finite coordinate"},
-      {"infinite coordinate", craft_snapshot(with_inf, tet_faces), "non-finite"},
-      {"index out of range", craft_snapshot(tet, out_of_range),
+      {"NaN coordinate", craft_mesh_bytes(with_nan, tet_faces), "vertex 1: non-finite coordinate"},
+      {"infinite coordinate", craft_mesh_bytes(with_inf, tet_faces), "non-finite"},
+      {"index out of range", craft_mesh_bytes(tet, out_of_range),
        "face 1: vertex index 4 out of range"},
-      {"repeated index", craft_snapshot(tet, repeated), "face 0: face with a repeated vertex"},
-      {"no faces", craft_snapshot(tet, {}), "no faces"},
-      {"unused vertex", craft_snapshot(with_unused, tet_faces), "vertex 4 is used by no face"},
-      {"inconsistent orientation", craft_snapshot(tet, flipped), "non-manifold"},
-      {"duplicate face", craft_snapshot(tet, doubled), "non-manifold or inconsistently oriented"},
-      {"non-manifold edge", craft_snapshot(fin, fin_faces), "non-manifold"},
-      {"non-manifold vertex", craft_snapshot(bowtie, bowtie_faces), "non-manifold input"},
+      {"repeated index", craft_mesh_bytes(tet, repeated), "face 0: face with a repeated vertex"},
+      {"no faces", craft_mesh_bytes(tet, {}), "no faces"},
+      {"unused vertex", craft_mesh_bytes(with_unused, tet_faces), "vertex 4 is used by no face"},
+      {"inconsistent orientation", craft_mesh_bytes(tet, flipped), "non-manifold"},
+      {"duplicate face", craft_mesh_bytes(tet, doubled), "non-manifold or inconsistently oriented"},
+      {"non-manifold edge", craft_mesh_bytes(fin, fin_faces), "non-manifold"},
+      {"non-manifold vertex", craft_mesh_bytes(bowtie, bowtie_faces), "non-manifold input"},
   };
   const TriMesh sentinel = make_cube();
   for (const Case& c : cases) {
     TriMesh out = sentinel;
-    const Status s = decode_mesh_snapshot(c.bytes, out);
+    const Status s = decode_mesh_bytes(c.bytes, out);
     EXPECT_EQ(s.code(), ErrorCode::kInvalidArgument) << c.why;
     EXPECT_NE(s.message().find(c.message), std::string::npos) << c.why << ": " << s.message();
-    EXPECT_EQ(s.message().rfind("mesh snapshot: ", 0), 0u) << s.message();
+    EXPECT_EQ(s.message().rfind("mesh bytes: ", 0), 0u) << s.message();
     EXPECT_TRUE(identical(out, sentinel)) << c.why;
   }
   // and the crafted form of the valid tetrahedron is exactly what the encoder writes
-  EXPECT_EQ(craft_snapshot(tet, tet_faces), encode_mesh_snapshot(test::make_tetrahedron()));
+  EXPECT_EQ(craft_mesh_bytes(tet, tet_faces), encode_mesh_bytes(test::make_tetrahedron()));
 }
 
 // --- read_mesh_data -------------------------------------------------------------------------
@@ -498,7 +499,7 @@ TEST(MeshBytesRead, ByteLimitAppliesToTheInputSize) {
   EXPECT_TRUE(read_mesh_data(bytes, MeshFormat::kObj, "upload", out, limits));
   // the face and vertex limits too, with the readers' codes
   limits = {};
-  limits.max_faces = 11;
+  limits.max_input_faces = 11;
   EXPECT_EQ(read_mesh_data(bytes, MeshFormat::kObj, "upload", out, limits).code(),
             ErrorCode::kResourceExhausted);
 }
@@ -642,13 +643,13 @@ TEST(MeshBytesBuild, InvalidArraysAreRejectedWithOutUnchanged) {
 TEST(MeshBytesBuild, LimitsAreResourceExhaustedBeforeBuilding) {
   const TriMesh cube = make_cube();
   MeshLimits limits;
-  limits.max_faces = 11;
+  limits.max_input_faces = 11;
   TriMesh out;
   Status s = build_mesh(positions_of(cube), corner_indices(cube), "draco", out, limits);
   EXPECT_EQ(s.code(), ErrorCode::kResourceExhausted);
   EXPECT_NE(s.message().find("12 faces, more than the limit 11"), std::string::npos) << s.message();
   limits = {};
-  limits.max_vertices = 7;
+  limits.max_input_vertices = 7;
   s = build_mesh(positions_of(cube), corner_indices(cube), "draco", out, limits);
   EXPECT_EQ(s.code(), ErrorCode::kResourceExhausted);
   EXPECT_EQ(out.n_vertices(), 0u);

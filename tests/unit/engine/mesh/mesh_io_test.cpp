@@ -350,15 +350,15 @@ TEST(MeshIo, FaceLimitIsResourceExhausted) {
   ASSERT_TRUE(write_mesh(file.path(), make_icosphere(2)));  // 320 faces
   TriMesh out = make_cube();
   MeshLimits limits;
-  limits.max_faces = 319;
+  limits.max_input_faces = 319;
   EXPECT_EQ(read_mesh(file.path(), out, limits).code(), ErrorCode::kResourceExhausted);
-  limits.max_faces = 320;
+  limits.max_input_faces = 320;
   EXPECT_TRUE(read_mesh(file.path(), out, limits));
   EXPECT_EQ(out.n_faces(), 320u);
 
   // polygons count after triangulation; the limit is checked while reading
   TriMesh obj = make_cube();
-  limits.max_faces = 1;
+  limits.max_input_faces = 1;
   EXPECT_EQ(
       read_text(".obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n", obj, limits).code(),
       ErrorCode::kResourceExhausted);

@@ -1,6 +1,6 @@
 #pragma once
-// Mesh snapshots: an exact binary form of a mesh, for persistence (the session store keeps
-// these bytes):
+// Mesh bytes: the exact binary form of a mesh, for persistence (the session store keeps a
+// session's base and its checkpoints in it):
 //   "SCLPMSH1"                          8 bytes, the magic
 //   V, F                                uint32 little-endian each
 //   V x (x, y, z)                       float32 bit patterns, little-endian
@@ -17,7 +17,7 @@
 //   links are those OpenMesh's add_face makes when the faces are added in order. That is
 //   exactly m's own numbering when m was built that way: every mesh read_mesh,
 //   read_mesh_data, build_mesh and the primitives (mesh/primitives.h) return,
-//   AdaptiveMesh::export_mesh(), and decode_mesh_snapshot's own output. For those the round
+//   AdaptiveMesh::export_mesh(), and decode_mesh_bytes's own output. For those the round
 //   trip is exact: every connectivity array is identical, and
 //   AdaptiveMesh(decode(encode(m))).fingerprint() == AdaptiveMesh(m).fingerprint();
 // - a mesh whose topology was edited in place and then garbage-collected (AdaptiveMesh's
@@ -25,9 +25,9 @@
 //   to the canonical numbering above, which differs. The guarantee for every m is then the
 //   canonical form: decode(encode(m)) has the add_face numbering, encode(decode(encode(m)))
 //   == encode(m) byte for byte, and decode(encode(decode(encode(m)))) is identical to
-//   decode(encode(m)). A server restarting a session from a snapshot is bit-identical with
+//   decode(encode(m)). A server restarting a session from a checkpoint is bit-identical with
 //   the session only if the session itself continued from AdaptiveMesh(export_mesh())
-//   (or from the decoded snapshot) when the snapshot was taken.
+//   (or from the decoded bytes) when the checkpoint was taken.
 
 #include <string>
 #include <string_view>
@@ -38,23 +38,23 @@
 
 namespace sculpt::engine {
 
-// Encodes `mesh` as a snapshot.
+// Encodes `mesh` as mesh bytes.
 // Precondition: `mesh` is compacted (no deleted elements; asserted in Debug builds; in
 // Release deleted elements are skipped and the rest renumbered as export_mesh does), has
 // at least one face, every vertex is used by a face, and counts fit in uint32, as every
 // mesh the readers, the primitives and export_mesh return. A mesh without faces or with an
-// unused vertex encodes, but decode_mesh_snapshot rejects the bytes. Cost: linear; 12
+// unused vertex encodes, but decode_mesh_bytes rejects the bytes. Cost: linear; 12
 // bytes per vertex and per face.
-std::string encode_mesh_snapshot(const TriMesh& mesh);
+std::string encode_mesh_bytes(const TriMesh& mesh);
 
-// Decodes snapshot bytes (untrusted: the store's file may be corrupt or truncated) into
+// Decodes mesh bytes (untrusted: the store's file may be corrupt or truncated) into
 // `out`. Returns kInvalidArgument, `out` unchanged, with a message starting "mesh
-// snapshot: " for: fewer bytes than the header or than its counts need (truncated), bytes
-// after the end, a bad magic, more than limits.max_vertices vertices or limits.max_faces
-// faces (checked before anything is allocated), a checksum mismatch, a non-finite
-// coordinate, a corner index >= V, a face repeating a vertex, no faces, a vertex no face
-// uses, or topology read_mesh rejects (non-manifold, inconsistently oriented, duplicate
-// faces). On success `out` is compacted, normals zero. Thread-safe; cost: linear.
-Status decode_mesh_snapshot(std::string_view bytes, TriMesh& out, const MeshLimits& limits = {});
+// bytes: " for: fewer bytes than the header or than its counts need (truncated), bytes
+// after the end, a bad magic, more than limits.max_input_vertices vertices or
+// limits.max_input_faces faces (checked before anything is allocated), a checksum mismatch,
+// a non-finite coordinate, a corner index >= V, a face repeating a vertex, no faces, a
+// vertex no face uses, or topology read_mesh rejects (non-manifold, inconsistently oriented,
+// duplicate faces). On success `out` is compacted, normals zero. Thread-safe; cost: linear.
+Status decode_mesh_bytes(std::string_view bytes, TriMesh& out, const MeshLimits& limits = {});
 
 }  // namespace sculpt::engine

@@ -1,4 +1,4 @@
-#include "engine/mesh/mesh_snapshot.h"
+#include "engine/mesh/mesh_bytes.h"
 
 #include <cassert>
 #include <cstdint>
@@ -14,10 +14,10 @@ using io::append_le;
 using io::at;
 using io::load_le;
 
-constexpr std::string_view kSnapshotMagic = "SCLPMSH1";
-constexpr std::size_t kSnapshotHeaderBytes = 8 + 4 + 4;
-constexpr std::size_t kSnapshotChecksumBytes = 8;
-constexpr std::string_view kSnapshot = "mesh snapshot";
+constexpr std::string_view kMagic = "SCLPMSH1";
+constexpr std::size_t kHeaderBytes = 8 + 4 + 4;
+constexpr std::size_t kChecksumBytes = 8;
+constexpr std::string_view kWhere = "mesh bytes";
 
 std::uint64_t fnv1a64(std::string_view bytes) {
   std::uint64_t h = 14695981039346656037ull;
@@ -30,7 +30,7 @@ std::uint64_t fnv1a64(std::string_view bytes) {
 
 }  // namespace
 
-std::string encode_mesh_snapshot(const TriMesh& mesh) {
+std::string encode_mesh_bytes(const TriMesh& mesh) {
   assert(io::check_compacted(mesh).is_ok());
   // note: deleted elements (a broken precondition) are skipped and the rest renumbered, as
   // export_mesh() does, so the bytes always describe a well-formed mesh
@@ -40,9 +40,9 @@ std::string encode_mesh_snapshot(const TriMesh& mesh) {
   for (const auto f : mesh.faces()) (void)f, ++n_faces;
 
   std::string out;
-  out.reserve(kSnapshotHeaderBytes + 12 * std::size_t{n_vertices} + 12 * std::size_t{n_faces} +
-              kSnapshotChecksumBytes);
-  out.append(kSnapshotMagic);
+  out.reserve(kHeaderBytes + 12 * std::size_t{n_vertices} + 12 * std::size_t{n_faces} +
+              kChecksumBytes);
+  out.append(kMagic);
   append_le(out, n_vertices);
   append_le(out, n_faces);
   for (const auto v : mesh.vertices()) {
@@ -58,26 +58,27 @@ std::string encode_mesh_snapshot(const TriMesh& mesh) {
   return out;
 }
 
-Status decode_mesh_snapshot(std::string_view bytes, TriMesh& out, const MeshLimits& limits) {
-  const std::string where(kSnapshot);
-  if (bytes.size() < kSnapshotHeaderBytes + kSnapshotChecksumBytes)
+Status decode_mesh_bytes(std::string_view bytes, TriMesh& out, const MeshLimits& limits) {
+  const std::string where(kWhere);
+  if (bytes.size() < kHeaderBytes + kChecksumBytes)
     return invalid_argument(
         where + ": truncated (" + std::to_string(bytes.size()) + " bytes, fewer than the " +
-        std::to_string(kSnapshotHeaderBytes + kSnapshotChecksumBytes) + " of an empty snapshot)");
-  if (bytes.substr(0, kSnapshotMagic.size()) != kSnapshotMagic)
-    return invalid_argument(where + ": bad magic (not a SCLPMSH1 mesh snapshot)");
+        std::to_string(kHeaderBytes + kChecksumBytes) + " of an empty mesh)");
+  if (bytes.substr(0, kMagic.size()) != kMagic)
+    return invalid_argument(where + ": bad magic (not SCLPMSH1 mesh bytes)");
   const auto n_vertices = load_le<std::uint32_t>(bytes.data() + 8);
   const auto n_faces = load_le<std::uint32_t>(bytes.data() + 12);
-  if (n_vertices > limits.max_vertices)
+  if (n_vertices > limits.max_input_vertices)
     return invalid_argument(where + ": declares " + std::to_string(n_vertices) +
                             " vertices, more than the limit " +
-                            std::to_string(limits.max_vertices));
-  if (n_faces > limits.max_faces)
+                            std::to_string(limits.max_input_vertices));
+  if (n_faces > limits.max_input_faces)
     return invalid_argument(where + ": declares " + std::to_string(n_faces) +
-                            " faces, more than the limit " + std::to_string(limits.max_faces));
+                            " faces, more than the limit " +
+                            std::to_string(limits.max_input_faces));
   // note: 64-bit arithmetic; counts below 2^32 cannot overflow it
-  const std::uint64_t expected = kSnapshotHeaderBytes + std::uint64_t{12} * n_vertices +
-                                 std::uint64_t{12} * n_faces + kSnapshotChecksumBytes;
+  const std::uint64_t expected = kHeaderBytes + std::uint64_t{12} * n_vertices +
+                                 std::uint64_t{12} * n_faces + kChecksumBytes;
   if (bytes.size() < expected)
     return invalid_argument(where + ": truncated (" + std::to_string(bytes.size()) + " of the " +
                             std::to_string(expected) + " bytes " + std::to_string(n_vertices) +
@@ -85,14 +86,14 @@ Status decode_mesh_snapshot(std::string_view bytes, TriMesh& out, const MeshLimi
   if (bytes.size() > expected)
     return invalid_argument(where + ": " + std::to_string(bytes.size() - expected) +
                             " unexpected bytes after the checksum");
-  const std::size_t body = bytes.size() - kSnapshotChecksumBytes;
+  const std::size_t body = bytes.size() - kChecksumBytes;
   const auto stored = load_le<std::uint64_t>(bytes.data() + body);
   if (const std::uint64_t computed = fnv1a64(bytes.substr(0, body)); computed != stored)
     return invalid_argument(where + ": checksum mismatch (corrupt data)");
 
   io::MeshSink sink(limits);
   sink.reserve(n_vertices, n_faces);
-  const char* p = bytes.data() + kSnapshotHeaderBytes;
+  const char* p = bytes.data() + kHeaderBytes;
   for (std::uint32_t v = 0; v < n_vertices; ++v, p += 12) {
     const Vec3 point(load_le<float>(p), load_le<float>(p + 4), load_le<float>(p + 8));
     if (Status s = sink.add_vertex(point); !s)

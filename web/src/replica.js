@@ -1,17 +1,17 @@
-// The page's mirror of the session mesh: chunk id -> one THREE.BufferGeometry (positions and
+// The page's replica of the session mesh: chunk id -> one THREE.BufferGeometry (positions and
 // normals from the decoded Draco, indices), replaced when its update arrives and removed
 // with its chunk. Normals come from the server, so a vertex on a chunk seam has the same
 // position and normal in both chunks (one session grid): no seam shows.
 //
-//   const mirror = new Mirror(decoder, { onAdd, onReplace, onRemove, onReset });
-//   mirror.applySnapshot(snapshot); mirror.applyDelta(delta);
-//   mirror.faces; mirror.seq; mirror.hash();
-//   mirror.dispose();
+//   const replica = new Replica(decoder, { onAdd, onReplace, onRemove, onReset });
+//   replica.applySnapshot(snapshot); replica.applyDelta(delta);
+//   replica.faces; replica.seq; replica.hash();
+//   replica.dispose();
 
 import * as THREE from 'three';
 import { num } from './net.js';
 
-export class Mirror {
+export class Replica {
   constructor(decoder, { onAdd, onRemove, onReset }) {
     this.decoder = decoder;
     this.onAdd = onAdd;        // (id, geometry): a new geometry for chunk id (replacing any)

@@ -1,4 +1,4 @@
-#include "lib/mirror.h"
+#include "lib/replica.h"
 
 #include <gtest/gtest.h>
 
@@ -74,7 +74,7 @@ v1::ChunkUpdate encode(const codec::ChunkData& c, std::uint64_t version) {
   return u;
 }
 
-// The checksum a mirror holding exactly `updates` must have, computed without the Mirror:
+// The checksum a replica holding exactly `updates` must have, computed without the Replica:
 // decode each update and feed the codec's own checksum functions.
 std::uint64_t independent_checksum(const std::vector<v1::ChunkUpdate>& updates) {
   std::map<std::uint32_t, codec::DecodedChunk> chunks;
@@ -84,7 +84,7 @@ std::uint64_t independent_checksum(const std::vector<v1::ChunkUpdate>& updates) 
     EXPECT_TRUE(codec::decode_chunk(u.draco(), d, &error)) << error;
     chunks[u.chunk_id()] = d;
   }
-  return codec::mirror_checksum(chunks);
+  return codec::replica_checksum(chunks);
 }
 
 v1::Snapshot make_snapshot(std::uint64_t seq, const std::vector<v1::ChunkUpdate>& chunks) {
@@ -113,7 +113,7 @@ struct Fixture {
   v1::Snapshot snapshot = make_snapshot(10, {a, b, c});
 };
 
-// Everything observable about a mirror, to check that a rejected message changed nothing.
+// Everything observable about a replica, to check that a rejected message changed nothing.
 struct State {
   bool has_snapshot;
   std::uint64_t seq, checksum;
@@ -122,15 +122,15 @@ struct State {
   bool operator==(const State&) const = default;
 };
 
-State state_of(const Mirror& m) {
+State state_of(const Replica& m) {
   State s{m.has_snapshot(), m.seq(), m.checksum(), m.chunk_count(), m.face_count(),
           m.vertex_count(), {}};
   for (const auto& [id, chunk] : m.chunks()) s.versions[id] = chunk.version;
   return s;
 }
 
-Mirror mirror_with(const v1::Snapshot& snapshot) {
-  Mirror m;
+Replica replica_with(const v1::Snapshot& snapshot) {
+  Replica m;
   std::string error;
   EXPECT_TRUE(m.apply(snapshot, &error)) << error;
   return m;
@@ -138,9 +138,9 @@ Mirror mirror_with(const v1::Snapshot& snapshot) {
 
 // --- snapshots -------------------------------------------------------------------------------
 
-TEST(ClientMirror, SnapshotChecksumEqualsCodecMirrorChecksum) {
+TEST(ClientReplica, SnapshotChecksumEqualsCodecReplicaChecksum) {
   const Fixture f;
-  const Mirror m = mirror_with(f.snapshot);
+  const Replica m = replica_with(f.snapshot);
   EXPECT_TRUE(m.has_snapshot());
   EXPECT_EQ(m.seq(), 10u);
   EXPECT_EQ(m.chunk_count(), 3u);
@@ -154,9 +154,9 @@ TEST(ClientMirror, SnapshotChecksumEqualsCodecMirrorChecksum) {
   EXPECT_EQ(m.find(3), nullptr);
 }
 
-TEST(ClientMirror, SnapshotReplacesEverything) {
+TEST(ClientReplica, SnapshotReplacesEverything) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   // note: a later snapshot may carry an older seq (a resume from a checkpoint); it still wins
   const v1::Snapshot second = make_snapshot(4, {f.c});
   std::string error;
@@ -166,9 +166,9 @@ TEST(ClientMirror, SnapshotReplacesEverything) {
   EXPECT_EQ(m.checksum(), independent_checksum({f.c}));
 }
 
-TEST(ClientMirror, SnapshotWithWrongChecksumIsRejected) {
+TEST(ClientReplica, SnapshotWithWrongChecksumIsRejected) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   const State before = state_of(m);
   v1::Snapshot bad = make_snapshot(20, {f.a});
   bad.set_mirror_checksum(bad.mirror_checksum() ^ 1);
@@ -178,9 +178,9 @@ TEST(ClientMirror, SnapshotWithWrongChecksumIsRejected) {
   EXPECT_EQ(state_of(m), before);
 }
 
-TEST(ClientMirror, SnapshotWithInvalidGridOrDuplicateChunkIsRejected) {
+TEST(ClientReplica, SnapshotWithInvalidGridOrDuplicateChunkIsRejected) {
   const Fixture f;
-  Mirror m;
+  Replica m;
   std::string error;
   v1::Snapshot bad_grid = f.snapshot;
   bad_grid.mutable_grid()->set_range(0.0f);
@@ -196,18 +196,18 @@ TEST(ClientMirror, SnapshotWithInvalidGridOrDuplicateChunkIsRejected) {
   EXPECT_EQ(m.chunk_count(), 0u);
 }
 
-TEST(ClientMirror, EmptySnapshotIsAnEmptyMirror) {
-  Mirror m = mirror_with(make_snapshot(0, {}));
+TEST(ClientReplica, EmptySnapshotIsAnEmptyReplica) {
+  Replica m = replica_with(make_snapshot(0, {}));
   EXPECT_TRUE(m.has_snapshot());
   EXPECT_EQ(m.chunk_count(), 0u);
-  EXPECT_EQ(m.checksum(), codec::mirror_checksum(std::map<std::uint32_t, std::uint64_t>{}));
+  EXPECT_EQ(m.checksum(), codec::replica_checksum(std::map<std::uint32_t, std::uint64_t>{}));
 }
 
 // --- deltas --------------------------------------------------------------------------------
 
-TEST(ClientMirror, DeltaReplacesAddsAndRemovesChunks) {
+TEST(ClientReplica, DeltaReplacesAddsAndRemovesChunks) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   const v1::ChunkUpdate a2 = encode(make_patch(0, 0.0f, 4, 0.09f, 0, 2), 11);
   const v1::ChunkUpdate d = encode(make_patch(5, 2.0f, 2, 0.01f), 12);
   std::string error;
@@ -232,18 +232,18 @@ TEST(ClientMirror, DeltaReplacesAddsAndRemovesChunks) {
   EXPECT_EQ(m.encoded_bytes(), 0u);
 }
 
-TEST(ClientMirror, DeltaWithoutUpdatesAdvancesSeq) {
+TEST(ClientReplica, DeltaWithoutUpdatesAdvancesSeq) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   std::string error;
   ASSERT_TRUE(m.apply(make_delta(11, {}), &error)) << error;
   EXPECT_EQ(m.seq(), 11u);
   EXPECT_EQ(m.checksum(), f.snapshot.mirror_checksum());
 }
 
-TEST(ClientMirror, SeqIsMonotonic) {
+TEST(ClientReplica, SeqIsMonotonic) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   std::string error;
   const State before = state_of(m);
   const v1::ChunkUpdate c2 = encode(make_patch(7, 2.0f, 3, 0.03f), 20);
@@ -256,9 +256,9 @@ TEST(ClientMirror, SeqIsMonotonic) {
   EXPECT_EQ(m.seq(), 12u);
 }
 
-TEST(ClientMirror, StaleChunkVersionIsRejectedAndMirrorUnchanged) {
+TEST(ClientReplica, StaleChunkVersionIsRejectedAndReplicaUnchanged) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   const State before = state_of(m);
   std::string error;
   // why: the first update is good; the whole delta must still be refused, none of it applied
@@ -272,9 +272,9 @@ TEST(ClientMirror, StaleChunkVersionIsRejectedAndMirrorUnchanged) {
   }
 }
 
-TEST(ClientMirror, MalformedDracoIsRejectedAndMirrorUnchanged) {
+TEST(ClientReplica, MalformedDracoIsRejectedAndReplicaUnchanged) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   const State before = state_of(m);
   const v1::ChunkUpdate good = encode(make_patch(0, 0.0f, 4, 0.07f, 0, 2), 30);
   std::vector<std::string> bad_bytes = {"", "DRACO", std::string(64, '\xff'),
@@ -299,9 +299,9 @@ TEST(ClientMirror, MalformedDracoIsRejectedAndMirrorUnchanged) {
   }
 }
 
-TEST(ClientMirror, DeltaBeforeSnapshotIsRejected) {
+TEST(ClientReplica, DeltaBeforeSnapshotIsRejected) {
   const Fixture f;
-  Mirror m;
+  Replica m;
   std::string error;
   EXPECT_FALSE(m.apply(make_delta(1, {f.a}), &error));
   EXPECT_NE(error.find("no snapshot"), std::string::npos) << error;
@@ -309,9 +309,9 @@ TEST(ClientMirror, DeltaBeforeSnapshotIsRejected) {
   EXPECT_EQ(m.chunk_count(), 0u);
 }
 
-TEST(ClientMirror, DuplicateOrContradictoryUpdatesAreRejected) {
+TEST(ClientReplica, DuplicateOrContradictoryUpdatesAreRejected) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   const State before = state_of(m);
   const v1::ChunkUpdate a2 = encode(make_patch(0, 0.0f, 4, 0.09f, 0, 2), 11);
   v1::ChunkUpdate a3 = a2;
@@ -324,18 +324,18 @@ TEST(ClientMirror, DuplicateOrContradictoryUpdatesAreRejected) {
   EXPECT_EQ(state_of(m), before);
 }
 
-TEST(ClientMirror, RemovingAnUnknownChunkIsIgnored) {
+TEST(ClientReplica, RemovingAnUnknownChunkIsIgnored) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   std::string error;
   ASSERT_TRUE(m.apply(make_delta(11, {}, {42}), &error)) << error;
   EXPECT_EQ(m.chunk_count(), 3u);
   EXPECT_EQ(m.checksum(), f.snapshot.mirror_checksum());
 }
 
-TEST(ClientMirror, ServerMessageDispatch) {
+TEST(ClientReplica, ServerMessageDispatch) {
   const Fixture f;
-  Mirror m;
+  Replica m;
   std::string error;
   v1::ServerMessage ack;
   ack.mutable_ack()->set_seq(5);
@@ -353,11 +353,11 @@ TEST(ClientMirror, ServerMessageDispatch) {
 
 // --- flat arrays ----------------------------------------------------------------------------
 
-TEST(ClientMirror, WeldedMeshMergesSharedBorderPoints) {
+TEST(ClientReplica, WeldedMeshMergesSharedBorderPoints) {
   // why: chunks 0 and 1 share the five vertices of row 2; on one grid they decode to the same
   // bits, so welding gives back exactly the patch's 25 vertices
   const Fixture f;
-  const Mirror m = mirror_with(make_snapshot(1, {f.a, f.b}));
+  const Replica m = replica_with(make_snapshot(1, {f.a, f.b}));
   const MeshArrays indexed = m.indexed_mesh();
   const MeshArrays welded = m.welded_mesh();
   EXPECT_EQ(indexed.indices.size(), 3 * m.face_count());
@@ -377,9 +377,9 @@ TEST(ClientMirror, WeldedMeshMergesSharedBorderPoints) {
   }
 }
 
-TEST(ClientMirror, ClearForgetsEverything) {
+TEST(ClientReplica, ClearForgetsEverything) {
   const Fixture f;
-  Mirror m = mirror_with(f.snapshot);
+  Replica m = replica_with(f.snapshot);
   m.clear();
   EXPECT_FALSE(m.has_snapshot());
   EXPECT_EQ(m.seq(), 0u);

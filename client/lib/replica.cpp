@@ -1,4 +1,4 @@
-#include "lib/mirror.h"
+#include "lib/replica.h"
 
 #include <algorithm>
 #include <array>
@@ -21,7 +21,7 @@ void set_error(std::string* error, std::string message) {
 }
 
 // Decodes one update into `out`; false with a message naming the chunk.
-bool decode_update(const sculpt::v1::ChunkUpdate& update, MirrorChunk& out, std::string* error) {
+bool decode_update(const sculpt::v1::ChunkUpdate& update, ReplicaChunk& out, std::string* error) {
   std::string why;
   codec::DecodedChunk geometry;
   if (!codec::decode_chunk(update.draco(), geometry, &why)) {
@@ -50,7 +50,7 @@ codec::QuantizationGrid to_codec_grid(const sculpt::v1::QuantizationGrid& grid) 
   return g;
 }
 
-bool Mirror::apply(const sculpt::v1::Snapshot& snapshot, std::string* error) {
+bool Replica::apply(const sculpt::v1::Snapshot& snapshot, std::string* error) {
   if (!codec::is_valid(to_codec_grid(snapshot.grid()))) {
     set_error(error, "snapshot at seq " + std::to_string(snapshot.seq()) +
                          ": invalid quantization grid (range " +
@@ -60,9 +60,9 @@ bool Mirror::apply(const sculpt::v1::Snapshot& snapshot, std::string* error) {
     return false;
   }
   // decode everything into a new map; the held one is untouched until all of it is good
-  std::map<std::uint32_t, MirrorChunk> chunks;
+  std::map<std::uint32_t, ReplicaChunk> chunks;
   for (const sculpt::v1::ChunkUpdate& update : snapshot.chunks()) {
-    MirrorChunk chunk;
+    ReplicaChunk chunk;
     if (!decode_update(update, chunk, error)) return false;
     if (!chunks.emplace(update.chunk_id(), std::move(chunk)).second) {
       set_error(error, "snapshot at seq " + std::to_string(snapshot.seq()) + ": chunk " +
@@ -72,10 +72,10 @@ bool Mirror::apply(const sculpt::v1::Snapshot& snapshot, std::string* error) {
   }
   std::map<std::uint32_t, std::uint64_t> sums;
   for (const auto& [id, chunk] : chunks) sums.emplace_hint(sums.end(), id, chunk.checksum);
-  const std::uint64_t sum = codec::mirror_checksum(sums);
+  const std::uint64_t sum = codec::replica_checksum(sums);
   if (sum != snapshot.mirror_checksum()) {
     set_error(error, "snapshot at seq " + std::to_string(snapshot.seq()) +
-                         ": decoded chunks have mirror checksum " + hex64(sum) +
+                         ": decoded chunks have replica checksum " + hex64(sum) +
                          ", the snapshot says " + hex64(snapshot.mirror_checksum()));
     return false;
   }
@@ -87,19 +87,19 @@ bool Mirror::apply(const sculpt::v1::Snapshot& snapshot, std::string* error) {
   return true;
 }
 
-bool Mirror::apply(const sculpt::v1::Delta& delta, std::string* error) {
+bool Replica::apply(const sculpt::v1::Delta& delta, std::string* error) {
   const std::string where = "delta at seq " + std::to_string(delta.seq());
   if (!has_snapshot_) {
     set_error(error, where + ": no snapshot applied yet");
     return false;
   }
   if (delta.seq() < seq_) {
-    set_error(error, where + ": seq goes backwards (mirror is at " + std::to_string(seq_) + ")");
+    set_error(error, where + ": seq goes backwards (replica is at " + std::to_string(seq_) + ")");
     return false;
   }
   std::set<std::uint32_t> removed(delta.removed_chunks().begin(), delta.removed_chunks().end());
   // decode every update first
-  std::vector<std::pair<std::uint32_t, MirrorChunk>> decoded;
+  std::vector<std::pair<std::uint32_t, ReplicaChunk>> decoded;
   decoded.reserve(static_cast<std::size_t>(delta.updates_size()));
   std::set<std::uint32_t> updated;
   for (const sculpt::v1::ChunkUpdate& update : delta.updates()) {
@@ -120,14 +120,14 @@ bool Mirror::apply(const sculpt::v1::Delta& delta, std::string* error) {
                            std::to_string(held->second.version));
       return false;
     }
-    MirrorChunk chunk;
+    ReplicaChunk chunk;
     if (!decode_update(update, chunk, error)) {
       if (error) *error = where + ": " + *error;
       return false;
     }
     decoded.emplace_back(id, std::move(chunk));
   }
-  // commit; the totals follow the chunks this delta touches, not the whole mirror
+  // commit; the totals follow the chunks this delta touches, not the whole replica
   for (const std::uint32_t id : removed) {
     if (const auto held = chunks_.find(id); held != chunks_.end()) {
       count(held->second, -1);
@@ -135,7 +135,7 @@ bool Mirror::apply(const sculpt::v1::Delta& delta, std::string* error) {
     }
   }
   for (auto& [id, chunk] : decoded) {
-    MirrorChunk& slot = chunks_[id];
+    ReplicaChunk& slot = chunks_[id];
     count(slot, -1);  // nothing when new: an empty chunk counts zero
     slot = std::move(chunk);
     count(slot, +1);
@@ -144,7 +144,7 @@ bool Mirror::apply(const sculpt::v1::Delta& delta, std::string* error) {
   return true;
 }
 
-bool Mirror::apply(const sculpt::v1::ServerMessage& message, std::string* error) {
+bool Replica::apply(const sculpt::v1::ServerMessage& message, std::string* error) {
   switch (message.message_case()) {
     case sculpt::v1::ServerMessage::kSnapshot:
       return apply(message.snapshot(), error);
@@ -155,25 +155,25 @@ bool Mirror::apply(const sculpt::v1::ServerMessage& message, std::string* error)
   }
 }
 
-void Mirror::clear() { *this = Mirror(); }
+void Replica::clear() { *this = Replica(); }
 
-std::uint64_t Mirror::checksum() const {
+std::uint64_t Replica::checksum() const {
   std::map<std::uint32_t, std::uint64_t> sums;
   for (const auto& [id, chunk] : chunks_) sums.emplace_hint(sums.end(), id, chunk.checksum);
-  return codec::mirror_checksum(sums);
+  return codec::replica_checksum(sums);
 }
 
-const MirrorChunk* Mirror::find(std::uint32_t chunk_id) const {
+const ReplicaChunk* Replica::find(std::uint32_t chunk_id) const {
   const auto it = chunks_.find(chunk_id);
   return it == chunks_.end() ? nullptr : &it->second;
 }
 
-void Mirror::recount() {
+void Replica::recount() {
   face_count_ = vertex_count_ = encoded_bytes_ = 0;
   for (const auto& [id, chunk] : chunks_) count(chunk, +1);
 }
 
-void Mirror::count(const MirrorChunk& chunk, int sign) {
+void Replica::count(const ReplicaChunk& chunk, int sign) {
   const auto add = [sign](std::size_t& total, std::size_t n) {
     if (sign > 0)
       total += n;
@@ -185,7 +185,7 @@ void Mirror::count(const MirrorChunk& chunk, int sign) {
   add(encoded_bytes_, chunk.encoded_bytes);
 }
 
-MeshArrays Mirror::indexed_mesh() const {
+MeshArrays Replica::indexed_mesh() const {
   MeshArrays out;
   out.positions.reserve(3 * vertex_count_);
   out.normals.reserve(3 * vertex_count_);
@@ -200,7 +200,7 @@ MeshArrays Mirror::indexed_mesh() const {
   return out;
 }
 
-MeshArrays Mirror::welded_mesh() const {
+MeshArrays Replica::welded_mesh() const {
   MeshArrays out;
   // note: key on the float bit patterns: the session grid makes a shared vertex decode to
   // bit-identical floats in every chunk, and bits (unlike ==) keep -0 and 0 apart consistently
@@ -224,7 +224,7 @@ MeshArrays Mirror::welded_mesh() const {
   return out;
 }
 
-std::vector<float> Mirror::corner_positions() const {
+std::vector<float> Replica::corner_positions() const {
   std::vector<float> out;
   out.reserve(9 * face_count_);
   for (const auto& [id, chunk] : chunks_) {

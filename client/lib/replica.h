@@ -1,16 +1,16 @@
 #pragma once
-// The client's copy of a session's mesh (DESIGN.md, "Chunks"): chunk id -> version, decoded
-// geometry and that geometry's checksum, built from the Snapshot a joiner receives and kept
-// current by the Deltas that follow.
+// The client's copy of a session's mesh (docs/server.md, "Chunks on one grid"): chunk id ->
+// version, decoded geometry and that geometry's checksum, built from the Snapshot a joiner
+// receives and kept current by the Deltas that follow.
 //
 // Every chunk is decoded with the codec's decode_chunk (the client never links the engine),
-// so the mirror holds exactly the triangles the server encoded; its checksum() is the
-// codec's mirror_checksum over the held chunks and equals Snapshot.mirror_checksum and
-// GetSession's mirror_checksum for the same seq.
+// so the replica holds exactly the triangles the server encoded; its checksum() is the
+// codec's replica_checksum over the held chunks and equals Snapshot.mirror_checksum and
+// GetSession's replica_checksum for the same seq.
 //
 // Errors (STYLE.md, "Errors in three layers"): apply() treats every message as untrusted
 // input. It decodes and checks everything first and commits only when all of it is good:
-// on error it returns false with a message in *error (when not null) and the mirror is
+// on error it returns false with a message in *error (when not null) and the replica is
 // unchanged. Nothing throws except std::bad_alloc.
 //
 // Not thread-safe: one thread applies messages (the one that reads the stream's queue).
@@ -28,7 +28,7 @@
 namespace sculpt::client {
 
 // One held chunk.
-struct MirrorChunk {
+struct ReplicaChunk {
   std::uint64_t version = 0;  // ChunkUpdate.version of the bytes it was decoded from
   codec::DecodedChunk
       geometry;                // as decode_chunk returned it (point and triangle order are Draco's)
@@ -36,7 +36,7 @@ struct MirrorChunk {
   std::size_t encoded_bytes = 0;  // size of the Draco bytes (for statistics)
 };
 
-// The mirror's triangles as flat arrays, e.g. for writing a PLY or OBJ file.
+// The replica's triangles as flat arrays, e.g. for writing a PLY or OBJ file.
 struct MeshArrays {
   std::vector<float> positions;        // xyz per point
   std::vector<float> normals;          // xyz per point, unit length up to quantization
@@ -46,20 +46,20 @@ struct MeshArrays {
 // The proto grid as the codec's struct (bits are copied as given; check codec::is_valid).
 codec::QuantizationGrid to_codec_grid(const sculpt::v1::QuantizationGrid& grid);
 
-class Mirror {
+class Replica {
  public:
-  // Replaces everything with the snapshot: its grid, seq and chunks. Rejected (mirror
+  // Replaces everything with the snapshot: its grid, seq and chunks. Rejected (replica
   // unchanged): an invalid grid (codec::is_valid false), a chunk id given twice, any chunk
   // whose bytes do not decode, or a checksum of the decoded chunks different from
-  // snapshot.mirror_checksum (the message names both values). A snapshot may be older than
-  // the held seq (the server re-grids or resumes from a checkpoint): it replaces the mirror.
+  // snapshot.replica_checksum (the message names both values). A snapshot may be older than
+  // the held seq (the server re-grids or resumes from a checkpoint): it replaces the replica.
   bool apply(const sculpt::v1::Snapshot& snapshot, std::string* error);
 
   // Applies one delta: each update replaces (or adds) its chunk, each removed chunk is erased.
-  // Rejected (mirror unchanged): no snapshot applied yet; delta.seq below seq(); a chunk id
+  // Rejected (replica unchanged): no snapshot applied yet; delta.seq below seq(); a chunk id
   // given twice in updates, or both updated and removed; an update whose version is not newer
   // than the held one ("stale chunk version": coalescing only ever sends newer versions);
-  // bytes that do not decode. A removed chunk the mirror does not hold is ignored (a chunk
+  // bytes that do not decode. A removed chunk the replica does not hold is ignored (a chunk
   // created and removed while the updates were coalesced may be reported removed only).
   // A delta without updates (seq only) is valid and advances seq.
   bool apply(const sculpt::v1::Delta& delta, std::string* error);
@@ -73,7 +73,7 @@ class Mirror {
 
   // True once a snapshot was applied.
   bool has_snapshot() const { return has_snapshot_; }
-  // The newest event seq the mirror reflects (0 before the first snapshot).
+  // The newest event seq the replica reflects (0 before the first snapshot).
   std::uint64_t seq() const { return seq_; }
   // The grid of the last snapshot (defaults before the first).
   const sculpt::v1::QuantizationGrid& grid() const { return grid_; }
@@ -88,13 +88,13 @@ class Mirror {
   // Sum of the held chunks' Draco sizes in bytes.
   std::size_t encoded_bytes() const { return encoded_bytes_; }
 
-  // codec::mirror_checksum over the held chunks' geometry checksums (O(chunks)).
+  // codec::replica_checksum over the held chunks' geometry checksums (O(chunks)).
   std::uint64_t checksum() const;
 
   // Every held chunk in increasing id order.
-  const std::map<std::uint32_t, MirrorChunk>& chunks() const { return chunks_; }
+  const std::map<std::uint32_t, ReplicaChunk>& chunks() const { return chunks_; }
   // The chunk with this id, or null.
-  const MirrorChunk* find(std::uint32_t chunk_id) const;
+  const ReplicaChunk* find(std::uint32_t chunk_id) const;
 
   // All chunks concatenated in increasing id order, indices offset per chunk (points on chunk
   // borders appear once per chunk; O(points + triangles)).
@@ -108,12 +108,12 @@ class Mirror {
 
  private:
   void recount();
-  void count(const MirrorChunk& chunk, int sign);  // adds (+1) or removes (-1) its totals
+  void count(const ReplicaChunk& chunk, int sign);  // adds (+1) or removes (-1) its totals
 
   bool has_snapshot_ = false;
   std::uint64_t seq_ = 0;
   sculpt::v1::QuantizationGrid grid_;
-  std::map<std::uint32_t, MirrorChunk> chunks_;
+  std::map<std::uint32_t, ReplicaChunk> chunks_;
   std::size_t face_count_ = 0;
   std::size_t vertex_count_ = 0;
   std::size_t encoded_bytes_ = 0;
