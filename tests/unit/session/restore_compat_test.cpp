@@ -11,7 +11,7 @@
 #include <utility>
 
 #include "adapter/events.h"
-#include "engine/mesh/mesh_snapshot.h"
+#include "engine/mesh/mesh_bytes.h"
 #include "engine/sculptor.h"
 #include "session/registry.h"
 #include "store/session_store.h"
@@ -40,7 +40,7 @@ std::uint64_t checkpoint_plus_tail(const std::string& data_dir) {
   EXPECT_TRUE(store->latest_snapshot(kSession, &checkpoint));
   EXPECT_TRUE(checkpoint.has_value());
   engine::TriMesh mesh;
-  EXPECT_TRUE(engine::decode_mesh_snapshot(checkpoint->payload, mesh).is_ok());
+  EXPECT_TRUE(engine::decode_mesh_bytes(checkpoint->payload, mesh).is_ok());
   engine::Sculptor sculptor{engine::AdaptiveMesh(std::move(mesh))};
   EXPECT_TRUE(store->read_events(kSession, checkpoint->seq, [&](std::int64_t, std::string_view payload) {
     v1::LoggedEvent logged;
@@ -83,7 +83,7 @@ TEST(RestoreCompat, AStoreWrittenByAnEarlierBuildRestoresToTheSameMesh) {
     ASSERT_TRUE(checkpoint.has_value());
     EXPECT_EQ(checkpoint->seq, 10);
     engine::TriMesh mesh;
-    ASSERT_TRUE(engine::decode_mesh_snapshot(checkpoint->payload, mesh).is_ok());
+    ASSERT_TRUE(engine::decode_mesh_bytes(checkpoint->payload, mesh).is_ok());
     EXPECT_EQ(mesh.n_faces(), 2452u);
     // `sculpt-server replay --base icosphere:2 --checkpoint-every 10` of v1.jsonl's first 10
     // events, by the writing build (2e8c0fb)
@@ -94,7 +94,7 @@ TEST(RestoreCompat, AStoreWrittenByAnEarlierBuildRestoresToTheSameMesh) {
   RegistryOptions o;
   o.data_dir = dir.str();
   o.threads = 1;
-  o.session.snapshot_every = 10;  // as it was written: the checkpoints fall where they fell
+  o.session.checkpoint_every = 10;  // as it was written: the checkpoints fall where they fell
   std::string error;
   auto registry = SessionRegistry::open(o, nullptr, &error);
   ASSERT_NE(registry, nullptr) << error;
