@@ -99,9 +99,9 @@ engine::Status Session::load_from_store() {
   std::uint64_t from_seq = 0;
   std::optional<engine::Sculptor> sculptor;
   std::int64_t max_seq = INT64_MAX;
-  for (int attempt = 0; attempt < store::kSnapshotsKept && !sculptor; ++attempt) {
-    std::optional<store::Snapshot> snap;
-    if (store::Status s = store_.latest_snapshot(id_, &snap, max_seq); !s) return from_store(s);
+  for (int attempt = 0; attempt < store::kCheckpointsKept && !sculptor; ++attempt) {
+    std::optional<store::Checkpoint> snap;
+    if (store::Status s = store_.latest_checkpoint(id_, &snap, max_seq); !s) return from_store(s);
     if (!snap) break;
     if (engine::Status s = mesh_from_bytes(snap->payload, SIZE_MAX, sculptor, options_); !s) {
       log(Level::kWarn, "checkpoint unreadable, trying an older one",
@@ -158,7 +158,7 @@ engine::Status Session::load_from_store() {
   if (checkpoint_due()) rebase();
   // the newest rebuild's bytes are the checkpoint a further restart starts from
   if (checkpoint_seq_ > from_seq) {
-    if (store::Status s = store_.put_snapshot(id_, static_cast<std::int64_t>(checkpoint_seq_),
+    if (store::Status s = store_.put_checkpoint(id_, static_cast<std::int64_t>(checkpoint_seq_),
                                               checkpoint_bytes_);
         !s)
       log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
@@ -196,7 +196,7 @@ void Session::maybe_checkpoint() {
   const auto t0 = Clock::now();
   rebase();
   if (checkpoint_seq_ != seq_) return;
-  if (store::Status s = store_.put_snapshot(id_, static_cast<std::int64_t>(seq_), checkpoint_bytes_);
+  if (store::Status s = store_.put_checkpoint(id_, static_cast<std::int64_t>(seq_), checkpoint_bytes_);
       !s) {
     // the session goes on from the rebuilt mesh anyway; a restart replays the log instead
     log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});

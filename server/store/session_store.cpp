@@ -106,7 +106,7 @@ Status SessionStore::read_events(const std::string& session_id, std::int64_t aft
   return do_read_events(session_id, after_seq, visit);
 }
 
-Status SessionStore::put_snapshot(const std::string& session_id, std::int64_t seq,
+Status SessionStore::put_checkpoint(const std::string& session_id, std::int64_t seq,
                                   std::string_view payload) {
   if (auto s = check_id(session_id); !s) return s;
   if (auto s = check_payload("snapshot", payload.size()); !s) return s;
@@ -117,14 +117,14 @@ Status SessionStore::put_snapshot(const std::string& session_id, std::int64_t se
     m += "': snapshot at seq " + std::to_string(seq) + " refused: the seq is negative";
     return invalid_argument(std::move(m));
   }
-  return do_put_snapshot(session_id, seq, payload);
+  return do_put_checkpoint(session_id, seq, payload);
 }
 
-Status SessionStore::latest_snapshot(const std::string& session_id, std::optional<Snapshot>* out,
+Status SessionStore::latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                                      std::int64_t max_seq) {
   out->reset();
   if (auto s = check_id(session_id); !s) return s;
-  return do_latest_snapshot(session_id, out, max_seq);
+  return do_latest_checkpoint(session_id, out, max_seq);
 }
 
 }  // namespace sculpt::store

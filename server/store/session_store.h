@@ -6,14 +6,14 @@
 //
 // What is stored, per session: its row (id, display name, creation time, closed flag), its
 // base (a primitive spec or mesh bytes, read as `base_kind` says), its event log (seq 1, 2,
-// ...: one serialized `sculpt.v1.LoggedEvent` each) and its newest kSnapshotsKept snapshots
+// ...: one serialized `sculpt.v1.LoggedEvent` each) and its newest kCheckpointsKept checkpoints
 // (the session's checkpoints: opaque mesh bytes, each tagged with the last event it
 // includes). On a restart a session comes back as its newest checkpoint + the events after
 // it, replayed; the engine's determinism makes the result bit-identical to what was
 // acknowledged.
 //
 // Guarantees every implementation gives:
-// - Bytes in, bytes out: bases, events and snapshots are opaque blobs; any byte value (NUL
+// - Bytes in, bytes out: bases, events and checkpoints are opaque blobs; any byte value (NUL
 //   included) round-trips exactly, and an empty blob stays an empty blob. The store depends
 //   on neither protobuf nor the engine.
 // - Atomic: every write is all-or-nothing; a refused call writes nothing.
@@ -48,7 +48,7 @@ namespace sculpt::store {
 inline constexpr std::size_t kMaxPayloadBytes = std::size_t{64} << 20;  // 64 MiB, per blob
 inline constexpr std::size_t kMaxIdLength = 64;     // session ids and base kinds
 inline constexpr std::size_t kMaxNameBytes = 1024;  // session display names
-inline constexpr int kSnapshotsKept = 2;  // newest two: the older one is a fallback when the
+inline constexpr int kCheckpointsKept = 2;  // newest two: the older one is a fallback when the
                                           // newest cannot be loaded
 
 enum class StoreCode {
@@ -56,8 +56,8 @@ enum class StoreCode {
   kInvalidArgument,     // bad id (see is_valid_id), oversized name, a seq below 1
   kNotFound,            // unknown session
   kAlreadyExists,       // create_session with a taken id; an event seq already stored
-  kFailedPrecondition,  // a gap in the seqs, an append to a closed session, a snapshot seq
-                        // beyond the log or behind the newest snapshot
+  kFailedPrecondition,  // a gap in the seqs, an append to a closed session, a checkpoint seq
+                        // beyond the log or behind the newest checkpoint
   kResourceExhausted,   // a payload above kMaxPayloadBytes; the disk is full
   kInternal,            // the backend failed (I/O error, corrupt file, newer schema, ...)
 };
@@ -108,8 +108,8 @@ struct StoredSession {
   std::string base;  // opaque bytes, exactly as given to create_session
 };
 
-struct Snapshot {
-  std::int64_t seq = 0;  // the last event the snapshot includes; 0: taken of the base
+struct Checkpoint {
+  std::int64_t seq = 0;  // the last event the checkpoint includes; 0: taken of the base
   std::string payload;
   std::int64_t created_at_ms = 0;  // Unix epoch, milliseconds, when it was stored
 };
@@ -135,7 +135,7 @@ class SessionStore {
   SessionStore(const SessionStore&) = delete;
   SessionStore& operator=(const SessionStore&) = delete;
 
-  // Stores a new open session with no events, no snapshots, the creation time now, and
+  // Stores a new open session with no events, no checkpoints, the creation time now, and
   // `base` byte-exact. `base_kind` names how `base` is to be read (for example "primitive"
   // or "mesh"); it follows the id rule. Fails with kAlreadyExists when `id` is taken (also
   // by a closed session; the message names the id), kInvalidArgument for a bad id, base
@@ -150,11 +150,11 @@ class SessionStore {
   // The session's row and its base bytes. kNotFound for an unknown id.
   Status load_session(const std::string& id, StoredSession* out);
 
-  // Marks the session closed: its log and snapshots stay readable, appends are refused.
+  // Marks the session closed: its log and checkpoints stay readable, appends are refused.
   // Closing a closed session is ok. kNotFound for an unknown id.
   Status close_session(const std::string& session_id);
 
-  // Deletes the session, its events and its snapshots; the id is free again. kNotFound for
+  // Deletes the session, its events and its checkpoints; the id is free again. kNotFound for
   // an unknown id.
   Status delete_session(const std::string& session_id);
 
@@ -180,17 +180,17 @@ class SessionStore {
   Status read_events(const std::string& session_id, std::int64_t after_seq,
                      const EventVisitor& visit);
 
-  // Stores a snapshot that includes events 1..seq (seq 0: the base alone) and deletes all
-  // but the newest kSnapshotsKept of the session's snapshots, atomically. `seq` must be
-  // <= last_seq and >= the newest stored snapshot's seq (an equal seq replaces it);
+  // Stores a checkpoint that includes events 1..seq (seq 0: the base alone) and deletes all
+  // but the newest kCheckpointsKept of the session's checkpoints, atomically. `seq` must be
+  // <= last_seq and >= the newest stored checkpoint's seq (an equal seq replaces it);
   // kFailedPrecondition otherwise, kInvalidArgument for a negative seq. Allowed on closed
   // sessions.
-  Status put_snapshot(const std::string& session_id, std::int64_t seq, std::string_view payload);
+  Status put_checkpoint(const std::string& session_id, std::int64_t seq, std::string_view payload);
 
-  // The newest snapshot with seq <= max_seq, or nullopt when there is none. Passing the
-  // newest snapshot's seq - 1 reaches the older kept one, for when the newest fails to load.
+  // The newest checkpoint with seq <= max_seq, or nullopt when there is none. Passing the
+  // newest checkpoint's seq - 1 reaches the older kept one, for when the newest fails to load.
   // kNotFound for an unknown id.
-  Status latest_snapshot(const std::string& session_id, std::optional<Snapshot>* out,
+  Status latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                          std::int64_t max_seq = INT64_MAX);
 
  protected:
@@ -211,9 +211,9 @@ class SessionStore {
                                       std::vector<std::string> payloads, AppendDone done) = 0;
   virtual Status do_read_events(const std::string& session_id, std::int64_t after_seq,
                                 const EventVisitor& visit) = 0;
-  virtual Status do_put_snapshot(const std::string& session_id, std::int64_t seq,
+  virtual Status do_put_checkpoint(const std::string& session_id, std::int64_t seq,
                                  std::string_view payload) = 0;
-  virtual Status do_latest_snapshot(const std::string& session_id, std::optional<Snapshot>* out,
+  virtual Status do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                                     std::int64_t max_seq) = 0;
 };
 

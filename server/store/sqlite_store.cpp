@@ -55,6 +55,8 @@ std::string column_text(sqlite3_stmt* s, int col) {
   return {reinterpret_cast<const char*>(p), static_cast<std::size_t>(n)};
 }
 
+// note: the checkpoints table keeps its first name, snapshots (the schema is on disk; a
+// rename is a migration), and so do the store's messages about it
 constexpr const char* kSchemaSql = R"sql(
 CREATE TABLE schema_version(version INTEGER NOT NULL);
 CREATE TABLE sessions(
@@ -90,10 +92,10 @@ enum SqliteStore::Stmt : int {
   kLoadSession,
   kInsertEvent,
   kReadEvents,
-  kNewestSnapshotSeq,
-  kPutSnapshot,
-  kPruneSnapshots,
-  kLatestSnapshot,
+  kNewestCheckpointSeq,
+  kPutCheckpoint,
+  kPruneCheckpoints,
+  kLatestCheckpoint,
   kCloseSession,
   kDeleteSession,
   kStmtCount,
@@ -562,7 +564,7 @@ Status SqliteStore::do_read_events(const std::string& session_id, std::int64_t a
   return Status::ok();
 }
 
-Status SqliteStore::do_put_snapshot(const std::string& session_id, std::int64_t seq,
+Status SqliteStore::do_put_checkpoint(const std::string& session_id, std::int64_t seq,
                                     std::string_view payload) {
   const std::string what = "store: session " + in_quotes(session_id) + ": snapshot at seq " +
                            std::to_string(seq) + " refused: ";
@@ -575,7 +577,7 @@ Status SqliteStore::do_put_snapshot(const std::string& session_id, std::int64_t 
     return failed_precondition(what + "beyond the last stored event " + std::to_string(last));
   }
   {
-    Statement s(stmt(kNewestSnapshotSeq));
+    Statement s(stmt(kNewestCheckpointSeq));
     bind_text(s, 1, session_id);
     if (sqlite3_step(s) != SQLITE_ROW) return sqlite_error("read newest snapshot");
     if (sqlite3_column_type(s, 0) != SQLITE_NULL) {
@@ -587,7 +589,7 @@ Status SqliteStore::do_put_snapshot(const std::string& session_id, std::int64_t 
     }
   }
   {
-    Statement s(stmt(kPutSnapshot));
+    Statement s(stmt(kPutCheckpoint));
     bind_text(s, 1, session_id);
     sqlite3_bind_int64(s, 2, seq);
     bind_blob(s, 3, payload);
@@ -595,26 +597,26 @@ Status SqliteStore::do_put_snapshot(const std::string& session_id, std::int64_t 
     if (sqlite3_step(s) != SQLITE_DONE) return sqlite_error("insert snapshot");
   }
   {
-    // keep only the newest kSnapshotsKept
-    Statement s(stmt(kPruneSnapshots));
+    // keep only the newest kCheckpointsKept
+    Statement s(stmt(kPruneCheckpoints));
     bind_text(s, 1, session_id);
-    sqlite3_bind_int(s, 2, kSnapshotsKept);
+    sqlite3_bind_int(s, 2, kCheckpointsKept);
     if (sqlite3_step(s) != SQLITE_DONE) return sqlite_error("prune snapshots");
   }
   return tx.commit();
 }
 
-Status SqliteStore::do_latest_snapshot(const std::string& session_id, std::optional<Snapshot>* out,
+Status SqliteStore::do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                                        std::int64_t max_seq) {
   std::lock_guard lock(mutex_);
   if (auto s = lookup(session_id, nullptr, nullptr); !s) return s;
-  Statement s(stmt(kLatestSnapshot));
+  Statement s(stmt(kLatestCheckpoint));
   bind_text(s, 1, session_id);
   sqlite3_bind_int64(s, 2, max_seq);
   const int rc = sqlite3_step(s);
   if (rc == SQLITE_DONE) return Status::ok();
   if (rc != SQLITE_ROW) return sqlite_error("read snapshot");
-  Snapshot snap;
+  Checkpoint snap;
   snap.seq = sqlite3_column_int64(s, 0);
   snap.payload = std::string(column_blob(s, 1));
   snap.created_at_ms = sqlite3_column_int64(s, 2);
@@ -641,7 +643,7 @@ Status SqliteStore::do_delete_session(const std::string& session_id) {
   if (auto s = tx.begin(); !s) return s;
   if (auto s = lookup(session_id, nullptr, nullptr); !s) return s;
   {
-    // note: events and snapshots go with it (ON DELETE CASCADE, foreign_keys=ON)
+    // note: events and checkpoints go with it (ON DELETE CASCADE, foreign_keys=ON)
     Statement s(stmt(kDeleteSession));
     bind_text(s, 1, session_id);
     if (sqlite3_step(s) != SQLITE_DONE) return sqlite_error("delete session");

@@ -16,9 +16,9 @@
 //          seq        INTEGER NOT NULL,                   -- session-wide, 1-based, no gaps
 //          payload    BLOB NOT NULL,                      -- one serialized LoggedEvent
 //          PRIMARY KEY(session_id, seq)) WITHOUT ROWID
-//   snapshots(session_id    TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+//   checkpoints(session_id    TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
 //             seq           INTEGER NOT NULL,             -- last event included (0: the base)
-//             payload       BLOB NOT NULL,                -- opaque engine snapshot
+//             payload       BLOB NOT NULL,                -- opaque engine checkpoint
 //             created_at_ms INTEGER NOT NULL,
 //             PRIMARY KEY(session_id, seq))
 //
@@ -120,9 +120,9 @@ class SqliteStore final : public SessionStore {
                               std::vector<std::string> payloads, AppendDone done) override;
   Status do_read_events(const std::string& session_id, std::int64_t after_seq,
                         const EventVisitor& visit) override;
-  Status do_put_snapshot(const std::string& session_id, std::int64_t seq,
+  Status do_put_checkpoint(const std::string& session_id, std::int64_t seq,
                          std::string_view payload) override;
-  Status do_latest_snapshot(const std::string& session_id, std::optional<Snapshot>* out,
+  Status do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                             std::int64_t max_seq) override;
 
   // The steps of open() after the connection is made, in order; each failure is a sentence

@@ -36,8 +36,8 @@ std::uint64_t checkpoint_plus_tail(const std::string& data_dir) {
   std::string error;
   auto store = store::SessionStore::open(data_dir, &error);
   EXPECT_NE(store, nullptr) << error;
-  std::optional<store::Snapshot> checkpoint;
-  EXPECT_TRUE(store->latest_snapshot(kSession, &checkpoint));
+  std::optional<store::Checkpoint> checkpoint;
+  EXPECT_TRUE(store->latest_checkpoint(kSession, &checkpoint));
   EXPECT_TRUE(checkpoint.has_value());
   engine::TriMesh mesh;
   EXPECT_TRUE(engine::decode_mesh_bytes(checkpoint->payload, mesh).is_ok());
@@ -78,8 +78,8 @@ TEST(RestoreCompat, AStoreWrittenByAnEarlierBuildRestoresToTheSameMesh) {
     std::string error;
     auto store = store::SessionStore::open(dir.str(), &error);
     ASSERT_NE(store, nullptr) << error;
-    std::optional<store::Snapshot> checkpoint;
-    ASSERT_TRUE(store->latest_snapshot(kSession, &checkpoint));
+    std::optional<store::Checkpoint> checkpoint;
+    ASSERT_TRUE(store->latest_checkpoint(kSession, &checkpoint));
     ASSERT_TRUE(checkpoint.has_value());
     EXPECT_EQ(checkpoint->seq, 10);
     engine::TriMesh mesh;

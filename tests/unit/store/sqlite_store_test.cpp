@@ -147,7 +147,7 @@ TEST(SqliteStore, EmptyBlobsAreStoredAsBlobs) {
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "", "mesh", "").is_ok());
   ASSERT_TRUE(append_one(*store, "s", 1, "").is_ok());
-  ASSERT_TRUE(store->put_snapshot("s", 1, "").is_ok());
+  ASSERT_TRUE(store->put_checkpoint("s", 1, "").is_ok());
   EXPECT_EQ(raw_int(store->path(), "SELECT typeof(base) = 'blob' FROM sessions"), 1);
   EXPECT_EQ(raw_int(store->path(), "SELECT typeof(payload) = 'blob' FROM events"), 1);
   EXPECT_EQ(raw_int(store->path(), "SELECT typeof(payload) = 'blob' FROM snapshots"), 1);
@@ -164,15 +164,15 @@ TEST(SqliteStore, RefusedAppendsWriteNoRows) {
   EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM events"), 2);
 }
 
-TEST(SqliteStore, SnapshotsBeyondTheNewestTwoArePruned) {
+TEST(SqliteStore, CheckpointsBeyondTheNewestTwoArePruned) {
   TempDir tmp;
   auto store = open_or_die(tmp.str());
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
   for (std::int64_t seq = 1; seq <= 10; ++seq)
     ASSERT_TRUE(append_one(*store, "s", seq, "e").is_ok());
-  for (std::int64_t seq : {0, 3, 6, 9, 9}) ASSERT_TRUE(store->put_snapshot("s", seq, "x").is_ok());
-  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots"), kSnapshotsKept);
+  for (std::int64_t seq : {0, 3, 6, 9, 9}) ASSERT_TRUE(store->put_checkpoint("s", seq, "x").is_ok());
+  EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots"), kCheckpointsKept);
 }
 
 TEST(SqliteStore, DeleteCascadesToEventsAndSnapshots) {
@@ -183,7 +183,7 @@ TEST(SqliteStore, DeleteCascadesToEventsAndSnapshots) {
   ASSERT_TRUE(store->create_session("keep", "n", "primitive", "cube").is_ok());
   ASSERT_TRUE(store->append_events("s", 1, std::vector<std::string>{"a", "b", "c"}).is_ok());
   ASSERT_TRUE(append_one(*store, "keep", 1, "k").is_ok());
-  ASSERT_TRUE(store->put_snapshot("s", 2, "s@2").is_ok());
+  ASSERT_TRUE(store->put_checkpoint("s", 2, "s@2").is_ok());
   ASSERT_TRUE(store->delete_session("s").is_ok());
   EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM events WHERE session_id = 's'"), 0);
   EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots WHERE session_id = 's'"), 0);
@@ -271,8 +271,8 @@ TEST(SqliteStore, ReadsAStoreWrittenByAnEarlierBuild) {
   ASSERT_TRUE(store->load_session(list[0].id, &loaded).is_ok());
   EXPECT_EQ(loaded.base_kind, "mesh");
   EXPECT_EQ(loaded.base.size(), 5808u);
-  std::optional<Snapshot> snap;
-  ASSERT_TRUE(store->latest_snapshot(list[0].id, &snap).is_ok());
+  std::optional<Checkpoint> snap;
+  ASSERT_TRUE(store->latest_checkpoint(list[0].id, &snap).is_ok());
   ASSERT_TRUE(snap.has_value());
   EXPECT_EQ(snap->seq, 10);
   EXPECT_EQ(snap->payload.size(), 44184u);

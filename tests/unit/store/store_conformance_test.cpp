@@ -242,7 +242,7 @@ TEST_P(StoreConformance, ReopenedStoreHasEverything) {
     for (std::int64_t seq = 1; seq <= 20; ++seq) {
       ASSERT_TRUE(append_one(*store, "a", seq, payload_for(seq)).is_ok());
     }
-    ASSERT_TRUE(store->put_snapshot("a", 12, "snapshot@12").is_ok());
+    ASSERT_TRUE(store->put_checkpoint("a", 12, "snapshot@12").is_ok());
     ASSERT_TRUE(append_one(*store, "b", 1, "b1").is_ok());
     ASSERT_TRUE(store->close_session("b").is_ok());
   }
@@ -268,8 +268,8 @@ TEST_P(StoreConformance, ReopenedStoreHasEverything) {
   EXPECT_EQ(loaded.info.last_seq, 20);
 
   // restart recovery as the server does it: newest snapshot, then the events after it
-  std::optional<Snapshot> snap;
-  ASSERT_TRUE(store->latest_snapshot("a", &snap).is_ok());
+  std::optional<Checkpoint> snap;
+  ASSERT_TRUE(store->latest_checkpoint("a", &snap).is_ok());
   ASSERT_TRUE(snap.has_value());
   EXPECT_EQ(snap->seq, 12);
   EXPECT_EQ(snap->payload, "snapshot@12");
@@ -285,53 +285,53 @@ TEST_P(StoreConformance, ReopenedStoreHasEverything) {
   EXPECT_EQ(append_one(*store, "b", 2, "closed").code(), StoreCode::kFailedPrecondition);
 }
 
-TEST_P(StoreConformance, SnapshotsKeepTheNewestTwo) {
+TEST_P(StoreConformance, CheckpointsKeepTheNewestTwo) {
   auto store = open_store();
   ASSERT_NE(store, nullptr);
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
   ASSERT_TRUE(store->create_session("t", "n", "primitive", "cube").is_ok());
-  std::optional<Snapshot> snap;
-  ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
+  std::optional<Checkpoint> snap;
+  ASSERT_TRUE(store->latest_checkpoint("s", &snap).is_ok());
   EXPECT_FALSE(snap.has_value());
 
   for (std::int64_t seq = 1; seq <= 10; ++seq) {
     ASSERT_TRUE(append_one(*store, "s", seq, payload_for(seq)).is_ok());
   }
   ASSERT_TRUE(append_one(*store, "t", 1, "t1").is_ok());
-  ASSERT_TRUE(store->put_snapshot("t", 1, "t@1").is_ok());  // another session's, untouched
+  ASSERT_TRUE(store->put_checkpoint("t", 1, "t@1").is_ok());  // another session's, untouched
 
-  EXPECT_EQ(store->put_snapshot("s", 11, "beyond").code(), StoreCode::kFailedPrecondition);
+  EXPECT_EQ(store->put_checkpoint("s", 11, "beyond").code(), StoreCode::kFailedPrecondition);
   const std::string big_snapshot = all_byte_values() + all_byte_values();
-  ASSERT_TRUE(store->put_snapshot("s", 0, "base").is_ok());
-  ASSERT_TRUE(store->put_snapshot("s", 3, "s@3").is_ok());
-  ASSERT_TRUE(store->put_snapshot("s", 6, "s@6").is_ok());
-  ASSERT_TRUE(store->put_snapshot("s", 9, big_snapshot).is_ok());
-  EXPECT_EQ(store->put_snapshot("s", 5, "backwards").code(), StoreCode::kFailedPrecondition);
+  ASSERT_TRUE(store->put_checkpoint("s", 0, "base").is_ok());
+  ASSERT_TRUE(store->put_checkpoint("s", 3, "s@3").is_ok());
+  ASSERT_TRUE(store->put_checkpoint("s", 6, "s@6").is_ok());
+  ASSERT_TRUE(store->put_checkpoint("s", 9, big_snapshot).is_ok());
+  EXPECT_EQ(store->put_checkpoint("s", 5, "backwards").code(), StoreCode::kFailedPrecondition);
 
-  ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
+  ASSERT_TRUE(store->latest_checkpoint("s", &snap).is_ok());
   ASSERT_TRUE(snap.has_value());
   EXPECT_EQ(snap->seq, 9);
   EXPECT_EQ(snap->payload, big_snapshot);
   EXPECT_GT(snap->created_at_ms, 0);
   // the fallback: the older kept snapshot
-  ASSERT_TRUE(store->latest_snapshot("s", &snap, 8).is_ok());
+  ASSERT_TRUE(store->latest_checkpoint("s", &snap, 8).is_ok());
   ASSERT_TRUE(snap.has_value());
   EXPECT_EQ(snap->seq, 6);
   EXPECT_EQ(snap->payload, "s@6");
-  ASSERT_TRUE(store->latest_snapshot("s", &snap, 5).is_ok());
+  ASSERT_TRUE(store->latest_checkpoint("s", &snap, 5).is_ok());
   EXPECT_FALSE(snap.has_value());  // 0 and 3 were pruned
 
   // the same seq replaces, still two kept
-  ASSERT_TRUE(store->put_snapshot("s", 9, "s@9 again").is_ok());
-  ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
+  ASSERT_TRUE(store->put_checkpoint("s", 9, "s@9 again").is_ok());
+  ASSERT_TRUE(store->latest_checkpoint("s", &snap).is_ok());
   EXPECT_EQ(snap->payload, "s@9 again");
-  ASSERT_TRUE(store->latest_snapshot("s", &snap, 8).is_ok());
+  ASSERT_TRUE(store->latest_checkpoint("s", &snap, 8).is_ok());
   ASSERT_TRUE(snap.has_value());
   EXPECT_EQ(snap->seq, 6);  // still the two newest
-  ASSERT_TRUE(store->latest_snapshot("t", &snap).is_ok());
+  ASSERT_TRUE(store->latest_checkpoint("t", &snap).is_ok());
   ASSERT_TRUE(snap.has_value());
   EXPECT_EQ(snap->payload, "t@1");
-  EXPECT_EQ(store->latest_snapshot("nope", &snap).code(), StoreCode::kNotFound);
+  EXPECT_EQ(store->latest_checkpoint("nope", &snap).code(), StoreCode::kNotFound);
 }
 
 TEST_P(StoreConformance, InvalidIdsAndOversizedPayloadsAreRefused) {
@@ -354,8 +354,8 @@ TEST_P(StoreConformance, InvalidIdsAndOversizedPayloadsAreRefused) {
     EXPECT_EQ(store->create_session(id, "n", "primitive", "x").code(), StoreCode::kInvalidArgument)
         << id;
     EXPECT_EQ(append_one(*store, id, 1, "x").code(), StoreCode::kInvalidArgument) << id;
-    std::optional<Snapshot> snap;
-    EXPECT_EQ(store->latest_snapshot(id, &snap).code(), StoreCode::kInvalidArgument) << id;
+    std::optional<Checkpoint> snap;
+    EXPECT_EQ(store->latest_checkpoint(id, &snap).code(), StoreCode::kInvalidArgument) << id;
   }
   EXPECT_EQ(store->create_session("ok", "n", "bad kind", "x").code(), StoreCode::kInvalidArgument);
   EXPECT_EQ(
@@ -372,7 +372,7 @@ TEST_P(StoreConformance, InvalidIdsAndOversizedPayloadsAreRefused) {
 
   ASSERT_TRUE(store->create_session(longest, "n", "primitive", "x").is_ok());
   EXPECT_EQ(append_one(*store, longest, 1, huge).code(), StoreCode::kResourceExhausted);
-  EXPECT_EQ(store->put_snapshot(longest, 0, huge).code(), StoreCode::kResourceExhausted);
+  EXPECT_EQ(store->put_checkpoint(longest, 0, huge).code(), StoreCode::kResourceExhausted);
   EXPECT_EQ(last_seq_of(*store, longest), 0);
   // exactly the limit is accepted
   const std::string at_limit(kMaxPayloadBytes, '\x5a');
@@ -390,7 +390,7 @@ TEST_P(StoreConformance, CloseKeepsTheLogAndDeleteRemovesEverything) {
   ASSERT_TRUE(store->create_session("keep", "n", "primitive", "cube").is_ok());
   ASSERT_TRUE(store->append_events("s", 1, std::vector<std::string>{"a", "b", "c"}).is_ok());
   ASSERT_TRUE(append_one(*store, "keep", 1, "k").is_ok());
-  ASSERT_TRUE(store->put_snapshot("s", 2, "s@2").is_ok());
+  ASSERT_TRUE(store->put_checkpoint("s", 2, "s@2").is_ok());
 
   ASSERT_TRUE(store->close_session("s").is_ok());
   EXPECT_TRUE(store->close_session("s").is_ok());  // idempotent
@@ -416,8 +416,8 @@ TEST_P(StoreConformance, CloseKeepsTheLogAndDeleteRemovesEverything) {
   EXPECT_EQ(last_seq_of(*store, "s"), 0);
   ASSERT_TRUE(read_all(*store, "s", 0, &events).is_ok());
   EXPECT_TRUE(events.empty());
-  std::optional<Snapshot> snap;
-  ASSERT_TRUE(store->latest_snapshot("s", &snap).is_ok());
+  std::optional<Checkpoint> snap;
+  ASSERT_TRUE(store->latest_checkpoint("s", &snap).is_ok());
   EXPECT_FALSE(snap.has_value());
   EXPECT_TRUE(append_one(*store, "s", 1, "new").is_ok());
 }
