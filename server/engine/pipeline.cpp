@@ -119,7 +119,7 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
     // 4 sculpt
     const SculptStats s =
         grab ? drag_grab(mesh, input, brush.topology, result.detail_size_world, stroke.grab[copy], result)
-             : sculpt(mesh, sculpt_domain_, brush.tool, input, stroke.grab[copy]);
+             : sculpt(mesh, sculpt_domain_, brush.tool, input, stroke.grab[copy], scratch_.sculpt);
     result.sculpt.vertices_moved += s.vertices_moved;
     result.times.sculpt_ms += ms_since(t);
 
@@ -199,7 +199,7 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
   auto t = Clock::now();
   changed_.clear();
   add_stats(result.subdivide, subdivide(mesh, domain, sphere.center, sphere.radius_world, detail,
-                                        options_.subdivide, &changed_));
+                                        options_.subdivide, scratch_.subdivide, &changed_));
   result.times.subdivide_ms += ms_since(t);
   if (options_.decimate_enabled) {
     result.decimate.edges_collapsed += decimate(mesh, domain, detail, options_.decimate).edges_collapsed;
@@ -207,13 +207,15 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
   }
   absorb_closure(mesh, domain);
   if (options_.flip_enabled) {
-    result.flip.edges_flipped += flip_edges(mesh, domain, detail, options_.flip).edges_flipped;
+    result.flip.edges_flipped +=
+        flip_edges(mesh, domain, detail, options_.flip, scratch_.flip).edges_flipped;
     result.times.flip_ms += ms_since(t);
   }
   if (!options_.relax_enabled) return;
   // relax freely first (the detail guard would freeze faces near the threshold) ...
   constexpr float kNoDetailGuard = std::numeric_limits<float>::max();
-  result.relax.vertices_moved += relax(mesh, domain, kNoDetailGuard, options_.relax).vertices_moved;
+  result.relax.vertices_moved +=
+      relax(mesh, domain, kNoDetailGuard, options_.relax, scratch_.relax).vertices_moved;
   result.times.relax_ms += ms_since(t);
 
   // ... then split what relaxation stretched a hair past the threshold, so every face
@@ -222,7 +224,7 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
   SubdivideOptions conform = options_.subdivide;
   conform.max_passes = 1;
   const SubdivideStats fix = subdivide(mesh, domain, sphere.center, sphere.radius_world, detail,
-                                       conform, &changed_);
+                                       conform, scratch_.subdivide, &changed_);
   add_stats(result.subdivide, fix);
   result.times.subdivide_ms += ms_since(t);
   if (fix.faces_split == 0 || !options_.flip_enabled) return;
@@ -231,7 +233,8 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
   for (FaceHandle f : changed_)
     if (!mesh.mesh().status(f).deleted()) domain.insert(mesh, f);
   changed_.clear();
-  result.flip.edges_flipped += flip_edges(mesh, domain, detail, options_.flip).edges_flipped;
+  result.flip.edges_flipped +=
+      flip_edges(mesh, domain, detail, options_.flip, scratch_.flip).edges_flipped;
   result.times.flip_ms += ms_since(t);
 }
 
@@ -255,7 +258,7 @@ SculptStats Pipeline::drag_grab(AdaptiveMesh& mesh, const SculptInput& input, bo
       select_sculpt_domain(mesh, input.center, input.radius_world, sculpt_domain_);
     }
     region.anchor = input.center;
-    return sculpt(mesh, sculpt_domain_, BrushTool::kGrab, input, region);
+    return sculpt(mesh, sculpt_domain_, BrushTool::kGrab, input, region, scratch_.sculpt);
   }
   const Vec3 from = input.previous_center, drag = input.center - from;
   const float step = kGrabStep * input.radius_world;
@@ -271,10 +274,12 @@ SculptStats Pipeline::drag_grab(AdaptiveMesh& mesh, const SculptInput& input, bo
       capture.center = part.previous_center;
       capture.has_previous = false;
       select_sculpt_domain(mesh, capture.center, capture.radius_world, sculpt_domain_);
-      sculpt(mesh, sculpt_domain_, BrushTool::kGrab, capture, region);
+      sculpt(mesh, sculpt_domain_, BrushTool::kGrab, capture, region, scratch_.sculpt);
       region.anchor = capture.center;
     }
-    const std::size_t moved = sculpt(mesh, sculpt_domain_, BrushTool::kGrab, part, region).vertices_moved;
+    const std::size_t moved =
+        sculpt(mesh, sculpt_domain_, BrushTool::kGrab, part, region, scratch_.sculpt)
+            .vertices_moved;
     total.vertices_moved += moved;
     if (!topology || moved == 0) continue;
     // refine the region as it stretches, step by step; the vertices refinement adds there

@@ -70,6 +70,14 @@ struct StrokeState {
   GrabRegion grab[8];
 };
 
+// The operators' buffers (ops/scratch.h), reused from dab to dab.
+struct OperatorScratch {
+  SculptScratch sculpt;
+  SubdivideScratch subdivide;
+  FlipScratch flip;
+  RelaxScratch relax;
+};
+
 class Pipeline {
  public:
   explicit Pipeline(PipelineOptions options = {}) : options_(std::move(options)) {}
@@ -92,10 +100,12 @@ class Pipeline {
                                         float radius, FaceSet& domain);
 
   PipelineOptions options_;
-  // scratch reused across dabs so the per-dab path does not allocate
+  // scratch reused across dabs so the per-dab path does not allocate; one pipeline per
+  // session (its Sculptor), so it is sized for that session's dabs and freed with it
   FaceSet sculpt_domain_, domain_;
   std::vector<FaceHandle> changed_;  // faces the last subdivide call split or created
   std::vector<FaceHandle> core_faces_;
+  OperatorScratch scratch_;
 };
 
 }  // namespace sculpt::engine

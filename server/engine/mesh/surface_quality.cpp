@@ -5,6 +5,7 @@
 #include <cfloat>
 #include <cmath>
 #include <cstddef>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -476,23 +477,29 @@ bool faces_intersect(const TriMesh& mesh, FaceHandle f, FaceHandle g, double min
   return faces_intersect_at(mesh, f, g, [&](VertexHandle v) { return mesh.point(v); }, min_area);
 }
 
+// note: the tree holds positions in these arrays, whose triangles are built once
+struct PairScratch::Buffers {
+  BoxTree tree;
+  std::vector<int> slots;
+  std::vector<Box> boxes;
+  std::vector<BoxTree::Item> items;
+  std::vector<FaceHandle> faces;
+  std::vector<std::array<int, 3>> verts;
+  std::vector<Tri> tris;
+  std::vector<char> in_a;
+};
+
+PairScratch::PairScratch() = default;
+PairScratch::~PairScratch() = default;
+PairScratch::PairScratch(PairScratch&&) noexcept = default;
+PairScratch& PairScratch::operator=(PairScratch&&) noexcept = default;
+
 void intersecting_pairs_between(const TriMesh& mesh, const std::vector<FaceHandle>& a,
-                                const std::vector<FaceHandle>& b,
+                                const std::vector<FaceHandle>& b, PairScratch& scratch,
                                 std::vector<std::pair<FaceHandle, FaceHandle>>& out,
                                 double min_area) {
-  // note: thread-local scratch, so that once warm the per-dab path does not allocate; the
-  // tree holds positions in these arrays, whose triangles are built once
-  struct Scratch {
-    BoxTree tree;
-    std::vector<int> slots;
-    std::vector<Box> boxes;
-    std::vector<BoxTree::Item> items;
-    std::vector<FaceHandle> faces;
-    std::vector<std::array<int, 3>> verts;
-    std::vector<Tri> tris;
-    std::vector<char> in_a;
-  };
-  thread_local Scratch sc;
+  if (!scratch.buffers_) scratch.buffers_ = std::make_unique<PairScratch::Buffers>();
+  PairScratch::Buffers& sc = *scratch.buffers_;
   sc.slots.clear();
   sc.boxes.clear();
   sc.faces.clear();

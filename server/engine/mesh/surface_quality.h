@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -103,17 +104,35 @@ std::size_t count_intersecting_pairs(
     const TriMesh& mesh, const std::vector<FaceHandle>* faces, double min_area = 1e-12,
     std::vector<std::pair<FaceHandle, FaceHandle>>* pairs = nullptr, std::size_t max_listed = 0);
 
+// Buffers intersecting_pairs_between reuses across calls (the triangles of `b` and a box
+// tree over them), allocated at the first call. Holds nothing a result depends on: a fresh
+// one gives the same pairs. One caller at a time; moving it keeps the buffers.
+class PairScratch {
+ public:
+  PairScratch();
+  ~PairScratch();
+  PairScratch(PairScratch&&) noexcept;
+  PairScratch& operator=(PairScratch&&) noexcept;
+
+ private:
+  friend void intersecting_pairs_between(const TriMesh&, const std::vector<FaceHandle>&,
+                                         const std::vector<FaceHandle>&, PairScratch&,
+                                         std::vector<std::pair<FaceHandle, FaceHandle>>&, double);
+  struct Buffers;  // surface_quality.cpp
+  std::unique_ptr<Buffers> buffers_;
+};
+
 // Appends to `out` every pair (f, g), f a live face of `a` and g a live face of `b`, f != g,
 // that intersects by the rules of count_intersecting_pairs (faces_intersect), in the order of
 // `a` and then of a box tree over `b` (deterministic for the same inputs). When `a` is
 // ascending, a pair with both faces in both sets is listed once, from its lower face
 // (otherwise from each side). For a local check: `b` must hold every face
 // that can meet one of `a` (AdaptiveMesh::faces_in_sphere around them). Does not allocate
-// once warm (thread-local scratch).
+// once `scratch` is warm.
 // Precondition: sound links (see the top of this file).
 // Cost: O(|b| log |b|) for the tree plus a query per face of `a`.
 void intersecting_pairs_between(const TriMesh& mesh, const std::vector<FaceHandle>& a,
-                                const std::vector<FaceHandle>& b,
+                                const std::vector<FaceHandle>& b, PairScratch& scratch,
                                 std::vector<std::pair<FaceHandle, FaceHandle>>& out,
                                 double min_area = 1e-12);
 

@@ -95,9 +95,10 @@ void interior_vertices(AdaptiveMesh& mesh, const FaceSet& domain, std::vector<Ve
 }
 
 void crossing_pairs(const AdaptiveMesh& mesh, const std::vector<FaceHandle>& faces,
-                    std::vector<FaceHandle>& near,
+                    CrossingScratch& scratch,
                     std::vector<std::pair<FaceHandle, FaceHandle>>& pairs) {
   const TriMesh& m = mesh.mesh();
+  std::vector<FaceHandle>& near = scratch.near;
   pairs.clear();
   near.clear();
   Aabb box;
@@ -107,7 +108,7 @@ void crossing_pairs(const AdaptiveMesh& mesh, const std::vector<FaceHandle>& fac
   // note: a face meeting one of them has a point in their box, so in the ball around it
   const float reach = box.extent().norm() * 0.5f;
   mesh.faces_in_sphere(box.center(), reach * 1.0001f + 1e-6f, near);
-  intersecting_pairs_between(m, faces, near, pairs);
+  intersecting_pairs_between(m, faces, near, scratch.pairs, pairs);
   for (auto& [f, g] : pairs)
     if (g < f) std::swap(f, g);
 }

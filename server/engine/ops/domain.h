@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "engine/mesh/adaptive_mesh.h"
+#include "engine/mesh/surface_quality.h"
 
 namespace sculpt::engine {
 
@@ -47,15 +48,22 @@ int select_subdivision_domain(AdaptiveMesh& mesh, const FaceSet& sculpt,
 // In first-seen order over domain.faces (deterministic for a given domain).
 void interior_vertices(AdaptiveMesh& mesh, const FaceSet& domain, std::vector<VertexHandle>& out);
 
+// Buffers crossing_pairs reuses across calls (ops/scratch.h): the candidate faces and the
+// pair search over them.
+struct CrossingScratch {
+  std::vector<FaceHandle> near;
+  PairScratch pairs;
+};
+
 // The pairs of faces that intersect (faces_intersect, surface_quality.h), one of them in
 // `faces` (ascending, distinct handles), each with the lower handle first, into `pairs`
 // (cleared; a pair may be listed twice). The other face is any face of the mesh: the
 // candidates are the faces in the ball around the box of `faces` (the fold guards compare
 // a face with its neighbours only; a pleat two rings wide passes them and crosses the
-// surface). `near` is scratch. Cost: the faces in that ball, a box tree over them and a
-// query per face of `faces`.
+// surface). Does not allocate once `scratch` is warm. Cost: the faces in that ball, a box
+// tree over them and a query per face of `faces`.
 void crossing_pairs(const AdaptiveMesh& mesh, const std::vector<FaceHandle>& faces,
-                    std::vector<FaceHandle>& near,
+                    CrossingScratch& scratch,
                     std::vector<std::pair<FaceHandle, FaceHandle>>& pairs);
 
 }  // namespace sculpt::engine

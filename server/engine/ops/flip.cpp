@@ -41,47 +41,38 @@ bool flip_keeps_shape(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot)
   return new_cos <= std::max(old_cos, kMinAngleCosine);
 }
 
-// One value per mesh element (by handle index), computed at most once per flip pass: each
-// slot's stamp tells which pass filled it, so nothing is cleared between passes. The slots
-// are thread-local and reused; `Tag` keeps the caches of different kinds apart.
-template <class Value, class Tag>
+// One value per mesh element (by handle index), computed at most once per flip round: the
+// stamps tell which slots this round filled, so nothing is cleared between rounds.
+template <class Value>
 class PassCache {
  public:
-  explicit PassCache(std::size_t elements) : mark_(++counter_) {
-    if (stamp_.size() < elements) {
-      stamp_.resize(elements * 2, 0);
-      value_.resize(elements * 2);
-    }
+  PassCache(PassStamps& known, std::vector<Value>& values, std::size_t elements)
+      : known_(known), values_(values) {
+    known_.begin_pass(elements);
+    if (values_.size() < elements) values_.resize(elements * 2);
   }
   template <class Compute>
   Value& get(int index, Compute&& compute) {
     const auto i = static_cast<std::size_t>(index);
-    if (stamp_[i] != mark_) {
-      stamp_[i] = mark_;
-      value_[i] = compute();
+    if (!known_.is_set(i)) {
+      known_.set(i);
+      values_[i] = compute();
     }
-    return value_[i];
+    return values_[i];
   }
-  void forget(int index) { stamp_[static_cast<std::size_t>(index)] = 0; }
+  void forget(int index) { known_.unset(static_cast<std::size_t>(index)); }
 
  private:
-  std::uint32_t mark_;
-  static thread_local std::vector<std::uint32_t> stamp_;
-  static thread_local std::vector<Value> value_;
-  static thread_local std::uint32_t counter_;
+  PassStamps& known_;
+  std::vector<Value>& values_;
 };
-template <class Value, class Tag>
-thread_local std::vector<std::uint32_t> PassCache<Value, Tag>::stamp_;
-template <class Value, class Tag>
-thread_local std::vector<Value> PassCache<Value, Tag>::value_;
-template <class Value, class Tag>
-thread_local std::uint32_t PassCache<Value, Tag>::counter_ = 0;
 
 // Cosine of the smallest angle of each face (a face is seen from each of its three edges);
 // a flipped face's entry is dropped.
 class ShapeCache {
  public:
-  explicit ShapeCache(const TriMesh& m) : m_(m), cache_(m.n_faces()) {}
+  ShapeCache(const TriMesh& m, FlipScratch& scratch)
+      : m_(m), cache_(scratch.shape_known, scratch.min_angle_cosines, m.n_faces()) {}
   float min_angle_cosine_of(FaceHandle f) {
     return cache_.get(f.idx(), [&] {
       const FaceVertices v = face_vertices(m_, f);
@@ -92,7 +83,7 @@ class ShapeCache {
 
  private:
   const TriMesh& m_;
-  PassCache<float, ShapeCache> cache_;
+  PassCache<float> cache_;
 };
 
 // Vertex valences, kept exact across the pass's flips (a flip of edge (a, b) with opposite
@@ -100,7 +91,8 @@ class ShapeCache {
 // four, and counting one is a walk around the vertex.
 class ValenceCache {
  public:
-  explicit ValenceCache(const TriMesh& m) : m_(m), cache_(m.n_vertices()) {}
+  ValenceCache(const TriMesh& m, FlipScratch& scratch)
+      : m_(m), cache_(scratch.valence_known, scratch.valences, m.n_vertices()) {}
   int& of(VertexHandle v) {
     return cache_.get(v.idx(), [&] { return valence(m_, v); });
   }
@@ -109,7 +101,7 @@ class ValenceCache {
 
  private:
   const TriMesh& m_;
-  PassCache<int, ValenceCache> cache_;
+  PassCache<int> cache_;
 };
 
 // The pair's smallest angle is below 25 degrees and the flip raises it by a margin (a
@@ -129,11 +121,11 @@ bool opens_sliver(const TriMesh& m, HalfedgeHandle h, ShapeCache& shapes) {
 }  // namespace
 
 FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
-                     const FlipOptions& options) {
+                     const FlipOptions& options, FlipScratch& scratch) {
   const TriMesh& m = mesh.mesh();
   const float threshold = incircle_threshold(detail);
   FlipStats stats;
-  std::vector<EdgeHandle> edges;
+  std::vector<EdgeHandle>& edges = scratch.edges;
   for (int round = 0; round < options.rounds; ++round) {
     edges.clear();
     const std::uint32_t seen = mesh.new_mark();
@@ -149,8 +141,8 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
     }
     // note: domain order is deterministic, so the edges need no sort
     std::size_t flipped = 0;
-    ShapeCache shapes(m);
-    ValenceCache valences(m);
+    ShapeCache shapes(m, scratch);
+    ValenceCache valences(m, scratch);
     for (EdgeHandle e : edges) {
       if (m.status(e).deleted() || m.is_boundary(e)) continue;
       const HalfedgeHandle h = m.halfedge_handle(e, 0), o = m.halfedge_handle(e, 1);
@@ -187,6 +179,12 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
     if (flipped == 0) break;
   }
   return stats;
+}
+
+FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
+                     const FlipOptions& options) {
+  FlipScratch scratch;
+  return flip_edges(mesh, domain, detail, options, scratch);
 }
 
 }  // namespace sculpt::engine

@@ -4,9 +4,11 @@
 // the two new triangles are well shaped. Keeps poles from forming where splits meet.
 
 #include <cstddef>
+#include <vector>
 
 #include "engine/mesh/adaptive_mesh.h"
 #include "engine/ops/domain.h"
+#include "engine/ops/scratch.h"
 
 namespace sculpt::engine {
 
@@ -19,8 +21,24 @@ struct FlipStats {
   std::size_t edges_flipped = 0;
 };
 
+// Buffers flip_edges reuses across calls (scratch.h): the candidate edges and, per round, the
+// valence of each vertex and the smallest angle of each face, each computed at most once.
+// The per-element arrays grow to the mesh's element counts.
+struct FlipScratch {
+  std::vector<EdgeHandle> edges;
+  PassStamps valence_known;
+  std::vector<int> valences;  // by vertex handle index
+  PassStamps shape_known;
+  std::vector<float> min_angle_cosines;  // by face handle index
+};
+
 // Flips edges with both faces in `domain`. No flip makes a face whose incircle radius
-// exceeds that of the detail size `detail` (the level of detail stays met).
+// exceeds that of the detail size `detail` (the level of detail stays met). Does not
+// allocate once `scratch` is warm.
+FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
+                     const FlipOptions& options, FlipScratch& scratch);
+
+// The same with buffers of its own for the one call (tests, one-off calls).
 FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
                      const FlipOptions& options);
 

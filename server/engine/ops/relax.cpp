@@ -28,16 +28,18 @@ bool keeps_detail(const TriMesh& m, VertexHandle v, const Vec3& p, float thresho
   return true;
 }
 
-// Puts back where they were before relaxation (`start`: handle index and position, ascending)
+// Puts back where they were before relaxation (scratch.start, ascending by handle index)
 // the relaxed vertices of every pair of faces that intersect now and did not before, and
 // then any relaxed vertex whose faces fold next to one put back, until no such pair is
 // left. The fold guard compares a face with its neighbours only: on a surface the brush
 // has pleated, sliding vertices along it can push a face through one two rings away.
 // Each round puts back at least one vertex, and all back is the surface before.
-void untangle(AdaptiveMesh& mesh, const std::vector<std::pair<int, Vec3>>& start) {
+void untangle(AdaptiveMesh& mesh, RelaxScratch& scratch) {
   const TriMesh& m = mesh.mesh();
-  static thread_local std::vector<FaceHandle> faces, near;
-  static thread_local std::vector<std::pair<FaceHandle, FaceHandle>> pairs, crossed_before;
+  const std::vector<std::pair<int, Vec3>>& start = scratch.start;
+  std::vector<FaceHandle>& faces = scratch.faces;
+  std::vector<std::pair<FaceHandle, FaceHandle>>& pairs = scratch.pairs;
+  std::vector<std::pair<FaceHandle, FaceHandle>>& crossed_before = scratch.crossed_before;
   crossed_before.clear();
   const auto start_of = [&](VertexHandle v) -> const Vec3* {
     const auto it = std::lower_bound(start.begin(), start.end(), v.idx(),
@@ -58,7 +60,7 @@ void untangle(AdaptiveMesh& mesh, const std::vector<std::pair<int, Vec3>>& start
     if (faces.empty()) return;
     std::sort(faces.begin(), faces.end());
     faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
-    crossing_pairs(mesh, faces, near, pairs);
+    crossing_pairs(mesh, faces, scratch.crossing, pairs);
     std::size_t put_back = 0;
     for (const auto& key : pairs) {
       if (std::find(crossed_before.begin(), crossed_before.end(), key) != crossed_before.end())
@@ -91,13 +93,13 @@ void untangle(AdaptiveMesh& mesh, const std::vector<std::pair<int, Vec3>>& start
 }  // namespace
 
 RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
-                 const RelaxOptions& options) {
+                 const RelaxOptions& options, RelaxScratch& scratch) {
   const TriMesh& m = mesh.mesh();
   const float threshold = incircle_threshold(detail);
   RelaxStats stats;
-  static thread_local std::vector<VertexHandle> vertices;
-  static thread_local std::vector<Vec3> targets;
-  static thread_local std::vector<std::pair<int, Vec3>> start;
+  std::vector<VertexHandle>& vertices = scratch.vertices;
+  std::vector<Vec3>& targets = scratch.targets;
+  std::vector<std::pair<int, Vec3>>& start = scratch.start;
   interior_vertices(mesh, domain, vertices);
   bool pleated = false;  // some edge around a relaxed vertex bends more than 60 degrees
   start.clear();
@@ -167,8 +169,14 @@ RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
   }
   // note: only a surface that bends sharply somewhere in the domain can be pleated; a smooth
   // one skips the crossing check (most of relaxation's cost otherwise)
-  if (pleated) untangle(mesh, start);
+  if (pleated) untangle(mesh, scratch);
   return stats;
+}
+
+RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
+                 const RelaxOptions& options) {
+  RelaxScratch scratch;
+  return relax(mesh, domain, detail, options, scratch);
 }
 
 }  // namespace sculpt::engine

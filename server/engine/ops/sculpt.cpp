@@ -15,36 +15,8 @@
 namespace sculpt::engine {
 namespace {
 
-// A vertex inside the brush ball and its falloff there.
-struct Affected {
-  VertexHandle v;
-  float falloff = 0.0f;  // brush_falloff(distance / radius), in (0, 1]
-};
-
-// A pending move: the vertex and the position it goes to.
-struct Move {
-  VertexHandle v;
-  Vec3 target{0.0f};
-  Vec3 from{0.0f};     // position before the dab
-  float scale = 1.0f;  // share of the step applied, after the fold guard
-  int pulled_in = -1;  // the guard round that last pulled it back
-  bool checked = true; // its faces passed the fold check before the dab
-};
-
-// Scratch reused across calls (one per thread), so that once warm the per-dab path does
-// not allocate; clear() keeps the capacity.
-struct Scratch {
-  std::vector<Affected> affected;
-  std::vector<Move> moves;
-  std::vector<VertexHandle> failing;
-  std::vector<FaceHandle> moved_faces, near_faces;
-  std::vector<std::pair<FaceHandle, FaceHandle>> pairs, crossed_before;
-};
-
-Scratch& thread_scratch() {
-  thread_local Scratch scratch;
-  return scratch;
-}
+using Affected = SculptScratch::Affected;
+using Move = SculptScratch::Move;
 
 // Unit vector along `v`, or zero when `v` has no usable length.
 Vec3 normalized_or_zero(const Vec3& v) {
@@ -61,7 +33,7 @@ Vec3 tangential(const Vec3& v, const Vec3& n) { return v - n * OpenMesh::dot(v, 
 class SculptPass {
  public:
   SculptPass(AdaptiveMesh& mesh, const FaceSet& domain, const SculptInput& input,
-             Scratch& scratch)
+             SculptScratch& scratch)
       : mesh_(mesh),
         domain_(domain),
         input_(input),
@@ -71,7 +43,7 @@ class SculptPass {
         moves_(scratch.moves),
         failing_(scratch.failing),
         moved_faces_(scratch.moved_faces),
-        near_faces_(scratch.near_faces),
+        crossing_(scratch.crossing),
         pairs_(scratch.pairs),
         crossed_before_(scratch.crossed_before) {
     affected_.clear();
@@ -357,7 +329,7 @@ class SculptPass {
     if (moved_faces_.empty()) return;
     std::sort(moved_faces_.begin(), moved_faces_.end());
     moved_faces_.erase(std::unique(moved_faces_.begin(), moved_faces_.end()), moved_faces_.end());
-    crossing_pairs(mesh_, moved_faces_, near_faces_, pairs_);
+    crossing_pairs(mesh_, moved_faces_, crossing_, pairs_);
     const auto before = [&](VertexHandle v) {
       const Move* mv = find(v);
       return mv != nullptr ? mv->from : m().point(v);
@@ -384,7 +356,7 @@ class SculptPass {
   std::vector<Move>& moves_;
   std::vector<VertexHandle>& failing_;
   std::vector<FaceHandle>& moved_faces_;
-  std::vector<FaceHandle>& near_faces_;
+  CrossingScratch& crossing_;
   std::vector<std::pair<FaceHandle, FaceHandle>>& pairs_;
   std::vector<std::pair<FaceHandle, FaceHandle>>& crossed_before_;
   Vec3 area_normal_{0.0f};
@@ -427,12 +399,18 @@ void extend_grab_region(const AdaptiveMesh& mesh, GrabRegion& grab, int first_ne
 }
 
 SculptStats sculpt(AdaptiveMesh& mesh, const FaceSet& domain, BrushTool tool,
-                   const SculptInput& input, GrabRegion& grab) {
+                   const SculptInput& input, GrabRegion& grab, SculptScratch& scratch) {
   // note: a radius that is not a positive finite number selects nothing (the engine
   // boundary rejects it earlier; this keeps the operator total)
   if (!(input.radius_world > 0.0f) || !std::isfinite(input.radius_world)) return {};
-  SculptPass pass(mesh, domain, input, thread_scratch());
+  SculptPass pass(mesh, domain, input, scratch);
   return pass.run(tool, grab);
+}
+
+SculptStats sculpt(AdaptiveMesh& mesh, const FaceSet& domain, BrushTool tool,
+                   const SculptInput& input, GrabRegion& grab) {
+  SculptScratch scratch;
+  return sculpt(mesh, domain, tool, input, grab, scratch);
 }
 
 }  // namespace sculpt::engine

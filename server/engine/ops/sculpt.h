@@ -3,14 +3,14 @@
 // never changes topology.
 
 #include <cstddef>
+#include <utility>
 #include <vector>
 
 #include "engine/brush.h"
 #include "engine/mesh/adaptive_mesh.h"
+#include "engine/ops/domain.h"
 
 namespace sculpt::engine {
-
-struct FaceSet;
 
 // Smooth falloff over the ball: 1 at the centre, 0 at the rim, zero slope at both ends
 // (1 - smoothstep). `t` is distance / radius.
@@ -55,6 +55,32 @@ struct SculptInput {
 
 struct SculptStats {
   std::size_t vertices_moved = 0;
+};
+
+// Buffers sculpt reuses across calls (ops/scratch.h): the vertices in the ball, their
+// pending moves, and for the fold and crossing guards the vertices that fail and the faces
+// around the moved ones.
+struct SculptScratch {
+  // a vertex inside the brush ball and its falloff there, brush_falloff(distance / radius)
+  struct Affected {
+    VertexHandle v;
+    float falloff = 0.0f;
+  };
+  // a pending move: the vertex, where it goes, and the guard's state for it
+  struct Move {
+    VertexHandle v;
+    Vec3 target{0.0f};
+    Vec3 from{0.0f};      // position before the dab
+    float scale = 1.0f;   // share of the step applied, after the fold guard
+    int pulled_in = -1;   // the guard round that last pulled it back
+    bool checked = true;  // its faces passed the fold check before the dab
+  };
+  std::vector<Affected> affected;
+  std::vector<Move> moves;
+  std::vector<VertexHandle> failing;
+  std::vector<FaceHandle> moved_faces;
+  std::vector<std::pair<FaceHandle, FaceHandle>> pairs, crossed_before;
+  CrossingScratch crossing;
 };
 
 // Moves the vertices of `domain` (the sculpt domain) that lie inside the ball, per
@@ -103,7 +129,11 @@ struct SculptStats {
 // its size against the edges; a drag much longer than the brush (Grab) is held back where it
 // would fold, smoothly. A vertex whose faces failed the check before the dab is not held.
 // A radius that is not positive and finite moves nothing. Returns the number of vertices
-// whose position changed.
+// whose position changed. Does not allocate once `scratch` is warm.
+SculptStats sculpt(AdaptiveMesh& mesh, const FaceSet& domain, BrushTool tool,
+                   const SculptInput& input, GrabRegion& grab, SculptScratch& scratch);
+
+// The same with buffers of its own for the one call (tests, one-off calls).
 SculptStats sculpt(AdaptiveMesh& mesh, const FaceSet& domain, BrushTool tool,
                    const SculptInput& input, GrabRegion& grab);
 

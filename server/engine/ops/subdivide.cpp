@@ -24,7 +24,8 @@ const float kGreenMinAngleCosine = std::cos(12.0f * 3.14159265f / 180.0f);
 class Subdivider {
  public:
   Subdivider(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center, float radius, float detail,
-             const SubdivideOptions& options, std::vector<FaceHandle>* changed)
+             const SubdivideOptions& options, SubdivideScratch& scratch,
+             std::vector<FaceHandle>* changed)
       : changed_(changed),
         mesh_(mesh),
         m_(mesh.mesh()),
@@ -32,7 +33,30 @@ class Subdivider {
         center_(center),
         radius_(radius),
         threshold_(incircle_threshold(detail)),
-        options_(options) {}
+        options_(options),
+        check_(scratch.check),
+        next_check_(scratch.next_check),
+        red_(scratch.red),
+        promoted_(scratch.promoted),
+        children_(scratch.children),
+        queue_(scratch.queue),
+        edges_(scratch.edges),
+        connections_(scratch.connections),
+        points_(scratch.points),
+        new_vertices_(scratch.new_vertices),
+        red_stamps_(scratch.is_red) {
+    // note: a call starts from empty lists whatever the last call left
+    check_.clear();
+    next_check_.clear();
+    red_.clear();
+    promoted_.clear();
+    children_.clear();
+    queue_.clear();
+    edges_.clear();
+    connections_.clear();
+    points_.clear();
+    new_vertices_.clear();
+  }
 
   SubdivideStats run() {
     check_.clear();
@@ -48,7 +72,7 @@ class Subdivider {
                                         ? options_.max_split_faces - stats_.faces_split
                                         : 0;
         for (std::size_t i = allowed; i < red_.size(); ++i)
-          red_stamp_[static_cast<std::size_t>(red_[i].idx())] = 0;
+          red_stamps_.unset(static_cast<std::size_t>(red_[i].idx()));
         red_.resize(allowed);
         stats_.converged = false;
         if (red_.empty()) break;
@@ -99,20 +123,13 @@ class Subdivider {
     return triangle_intersects_sphere(a, b, c, center_, radius_);
   }
 
-  void set_red(FaceHandle f) {
-    const auto i = static_cast<std::size_t>(f.idx());
-    if (red_stamp_.size() <= i) red_stamp_.resize(std::max<std::size_t>(m_.n_faces(), i + 1) * 2, 0);
-    red_stamp_[i] = red_mark_;
-  }
-  bool is_red(FaceHandle f) const {
-    const auto i = static_cast<std::size_t>(f.idx());
-    return i < red_stamp_.size() && red_stamp_[i] == red_mark_;
-  }
+  void set_red(FaceHandle f) { red_stamps_.set(static_cast<std::size_t>(f.idx())); }
+  bool is_red(FaceHandle f) const { return red_stamps_.is_set(static_cast<std::size_t>(f.idx())); }
 
   // faces of the check list that are in the domain, alive and above the threshold
   void select_faces_to_split() {
     red_.clear();
-    red_mark_ = ++red_counter_;
+    red_stamps_.begin_pass(m_.n_faces());
     for (FaceHandle f : check_) {
       if (m_.status(f).deleted() || !domain_.contains(mesh_, f) || is_red(f)) continue;
       if (!exceeds(f)) continue;
@@ -279,28 +296,35 @@ class Subdivider {
   const SubdivideOptions& options_;
   SubdivideStats stats_;
 
-  std::vector<FaceHandle> check_, next_check_, red_, promoted_, children_;
-  std::vector<std::pair<FaceHandle, float>> queue_;  // neighbour, size of the face that split it
-  std::vector<EdgeHandle> edges_, connections_;
-  std::vector<Vec3> points_;
-  std::vector<std::pair<VertexHandle, Vec3>> new_vertices_;
+  // the scratch's buffers (subdivide.h)
+  std::vector<FaceHandle>& check_;
+  std::vector<FaceHandle>& next_check_;
+  std::vector<FaceHandle>& red_;
+  std::vector<FaceHandle>& promoted_;
+  std::vector<FaceHandle>& children_;
+  std::vector<std::pair<FaceHandle, float>>& queue_;
+  std::vector<EdgeHandle>& edges_;
+  std::vector<EdgeHandle>& connections_;
+  std::vector<Vec3>& points_;
+  std::vector<std::pair<VertexHandle, Vec3>>& new_vertices_;
+  PassStamps& red_stamps_;  // the faces split 1:4 this pass
   std::uint32_t edge_mark_ = 0;
   int first_new_vertex_ = 0;
-
-  static thread_local std::vector<std::uint32_t> red_stamp_;
-  static thread_local std::uint32_t red_counter_;
-  std::uint32_t red_mark_ = 0;
 };
-
-thread_local std::vector<std::uint32_t> Subdivider::red_stamp_;
-thread_local std::uint32_t Subdivider::red_counter_ = 0;
 
 }  // namespace
 
 SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center, float radius,
+                         float detail, const SubdivideOptions& options, SubdivideScratch& scratch,
+                         std::vector<FaceHandle>* changed) {
+  return Subdivider(mesh, domain, center, radius, detail, options, scratch, changed).run();
+}
+
+SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center, float radius,
                          float detail, const SubdivideOptions& options,
                          std::vector<FaceHandle>* changed) {
-  return Subdivider(mesh, domain, center, radius, detail, options, changed).run();
+  SubdivideScratch scratch;
+  return subdivide(mesh, domain, center, radius, detail, options, scratch, changed);
 }
 
 }  // namespace sculpt::engine

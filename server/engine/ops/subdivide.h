@@ -5,9 +5,12 @@
 // incircle radius exceeds that of an equilateral triangle of edge `detail` (d / (2 sqrt 3)).
 
 #include <cstddef>
+#include <utility>
+#include <vector>
 
 #include "engine/mesh/adaptive_mesh.h"
 #include "engine/ops/domain.h"
+#include "engine/ops/scratch.h"
 
 namespace sculpt::engine {
 
@@ -26,12 +29,29 @@ struct SubdivideStats {
   bool converged = true;         // false when a budget stopped it
 };
 
+// Buffers subdivide reuses across calls (scratch.h): the faces each pass checks and splits,
+// the edges it splits and their new points, and a flag per face for the faces split 1:4
+// (grows to the mesh's face count).
+struct SubdivideScratch {
+  std::vector<FaceHandle> check, next_check, red, promoted, children;
+  std::vector<std::pair<FaceHandle, float>> queue;  // neighbour, size of the face that split it
+  std::vector<EdgeHandle> edges, connections;
+  std::vector<Vec3> points;
+  std::vector<std::pair<VertexHandle, Vec3>> new_vertices;
+  PassStamps is_red;
+};
+
 // Splits the faces of `domain` that exceed `detail`, then the children that still exceed
 // it while they meet the ball (center, radius), up to the budgets. New faces inside the
 // domain are appended to it.
 // When `changed` is given, every face the call split or created is appended to it, those
 // of the conforming closure outside the domain included (the ring the relaxation may
-// smooth next).
+// smooth next). Beyond the faces it creates, does not allocate once `scratch` is warm.
+SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center, float radius,
+                         float detail, const SubdivideOptions& options, SubdivideScratch& scratch,
+                         std::vector<FaceHandle>* changed = nullptr);
+
+// The same with buffers of its own for the one call (tests, one-off calls).
 SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center,
                          float radius, float detail, const SubdivideOptions& options,
                          std::vector<FaceHandle>* changed = nullptr);
