@@ -44,7 +44,7 @@ void dab(AdaptiveMesh& mesh, BrushTool tool, const Vec3& center, float radius, f
   input.center = center;
   input.normal = center;
   input.radius_world = radius;
-  input.strength = 0.8f;
+  input.strength = 1.0f;
   select_sculpt_domain(mesh, center, radius, sculpt_domain);
   if (scratch != nullptr)
     sculpt(mesh, sculpt_domain, tool, input, grab, scratch->sculpt);
@@ -64,15 +64,16 @@ void dab(AdaptiveMesh& mesh, BrushTool tool, const Vec3& center, float radius, f
   mesh.refresh_normals();
 }
 
-// A stroke of `dabs` dabs along a great circle of the unit sphere, cycling through tools
-// that take every guard's path: Pinch and Crease pleat (the crossing checks of sculpt and
-// relax), Draw and Inflate refine, Smooth moves the refined vertices back.
+// A stroke of `dabs` dabs along a circle of the unit sphere, cycling through tools that take
+// every guard's path: dabs a hundredth of a radian apart at full strength pile the surface
+// up, so Pinch and Crease pleat it (sculpt's crossing check finds crossing pairs and
+// relaxation untangles), Draw and Inflate refine, Smooth moves the refined vertices back.
 void stroke(AdaptiveMesh& mesh, int dabs, float detail, OperatorScratch* scratch) {
   const BrushTool tools[] = {BrushTool::kDraw, BrushTool::kPinch, BrushTool::kCrease,
                              BrushTool::kInflate, BrushTool::kSmooth};
   for (int i = 0; i < dabs; ++i) {
-    const float a = 0.05f * static_cast<float>(i);
-    dab(mesh, tools[i % 5], Vec3(std::cos(a), 0.3f, std::sin(a)).normalized(), 0.15f, detail,
+    const float a = 0.01f * static_cast<float>(i);
+    dab(mesh, tools[i % 5], Vec3(std::cos(a), 0.3f, std::sin(a)).normalized(), 0.25f, detail,
         scratch);
   }
 }
@@ -92,15 +93,17 @@ bool bit_identical(const TriMesh& a, const TriMesh& b) {
 }
 
 TEST(OperatorScratch, AWarmScratchGivesTheSameMeshAsFreshBuffers) {
-  // warm the scratch on a finer, larger mesh first: its per-element arrays are longer and
-  // hold stamps of many passes, its lists hold entries of another mesh
+  // warm the scratch on a finer, larger mesh (its per-element arrays are longer and hold
+  // the numbers of many passes), then with the same stroke on the same base (what its lists
+  // hold names the very handles the next run meets)
   OperatorScratch scratch;
-  AdaptiveMesh warm(make_icosphere(5));
-  stroke(warm, 20, 0.01f, &scratch);
+  AdaptiveMesh larger(make_icosphere(5)), same(make_icosphere(3));
+  stroke(larger, 10, 0.02f, &scratch);
+  stroke(same, 30, 0.03f, &scratch);
 
   AdaptiveMesh reused(make_icosphere(3)), fresh(make_icosphere(3));
-  stroke(reused, 40, 0.02f, &scratch);
-  stroke(fresh, 40, 0.02f, nullptr);
+  stroke(reused, 30, 0.03f, &scratch);
+  stroke(fresh, 30, 0.03f, nullptr);
   ASSERT_GT(reused.mesh().n_faces(), 1280u);  // the stroke refined
   EXPECT_TRUE(bit_identical(reused.mesh(), fresh.mesh()));
   EXPECT_EQ(reused.fingerprint(), fresh.fingerprint());
