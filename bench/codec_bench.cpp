@@ -46,35 +46,35 @@ struct Fixture {
 
 // An nx x ny cell patch: 2 nx ny triangles.
 Fixture make_patch(int nx, int ny) {
-    Fixture out;
-    float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-    for (int j = 0; j <= ny; ++j) {
-      for (int i = 0; i <= nx; ++i) {
-        const float x = -0.5f + static_cast<float>(i) / nx,
-                    y = -0.8f + 1.6f * static_cast<float>(j) / ny;
-        const float z = 0.05f * std::sin(3 * x) * std::cos(2 * y) +
-                        0.002f * hash_noise(static_cast<std::uint64_t>(j * (nx + 1) + i));
-        const float p[3] = {x, y, z};
-        for (int k = 0; k < 3; ++k) {
-          out.chunk.positions.push_back(p[k]);
-          lo[k] = std::min(lo[k], p[k]);
-          hi[k] = std::max(hi[k], p[k]);
-        }
-        const float dx = 0.15f * std::cos(3 * x) * std::cos(2 * y);
-        const float dy = -0.1f * std::sin(3 * x) * std::sin(2 * y);
-        const float len = std::sqrt(dx * dx + dy * dy + 1);
-        out.chunk.normals.insert(out.chunk.normals.end(), {-dx / len, -dy / len, 1 / len});
+  Fixture out;
+  float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+  for (int j = 0; j <= ny; ++j) {
+    for (int i = 0; i <= nx; ++i) {
+      const float x = -0.5f + static_cast<float>(i) / nx,
+                  y = -0.8f + 1.6f * static_cast<float>(j) / ny;
+      const float z = 0.05f * std::sin(3 * x) * std::cos(2 * y) +
+                      0.002f * hash_noise(static_cast<std::uint64_t>(j * (nx + 1) + i));
+      const float p[3] = {x, y, z};
+      for (int k = 0; k < 3; ++k) {
+        out.chunk.positions.push_back(p[k]);
+        lo[k] = std::min(lo[k], p[k]);
+        hi[k] = std::max(hi[k], p[k]);
       }
+      const float dx = 0.15f * std::cos(3 * x) * std::cos(2 * y);
+      const float dy = -0.1f * std::sin(3 * x) * std::sin(2 * y);
+      const float len = std::sqrt(dx * dx + dy * dy + 1);
+      out.chunk.normals.insert(out.chunk.normals.end(), {-dx / len, -dy / len, 1 / len});
     }
-    const auto v = [nx](int i, int j) { return static_cast<std::uint32_t>(j * (nx + 1) + i); };
-    for (int j = 0; j < ny; ++j) {
-      for (int i = 0; i < nx; ++i) {
-        out.chunk.indices.insert(out.chunk.indices.end(), {v(i, j), v(i + 1, j), v(i + 1, j + 1)});
-        out.chunk.indices.insert(out.chunk.indices.end(), {v(i, j), v(i + 1, j + 1), v(i, j + 1)});
-      }
+  }
+  const auto v = [nx](int i, int j) { return static_cast<std::uint32_t>(j * (nx + 1) + i); };
+  for (int j = 0; j < ny; ++j) {
+    for (int i = 0; i < nx; ++i) {
+      out.chunk.indices.insert(out.chunk.indices.end(), {v(i, j), v(i + 1, j), v(i + 1, j + 1)});
+      out.chunk.indices.insert(out.chunk.indices.end(), {v(i, j), v(i + 1, j + 1), v(i, j + 1)});
     }
-    out.grid = grid_for_bounds(lo, hi);
-    return out;
+  }
+  out.grid = grid_for_bounds(lo, hi);
+  return out;
 }
 
 const Fixture& fixture() {
@@ -124,9 +124,9 @@ void BM_EncodeBySize(benchmark::State& state) {
   const double tris = static_cast<double>(f.chunk.indices.size() / 3);
   state.counters["tris"] = tris;
   state.counters["bytes"] = static_cast<double>(bytes);
-  state.counters["us_per_tri"] = benchmark::Counter(
-      tris * static_cast<double>(state.iterations()) / 1e6,
-      benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  state.counters["us_per_tri"] =
+      benchmark::Counter(tris * static_cast<double>(state.iterations()) / 1e6,
+                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
 // Decodes the fixture's bytes at speed range(0), then `after(decoded)`, each iteration.
@@ -152,16 +152,24 @@ void decode_loop(benchmark::State& state, After&& after) {
 }
 
 void BM_Decode(benchmark::State& state) {
-  decode_loop(state, [](const DecodedChunk& out) { benchmark::DoNotOptimize(out.positions.data()); });
+  decode_loop(state,
+              [](const DecodedChunk& out) { benchmark::DoNotOptimize(out.positions.data()); });
 }
 
 // The server's checksum path per dirty chunk: decode its own bytes, then hash.
 void BM_DecodeAndChecksum(benchmark::State& state) {
-  decode_loop(state, [](const DecodedChunk& out) { benchmark::DoNotOptimize(geometry_checksum(out)); });
+  decode_loop(state,
+              [](const DecodedChunk& out) { benchmark::DoNotOptimize(geometry_checksum(out)); });
 }
 
 BENCHMARK(BM_Encode)->Arg(7)->Arg(10)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_EncodeBySize)->Arg(8)->Arg(11)->Arg(16)->Arg(22)->Arg(32)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_EncodeBySize)
+    ->Arg(8)
+    ->Arg(11)
+    ->Arg(16)
+    ->Arg(22)
+    ->Arg(32)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Decode)->Arg(7)->Arg(10)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DecodeAndChecksum)->Arg(7)->Arg(10)->Unit(benchmark::kMicrosecond);
 

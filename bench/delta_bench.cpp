@@ -158,8 +158,8 @@ int run_scenario(int speed, const engine::ChunkOptions& chunks) {
       "per tick: %.0f chunks, delta %.0f B, raw %.0f B, ratio %.1fx, encode %.0f us/chunk "
       "(%.2f ms/tick); faces after %zu\n",
       speed, chunks.min_faces_per_chunk, chunks.max_faces_per_chunk, delta.size(),
-      median(chunk_counts), median(delta), median(raw), median(ratio),
-      median(us_per_chunk), median(tick_ms), s.mesh().n_live_faces());
+      median(chunk_counts), median(delta), median(raw), median(ratio), median(us_per_chunk),
+      median(tick_ms), s.mesh().n_live_faces());
   return 0;
 }
 
@@ -171,8 +171,10 @@ int main(int argc, char** argv) {
   engine::ChunkOptions chunks;
   for (int i = 1; i < argc; ++i) {
     const std::string_view a = argv[i];
-    if (a == "--scenario=standard") scenario = true;
-    else if (a.starts_with("--speed=")) speed = std::atoi(argv[i] + 8);
+    if (a == "--scenario=standard")
+      scenario = true;
+    else if (a.starts_with("--speed="))
+      speed = std::atoi(argv[i] + 8);
     else if (a.starts_with("--max-chunk-faces=")) {
       chunks.max_faces_per_chunk = static_cast<std::size_t>(std::atol(argv[i] + 18));
       chunks.min_faces_per_chunk = chunks.max_faces_per_chunk / 8;

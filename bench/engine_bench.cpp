@@ -32,14 +32,14 @@
 #include <string_view>
 #include <vector>
 
+#include "adapter/base_mesh.h"
+#include "adapter/events.h"
 #include "engine/brush.h"
 #include "engine/errors.h"
 #include "engine/mesh/adaptive_mesh.h"
 #include "engine/mesh/trimesh.h"
 #include "engine/pipeline.h"
 #include "engine/sculptor.h"
-#include "adapter/base_mesh.h"
-#include "adapter/events.h"
 
 namespace {
 

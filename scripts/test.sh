@@ -4,6 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
+scripts/check-format.sh  # formatting first: it takes a second, a build takes minutes
 # the browser client: npm packages from the lockfile, then the page (web/dist)
 (cd web && npm ci --no-audit --no-fund && npm run build)
 export SCULPT_E2E_REQUIRED=1  # in CI the browser test must run, never skip

@@ -212,11 +212,16 @@ int serve_main(const std::vector<std::string_view>& args) {
     } else if (f == "--log-level") {
       ok = r.value(text);
       if (ok) {
-        if (text == "debug") sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kDebug);
-        else if (text == "info") sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kInfo);
-        else if (text == "warn") sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kWarn);
-        else if (text == "error") sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kError);
-        else ok = false;
+        if (text == "debug")
+          sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kDebug);
+        else if (text == "info")
+          sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kInfo);
+        else if (text == "warn")
+          sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kWarn);
+        else if (text == "error")
+          sculpt::telemetry::set_min_level(sculpt::telemetry::Level::kError);
+        else
+          ok = false;
       }
     } else {
       return usage_error("unknown serve option '" + std::string(args[r.i]) + "'");

@@ -71,19 +71,17 @@ int fail(int code, const std::string& message) {
 }
 
 std::string describe(const grpc::Status& status) {
-  return std::string(client::status_code_name(status.error_code())) + ": " +
-         status.error_message();
+  return std::string(client::status_code_name(status.error_code())) + ": " + status.error_message();
 }
 
 int report_status(const GlobalOptions& g, const std::string& what, const grpc::Status& status,
                   grpc::Channel* channel) {
   const grpc::StatusCode code = status.error_code();
-  const bool never_connected =
-      code == grpc::StatusCode::DEADLINE_EXCEEDED && channel != nullptr &&
-      channel->GetState(false) != GRPC_CHANNEL_READY;
+  const bool never_connected = code == grpc::StatusCode::DEADLINE_EXCEEDED && channel != nullptr &&
+                               channel->GetState(false) != GRPC_CHANNEL_READY;
   if (code == grpc::StatusCode::UNAVAILABLE || never_connected) {
-    return fail(kExitUnreachable, "cannot reach the server at " + g.server + " (" + what +
-                                      "): " + describe(status));
+    return fail(kExitUnreachable,
+                "cannot reach the server at " + g.server + " (" + what + "): " + describe(status));
   }
   if (code == grpc::StatusCode::NOT_FOUND) {
     return fail(kExitRuntime, what + ": " + describe(status));
@@ -105,7 +103,8 @@ double quantile(std::vector<double> v, double q) {
   std::sort(v.begin(), v.end());
   // nearest rank: the smallest value with at least q of the samples at or below it
   const double rank = std::ceil(q * static_cast<double>(v.size()));
-  const std::size_t i = static_cast<std::size_t>(std::clamp(rank, 1.0, static_cast<double>(v.size())));
+  const std::size_t i =
+      static_cast<std::size_t>(std::clamp(rank, 1.0, static_cast<double>(v.size())));
   return v[i - 1];
 }
 

@@ -63,7 +63,8 @@ int main(int argc, char** argv) {
     const std::size_t eq = a.find('=');
     const std::string flag = a.substr(0, eq);
     std::string value;
-    if (flag != "--server" && flag != "--timeout") return usage_error("unknown option " + flag, kUsage);
+    if (flag != "--server" && flag != "--timeout")
+      return usage_error("unknown option " + flag, kUsage);
     if (eq != std::string::npos) {
       value = a.substr(eq + 1);
     } else if (i + 1 < args.size()) {
@@ -84,7 +85,8 @@ int main(int argc, char** argv) {
   }
   if (i >= args.size()) return usage_error("no command given", kUsage);
   const std::string command = args[i];
-  Args rest(std::vector<std::string>(args.begin() + static_cast<std::ptrdiff_t>(i) + 1, args.end()));
+  Args rest(
+      std::vector<std::string>(args.begin() + static_cast<std::ptrdiff_t>(i) + 1, args.end()));
   if (command == "create") return cmd_create(g, std::move(rest));
   if (command == "list") return cmd_list(g, std::move(rest));
   if (command == "info") return cmd_info(g, std::move(rest));

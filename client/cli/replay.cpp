@@ -63,9 +63,9 @@ std::string fixed(double v, int digits = 2) {
 }
 
 std::string latency_json(const Latency& l) {
-  return "{\"n\":" + std::to_string(l.n) + ",\"p50\":" + fixed(l.p50, 3) + ",\"p90\":" +
-         fixed(l.p90, 3) + ",\"p99\":" + fixed(l.p99, 3) + ",\"max\":" + fixed(l.max, 3) +
-         ",\"mean\":" + fixed(l.mean, 3) + "}";
+  return "{\"n\":" + std::to_string(l.n) + ",\"p50\":" + fixed(l.p50, 3) +
+         ",\"p90\":" + fixed(l.p90, 3) + ",\"p99\":" + fixed(l.p99, 3) +
+         ",\"max\":" + fixed(l.max, 3) + ",\"mean\":" + fixed(l.mean, 3) + "}";
 }
 
 }  // namespace
@@ -78,18 +78,23 @@ int cmd_replay(const GlobalOptions& g, Args args) {
     std::cout << kReplayUsage;
     return kExitOk;
   }
-  if (args.positionals().size() != 1) return usage_error("replay wants one session ID", kReplayUsage);
+  if (args.positionals().size() != 1)
+    return usage_error("replay wants one session ID", kReplayUsage);
   const std::string id = args.positionals()[0];
   const auto strokes_path = args.value("--strokes");
-  if (!strokes_path || strokes_path->empty()) return usage_error("replay needs --strokes FILE", kReplayUsage);
+  if (!strokes_path || strokes_path->empty())
+    return usage_error("replay needs --strokes FILE", kReplayUsage);
   double rate = 60.0;
   if (const auto r = args.value("--rate")) {
     const auto v = parse_number(*r);
-    if (!v || *v > 1e6) return usage_error("--rate wants dabs per second in [0, 1e6], got \"" + *r + "\"", kReplayUsage);
+    if (!v || *v > 1e6)
+      return usage_error("--rate wants dabs per second in [0, 1e6], got \"" + *r + "\"",
+                         kReplayUsage);
     rate = *v;
   }
   const std::string name = args.value("--name").value_or("sculpt-client");
-  if (name.empty() || name.size() > 64) return usage_error("--name wants 1..64 bytes", kReplayUsage);
+  if (name.empty() || name.size() > 64)
+    return usage_error("--name wants 1..64 bytes", kReplayUsage);
   const bool json = args.has("--json");
 
   // the whole file is checked before anything is sent
@@ -129,7 +134,8 @@ int cmd_replay(const GlobalOptions& g, Args args) {
         },
         g.timeout);
     if (!room) {
-      not_sent.emplace_back(static_cast<std::size_t>(l.line), "no answers to the events in flight within the timeout");
+      not_sent.emplace_back(static_cast<std::size_t>(l.line),
+                            "no answers to the events in flight within the timeout");
       break;
     }
     const client::SendResult r = conn->send(l.event);
@@ -174,8 +180,8 @@ int cmd_replay(const GlobalOptions& g, Args args) {
         (oc.kind == client::EventOutcome::kRefused ? refused : lost)++;
         const auto code = static_cast<grpc::StatusCode>(oc.error.code());
         problems.push_back(*strokes_path + ":" + std::to_string(line) + ": " +
-                           (oc.kind == client::EventOutcome::kRefused ? "refused" : "lost") +
-                           ": " + client::status_code_name(code) + ": " + oc.error.message());
+                           (oc.kind == client::EventOutcome::kRefused ? "refused" : "lost") + ": " +
+                           client::status_code_name(code) + ": " + oc.error.message());
         break;
       }
       case client::EventOutcome::kPending:
@@ -223,8 +229,8 @@ int cmd_replay(const GlobalOptions& g, Args args) {
               << "}\n";
   } else {
     std::cout << "replay " << *strokes_path << " -> session " << id << " as " << name << "\n"
-              << "events    " << file.events.size() << " in the file, " << s.events_sent << " sent, "
-              << acked << " acked, " << refused << " refused, " << lost << " lost, "
+              << "events    " << file.events.size() << " in the file, " << s.events_sent
+              << " sent, " << acked << " acked, " << refused << " refused, " << lost << " lost, "
               << not_sent.size() << " not sent\n"
               << "dabs      " << dabs << " in " << fixed(seconds, 2) << " s ("
               << (rate > 0 ? fixed(rate, 1) + "/s" : std::string("unpaced")) << ")\n"
@@ -243,18 +249,22 @@ int cmd_replay(const GlobalOptions& g, Args args) {
               << hex64(info.mesh_fingerprint()) << "\n"
               << "checksum  replica " << hex64(replica_sum) << " at seq " << replica_seq
               << ", server " << hex64(info.mirror_checksum()) << " at seq " << info.seq() << ": "
-              << (match ? "match" : compared ? "MISMATCH" : "NOT COMPARED") << "\n";
+              << (match      ? "match"
+                  : compared ? "MISMATCH"
+                             : "NOT COMPARED")
+              << "\n";
   }
   if (!compared)
     std::cerr << "sculpt-client: the replica did not reach the session's seq " << info.seq()
               << " (it is at " << replica_seq << ")\n";
   else if (!match)
     std::cerr << "sculpt-client: checksum mismatch: the replica has " << hex64(replica_sum)
-              << ", the server " << hex64(info.mirror_checksum()) << " at seq " << info.seq() << "\n";
+              << ", the server " << hex64(info.mirror_checksum()) << " at seq " << info.seq()
+              << "\n";
   if (!all_answered)
     std::cerr << "sculpt-client: not every event was answered within the timeout\n";
-  const bool ok = match && all_answered && refused == 0 && lost == 0 && pending == 0 &&
-                  not_sent.empty();
+  const bool ok =
+      match && all_answered && refused == 0 && lost == 0 && pending == 0 && not_sent.empty();
   return ok ? kExitOk : kExitRuntime;
 }
 

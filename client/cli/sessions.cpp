@@ -81,7 +81,8 @@ std::string lower_extension(const std::string& path) {
 
 int cmd_create(const GlobalOptions& g, Args args) {
   std::string error;
-  if (!args.parse({"--primitive", "--mesh"}, {"--help"}, &error)) return usage_error(error, kCreateUsage);
+  if (!args.parse({"--primitive", "--mesh"}, {"--help"}, &error))
+    return usage_error(error, kCreateUsage);
   if (args.has("--help")) {
     std::cout << kCreateUsage;
     return kExitOk;
@@ -170,12 +171,14 @@ int cmd_info(const GlobalOptions& g, Args args) {
 
 int cmd_export(const GlobalOptions& g, Args args) {
   std::string error;
-  if (!args.parse({"--format", "--out"}, {"--help"}, &error)) return usage_error(error, kExportUsage);
+  if (!args.parse({"--format", "--out"}, {"--help"}, &error))
+    return usage_error(error, kExportUsage);
   if (args.has("--help")) {
     std::cout << kExportUsage;
     return kExitOk;
   }
-  if (args.positionals().size() != 1) return usage_error("export wants one session ID", kExportUsage);
+  if (args.positionals().size() != 1)
+    return usage_error("export wants one session ID", kExportUsage);
   const auto format_name = args.value("--format");
   const auto out = args.value("--out");
   if (!format_name || !out || out->empty())
@@ -185,7 +188,8 @@ int cmd_export(const GlobalOptions& g, Args args) {
   if (*format_name == "obj") format = v1::UploadedMesh::FORMAT_OBJ;
   if (*format_name == "draco" || *format_name == "drc") format = v1::UploadedMesh::FORMAT_DRACO;
   if (format == v1::UploadedMesh::FORMAT_UNSPECIFIED)
-    return usage_error("--format wants ply, obj or draco, got \"" + *format_name + "\"", kExportUsage);
+    return usage_error("--format wants ply, obj or draco, got \"" + *format_name + "\"",
+                       kExportUsage);
   const std::string& id = args.positionals()[0];
   client::SessionClient c = client::SessionClient::connect(g.server);
   const auto r = c.export_mesh(id, format, g.timeout);

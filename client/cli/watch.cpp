@@ -85,8 +85,8 @@ int cmd_watch(const GlobalOptions& g, Args args) {
                 state == client::ConnectionState::kReconnecting ? " (reconnecting)" : "");
     std::fflush(stdout);
     if (state != last_state && state == client::ConnectionState::kLive)
-      std::cerr << "sculpt-client: reconnected (" << s.resumed_with_delta << " resumes with a delta, "
-                << s.resumed_with_snapshot << " with a snapshot)\n";
+      std::cerr << "sculpt-client: reconnected (" << s.resumed_with_delta
+                << " resumes with a delta, " << s.resumed_with_snapshot << " with a snapshot)\n";
     last_state = state;
     if (state == client::ConnectionState::kFailed) {
       const grpc::Status why = conn->final_status();

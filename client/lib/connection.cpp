@@ -56,8 +56,10 @@ bool dab_settled(const EventOutcome& o) {
 }  // namespace
 
 milliseconds backoff_delay(const ReconnectPolicy& policy, int failed) {
-  const double base = static_cast<double>(std::max<milliseconds::rep>(0, policy.initial_backoff.count()));
-  const double cap = static_cast<double>(std::max<milliseconds::rep>(0, policy.max_backoff.count()));
+  const double base =
+      static_cast<double>(std::max<milliseconds::rep>(0, policy.initial_backoff.count()));
+  const double cap =
+      static_cast<double>(std::max<milliseconds::rep>(0, policy.max_backoff.count()));
   const double m = std::max(1.0, policy.multiplier);
   double d = base * std::pow(m, std::max(0, failed));
   if (!std::isfinite(d) || d > cap) d = cap;
@@ -82,7 +84,8 @@ const char* connection_state_name(ConnectionState state) {
 struct Connection::Stream {
   explicit Stream(SessionClient c) : client(std::move(c)) {}
   detail::StreamBase& base() {
-    return join ? static_cast<detail::StreamBase&>(*join) : static_cast<detail::StreamBase&>(*watch);
+    return join ? static_cast<detail::StreamBase&>(*join)
+                : static_cast<detail::StreamBase&>(*watch);
   }
 
   SessionClient client;
@@ -90,15 +93,16 @@ struct Connection::Stream {
   std::unique_ptr<WatchStream> watch;
   std::uint64_t resume_after_seq = 0;
   bool joined = false;
-  bool got_mesh = false;        // the first Snapshot or Delta arrived
+  bool got_mesh = false;            // the first Snapshot or Delta arrived
   bool resumed_with_delta = false;  // ... and it was a Delta answering resume_after_seq
-  bool cancelled_by_us = false;  // simulate_drop()
+  bool cancelled_by_us = false;     // simulate_drop()
 };
 
 Connection::Connection(ConnectionOptions options)
     : options_(std::move(options)), next_client_seq_(options_.first_client_seq) {}
 
-std::unique_ptr<Connection> Connection::open(const ConnectionOptions& options, grpc::Status* status) {
+std::unique_ptr<Connection> Connection::open(const ConnectionOptions& options,
+                                             grpc::Status* status) {
   std::unique_ptr<Connection> c(new Connection(options));
   grpc::Status st;
   if (!c->attach(0, options.open_timeout, &st)) {
@@ -146,7 +150,8 @@ std::shared_ptr<Connection::Stream> Connection::attach(std::uint64_t resume_afte
     }
     if (s->joined && s->got_mesh) {
       if (!s->resumed_with_delta || !options_.verify_resume) break;
-      if (!verify_resume(*s, std::max(milliseconds(100), ms_until(deadline)), status)) return nullptr;
+      if (!verify_resume(*s, std::max(milliseconds(100), ms_until(deadline)), status))
+        return nullptr;
       break;
     }
     const milliseconds left = ms_until(deadline);
@@ -178,7 +183,8 @@ std::shared_ptr<Connection::Stream> Connection::attach(std::uint64_t resume_afte
 }
 
 bool Connection::verify_resume(Stream& s, milliseconds timeout, grpc::Status* status) {
-  const auto info = s.client.get_session(options_.session_id, std::min(timeout, milliseconds(5000)));
+  const auto info =
+      s.client.get_session(options_.session_id, std::min(timeout, milliseconds(5000)));
   std::lock_guard<std::mutex> lock(mutex_);
   if (!info.ok() || info.value.seq() != replica_.seq()) {
     ++stats_.resumes_unverified;  // note: someone sculpted meanwhile; the next delta may tell
@@ -190,9 +196,9 @@ bool Connection::verify_resume(Stream& s, milliseconds timeout, grpc::Status* st
     return true;
   }
   replica_errors_.push_back("resume from seq " + std::to_string(s.resume_after_seq) +
-                           " answered by a Delta to seq " + std::to_string(replica_.seq()) +
-                           " left the replica at checksum " + hex(mine) + ", the session has " +
-                           hex(info.value.mirror_checksum()) + "; resyncing with a snapshot");
+                            " answered by a Delta to seq " + std::to_string(replica_.seq()) +
+                            " left the replica at checksum " + hex(mine) + ", the session has " +
+                            hex(info.value.mirror_checksum()) + "; resyncing with a snapshot");
   ++stats_.resume_mismatches;
   need_resync_ = true;
   *status = grpc::Status(grpc::StatusCode::ABORTED, replica_errors_.back());
@@ -265,7 +271,8 @@ void Connection::run() {
       std::lock_guard<std::mutex> lock(mutex_);
       stream_.reset();
       last_drop_status_ = st;
-      mark_unanswered_lost_locked("the stream ended before the answer (" + describe_status(st) + ")");
+      mark_unanswered_lost_locked("the stream ended before the answer (" + describe_status(st) +
+                                  ")");
       // note: the server ends a participant's open stroke when its stream goes away
       if (stroke_open_) stroke_interrupted_ = true;
       stroke_open_ = false;
@@ -338,7 +345,8 @@ void Connection::run() {
       final_status_ = grpc::Status(
           grpc::StatusCode::UNAVAILABLE,
           "gave up reconnecting to " + options_.target + " after " + std::to_string(attempts) +
-              " attempts in " + std::to_string(static_cast<long long>(ms_between(dropped_at, Clock::now()))) +
+              " attempts in " +
+              std::to_string(static_cast<long long>(ms_between(dropped_at, Clock::now()))) +
               " ms; last: " + describe_status(last));
       cv_.notify_all();
       return;
@@ -365,10 +373,10 @@ bool Connection::handle_locked(const Received& r, Stream& s) {
     case v1::ServerMessage::kDelta: {
       std::string error;
       if (!replica_.apply(m, &error)) {
-        replica_errors_.push_back(std::string(m.has_snapshot() ? "snapshot" : "delta") + " seq " +
-                                 std::to_string(m.has_snapshot() ? m.snapshot().seq()
-                                                                 : m.delta().seq()) +
-                                 " (replica seq " + std::to_string(replica_.seq()) + "): " + error);
+        replica_errors_.push_back(
+            std::string(m.has_snapshot() ? "snapshot" : "delta") + " seq " +
+            std::to_string(m.has_snapshot() ? m.snapshot().seq() : m.delta().seq()) +
+            " (replica seq " + std::to_string(replica_.seq()) + "): " + error);
         ++stats_.resyncs;
         need_resync_ = true;
         ok = false;
@@ -472,10 +480,10 @@ SendResult Connection::send(v1::StrokeEvent event) {
       return result;
     }
     if (closing_ || state_ != ConnectionState::kLive || !stream_) {
-      result.status = grpc::Status(grpc::StatusCode::UNAVAILABLE,
-                                   std::string("not sent: the connection is ") +
-                                       connection_state_name(closing_ ? ConnectionState::kClosed
-                                                                      : state_));
+      result.status =
+          grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                       std::string("not sent: the connection is ") +
+                           connection_state_name(closing_ ? ConnectionState::kClosed : state_));
       return result;
     }
     if (stroke_interrupted_ && (event.has_dab() || event.has_end())) {
@@ -534,9 +542,7 @@ bool Connection::send_cursor(const v1::Vec3& position) {
 
 bool Connection::wait_live(milliseconds timeout) const {
   std::unique_lock<std::mutex> lock(mutex_);
-  cv_.wait_for(lock, timeout, [&] {
-    return state_ != ConnectionState::kReconnecting;
-  });
+  cv_.wait_for(lock, timeout, [&] { return state_ != ConnectionState::kReconnecting; });
   return state_ == ConnectionState::kLive;
 }
 

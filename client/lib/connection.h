@@ -52,6 +52,8 @@
 // briefly (with_replica() holds it while its function runs: keep that short). Every wait is
 // bounded by its timeout. The destructor closes the connection (bounded).
 
+#include <grpcpp/grpcpp.h>
+
 #include <chrono>
 #include <condition_variable>
 #include <cstddef>
@@ -64,8 +66,6 @@
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <grpcpp/grpcpp.h>
 
 #include "lib/replica.h"
 #include "lib/session_client.h"
@@ -125,8 +125,8 @@ const char* connection_state_name(ConnectionState state);
 struct EventOutcome {
   enum Kind { kPending, kAcked, kRefused, kLost };
   Kind kind = kPending;
-  std::uint64_t seq = 0;    // kAcked: the session-wide seq the event got
-  v1::EventError error;     // kRefused: the server's error; kLost: UNAVAILABLE, why
+  std::uint64_t seq = 0;  // kAcked: the session-wide seq the event got
+  v1::EventError error;   // kRefused: the server's error; kLost: UNAVAILABLE, why
   bool is_dab = false;
   std::chrono::steady_clock::time_point sent_at;
   std::chrono::steady_clock::time_point answered_at;  // when the reader received the answer
@@ -145,27 +145,27 @@ struct SendResult {
 
 struct ConnectionStats {
   std::uint64_t messages_received = 0;
-  std::uint64_t bytes_received = 0;     // serialized ServerMessage bytes, all streams
-  std::uint64_t snapshots = 0;          // applied
-  std::uint64_t deltas = 0;             // applied
-  std::uint64_t chunks_updated = 0;     // ChunkUpdates in applied deltas and snapshots
+  std::uint64_t bytes_received = 0;  // serialized ServerMessage bytes, all streams
+  std::uint64_t snapshots = 0;       // applied
+  std::uint64_t deltas = 0;          // applied
+  std::uint64_t chunks_updated = 0;  // ChunkUpdates in applied deltas and snapshots
   std::uint64_t chunks_removed = 0;
   std::uint64_t events_sent = 0;
   std::uint64_t acks = 0;
-  std::uint64_t errors = 0;             // EventErrors received
-  std::uint64_t lost = 0;               // events whose answer a drop took away
-  std::uint64_t drops = 0;              // streams that ended and were retried
-  std::uint64_t reconnects = 0;         // successful rejoins after a drop
+  std::uint64_t errors = 0;      // EventErrors received
+  std::uint64_t lost = 0;        // events whose answer a drop took away
+  std::uint64_t drops = 0;       // streams that ended and were retried
+  std::uint64_t reconnects = 0;  // successful rejoins after a drop
   std::uint64_t reconnect_attempts = 0;
   std::uint64_t resumed_with_delta = 0;     // rejoins (with resume_after_seq > 0) answered
   std::uint64_t resumed_with_snapshot = 0;  // ... by a Delta / by a Snapshot
-  std::uint64_t resyncs = 0;            // replica refusals that forced a full snapshot
-  std::uint64_t resumes_verified = 0;   // resume Deltas whose result matched GetSession
-  std::uint64_t resumes_unverified = 0;  // ... that could not be checked (the seq moved on)
-  std::uint64_t resume_mismatches = 0;  // ... that left the replica different: resynced
-  std::uint64_t seq = 0;                // replica seq
-  std::size_t faces = 0;                // replica faces
-  std::size_t chunks = 0;               // replica chunks
+  std::uint64_t resyncs = 0;                // replica refusals that forced a full snapshot
+  std::uint64_t resumes_verified = 0;       // resume Deltas whose result matched GetSession
+  std::uint64_t resumes_unverified = 0;     // ... that could not be checked (the seq moved on)
+  std::uint64_t resume_mismatches = 0;      // ... that left the replica different: resynced
+  std::uint64_t seq = 0;                    // replica seq
+  std::size_t faces = 0;                    // replica faces
+  std::size_t chunks = 0;                   // replica chunks
 };
 
 class Connection {
@@ -248,8 +248,8 @@ class Connection {
   void run();
   // Opens a stream (fresh channel) with this resume point; waits up to `timeout` for the first
   // Snapshot/Delta (applying what comes). Returns the stream, or null with *status.
-  std::shared_ptr<Stream> attach(std::uint64_t resume_after_seq,
-                                 std::chrono::milliseconds timeout, grpc::Status* status);
+  std::shared_ptr<Stream> attach(std::uint64_t resume_after_seq, std::chrono::milliseconds timeout,
+                                 grpc::Status* status);
   // After a resume Delta: the replica against GetSession (verify_resume). False with *status
   // (and need_resync_ set) on a mismatch.
   bool verify_resume(Stream& stream, std::chrono::milliseconds timeout, grpc::Status* status);
@@ -275,7 +275,7 @@ class Connection {
   bool stroke_open_ = false;         // the caller's stroke, as sent on the current stream
   bool stroke_interrupted_ = false;  // a drop ended it; a Begin clears this
   std::vector<std::string> replica_errors_;
-  std::shared_ptr<Stream> stream_;   // the current stream (null while reconnecting)
+  std::shared_ptr<Stream> stream_;  // the current stream (null while reconnecting)
   bool closing_ = false;
   std::chrono::milliseconds close_timeout_{5000};
   bool drop_requested_ = false;

@@ -121,8 +121,7 @@ JoinOutcome LoadClient::join(milliseconds connect_timeout, milliseconds ready_ti
   client::StreamOptions stream_options;
   // note: without a replica there is nothing slow to do per message, so the stream's reader
   // thread handles each one itself: one thread wake per message instead of two
-  if (!setup_.keep_replica)
-    stream_options.on_message = [this](client::Received&& r) { handle(r); };
+  if (!setup_.keep_replica) stream_options.on_message = [this](client::Received&& r) { handle(r); };
   stream_ = client_->join(hello, stream_options);
   consumer_ = std::thread([this] { consume(); });
   const Clock::time_point deadline = Clock::now() + ready_timeout;

@@ -1,7 +1,7 @@
 #include "adapter/base_mesh.h"
 
-#include <charconv>
 #include <cctype>
+#include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <vector>
@@ -95,8 +95,9 @@ engine::Status append_base(std::string_view spec, engine::TriMesh& mesh) {
     std::error_code ec;
     if (!std::filesystem::exists(std::filesystem::path(std::string(spec)), ec) &&
         !has_mesh_extension(spec)) {
-      return bad_spec(spec, "no such primitive or mesh file (expected icosphere:N, cube, plane, "
-                            "torus, each with an optional @x,y,z, or an .obj/.ply/.off file)");
+      return bad_spec(spec,
+                      "no such primitive or mesh file (expected icosphere:N, cube, plane, "
+                      "torus, each with an optional @x,y,z, or an .obj/.ply/.off file)");
     }
     engine::TriMesh file_mesh;
     if (auto s = engine::read_mesh(std::string(spec), file_mesh); !s) {
@@ -106,8 +107,8 @@ engine::Status append_base(std::string_view spec, engine::TriMesh& mesh) {
     return engine::Status::ok();
   }
 
-  std::string_view rest = name_end == std::string_view::npos ? std::string_view{}
-                                                              : spec.substr(name_end);
+  std::string_view rest =
+      name_end == std::string_view::npos ? std::string_view{} : spec.substr(name_end);
   std::string_view arg, at;
   bool has_arg = false, has_at = false;
   if (!rest.empty() && rest.front() == ':') {
@@ -123,8 +124,8 @@ engine::Status append_base(std::string_view spec, engine::TriMesh& mesh) {
 
   engine::Vec3 center(0.0f);
   if (has_at && !parse_point(at, center)) {
-    return bad_spec(spec, "malformed position '" + std::string(at) +
-                              "' (expected three finite numbers x,y,z)");
+    return bad_spec(
+        spec, "malformed position '" + std::string(at) + "' (expected three finite numbers x,y,z)");
   }
 
   if (name == "icosphere") {
@@ -142,14 +143,13 @@ engine::Status append_base(std::string_view spec, engine::TriMesh& mesh) {
     return engine::Status::ok();
   }
   if (has_arg) {
-    return bad_spec(spec, std::string(name) + " takes no ':' argument (write " +
-                              std::string(name) + " or " + std::string(name) + "@x,y,z)");
+    return bad_spec(spec, std::string(name) + " takes no ':' argument (write " + std::string(name) +
+                              " or " + std::string(name) + "@x,y,z)");
   }
   if (name == "cube") {
     append_mesh(engine::make_cube(1.0f, center), engine::Vec3(0.0f), mesh);
   } else if (name == "plane") {
-    append_mesh(engine::make_plane(kPlaneCells, kPlaneCells, kPlaneSize, kPlaneSize), center,
-                mesh);
+    append_mesh(engine::make_plane(kPlaneCells, kPlaneCells, kPlaneSize, kPlaneSize), center, mesh);
   } else {  // torus
     append_mesh(engine::make_torus(kTorusMajorSegments, kTorusMinorSegments, kTorusMajorRadius,
                                    kTorusMinorRadius),
@@ -172,8 +172,9 @@ engine::Status build_primitive_mesh(std::string_view spec, std::size_t max_faces
                                     engine::TriMesh& out) {
   const std::string_view name = spec.substr(0, spec.find_first_of(":@"));
   if (!is_primitive_name(name))
-    return bad_spec(spec, "not a primitive (expected icosphere:N, cube, plane or torus, each "
-                          "with an optional @x,y,z)");
+    return bad_spec(spec,
+                    "not a primitive (expected icosphere:N, cube, plane or torus, each "
+                    "with an optional @x,y,z)");
   if (name == "icosphere" && spec.size() > name.size() && spec[name.size()] == ':') {
     // refuse before building: icosphere:9 alone is 5 million faces
     std::string_view arg = spec.substr(name.size() + 1);
@@ -182,8 +183,9 @@ engine::Status build_primitive_mesh(std::string_view spec, std::size_t max_faces
     if (parse_int(arg, level) && level >= 0 && level <= kMaxBaseIcosphereLevel &&
         (std::size_t{20} << (2 * level)) > max_faces)
       return {engine::ErrorCode::kResourceExhausted,
-              "base '" + std::string(spec) + "' has " + std::to_string(std::size_t{20} << (2 * level)) +
-                  " faces, above the limit of " + std::to_string(max_faces)};
+              "base '" + std::string(spec) + "' has " +
+                  std::to_string(std::size_t{20} << (2 * level)) + " faces, above the limit of " +
+                  std::to_string(max_faces)};
   }
   engine::TriMesh mesh;
   if (auto s = append_base(spec, mesh); !s) return s;

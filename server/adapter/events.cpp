@@ -27,15 +27,33 @@ engine::Status from_wire(const wire::StrokeFileStatus& s) {
 engine::Status to_engine(const v1::BrushSettings& in, engine::BrushSettings& out) {
   engine::BrushSettings b;
   switch (in.tool()) {
-    case v1::BRUSH_TOOL_DRAW: b.tool = engine::BrushTool::kDraw; break;
-    case v1::BRUSH_TOOL_CLAY: b.tool = engine::BrushTool::kClay; break;
-    case v1::BRUSH_TOOL_CREASE: b.tool = engine::BrushTool::kCrease; break;
-    case v1::BRUSH_TOOL_SMOOTH: b.tool = engine::BrushTool::kSmooth; break;
-    case v1::BRUSH_TOOL_INFLATE: b.tool = engine::BrushTool::kInflate; break;
-    case v1::BRUSH_TOOL_FLATTEN: b.tool = engine::BrushTool::kFlatten; break;
-    case v1::BRUSH_TOOL_PINCH: b.tool = engine::BrushTool::kPinch; break;
-    case v1::BRUSH_TOOL_GRAB: b.tool = engine::BrushTool::kGrab; break;
-    case v1::BRUSH_TOOL_SNAKE_HOOK: b.tool = engine::BrushTool::kSnakeHook; break;
+    case v1::BRUSH_TOOL_DRAW:
+      b.tool = engine::BrushTool::kDraw;
+      break;
+    case v1::BRUSH_TOOL_CLAY:
+      b.tool = engine::BrushTool::kClay;
+      break;
+    case v1::BRUSH_TOOL_CREASE:
+      b.tool = engine::BrushTool::kCrease;
+      break;
+    case v1::BRUSH_TOOL_SMOOTH:
+      b.tool = engine::BrushTool::kSmooth;
+      break;
+    case v1::BRUSH_TOOL_INFLATE:
+      b.tool = engine::BrushTool::kInflate;
+      break;
+    case v1::BRUSH_TOOL_FLATTEN:
+      b.tool = engine::BrushTool::kFlatten;
+      break;
+    case v1::BRUSH_TOOL_PINCH:
+      b.tool = engine::BrushTool::kPinch;
+      break;
+    case v1::BRUSH_TOOL_GRAB:
+      b.tool = engine::BrushTool::kGrab;
+      break;
+    case v1::BRUSH_TOOL_SNAKE_HOOK:
+      b.tool = engine::BrushTool::kSnakeHook;
+      break;
     case v1::BRUSH_TOOL_UNSPECIFIED:
       return engine::invalid_argument("brush tool is unspecified");
     default:
@@ -43,9 +61,15 @@ engine::Status to_engine(const v1::BrushSettings& in, engine::BrushSettings& out
                                       " is unknown");
   }
   switch (in.detail_mode()) {
-    case v1::DETAIL_MODE_CONSTANT: b.detail_mode = engine::DetailMode::kConstant; break;
-    case v1::DETAIL_MODE_RELATIVE: b.detail_mode = engine::DetailMode::kRelative; break;
-    case v1::DETAIL_MODE_BRUSH_RELATIVE: b.detail_mode = engine::DetailMode::kBrushRelative; break;
+    case v1::DETAIL_MODE_CONSTANT:
+      b.detail_mode = engine::DetailMode::kConstant;
+      break;
+    case v1::DETAIL_MODE_RELATIVE:
+      b.detail_mode = engine::DetailMode::kRelative;
+      break;
+    case v1::DETAIL_MODE_BRUSH_RELATIVE:
+      b.detail_mode = engine::DetailMode::kBrushRelative;
+      break;
     case v1::DETAIL_MODE_UNSPECIFIED:
       return engine::invalid_argument("brush detail mode is unspecified");
     default:

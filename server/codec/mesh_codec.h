@@ -41,9 +41,9 @@ inline constexpr int kMeshEncodeSpeed = 5;
 
 // Decodes an uploaded Draco triangular mesh (bitstream 2.2, what Draco 1.5 encoders write;
 // sequential or edgebreaker; without metadata).
-// The caller bounds bytes.size() (the transport's message limit). On success replaces positions_xyz (xyz per vertex) and
-// indices (3 per triangle, each < the vertex count, no triangle repeating a vertex) and
-// returns true; points are welded by position as described at the top of this header,
+// The caller bounds bytes.size() (the transport's message limit). On success replaces positions_xyz
+// (xyz per vertex) and indices (3 per triangle, each < the vertex count, no triangle repeating a
+// vertex) and returns true; points are welded by position as described at the top of this header,
 // vertices in first-use order over the decoded triangles (deterministic).
 // Returns false, outputs unchanged, for: empty input; no DRACO header; another bitstream
 // version; a point cloud or another geometry type; header flags (metadata); a header that

@@ -69,7 +69,8 @@ Status check_direction(const Vec3& v, const char* what) {
 Status check_brush(const BrushSettings& b) {
   if (static_cast<int>(b.tool) >= kBrushToolCount) return invalid_argument("unknown brush tool");
   if (b.invert && (b.tool == BrushTool::kGrab || b.tool == BrushTool::kSnakeHook))
-    return invalid_argument("invert is not defined for Grab and Snake Hook (they follow the cursor)");
+    return invalid_argument(
+        "invert is not defined for Grab and Snake Hook (they follow the cursor)");
   if (static_cast<int>(b.detail_mode) > static_cast<int>(DetailMode::kBrushRelative))
     return invalid_argument("unknown detail mode");
   if (Status s = check_positive(b.radius_world, "brush radius"); !s) return s;

@@ -31,13 +31,13 @@ enum class DetailMode : std::uint8_t {
 
 struct BrushSettings {
   BrushTool tool = BrushTool::kDraw;
-  float radius_world = 0.1f;    // brush sphere radius, world units, > 0
-  float strength = 0.5f;        // 0..1
-  bool invert = false;          // push instead of pull (meaning per tool; Grab and Snake Hook refuse it)
+  float radius_world = 0.1f;  // brush sphere radius, world units, > 0
+  float strength = 0.5f;      // 0..1
+  bool invert = false;  // push instead of pull (meaning per tool; Grab and Snake Hook refuse it)
   DetailMode detail_mode = DetailMode::kConstant;
-  float detail_size = 0.01f;    // target edge length; unit per detail_mode, > 0
+  float detail_size = 0.01f;               // target edge length; unit per detail_mode, > 0
   bool mirror[3] = {false, false, false};  // X/Y/Z mirror symmetry about the origin planes
-  bool topology = true;         // dynamic topology (subdivide/decimate/relax) on
+  bool topology = true;                    // dynamic topology (subdivide/decimate/relax) on
 };
 
 // One dab: either a surface point with its normal, or a ray the engine picks against its
@@ -45,17 +45,17 @@ struct BrushSettings {
 struct Dab {
   enum class Kind : std::uint8_t { kSurfacePoint, kRay };
   Kind kind = Kind::kSurfacePoint;
-  Vec3 position{0.0f};   // surface point, or ray origin
-  Vec3 direction{0.0f};  // surface normal, or ray direction (need not be unit length)
+  Vec3 position{0.0f};            // surface point, or ray origin
+  Vec3 direction{0.0f};           // surface normal, or ray direction (need not be unit length)
   float pressure = 1.0f;          // 0..1
   float pixel_size_world = 0.0f;  // world size of one pixel at the dab; kRelative needs > 0
 };
 
 // The checks of `brush` that need neither the mesh nor a dab, in this order: a known tool
 // and detail mode, no invert on Grab or Snake Hook, radius_world finite and > 0, detail_size
-// finite and > 0, strength finite and in [0, 1]. kInvalidArgument names the value as the wire does ("brush radius
-// must be > 0, got -1"). Sculptor::begin_stroke runs them, then the checks against the
-// mesh; the wire adapter runs them to refuse an event before any engine work.
+// finite and > 0, strength finite and in [0, 1]. kInvalidArgument names the value as the wire does
+// ("brush radius must be > 0, got -1"). Sculptor::begin_stroke runs them, then the checks against
+// the mesh; the wire adapter runs them to refuse an event before any engine work.
 Status check_brush(const BrushSettings& brush);
 
 // The checks of `dab` that need neither the mesh nor its stroke's brush, in this order:

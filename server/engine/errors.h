@@ -15,8 +15,8 @@ enum class ErrorCode {
   kNotFound,            // unknown file
   kResourceExhausted,   // a mesh beyond the face limit
   // not raised by the engine; the session layer (which reuses this type) needs them
-  kUnavailable,         // the server is shutting down; an event that could not be persisted
-  kInternal,            // the store failed
+  kUnavailable,  // the server is shutting down; an event that could not be persisted
+  kInternal,     // the store failed
 };
 
 class Status {
@@ -35,7 +35,9 @@ class Status {
   std::string message_;
 };
 
-inline Status invalid_argument(std::string m) { return {ErrorCode::kInvalidArgument, std::move(m)}; }
+inline Status invalid_argument(std::string m) {
+  return {ErrorCode::kInvalidArgument, std::move(m)};
+}
 inline Status failed_precondition(std::string m) {
   return {ErrorCode::kFailedPrecondition, std::move(m)};
 }

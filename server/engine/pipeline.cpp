@@ -20,9 +20,12 @@ double ms_since(Clock::time_point& t) {
 // World detail size (target edge length) of a dab.
 float resolve_detail(const BrushSettings& brush, const Dab& dab) {
   switch (brush.detail_mode) {
-    case DetailMode::kConstant: return brush.detail_size;
-    case DetailMode::kRelative: return brush.detail_size * dab.pixel_size_world;
-    case DetailMode::kBrushRelative: return brush.detail_size * brush.radius_world;
+    case DetailMode::kConstant:
+      return brush.detail_size;
+    case DetailMode::kRelative:
+      return brush.detail_size * dab.pixel_size_world;
+    case DetailMode::kBrushRelative:
+      return brush.detail_size * brush.radius_world;
   }
   return brush.detail_size;
 }
@@ -118,14 +121,16 @@ void Pipeline::apply(AdaptiveMesh& mesh, const BrushSettings& brush, const Dab& 
 
     // 4 sculpt
     const SculptStats s =
-        grab ? drag_grab(mesh, input, brush.topology, result.detail_size_world, stroke.grab[copy], result)
+        grab ? drag_grab(mesh, input, brush.topology, result.detail_size_world, stroke.grab[copy],
+                         result)
              : sculpt(mesh, sculpt_domain_, brush.tool, input, stroke.grab[copy], scratch_.sculpt);
     result.sculpt.vertices_moved += s.vertices_moved;
     result.times.sculpt_ms += ms_since(t);
 
     if (brush.topology && !grab) {
       // 2, 3 subdivision and relaxation domains
-      if (brush.tool == BrushTool::kSnakeHook) select_sculpt_domain(mesh, c, radius, sculpt_domain_);
+      if (brush.tool == BrushTool::kSnakeHook)
+        select_sculpt_domain(mesh, c, radius, sculpt_domain_);
       select_subdivision_domain(mesh, sculpt_domain_, options_.domain, domain_);
       result.domain_faces += domain_.faces.size();
       result.times.domain_ms += ms_since(t);
@@ -194,15 +199,16 @@ bool Pipeline::coarse_core(const AdaptiveMesh& mesh, const Vec3& center, float r
 }
 
 // Steps 5-6 and the extensions, over one domain.
-void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere,
-                      float detail, DabResult& result) {
+void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere, float detail,
+                      DabResult& result) {
   auto t = Clock::now();
   changed_.clear();
   add_stats(result.subdivide, subdivide(mesh, domain, sphere.center, sphere.radius_world, detail,
                                         options_.subdivide, scratch_.subdivide, &changed_));
   result.times.subdivide_ms += ms_since(t);
   if (options_.decimate_enabled) {
-    result.decimate.edges_collapsed += decimate(mesh, domain, detail, options_.decimate).edges_collapsed;
+    result.decimate.edges_collapsed +=
+        decimate(mesh, domain, detail, options_.decimate).edges_collapsed;
     result.times.decimate_ms += ms_since(t);
   }
   absorb_closure(mesh, domain);
@@ -295,8 +301,8 @@ SculptStats Pipeline::drag_grab(AdaptiveMesh& mesh, const SculptInput& input, bo
 
 // The faces around the live vertices of `region` and the ball around their bounds grown by
 // the brush radius, ascending by handle (the refinement domain of a Grab dab).
-BrushSphere Pipeline::select_grab_domain(AdaptiveMesh& mesh, const GrabRegion& region,
-                                         float radius, FaceSet& domain) {
+BrushSphere Pipeline::select_grab_domain(AdaptiveMesh& mesh, const GrabRegion& region, float radius,
+                                         FaceSet& domain) {
   const TriMesh& m = mesh.mesh();
   domain.reset(mesh);
   Aabb box;

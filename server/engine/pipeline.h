@@ -37,8 +37,8 @@ struct PipelineOptions {
 
 // Wall time of each stage of one dab, milliseconds.
 struct OperatorTimes {
-  double pick_ms = 0, domain_ms = 0, sculpt_ms = 0, subdivide_ms = 0, decimate_ms = 0,
-         flip_ms = 0, relax_ms = 0, normals_ms = 0, chunks_ms = 0;
+  double pick_ms = 0, domain_ms = 0, sculpt_ms = 0, subdivide_ms = 0, decimate_ms = 0, flip_ms = 0,
+         relax_ms = 0, normals_ms = 0, chunks_ms = 0;
   OperatorTimes& operator+=(const OperatorTimes& o);
 };
 
@@ -48,9 +48,9 @@ struct BrushSphere {
 };
 
 struct DabResult {
-  bool applied = false;                // false when a ray dab missed the mesh
-  std::vector<BrushSphere> spheres;    // the brush spheres applied (one per symmetry copy)
-  float detail_size_world = 0.0f;      // resolved target edge length
+  bool applied = false;              // false when a ray dab missed the mesh
+  std::vector<BrushSphere> spheres;  // the brush spheres applied (one per symmetry copy)
+  float detail_size_world = 0.0f;    // resolved target edge length
   std::size_t sculpt_faces = 0, domain_faces = 0;
   SculptStats sculpt;
   SubdivideStats subdivide;
@@ -96,8 +96,8 @@ class Pipeline {
   // Grab's sculpt step (sub-stepped, recaptured) and, with `topology`, its refinement.
   SculptStats drag_grab(AdaptiveMesh& mesh, const SculptInput& input, bool topology, float detail,
                         GrabRegion& region, DabResult& result);
-  static BrushSphere select_grab_domain(AdaptiveMesh& mesh, const GrabRegion& region,
-                                        float radius, FaceSet& domain);
+  static BrushSphere select_grab_domain(AdaptiveMesh& mesh, const GrabRegion& region, float radius,
+                                        FaceSet& domain);
 
   PipelineOptions options_;
   // scratch reused across dabs so the per-dab path does not allocate; one pipeline per

@@ -42,8 +42,10 @@ Status Sculptor::validate(const BrushSettings& b) const {
   const float diagonal = mesh_.chunks().bounds().extent().norm();
   if (b.radius_world > kMaxRadiusPerDiagonal * std::max(diagonal, 1e-6f))
     return invalid_argument("brush radius " + str(b.radius_world) + " exceeds " +
-                            str(kMaxRadiusPerDiagonal) + "x the mesh diagonal (" + str(diagonal) + ")");
-  if (b.detail_mode == DetailMode::kConstant && b.detail_size < b.radius_world * kMinDetailPerRadius)
+                            str(kMaxRadiusPerDiagonal) + "x the mesh diagonal (" + str(diagonal) +
+                            ")");
+  if (b.detail_mode == DetailMode::kConstant &&
+      b.detail_size < b.radius_world * kMinDetailPerRadius)
     return invalid_argument("detail size " + str(b.detail_size) + " is finer than radius/500");
   if (b.detail_mode == DetailMode::kBrushRelative && b.detail_size < kMinDetailPerRadius)
     return invalid_argument("brush-relative detail " + str(b.detail_size) + " is below 1/500");

@@ -160,7 +160,8 @@ void ParticipantDriver::on_write_done(bool ok) {
     if (!ok) {
       // the client is gone (or cancelled): nothing more can be written
       queue_.clear();
-      if (!pending_finish_) pending_finish_ = grpc::Status(grpc::StatusCode::CANCELLED, "stream broken");
+      if (!pending_finish_)
+        pending_finish_ = grpc::Status(grpc::StatusCode::CANCELLED, "stream broken");
     }
     if (pending_finish_ && !finished_ && transport_) {
       end = std::move(pending_finish_);

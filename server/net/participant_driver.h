@@ -110,7 +110,7 @@ class ParticipantDriver {
   std::deque<v1::ServerMessage> queue_;  // at most one taken batch
   v1::ServerMessage current_;            // the message being written
   bool writing_ = false;
-  bool finished_ = false;                      // transport->finish() called (or on_done)
+  bool finished_ = false;                       // transport->finish() called (or on_done)
   std::optional<grpc::Status> pending_finish_;  // an end waiting for the write in flight
   bool left_ = false;
 };

@@ -57,8 +57,7 @@ HttpResponse json_response(int status, std::string body) {
 // {"code": <gRPC code number>, "status": "NOT_FOUND", "message": "..."}
 std::string error_body(const engine::Status& s) {
   return "{\"code\":" + std::to_string(wire_code(s.code())) + ",\"status\":\"" +
-         engine::error_code_name(s.code()) + "\",\"message\":\"" + json_escape(s.message()) +
-         "\"}";
+         engine::error_code_name(s.code()) + "\",\"message\":\"" + json_escape(s.message()) + "\"}";
 }
 
 // The error's body with the HTTP status of that error (net/status.h).
@@ -90,8 +89,8 @@ HttpResponse create_session(session::SessionRegistry& registry, const HttpReques
   // server never grants: another site cannot create sessions through a visitor's browser
   const std::string_view type = request.header("content-type");
   if (type.substr(0, type.find(';')) != "application/json") {
-    return json_response(415, error_body(engine::invalid_argument(
-                                  "the body must be application/json")));
+    return json_response(415,
+                         error_body(engine::invalid_argument("the body must be application/json")));
   }
   v1::CreateSessionRequest create;
   google::protobuf::util::JsonParseOptions options;
@@ -142,8 +141,10 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
   impl->registry = session::SessionRegistry::open(options.registry, &impl->metrics, error);
   if (!impl->registry) return nullptr;
   log(Level::kInfo, "store open",
-      {{"data_dir", options.registry.data_dir}, {"sessions", impl->registry->size()},
-       {"ms", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()}});
+      {{"data_dir", options.registry.data_dir},
+       {"sessions", impl->registry->size()},
+       {"ms",
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()}});
 
   impl->service = std::make_unique<SculptService>(*impl->registry, &impl->metrics);
   grpc::ServerBuilder builder;

@@ -26,7 +26,9 @@ grpc::StatusCode grpc_code(engine::ErrorCode code) {
   return grpc::StatusCode::UNKNOWN;
 }
 
-std::int32_t wire_code(engine::ErrorCode code) { return static_cast<std::int32_t>(grpc_code(code)); }
+std::int32_t wire_code(engine::ErrorCode code) {
+  return static_cast<std::int32_t>(grpc_code(code));
+}
 
 grpc::Status to_grpc(const engine::Status& status) {
   if (status) return grpc::Status::OK;

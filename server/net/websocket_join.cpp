@@ -23,9 +23,10 @@ class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantD
   void open() {
     // note: the callbacks hold this object; the WebSocket drops them after on_closed
     auto self = shared_from_this();
-    ws_->start({.on_message = [self](std::string&& m, bool binary) { self->on_message(m, binary); },
-                .on_sent = [self] { self->driver_.on_write_done(true); },
-                .on_closed = [self](std::uint16_t, const std::string&) { self->driver_.on_done(); }});
+    ws_->start(
+        {.on_message = [self](std::string&& m, bool binary) { self->on_message(m, binary); },
+         .on_sent = [self] { self->driver_.on_write_done(true); },
+         .on_closed = [self](std::uint16_t, const std::string&) { self->driver_.on_done(); }});
   }
 
  private:
@@ -33,9 +34,9 @@ class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantD
     if (driver_.ending()) return;
     if (!binary) {
       close_code_ = kCloseUnsupportedData;
-      return driver_.fail(grpc::Status(
-          grpc::StatusCode::INVALID_ARGUMENT,
-          "binary messages only: one serialized sculpt.v1.ClientMessage each"));
+      return driver_.fail(
+          grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                       "binary messages only: one serialized sculpt.v1.ClientMessage each"));
     }
     if (!in_.ParseFromString(bytes)) {
       return driver_.fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,

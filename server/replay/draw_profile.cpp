@@ -110,8 +110,8 @@ ProfileError measure_draw_profile(const engine::TriMesh& base, const ProfileBase
           const engine::Vec3 dir = out / len;
           const auto hit = flat->pick(surface.point + dir * (3.0f * surface.radius), -dir);
           if (hit)
-            low_offset = std::min(0.0, static_cast<double>((hit->point - surface.point).norm() -
-                                                           surface.radius));
+            low_offset = std::min(
+                0.0, static_cast<double>((hit->point - surface.point).norm() - surface.radius));
         }
       }
       const double error = std::max({0.0, predicted + low_offset - height, height - predicted});

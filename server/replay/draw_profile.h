@@ -47,10 +47,10 @@ struct ProfileError {
 
 // Measures every distinct vertex of `faces` (faces of `result`, the base sculpted by
 // `dabs`, in the order they were applied): its height over the base (along the plane's
-// normal, or radially) against the height the dabs predict at its foot point on the base. On a sphere the base's flat faces lie
-// inside it, and refinement may put new points anywhere from the flat face to the sphere:
-// heights from the flat face (`base`, the unsculpted mesh, read along the radius) up to the
-// sphere count as exact, so the icosphere's own faceting is not an error.
+// normal, or radially) against the height the dabs predict at its foot point on the base. On a
+// sphere the base's flat faces lie inside it, and refinement may put new points anywhere from the
+// flat face to the sphere: heights from the flat face (`base`, the unsculpted mesh, read along the
+// radius) up to the sphere count as exact, so the icosphere's own faceting is not an error.
 ProfileError measure_draw_profile(const engine::TriMesh& base, const ProfileBase& surface,
                                   const engine::TriMesh& result,
                                   const std::vector<engine::FaceHandle>& faces,

@@ -99,11 +99,21 @@ class JsonWriter {
     s_ += '"';
     for (const char c : v) {
       switch (c) {
-        case '"': s_ += "\\\""; break;
-        case '\\': s_ += "\\\\"; break;
-        case '\n': s_ += "\\n"; break;
-        case '\r': s_ += "\\r"; break;
-        case '\t': s_ += "\\t"; break;
+        case '"':
+          s_ += "\\\"";
+          break;
+        case '\\':
+          s_ += "\\\\";
+          break;
+        case '\n':
+          s_ += "\\n";
+          break;
+        case '\r':
+          s_ += "\\r";
+          break;
+        case '\t':
+          s_ += "\\t";
+          break;
         default:
           if (static_cast<unsigned char>(c) < 0x20) {
             char buf[8];
@@ -399,8 +409,8 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
           if (current.brush.tool == engine::BrushTool::kDraw)
             current.draw_dabs.push_back(
                 {sphere.center, sphere.radius_world,
-                 (current.brush.invert ? -1.0f : 1.0f) * engine::kDrawDepth *
-                     sphere.radius_world * current.brush.strength * dab.pressure});
+                 (current.brush.invert ? -1.0f : 1.0f) * engine::kDrawDepth * sphere.radius_world *
+                     current.brush.strength * dab.pressure});
         }
         totals.faces_split += result.subdivide.faces_split;
         totals.edges_split += result.subdivide.edges_split;
@@ -512,29 +522,34 @@ int run_replay(const ReplayOptions& options, std::ostream& out, std::ostream& er
     j.value("incircle_threshold", r.threshold_at_max);
     j.value("max_incircle_ratio", r.max_ratio);
     j.value("within_detail", r.max_ratio <= 1.0 + 1e-4);
-    j.value("min_angle_below_20_pct", r.faces ? 100.0 * static_cast<double>(r.below_20) / faces : 0.0);
-    j.value("min_angle_below_10_pct", r.faces ? 100.0 * static_cast<double>(r.below_10) / faces : 0.0);
+    j.value("min_angle_below_20_pct",
+            r.faces ? 100.0 * static_cast<double>(r.below_20) / faces : 0.0);
+    j.value("min_angle_below_10_pct",
+            r.faces ? 100.0 * static_cast<double>(r.below_10) / faces : 0.0);
     j.value("vertices_above_valence_9", r.vertices_above_valence_9);
     j.value("chunks", r.chunks);
     if (sound) write_surface(j, r.surface);
     // Draw only, on a plane or a sphere: the groove against the profile its falloff predicts
-    const bool draw_only = !done.empty() && std::all_of(done.begin(), done.end(), [](const auto& s) {
-      return s.brush.tool == engine::BrushTool::kDraw;
-    });
+    const bool draw_only =
+        !done.empty() && std::all_of(done.begin(), done.end(), [](const auto& s) {
+          return s.brush.tool == engine::BrushTool::kDraw;
+        });
     if (sound && profile_base && draw_only) {
       std::vector<DrawDab> dabs;
       for (const StrokeRecord& stroke : done)
         dabs.insert(dabs.end(), stroke.draw_dabs.begin(), stroke.draw_dabs.end());
-      const ProfileError e = measure_draw_profile(unsculpted, *profile_base, am.mesh(),
-                                                  r.face_list, dabs);
+      const ProfileError e =
+          measure_draw_profile(unsculpted, *profile_base, am.mesh(), r.face_list, dabs);
       j.begin_object("draw_profile");
       j.value("base", profile_base->kind == ProfileBase::Kind::kPlane ? "plane" : "sphere");
       j.value("vertices", e.vertices);
       j.value("peak_height", e.peak_height);
       j.value("max_error", e.max_error);
       j.value("rms_error", e.rms_error);
-      j.value("max_error_pct_of_peak", e.peak_height > 0.0 ? 100.0 * e.max_error / e.peak_height : 0.0);
-      j.value("rms_error_pct_of_peak", e.peak_height > 0.0 ? 100.0 * e.rms_error / e.peak_height : 0.0);
+      j.value("max_error_pct_of_peak",
+              e.peak_height > 0.0 ? 100.0 * e.max_error / e.peak_height : 0.0);
+      j.value("rms_error_pct_of_peak",
+              e.peak_height > 0.0 ? 100.0 * e.rms_error / e.peak_height : 0.0);
       j.end_object();
     }
     j.end_object();

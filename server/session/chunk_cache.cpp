@@ -15,8 +15,8 @@ constexpr std::size_t kMaxRemovalsKept = 4096;  // older removals: a resume gets
 
 }  // namespace
 
-ChunkCache::ChunkCache(std::string session_id, ThreadPool& pool, int position_bits,
-                       int normal_bits, int encode_speed, SessionMetrics* metrics)
+ChunkCache::ChunkCache(std::string session_id, ThreadPool& pool, int position_bits, int normal_bits,
+                       int encode_speed, SessionMetrics* metrics)
     : session_id_(std::move(session_id)),
       pool_(pool),
       position_bits_(position_bits),

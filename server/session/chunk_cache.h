@@ -26,10 +26,10 @@
 #include "codec/chunk_codec.h"
 #include "codec/quantization.h"
 #include "engine/mesh/adaptive_mesh.h"
+#include "sculpt/v1/sculpt.pb.h"
 #include "session/outbox.h"
 #include "session/session_metrics.h"
 #include "session/thread_pool.h"
-#include "sculpt/v1/sculpt.pb.h"
 
 namespace sculpt::session {
 
@@ -72,8 +72,7 @@ class ChunkCache {
   // The changes after `after_seq` up to `published_seq`, when the cache can still tell:
   // after the newest renumbering and within the removal log. False: send a snapshot.
   bool changes_since(std::uint64_t after_seq, std::uint64_t published_seq,
-                     std::vector<EncodedChunk>* updates,
-                     std::vector<std::uint32_t>* removed) const;
+                     std::vector<EncodedChunk>* updates, std::vector<std::uint32_t>* removed) const;
   // Every chunk, the grid and the replica checksum, as of `seq`.
   std::shared_ptr<const v1::Snapshot> snapshot(std::uint64_t seq);
   // codec::replica_checksum of the chunks as a recipient decodes them (cached per chunk).

@@ -11,9 +11,9 @@
 #include <string>
 #include <vector>
 
+#include "sculpt/v1/sculpt.pb.h"
 #include "session/outbox.h"
 #include "session/session_metrics.h"
-#include "sculpt/v1/sculpt.pb.h"
 #include "telemetry/metrics.h"
 
 namespace sculpt::session {

@@ -40,15 +40,15 @@ struct Publication {
   bool regrid = false;       // the mesh left the grid: a new grid and a snapshot instead
   std::vector<EncodeJob> jobs;
   std::vector<engine::ChunkId> removed;  // chunks that died or lost every face
-  Clock::time_point handed_off;  // to the store
+  Clock::time_point handed_off;          // to the store
   // the encode of `jobs` on the pool (null when they are encoded on the strand or empty)
   std::shared_ptr<ClaimableTask> encode;
   // set by the store's writer thread
   Clock::time_point durable_at;
   std::mutex mutex;
   std::condition_variable finished;  // signalled when done
-  int parts_pending = 0;  // the append, and the encode when it runs on the pool
-  bool done = false;      // both parts finished
+  int parts_pending = 0;             // the append, and the encode when it runs on the pool
+  bool done = false;                 // both parts finished
   store::Status status;
 };
 

@@ -189,9 +189,7 @@ void SessionRegistry::run_ticker() {
 
 void SessionRegistry::shutdown() {
   if (stopping_.exchange(true)) return;
-  {
-    std::lock_guard lock(ticker_mutex_);
-  }
+  { std::lock_guard lock(ticker_mutex_); }
   ticker_wake_.notify_all();
   std::vector<std::shared_ptr<Session>> all;
   {

@@ -15,10 +15,10 @@
 #include <vector>
 
 #include "engine/errors.h"
+#include "sculpt/v1/sculpt.pb.h"
 #include "session/session.h"
 #include "session/session_metrics.h"
 #include "session/thread_pool.h"
-#include "sculpt/v1/sculpt.pb.h"
 #include "store/session_store.h"
 #include "telemetry/metrics.h"
 
@@ -32,7 +32,7 @@ struct RegistryOptions {
   // (docs/load.md). The rare flushes that must see everything durable (a join, a leave,
   // GetSession, Export, shutdown, a due checkpoint) wait on their pool thread.
   std::size_t threads = 0;
-  double tick_hz = 60.0;              // a busy session flushes at least this often
+  double tick_hz = 60.0;  // a busy session flushes at least this often
   std::size_t max_sessions = 64;
   std::size_t max_upload_bytes = std::size_t{64} << 20;
   std::size_t max_name_bytes = 256;

@@ -48,23 +48,23 @@
 
 #include "engine/errors.h"
 #include "engine/sculptor.h"
+#include "sculpt/v1/sculpt.pb.h"
 #include "session/chunk_cache.h"
 #include "session/participant.h"
 #include "session/publication.h"
 #include "session/session_metrics.h"
 #include "session/thread_pool.h"
-#include "sculpt/v1/sculpt.pb.h"
 #include "store/session_store.h"
 
 namespace sculpt::session {
 
 struct SessionOptions {
   std::size_t max_session_faces = 5'000'000;  // a base above it is refused, so is a dab beyond it
-  double max_events_per_second = 1000.0;    // per participant; burst of the same size
-  std::uint64_t checkpoint_every = 20'000;  // events between checkpoints
-  int position_bits = 14;                   // the session grid's quantization
+  double max_events_per_second = 1000.0;      // per participant; burst of the same size
+  std::uint64_t checkpoint_every = 20'000;    // events between checkpoints
+  int position_bits = 14;                     // the session grid's quantization
   int normal_bits = 10;
-  int encode_speed = 7;                     // Draco speed for live deltas
+  int encode_speed = 7;  // Draco speed for live deltas
   // The ticker flushes a session with pending work every period; a strand busy with a
   // backlog of events also flushes itself once a period has passed since its last flush,
   // so acks and deltas keep flowing under overload.
@@ -88,16 +88,16 @@ class Session : public std::enable_shared_from_this<Session> {
  public:
   // A new session on `base` (already validated against the face limit). Stores it (the
   // base as exact mesh bytes) and encodes every chunk. Fails with the store's error.
-  static engine::Status create(const std::string& id, const std::string& name,
-                               engine::TriMesh base, store::SessionStore& store,
-                               ThreadPool& pool, const SessionOptions& options,
-                               SessionMetrics* metrics, std::shared_ptr<Session>* out);
+  static engine::Status create(const std::string& id, const std::string& name, engine::TriMesh base,
+                               store::SessionStore& store, ThreadPool& pool,
+                               const SessionOptions& options, SessionMetrics* metrics,
+                               std::shared_ptr<Session>* out);
 
   // A stored session: newest loadable checkpoint (else the base) + the log after it; strokes
   // left open are ended (and the ends logged).
-  static engine::Status restore(const std::string& id, store::SessionStore& store,
-                                ThreadPool& pool, const SessionOptions& options,
-                                SessionMetrics* metrics, std::shared_ptr<Session>* out);
+  static engine::Status restore(const std::string& id, store::SessionStore& store, ThreadPool& pool,
+                                const SessionOptions& options, SessionMetrics* metrics,
+                                std::shared_ptr<Session>* out);
 
   ~Session();
 
@@ -107,8 +107,8 @@ class Session : public std::enable_shared_from_this<Session> {
   // A new participant (viewer: a watcher, id 0) with a display name. Its outbox gets
   // Joined, then a Snapshot, or the Delta since `resume_after_seq` when the session can
   // still give one, then Presence. Returns null when the session is shutting down.
-  std::shared_ptr<Participant> join(const std::string& display_name,
-                                    std::uint64_t resume_after_seq, bool viewer);
+  std::shared_ptr<Participant> join(const std::string& display_name, std::uint64_t resume_after_seq,
+                                    bool viewer);
   // The participant is gone: its open stroke is ended, its outbox closed.
   void leave(const std::shared_ptr<Participant>& participant);
   // An event or a cursor from `participant`. Refused (an EventError in its outbox,
@@ -131,9 +131,8 @@ class Session : public std::enable_shared_from_this<Session> {
   void shutdown(std::function<void()> done);
 
  private:
-  Session(std::string id, std::string name, std::int64_t created_at_ms,
-          store::SessionStore& store, ThreadPool& pool, const SessionOptions& options,
-          SessionMetrics* metrics);
+  Session(std::string id, std::string name, std::int64_t created_at_ms, store::SessionStore& store,
+          ThreadPool& pool, const SessionOptions& options, SessionMetrics* metrics);
 
   // --- events and strokes (session_events.cpp), on the strand ---------------------------
   // A participant's message: a cursor, or an event applied, logged (pending_log_) and
@@ -143,7 +142,7 @@ class Session : public std::enable_shared_from_this<Session> {
   // The wire event through the engine, validated there; stroke `key` is the participant's.
   engine::Status apply_event(std::uint32_t key, const v1::StrokeEvent& event);
   void record(std::uint32_t key, const v1::StrokeEvent& event);  // an applied event
-  void end_stroke_of(std::uint32_t key);  // applied and recorded
+  void end_stroke_of(std::uint32_t key);                         // applied and recorded
 
   // --- the flush pipeline (session_flush.cpp), on the strand ----------------------------
   // One part of `pub` finished (any thread); the last one posts on_done() and sets `done`.
@@ -162,7 +161,7 @@ class Session : public std::enable_shared_from_this<Session> {
   void settle();                           // waits for the flush in flight and lands it
   bool land_if_done();                     // lands the flush in flight if it is done
   void on_done(const std::shared_ptr<Publication>& pub);
-  void land(Publication& pub);             // acks, Delta, presence, checkpoint
+  void land(Publication& pub);  // acks, Delta, presence, checkpoint
   void publish(Publication& pub);
   void regrid_and_publish(Publication& pub);
   void reencode_all();  // new grid or rebuilt mesh: every chunk, then a snapshot to all
@@ -192,11 +191,11 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // strand state
   std::optional<engine::Sculptor> sculptor_;
-  ChunkCache chunks_;               // the encoded chunks on the session grid
-  std::uint64_t seq_ = 0;           // newest applied event
-  std::uint64_t published_seq_ = 0; // newest event durable and sent
+  ChunkCache chunks_;                // the encoded chunks on the session grid
+  std::uint64_t seq_ = 0;            // newest applied event
+  std::uint64_t published_seq_ = 0;  // newest event durable and sent
   std::uint64_t checkpoint_seq_ = 0;
-  std::string checkpoint_bytes_;  // of the rebase at checkpoint_seq_, until stored
+  std::string checkpoint_bytes_;          // of the rebase at checkpoint_seq_, until stored
   std::vector<std::string> pending_log_;  // LoggedEvent bytes of the seqs up to seq_ not yet
                                           // handed to the store
   std::shared_ptr<Publication> in_flight_;

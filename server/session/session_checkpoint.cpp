@@ -1,10 +1,9 @@
-#include "session/session.h"
-
 #include <algorithm>
 #include <cstdint>
 #include <string_view>
 
 #include "engine/mesh/mesh_io.h"
+#include "session/session.h"
 #include "telemetry/log.h"
 
 namespace sculpt::session {
@@ -59,14 +58,13 @@ engine::Status Session::from_store(const store::Status& s) {
   return engine::internal_error(s.message());
 }
 
-engine::Status Session::create(const std::string& id, const std::string& name,
-                               engine::TriMesh base, store::SessionStore& store, ThreadPool& pool,
+engine::Status Session::create(const std::string& id, const std::string& name, engine::TriMesh base,
+                               store::SessionStore& store, ThreadPool& pool,
                                const SessionOptions& options, SessionMetrics* metrics,
                                std::shared_ptr<Session>* out) {
   const std::string bytes = engine::encode_mesh_bytes(base);
   if (store::Status s = store.create_session(id, name, kBaseKind, bytes); !s) return from_store(s);
-  std::shared_ptr<Session> session(
-      new Session(id, name, now_ms(), store, pool, options, metrics));
+  std::shared_ptr<Session> session(new Session(id, name, now_ms(), store, pool, options, metrics));
   if (engine::Status s = session->load_from_store(); !s) {
     store.delete_session(id);
     return s;
@@ -75,13 +73,13 @@ engine::Status Session::create(const std::string& id, const std::string& name,
   return engine::Status::ok();
 }
 
-engine::Status Session::restore(const std::string& id, store::SessionStore& store,
-                                ThreadPool& pool, const SessionOptions& options,
-                                SessionMetrics* metrics, std::shared_ptr<Session>* out) {
+engine::Status Session::restore(const std::string& id, store::SessionStore& store, ThreadPool& pool,
+                                const SessionOptions& options, SessionMetrics* metrics,
+                                std::shared_ptr<Session>* out) {
   store::StoredSession stored;
   if (store::Status s = store.load_session(id, &stored); !s) return from_store(s);
-  std::shared_ptr<Session> session(new Session(id, stored.info.name, stored.info.created_at_ms,
-                                               store, pool, options, metrics));
+  std::shared_ptr<Session> session(
+      new Session(id, stored.info.name, stored.info.created_at_ms, store, pool, options, metrics));
   if (engine::Status s = session->load_from_store(); !s) return s;
   *out = std::move(session);
   return engine::Status::ok();
@@ -151,7 +149,9 @@ engine::Status Session::load_from_store() {
     end_stroke_of(static_cast<std::uint32_t>(key));
   }
   if (!pending_log_.empty()) {
-    if (store::Status s = store_.append_events(id_, static_cast<std::int64_t>(seq_ - pending_log_.size() + 1), pending_log_); !s)
+    if (store::Status s = store_.append_events(
+            id_, static_cast<std::int64_t>(seq_ - pending_log_.size() + 1), pending_log_);
+        !s)
       return from_store(s);
     pending_log_.clear();
   }
@@ -159,7 +159,7 @@ engine::Status Session::load_from_store() {
   // the newest rebuild's bytes are the checkpoint a further restart starts from
   if (checkpoint_seq_ > from_seq) {
     if (store::Status s = store_.put_checkpoint(id_, static_cast<std::int64_t>(checkpoint_seq_),
-                                              checkpoint_bytes_);
+                                                checkpoint_bytes_);
         !s)
       log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
   }
@@ -173,8 +173,11 @@ engine::Status Session::load_from_store() {
   update_summary();
   if (replayed > 0 || from_seq > 0)
     log(Level::kInfo, "session restored",
-        {{"session", id_}, {"checkpoint_seq", from_seq}, {"replayed", replayed},
-         {"seq", seq_}, {"faces", sculptor_->mesh().n_live_faces()},
+        {{"session", id_},
+         {"checkpoint_seq", from_seq},
+         {"replayed", replayed},
+         {"seq", seq_},
+         {"faces", sculptor_->mesh().n_live_faces()},
          {"ms", seconds_since(started) * 1e3}});
   return engine::Status::ok();
 }
@@ -196,7 +199,8 @@ void Session::maybe_checkpoint() {
   const auto t0 = Clock::now();
   rebase();
   if (checkpoint_seq_ != seq_) return;
-  if (store::Status s = store_.put_checkpoint(id_, static_cast<std::int64_t>(seq_), checkpoint_bytes_);
+  if (store::Status s =
+          store_.put_checkpoint(id_, static_cast<std::int64_t>(seq_), checkpoint_bytes_);
       !s) {
     // the session goes on from the rebuilt mesh anyway; a restart replays the log instead
     log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
@@ -204,7 +208,9 @@ void Session::maybe_checkpoint() {
     metrics_->checkpoints.inc();
   }
   log(Level::kInfo, "checkpoint",
-      {{"session", id_}, {"seq", seq_}, {"bytes", checkpoint_bytes_.size()},
+      {{"session", id_},
+       {"seq", seq_},
+       {"bytes", checkpoint_bytes_.size()},
        {"ms", seconds_since(t0) * 1e3}});
   checkpoint_bytes_.clear();
   reencode_all();  // chunk ids were renumbered: everyone gets a snapshot
@@ -221,7 +227,8 @@ void Session::reload_after_store_failure(const engine::Status& why) {
   pending_dab_arrivals_.clear();
   for (const auto& p : recipients()) p->tick_dabs_.clear();
   if (engine::Status s = load_from_store(); !s) {
-    log(Level::kError, "session reload failed; closing it", {{"session", id_}, {"error", s.message()}});
+    log(Level::kError, "session reload failed; closing it",
+        {{"session", id_}, {"error", s.message()}});
     shut_down_ = true;
     for (const auto& p : recipients())
       p->outbox().close(engine::internal_error("session storage failed"));

@@ -1,8 +1,7 @@
-#include "session/session.h"
-
 #include <cmath>
 
 #include "adapter/events.h"
+#include "session/session.h"
 
 namespace sculpt::session {
 namespace {
@@ -83,8 +82,7 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   // load, the events queued behind it are applied first and share one flush (one fsync,
   // one encode per chunk), so batches grow with the load instead of latency. The tick
   // period bounds how long a busy strand may go without publishing.
-  if (strand_->queued() == 0 || Clock::now() - last_flush_ >= options_.tick_period)
-    flush_async();
+  if (strand_->queued() == 0 || Clock::now() - last_flush_ >= options_.tick_period) flush_async();
 }
 
 engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& event) {

@@ -1,7 +1,6 @@
-#include "session/session.h"
-
 #include <utility>
 
+#include "session/session.h"
 #include "telemetry/log.h"
 
 namespace sculpt::session {

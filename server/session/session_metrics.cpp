@@ -4,9 +4,9 @@ namespace sculpt::session {
 namespace {
 
 // 100 us .. 10 s, about 2.5x apart: dab, encode and fsync times all land mid-range.
-const std::vector<double> kSecondsBuckets = {0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005,
-                                             0.01,   0.025,   0.05,   0.1,   0.25,   0.5,
-                                             1.0,    2.5,     10.0};
+const std::vector<double> kSecondsBuckets = {0.0001, 0.00025, 0.0005, 0.001, 0.0025,
+                                             0.005,  0.01,    0.025,  0.05,  0.1,
+                                             0.25,   0.5,     1.0,    2.5,   10.0};
 
 }  // namespace
 
@@ -19,20 +19,21 @@ SessionMetrics::SessionMetrics(telemetry::Registry& r)
       snapshots_sent(r.counter("sculpt_snapshots_total", "Full snapshots queued to recipients")),
       checkpoints(r.counter("sculpt_checkpoints_total", "Session checkpoints stored")),
       regrids(r.counter("sculpt_regrids_total", "Sessions moved to a new quantization grid")),
-      dab_apply_seconds(r.histogram("sculpt_dab_apply_seconds", "Engine time of one dab",
-                                    kSecondsBuckets)),
-      dab_to_publish_seconds(r.histogram(
-          "sculpt_dab_latency_seconds",
-          "From a dab's arrival to its delta in every outbox (logged durably first)",
-          kSecondsBuckets)),
+      dab_apply_seconds(
+          r.histogram("sculpt_dab_apply_seconds", "Engine time of one dab", kSecondsBuckets)),
+      dab_to_publish_seconds(
+          r.histogram("sculpt_dab_latency_seconds",
+                      "From a dab's arrival to its delta in every outbox (logged durably first)",
+                      kSecondsBuckets)),
       store_append_seconds(r.histogram(
           "sculpt_store_append_seconds",
           "A flush's stroke-log append, from the hand-off to the store's writer until durable",
           kSecondsBuckets)),
-      chunk_encode_seconds(r.histogram("sculpt_chunk_encode_seconds", "One chunk's Draco encode",
-                                       kSecondsBuckets)),
+      chunk_encode_seconds(
+          r.histogram("sculpt_chunk_encode_seconds", "One chunk's Draco encode", kSecondsBuckets)),
       participants(r.gauge("sculpt_clients", "Connected participants and viewers")),
       outbox_pending_bytes(r.gauge("sculpt_outbox_pending_bytes",
-                                   "Chunk bytes queued for recipients (coalesced), all sessions")) {}
+                                   "Chunk bytes queued for recipients (coalesced), all sessions")) {
+}
 
 }  // namespace sculpt::session

@@ -1,6 +1,6 @@
-#include "session/session.h"
-
 #include <algorithm>
+
+#include "session/session.h"
 
 namespace sculpt::session {
 
@@ -11,9 +11,8 @@ std::shared_ptr<Participant> Session::join(const std::string& display_name,
   auto p = std::make_shared<Participant>(id, display_name, viewer, options_.max_events_per_second,
                                          metrics_ ? &metrics_->outbox_pending_bytes : nullptr);
   if (metrics_) metrics_->participants.inc();
-  strand_->post([self = shared_from_this(), p, resume_after_seq] {
-    self->welcome(p, resume_after_seq);
-  });
+  strand_->post(
+      [self = shared_from_this(), p, resume_after_seq] { self->welcome(p, resume_after_seq); });
   return p;
 }
 

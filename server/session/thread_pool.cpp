@@ -118,8 +118,7 @@ void Strand::drain(bool urgent) {
   if (!tasks_.empty()) schedule(/*urgent=*/urgent_queued_ > 0);
 }
 
-std::shared_ptr<ClaimableTask> ClaimableTask::post_urgent(ThreadPool& pool,
-                                                         ThreadPool::Task work) {
+std::shared_ptr<ClaimableTask> ClaimableTask::post_urgent(ThreadPool& pool, ThreadPool::Task work) {
   std::shared_ptr<ClaimableTask> task(new ClaimableTask(std::move(work)));
   pool.post_urgent([task] { task->claim_and_run(); });
   return task;

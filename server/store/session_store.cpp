@@ -107,7 +107,7 @@ Status SessionStore::read_events(const std::string& session_id, std::int64_t aft
 }
 
 Status SessionStore::put_checkpoint(const std::string& session_id, std::int64_t seq,
-                                  std::string_view payload) {
+                                    std::string_view payload) {
   if (auto s = check_id(session_id); !s) return s;
   if (auto s = check_payload("snapshot", payload.size()); !s) return s;
   if (seq < 0) {
@@ -120,8 +120,8 @@ Status SessionStore::put_checkpoint(const std::string& session_id, std::int64_t 
   return do_put_checkpoint(session_id, seq, payload);
 }
 
-Status SessionStore::latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
-                                     std::int64_t max_seq) {
+Status SessionStore::latest_checkpoint(const std::string& session_id,
+                                       std::optional<Checkpoint>* out, std::int64_t max_seq) {
   out->reset();
   if (auto s = check_id(session_id); !s) return s;
   return do_latest_checkpoint(session_id, out, max_seq);

@@ -49,7 +49,7 @@ inline constexpr std::size_t kMaxPayloadBytes = std::size_t{64} << 20;  // 64 Mi
 inline constexpr std::size_t kMaxIdLength = 64;     // session ids and base kinds
 inline constexpr std::size_t kMaxNameBytes = 1024;  // session display names
 inline constexpr int kCheckpointsKept = 2;  // newest two: the older one is a fallback when the
-                                          // newest cannot be loaded
+                                            // newest cannot be loaded
 
 enum class StoreCode {
   kOk = 0,
@@ -191,7 +191,7 @@ class SessionStore {
   // newest checkpoint's seq - 1 reaches the older kept one, for when the newest fails to load.
   // kNotFound for an unknown id.
   Status latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
-                         std::int64_t max_seq = INT64_MAX);
+                           std::int64_t max_seq = INT64_MAX);
 
  protected:
   SessionStore() = default;
@@ -212,9 +212,9 @@ class SessionStore {
   virtual Status do_read_events(const std::string& session_id, std::int64_t after_seq,
                                 const EventVisitor& visit) = 0;
   virtual Status do_put_checkpoint(const std::string& session_id, std::int64_t seq,
-                                 std::string_view payload) = 0;
+                                   std::string_view payload) = 0;
   virtual Status do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
-                                    std::int64_t max_seq) = 0;
+                                      std::int64_t max_seq) = 0;
 };
 
 }  // namespace sculpt::store

@@ -565,7 +565,7 @@ Status SqliteStore::do_read_events(const std::string& session_id, std::int64_t a
 }
 
 Status SqliteStore::do_put_checkpoint(const std::string& session_id, std::int64_t seq,
-                                    std::string_view payload) {
+                                      std::string_view payload) {
   const std::string what = "store: session " + in_quotes(session_id) + ": snapshot at seq " +
                            std::to_string(seq) + " refused: ";
   std::lock_guard lock(mutex_);
@@ -606,8 +606,8 @@ Status SqliteStore::do_put_checkpoint(const std::string& session_id, std::int64_
   return tx.commit();
 }
 
-Status SqliteStore::do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
-                                       std::int64_t max_seq) {
+Status SqliteStore::do_latest_checkpoint(const std::string& session_id,
+                                         std::optional<Checkpoint>* out, std::int64_t max_seq) {
   std::lock_guard lock(mutex_);
   if (auto s = lookup(session_id, nullptr, nullptr); !s) return s;
   Statement s(stmt(kLatestCheckpoint));

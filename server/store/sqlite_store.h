@@ -121,9 +121,9 @@ class SqliteStore final : public SessionStore {
   Status do_read_events(const std::string& session_id, std::int64_t after_seq,
                         const EventVisitor& visit) override;
   Status do_put_checkpoint(const std::string& session_id, std::int64_t seq,
-                         std::string_view payload) override;
+                           std::string_view payload) override;
   Status do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
-                            std::int64_t max_seq) override;
+                              std::int64_t max_seq) override;
 
   // The steps of open() after the connection is made, in order; each failure is a sentence
   // naming the file.

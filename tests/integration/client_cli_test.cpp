@@ -127,9 +127,8 @@ bool send_events(client::Connection& c, const std::vector<v1::StrokeEvent>& even
 ::testing::AssertionResult all_acked(const client::Connection& c) {
   for (const auto& [cs, o] : c.outcomes()) {
     if (o.kind != client::EventOutcome::kAcked) {
-      return ::testing::AssertionFailure()
-             << "client_seq " << cs << " is " << o.kind << ": " << o.error.code() << " "
-             << o.error.message();
+      return ::testing::AssertionFailure() << "client_seq " << cs << " is " << o.kind << ": "
+                                           << o.error.code() << " " << o.error.message();
     }
   }
   return ::testing::AssertionSuccess();
@@ -229,7 +228,8 @@ TEST_F(Connection, ClientSideDropResumesWithADeltaNotASnapshot) {
   ASSERT_TRUE(c->simulate_drop());
   // ada sculpts while bob is away and after
   ASSERT_TRUE(send_all(ada, stroke(test_brush(), arc_dabs(30, 0.3, 0.0, 2.0))));
-  ASSERT_TRUE(c->wait_until([](const client::ConnectionStats& s) { return s.reconnects >= 1; }, kWait))
+  ASSERT_TRUE(
+      c->wait_until([](const client::ConnectionStats& s) { return s.reconnects >= 1; }, kWait))
       << "state " << client::connection_state_name(c->state()) << ", last drop "
       << describe(c->last_drop_status());
   ASSERT_TRUE(c->wait_live(kWait));
@@ -284,7 +284,8 @@ TEST_F(Connection, ServerKilledAndRestartedReconnectsAndConverges) {
   ASSERT_TRUE(server_->restart(&error)) << error;
   ASSERT_EQ(server_->grpc_port(), port);
   ASSERT_NO_FATAL_FAILURE(connect());
-  ASSERT_TRUE(c->wait_until([](const client::ConnectionStats& s) { return s.reconnects >= 1; }, kWait))
+  ASSERT_TRUE(
+      c->wait_until([](const client::ConnectionStats& s) { return s.reconnects >= 1; }, kWait))
       << "state " << client::connection_state_name(c->state()) << ", last drop "
       << describe(c->last_drop_status()) << ", final " << describe(c->final_status());
   ASSERT_TRUE(c->wait_live(kWait));
@@ -342,7 +343,8 @@ TEST_F(Connection, KillDuringAStrokeMarksUnansweredEventsLostAndConverges) {
   std::string error;
   ASSERT_TRUE(server_->restart(&error)) << error;
   ASSERT_NO_FATAL_FAILURE(connect());
-  ASSERT_TRUE(c->wait_until([](const client::ConnectionStats& s) { return s.reconnects >= 1; }, kWait))
+  ASSERT_TRUE(
+      c->wait_until([](const client::ConnectionStats& s) { return s.reconnects >= 1; }, kWait))
       << "final " << describe(c->final_status());
   ASSERT_NO_FATAL_FAILURE(expect_converged(*c, id));
 
@@ -350,7 +352,8 @@ TEST_F(Connection, KillDuringAStrokeMarksUnansweredEventsLostAndConverges) {
   std::uint64_t max_acked = 0;
   for (const auto& [cs, o] : c->outcomes()) {
     EXPECT_NE(o.kind, client::EventOutcome::kPending) << "client_seq " << cs;
-    EXPECT_NE(o.kind, client::EventOutcome::kRefused) << "client_seq " << cs << ": " << o.error.message();
+    EXPECT_NE(o.kind, client::EventOutcome::kRefused)
+        << "client_seq " << cs << ": " << o.error.message();
     if (o.kind == client::EventOutcome::kAcked) max_acked = std::max(max_acked, o.seq);
   }
   // note: an answer already on the wire may still arrive after the kill, so a lost event is
@@ -393,7 +396,8 @@ TEST_F(Connection, GracefulRestartReconnectsAndConverges) {
   std::string error;
   ASSERT_TRUE(server_->start(&error)) << error;
   ASSERT_NO_FATAL_FAILURE(connect());
-  ASSERT_TRUE(c->wait_until([](const client::ConnectionStats& s) { return s.reconnects >= 1; }, kWait))
+  ASSERT_TRUE(
+      c->wait_until([](const client::ConnectionStats& s) { return s.reconnects >= 1; }, kWait))
       << "final " << describe(c->final_status());
   ASSERT_NO_FATAL_FAILURE(expect_converged(*c, id));
   ASSERT_TRUE(send_events(*c, stroke(test_brush(), arc_dabs(20, -0.3, 0.0, 2.0))));
@@ -483,7 +487,8 @@ TEST_F(ClientCli, CreateListInfoExportRoundTrip) {
   EXPECT_EQ(json_field(info_json.out, "faces"), "1280") << show(info_json);
 
   // export in every format
-  const std::string ply = tmp.file("mesh.ply"), obj = tmp.file("mesh.obj"), drc = tmp.file("mesh.drc");
+  const std::string ply = tmp.file("mesh.ply"), obj = tmp.file("mesh.obj"),
+                    drc = tmp.file("mesh.drc");
   for (const auto& [format, path] : {std::pair{"ply", ply}, {"obj", obj}, {"draco", drc}}) {
     const ProcessResult r = cli({"export", id, "--format", format, "--out", path});
     ASSERT_TRUE(exited_with(r, 0)) << format << ": " << show(r);
@@ -515,9 +520,9 @@ TEST_F(ClientCli, ReplayConvergesAndMatchesTheOfflineRunner) {
   EXPECT_EQ(json_field(r.out, "acked"), json_field(r.out, "events")) << show(r);
   EXPECT_EQ(json_field(r.out, "resyncs"), "0") << show(r);
 
-  const ProcessResult offline = run_process(
-      {server_binary(), "replay", "--base", "icosphere:3", "--strokes", strokes},
-      std::chrono::seconds(60));
+  const ProcessResult offline =
+      run_process({server_binary(), "replay", "--base", "icosphere:3", "--strokes", strokes},
+                  std::chrono::seconds(60));
   ASSERT_TRUE(offline.status.exited && offline.status.code == 0) << show(offline);
   const std::string fingerprint = json_field(offline.out, "fingerprint");
   ASSERT_EQ(fingerprint.size(), 16u) << offline.out;
@@ -553,9 +558,12 @@ TEST_F(ClientCli, ReplayWithARefusedEventExitsOneNamingTheLine) {
 TEST_F(ClientCli, ServerDownExitsThreeNamingTheAddress) {
   const std::string nowhere = "127.0.0.1:" + std::to_string(free_port());
   for (const std::vector<std::string>& args :
-       {std::vector<std::string>{"list"}, {"info", "abc"}, {"create", "x", "--primitive", "cube"},
+       {std::vector<std::string>{"list"},
+        {"info", "abc"},
+        {"create", "x", "--primitive", "cube"},
         {"export", "abc", "--format", "ply", "--out", "/dev/null"},
-        {"replay", "abc", "--strokes", test_data("standard.jsonl")}, {"watch", "abc", "--seconds", "1"}}) {
+        {"replay", "abc", "--strokes", test_data("standard.jsonl")},
+        {"watch", "abc", "--seconds", "1"}}) {
     const ProcessResult r = cli(args, nowhere);
     EXPECT_TRUE(exited_with(r, 3)) << args[0] << ": " << show(r);
     EXPECT_NE(r.err.find("cannot reach the server at " + nowhere), std::string::npos)
@@ -594,7 +602,8 @@ TEST_F(ClientCli, BadInputExitsTwoNamingFileAndLine) {
   EXPECT_NE(r.err.find(path + ":3: "), std::string::npos) << show(r);
   EXPECT_EQ(get_session(id).seq(), 0u) << "nothing of a bad file is sent";
 
-  const ProcessResult malformed = cli({"replay", id, "--strokes", test_data("bad/malformed.jsonl")});
+  const ProcessResult malformed =
+      cli({"replay", id, "--strokes", test_data("bad/malformed.jsonl")});
   EXPECT_TRUE(exited_with(malformed, 2)) << show(malformed);
   EXPECT_NE(malformed.err.find("malformed.jsonl:"), std::string::npos) << show(malformed);
 
@@ -618,9 +627,15 @@ TEST_F(ClientCli, BadInputExitsTwoNamingFileAndLine) {
   EXPECT_NE(bad_primitive.err.find("INVALID_ARGUMENT"), std::string::npos) << show(bad_primitive);
 
   for (const std::vector<std::string>& args :
-       {std::vector<std::string>{}, {"frobnicate"}, {"create", "x"}, {"info"}, {"list", "--bogus"},
-        {"export", id, "--format", "stl", "--out", tmp.file("x")}, {"replay", id},
-        {"replay", id, "--strokes", path, "--rate", "fast"}, {"watch", id, "--seconds", "0"}}) {
+       {std::vector<std::string>{},
+        {"frobnicate"},
+        {"create", "x"},
+        {"info"},
+        {"list", "--bogus"},
+        {"export", id, "--format", "stl", "--out", tmp.file("x")},
+        {"replay", id},
+        {"replay", id, "--strokes", path, "--rate", "fast"},
+        {"watch", id, "--seconds", "0"}}) {
     const ProcessResult u = cli(args);
     EXPECT_TRUE(exited_with(u, 2)) << (args.empty() ? "(none)" : args[0]) << ": " << show(u);
     EXPECT_NE(u.err.find("usage:"), std::string::npos) << show(u);
@@ -647,7 +662,9 @@ TEST_F(ClientCli, WatchPrintsOneLinePerSecondWhileSomeoneSculpts) {
   const std::string id = create_session("icosphere:3").session_id();
   Participant ada(*client_, id, "ada", 1);
   ASSERT_TRUE(ada.wait_ready());
-  auto watching = std::async(std::launch::async, [&] { return cli({"watch", id, "--seconds", "2"}); });
+  auto watching = std::async(std::launch::async, [&] {
+    return cli({"watch", id, "--seconds", "2"});
+  });
   // sculpt for about 2.5 s: a dab every 20 ms
   const auto dabs = arc_dabs(125, 0.2, 0.0, 6.0);
   ASSERT_NE(ada.send(client::make_begin(test_brush())), 0u);

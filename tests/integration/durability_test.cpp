@@ -84,7 +84,8 @@ TEST_F(Durability, KillDuringAStrokeKeepsEveryAckedEvent) {
   ASSERT_TRUE(fp_all.has_value()) << error;
   std::optional<std::uint64_t> fp_end;
   if (info.seq() > 0) {
-    fp_end = replay_fingerprint(base, prefix_with_end(a.sent_events, info.seq() - 1), work, &error, 50);
+    fp_end =
+        replay_fingerprint(base, prefix_with_end(a.sent_events, info.seq() - 1), work, &error, 50);
     ASSERT_TRUE(fp_end.has_value()) << error;
   }
   EXPECT_TRUE(info.mesh_fingerprint() == *fp_all || (fp_end && info.mesh_fingerprint() == *fp_end))
@@ -174,12 +175,13 @@ TEST_F(Durability, KillPastTheCheckpointIntervalMidStrokeRestoresTheReplay) {
   args.insert(args.end(), {"--checkpoint-every", "50"});
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   client::SessionClient* c = client_.get();
-  kill_after_every_ack(*this, *server_, c,
-                       [&] {
-                         connect();
-                         c = client_.get();
-                       },
-                       {stroke(test_brush(), arc_dabs(119, -0.2, 0.0, 4.0), false)}, 50);
+  kill_after_every_ack(
+      *this, *server_, c,
+      [&] {
+        connect();
+        c = client_.get();
+      },
+      {stroke(test_brush(), arc_dabs(119, -0.2, 0.0, 4.0), false)}, 50);
 }
 
 // A checkpoint is only a faster way to the same mesh: with one every 10 events, the live
@@ -250,8 +252,8 @@ TEST_F(Durability, TheOldSnapshotEveryFlagStillSetsTheCheckpointInterval) {
   ASSERT_TRUE(a.wait_ready());
   ASSERT_TRUE(send_all(a, stroke(test_brush(), arc_dabs(20, 0.3, 0.0, 2.0))));
   ASSERT_EQ(a.sent_events.size(), 22u);
-  EXPECT_TRUE(server_->wait_for_log({{"msg", "checkpoint"}, {"seq", "22"}}, milliseconds(5000))
-                  .has_value())
+  EXPECT_TRUE(
+      server_->wait_for_log({{"msg", "checkpoint"}, {"seq", "22"}}, milliseconds(5000)).has_value())
       << "no checkpoint after 22 events with --snapshot-every 10";
   std::string error;
   const auto fp = replay_fingerprint(base, a.sent_events, server_->data_dir(), &error, 10);

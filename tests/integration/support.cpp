@@ -91,7 +91,8 @@ std::optional<std::uint64_t> replay_fingerprint(const std::string& base_spec,
   static int counter = 0;
   const std::string path = work_dir + "/replay-" + std::to_string(++counter) + ".jsonl";
   if (!write_stroke_file(path, events, error)) return std::nullopt;
-  std::vector<std::string> argv = {server_binary(), "replay", "--base", base_spec, "--strokes", path};
+  std::vector<std::string> argv = {server_binary(), "replay",    "--base",
+                                   base_spec,       "--strokes", path};
   if (checkpoint_every > 0) {
     argv.push_back("--checkpoint-every");
     argv.push_back(std::to_string(checkpoint_every));

@@ -2,12 +2,12 @@
 // Shared builders and checks for engine tests: standard brushes and strokes, seeded random
 // dabs, and the invariant check run after every change.
 
+#include <gtest/gtest.h>
+
 #include <cstdint>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "engine/brush.h"
 #include "engine/mesh/adaptive_mesh.h"
@@ -26,7 +26,8 @@ engine::Dab point_dab(const engine::Vec3& p, const engine::Vec3& n, float pressu
 engine::Dab standard_dab(int i);
 
 // Runs one whole stroke of the standard scenario on `s`; checks every status.
-void run_standard_stroke(engine::Sculptor& s, const engine::BrushSettings& brush = standard_brush());
+void run_standard_stroke(engine::Sculptor& s,
+                         const engine::BrushSettings& brush = standard_brush());
 
 // gtest assertion helper: the mesh passes every invariant (closed when expect_closed) and
 // has Euler characteristic `euler`.

@@ -1,11 +1,11 @@
 #include "engine/mesh/adaptive_mesh.h"
 
-#include "engine/mesh/edit_record.h"
-
 #include <algorithm>
 #include <cassert>
 #include <cstring>
 #include <numeric>
+
+#include "engine/mesh/edit_record.h"
 
 namespace sculpt::engine {
 
@@ -35,8 +35,8 @@ AdaptiveMesh::AdaptiveMesh(TriMesh mesh, ChunkOptions options)
   // note: headroom, so the first dabs do not copy every array of a big mesh when OpenMesh
   // grows them from exactly full (a 60 ms first dab at 1.3M faces)
   mesh_->reserve(mesh_->n_vertices() + mesh_->n_vertices() / 4 + 4096,
-                mesh_->n_edges() + mesh_->n_edges() / 4 + 12288,
-                mesh_->n_faces() + mesh_->n_faces() / 4 + 8192);
+                 mesh_->n_edges() + mesh_->n_edges() / 4 + 12288,
+                 mesh_->n_faces() + mesh_->n_faces() / 4 + 8192);
   for (auto f : mesh_->faces()) {
     mesh_->property(chunk_prop_, f) = kNoChunk;
     mesh_->property(face_mark_prop_, f) = 0;
@@ -99,13 +99,12 @@ void AdaptiveMesh::build_chunks() {
     const Vec3 e = box.extent();
     const int axis = e[0] >= e[1] && e[0] >= e[2] ? 0 : (e[1] >= e[2] ? 1 : 2);
     const std::size_t mid = r.begin + (r.end - r.begin) / 2;
-    std::nth_element(items.begin() + static_cast<std::ptrdiff_t>(r.begin),
-                     items.begin() + static_cast<std::ptrdiff_t>(mid),
-                     items.begin() + static_cast<std::ptrdiff_t>(r.end),
-                     [axis](const Item& x, const Item& y) {
-                       return x.c[axis] < y.c[axis] ||
-                              (x.c[axis] == y.c[axis] && x.f.idx() < y.f.idx());
-                     });
+    std::nth_element(
+        items.begin() + static_cast<std::ptrdiff_t>(r.begin),
+        items.begin() + static_cast<std::ptrdiff_t>(mid),
+        items.begin() + static_cast<std::ptrdiff_t>(r.end), [axis](const Item& x, const Item& y) {
+          return x.c[axis] < y.c[axis] || (x.c[axis] == y.c[axis] && x.f.idx() < y.f.idx());
+        });
     todo.push_back({mid, r.end});
     todo.push_back({r.begin, mid});
   }
@@ -240,7 +239,8 @@ void AdaptiveMesh::undo_edit(EditRecord& record) {
     after.n_live_vertices = n_live_vertices_;
     auto vimg = [&](int i) {
       const VertexHandle v(i);
-      return VertexImage{i, mesh_->vertex(v), mesh_->point(v), mesh_->normal(v), mesh_->status(v).bits()};
+      return VertexImage{i, mesh_->vertex(v), mesh_->point(v), mesh_->normal(v),
+                         mesh_->status(v).bits()};
     };
     auto eimg = [&](int i) {
       const EdgeHandle e(i);
@@ -253,11 +253,14 @@ void AdaptiveMesh::undo_edit(EditRecord& record) {
       return FaceImage{i, mesh_->face(f), mesh_->status(f).bits(), mesh_->property(chunk_prop_, f)};
     };
     for (const auto& im : before.vertices) after.vertices.push_back(vimg(im.idx));
-    for (auto i = before.n_vertices; i < after.n_vertices; ++i) after.vertices.push_back(vimg(static_cast<int>(i)));
+    for (auto i = before.n_vertices; i < after.n_vertices; ++i)
+      after.vertices.push_back(vimg(static_cast<int>(i)));
     for (const auto& im : before.edges) after.edges.push_back(eimg(im.idx));
-    for (auto i = before.n_edges; i < after.n_edges; ++i) after.edges.push_back(eimg(static_cast<int>(i)));
+    for (auto i = before.n_edges; i < after.n_edges; ++i)
+      after.edges.push_back(eimg(static_cast<int>(i)));
     for (const auto& im : before.faces) after.faces.push_back(fimg(im.idx));
-    for (auto i = before.n_faces; i < after.n_faces; ++i) after.faces.push_back(fimg(static_cast<int>(i)));
+    for (auto i = before.n_faces; i < after.n_faces; ++i)
+      after.faces.push_back(fimg(static_cast<int>(i)));
     for (const auto& im : before.chunks) {
       const Chunk& c = chunks_.at(im.id);
       after.chunks.push_back({im.id, c.alive, c.faces, c.live_faces, c.bounds});
@@ -383,10 +386,10 @@ SplitResult AdaptiveMesh::split_edge(EdgeHandle e, const Vec3& p) {
   assert(!mesh_->status(e).deleted());
   const HalfedgeHandle h0 = mesh_->halfedge_handle(e, 0), o0 = mesh_->halfedge_handle(e, 1);
   const FaceHandle f0 = mesh_->face_handle(h0), f3 = mesh_->face_handle(o0);
-  const VertexHandle v1 = f0.is_valid() ? mesh_->to_vertex_handle(mesh_->next_halfedge_handle(h0))
-                                        : VertexHandle();
-  const VertexHandle v3 = f3.is_valid() ? mesh_->to_vertex_handle(mesh_->next_halfedge_handle(o0))
-                                        : VertexHandle();
+  const VertexHandle v1 =
+      f0.is_valid() ? mesh_->to_vertex_handle(mesh_->next_halfedge_handle(h0)) : VertexHandle();
+  const VertexHandle v3 =
+      f3.is_valid() ? mesh_->to_vertex_handle(mesh_->next_halfedge_handle(o0)) : VertexHandle();
   if (edit_) {
     record_edge(e);
     for (HalfedgeHandle h : {h0, o0}) {
@@ -448,7 +451,8 @@ bool AdaptiveMesh::is_collapse_ok(HalfedgeHandle h) const {
   for (auto v : neighbours(*mesh_, v0)) ring_scratch_.push_back(v);
   for (auto v : neighbours(*mesh_, v1)) {
     if (v == vl || v == vr) continue;
-    if (std::find(ring_scratch_.begin(), ring_scratch_.end(), v) != ring_scratch_.end()) return false;
+    if (std::find(ring_scratch_.begin(), ring_scratch_.end(), v) != ring_scratch_.end())
+      return false;
   }
   // no vertex may drop below valence 3 (that would leave a doubled face)
   if (valence(*mesh_, vl) <= 3 || valence(*mesh_, vr) <= 3) return false;
@@ -552,10 +556,12 @@ bool AdaptiveMesh::flip_keeps_surface(EdgeHandle e) const {
   constexpr float kMinHeightRatio = 1e-4f;
   constexpr float kFoldDot = -0.5f;
   const HalfedgeHandle h = mesh_->halfedge_handle(e, 0), o = mesh_->halfedge_handle(e, 1);
-  const Vec3 a = mesh_->point(mesh_->to_vertex_handle(h)), b = mesh_->point(mesh_->to_vertex_handle(o));
+  const Vec3 a = mesh_->point(mesh_->to_vertex_handle(h)),
+             b = mesh_->point(mesh_->to_vertex_handle(o));
   const HalfedgeHandle a1 = mesh_->next_halfedge_handle(h), a2 = mesh_->next_halfedge_handle(a1);
   const HalfedgeHandle b1 = mesh_->next_halfedge_handle(o), b2 = mesh_->next_halfedge_handle(b1);
-  const Vec3 c = mesh_->point(mesh_->to_vertex_handle(a1)), d = mesh_->point(mesh_->to_vertex_handle(b1));
+  const Vec3 c = mesh_->point(mesh_->to_vertex_handle(a1)),
+             d = mesh_->point(mesh_->to_vertex_handle(b1));
   // the flip makes (c, d, a) from edges d->a, a->c and (d, c, b) from c->b, b->d
   const Vec3 n1 = area_vector(c, d, a), n2 = area_vector(d, c, b);
   const float l1 = n1.norm(), l2 = n2.norm(), cd2 = (d - c).sqrnorm();
@@ -565,9 +571,9 @@ bool AdaptiveMesh::flip_keeps_surface(EdgeHandle e) const {
   auto folds = [&](HalfedgeHandle outer, const Vec3& n, float l) {
     const HalfedgeHandle gh = mesh_->opposite_halfedge_handle(outer);
     if (!mesh_->face_handle(gh).is_valid()) return false;
-    const Vec3 ng = area_vector(mesh_->point(mesh_->from_vertex_handle(gh)),
-                                mesh_->point(mesh_->to_vertex_handle(gh)),
-                                mesh_->point(mesh_->to_vertex_handle(mesh_->next_halfedge_handle(gh))));
+    const Vec3 ng = area_vector(
+        mesh_->point(mesh_->from_vertex_handle(gh)), mesh_->point(mesh_->to_vertex_handle(gh)),
+        mesh_->point(mesh_->to_vertex_handle(mesh_->next_halfedge_handle(gh))));
     return OpenMesh::dot(n, ng) < kFoldDot * l * ng.norm();
   };
   return !(folds(a1, n1, l1) || folds(b2, n1, l1) || folds(a2, n2, l2) || folds(b1, n2, l2));
@@ -739,22 +745,23 @@ std::optional<RayHit> AdaptiveMesh::pick(const Vec3& origin, const Vec3& directi
   std::optional<RayHit> best;
   chunks_.for_each_on_ray(origin, direction, std::numeric_limits<float>::max(),
                           [&](ChunkId id, float) {
-    for (FaceHandle f : chunks_.at(id).faces) {
-      if (mesh_->status(f).deleted()) continue;
-      const auto [a, b, c] = face_points(*mesh_, f).p;
-      const float t = ray_triangle(origin, direction, a, b, c);
-      if (t < 0.0f) continue;
-      // note: ties broken by face index so the pick does not depend on traversal order
-      if (!best || t < best->t || (t == best->t && f < best->face)) {
-        Vec3 n = area_vector(a, b, c);
-        const float len = n.norm();
-        n = len > 0.0f ? n / len : Vec3(0.0f);
-        if (OpenMesh::dot(n, direction) > 0.0f) n = -n;
-        best = RayHit{f, t, origin + direction * t, n};
-      }
-    }
-    return best ? best->t : std::numeric_limits<float>::max();
-  });
+                            for (FaceHandle f : chunks_.at(id).faces) {
+                              if (mesh_->status(f).deleted()) continue;
+                              const auto [a, b, c] = face_points(*mesh_, f).p;
+                              const float t = ray_triangle(origin, direction, a, b, c);
+                              if (t < 0.0f) continue;
+                              // note: ties broken by face index so the pick does not depend on
+                              // traversal order
+                              if (!best || t < best->t || (t == best->t && f < best->face)) {
+                                Vec3 n = area_vector(a, b, c);
+                                const float len = n.norm();
+                                n = len > 0.0f ? n / len : Vec3(0.0f);
+                                if (OpenMesh::dot(n, direction) > 0.0f) n = -n;
+                                best = RayHit{f, t, origin + direction * t, n};
+                              }
+                            }
+                            return best ? best->t : std::numeric_limits<float>::max();
+                          });
   return best;
 }
 
@@ -867,7 +874,8 @@ TriMesh AdaptiveMesh::export_mesh() const {
   for (auto f : mesh_->faces()) {
     VertexHandle vs[3];
     int i = 0;
-    for (auto v : mesh_->fv_range(f)) vs[i++] = VertexHandle(remap[static_cast<std::size_t>(v.idx())]);
+    for (auto v : mesh_->fv_range(f))
+      vs[i++] = VertexHandle(remap[static_cast<std::size_t>(v.idx())]);
     out.add_face(vs[0], vs[1], vs[2]);
   }
   return out;

@@ -139,7 +139,9 @@ class AdaptiveMesh {
   bool face_marked(FaceHandle f, std::uint32_t m) const {
     return mesh_->property(face_mark_prop_, f) == m;
   }
-  void set_vertex_mark(VertexHandle v, std::uint32_t m) { mesh_->property(vertex_mark_prop_, v) = m; }
+  void set_vertex_mark(VertexHandle v, std::uint32_t m) {
+    mesh_->property(vertex_mark_prop_, v) = m;
+  }
   bool vertex_marked(VertexHandle v, std::uint32_t m) const {
     return mesh_->property(vertex_mark_prop_, v) == m;
   }

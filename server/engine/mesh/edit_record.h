@@ -52,7 +52,9 @@ struct Images {
     for (const auto& c : chunks) b += c.faces.capacity() * sizeof(FaceHandle);
     return b;
   }
-  bool empty() const { return vertices.empty() && edges.empty() && faces.empty() && chunks.empty(); }
+  bool empty() const {
+    return vertices.empty() && edges.empty() && faces.empty() && chunks.empty();
+  }
 };
 
 struct EditRecord {
@@ -61,9 +63,7 @@ struct EditRecord {
   bool has_after = false;
   std::size_t bytes() const { return before.bytes() + after.bytes(); }
   // True when the edit changed nothing (no element touched, nothing appended).
-  bool is_noop() const {
-    return before.empty();
-  }
+  bool is_noop() const { return before.empty(); }
 };
 
 }  // namespace sculpt::engine

@@ -125,9 +125,9 @@ struct Aabb {
     return 2.0f * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0]);
   }
   bool contains(const Aabb& b) const {
-    return b.empty() || (!empty() && min[0] <= b.min[0] && min[1] <= b.min[1] &&
-                         min[2] <= b.min[2] && max[0] >= b.max[0] && max[1] >= b.max[1] &&
-                         max[2] >= b.max[2]);
+    return b.empty() ||
+           (!empty() && min[0] <= b.min[0] && min[1] <= b.min[1] && min[2] <= b.min[2] &&
+            max[0] >= b.max[0] && max[1] >= b.max[1] && max[2] >= b.max[2]);
   }
   bool intersects_sphere(const Vec3& c, float r) const {
     if (empty()) return false;

@@ -61,9 +61,9 @@ std::string encode_mesh_bytes(const TriMesh& mesh) {
 Status decode_mesh_bytes(std::string_view bytes, TriMesh& out, const MeshLimits& limits) {
   const std::string where(kWhere);
   if (bytes.size() < kHeaderBytes + kChecksumBytes)
-    return invalid_argument(
-        where + ": truncated (" + std::to_string(bytes.size()) + " bytes, fewer than the " +
-        std::to_string(kHeaderBytes + kChecksumBytes) + " of an empty mesh)");
+    return invalid_argument(where + ": truncated (" + std::to_string(bytes.size()) +
+                            " bytes, fewer than the " +
+                            std::to_string(kHeaderBytes + kChecksumBytes) + " of an empty mesh)");
   if (bytes.substr(0, kMagic.size()) != kMagic)
     return invalid_argument(where + ": bad magic (not SCLPMSH1 mesh bytes)");
   const auto n_vertices = load_le<std::uint32_t>(bytes.data() + 8);
@@ -77,8 +77,8 @@ Status decode_mesh_bytes(std::string_view bytes, TriMesh& out, const MeshLimits&
                             " faces, more than the limit " +
                             std::to_string(limits.max_input_faces));
   // note: 64-bit arithmetic; counts below 2^32 cannot overflow it
-  const std::uint64_t expected = kHeaderBytes + std::uint64_t{12} * n_vertices +
-                                 std::uint64_t{12} * n_faces + kChecksumBytes;
+  const std::uint64_t expected =
+      kHeaderBytes + std::uint64_t{12} * n_vertices + std::uint64_t{12} * n_faces + kChecksumBytes;
   if (bytes.size() < expected)
     return invalid_argument(where + ": truncated (" + std::to_string(bytes.size()) + " of the " +
                             std::to_string(expected) + " bytes " + std::to_string(n_vertices) +

@@ -21,8 +21,8 @@
 #include <string_view>
 
 #include "engine/errors.h"
-#include "engine/mesh/mesh_limits.h"
 #include "engine/mesh/mesh_bytes.h"  // the exact format, for callers of this umbrella
+#include "engine/mesh/mesh_limits.h"
 #include "engine/mesh/trimesh.h"
 
 namespace sculpt::engine {

@@ -323,7 +323,8 @@ class BoxTree {
 
   // Rebuilds the tree over `faces` with their boxes (`boxes[i]` of `faces[i]`; face indices
   // distinct), reusing the storage; `items` is scratch.
-  void build(const std::vector<int>& faces, const std::vector<Box>& boxes, std::vector<Item>& items) {
+  void build(const std::vector<int>& faces, const std::vector<Box>& boxes,
+             std::vector<Item>& items) {
     nodes_.clear();
     faces_.clear();
     boxes_.clear();
@@ -474,7 +475,8 @@ bool faces_intersect(const TriMesh& mesh, FaceHandle f, FaceHandle g, double min
   // note: a table of two faces would cost a pass over the mesh; build the pair by hand
   const FacePoints qf = face_points(mesh, f), qg = face_points(mesh, g);
   if (!overlaps(box_of(qf.p), box_of(qg.p))) return false;
-  return faces_intersect_at(mesh, f, g, [&](VertexHandle v) { return mesh.point(v); }, min_area);
+  return faces_intersect_at(
+      mesh, f, g, [&](VertexHandle v) { return mesh.point(v); }, min_area);
 }
 
 // note: the tree holds positions in these arrays, whose triangles are built once
@@ -515,7 +517,8 @@ void intersecting_pairs_between(const TriMesh& mesh, const std::vector<FaceHandl
     for (int k = 0; k < 3; ++k) {
       vi[k] = fv.v[k].idx();
       p[k] = mesh.point(fv.v[k]);
-      if (!std::isfinite(p[k][0]) || !std::isfinite(p[k][1]) || !std::isfinite(p[k][2])) return false;
+      if (!std::isfinite(p[k][0]) || !std::isfinite(p[k][1]) || !std::isfinite(p[k][2]))
+        return false;
     }
     const Vec3d o = to_double(p[0]);
     return 0.5 * OpenMesh::cross(to_double(p[1]) - o, to_double(p[2]) - o).norm() >= min_area;

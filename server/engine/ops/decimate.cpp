@@ -75,7 +75,8 @@ class Decimator {
   bool collapse_keeps_quality(HalfedgeHandle h, const Vec3& p) const {
     const VertexHandle v0 = m_.from_vertex_handle(h), v1 = m_.to_vertex_handle(h);
     if (!all_faces_in_domain(v0) || !all_faces_in_domain(v1)) return false;
-    if (static_cast<int>(valence(m_, v0) + valence(m_, v1)) - 4 > options_.max_valence) return false;
+    if (static_cast<int>(valence(m_, v0) + valence(m_, v1)) - 4 > options_.max_valence)
+      return false;
     const float max_edge2 = detail_ * detail_;
     const FaceHandle fl = m_.face_handle(h), fr = m_.opposite_face_handle(h);
     for (VertexHandle v : {v0, v1}) {

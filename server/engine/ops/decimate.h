@@ -14,8 +14,8 @@ struct DecimateOptions {
   // Collapse edges shorter than collapse_ratio * detail. A fresh 1:4 split of a face just
   // above the threshold leaves edges near detail / 2, so this stays well below one half.
   float collapse_ratio = 0.3f;
-  int max_valence = 9;            // refuse collapses that would make a pole
-  float min_normal_dot = 0.2f;    // cosine bound between a face normal before and after
+  int max_valence = 9;          // refuse collapses that would make a pole
+  float min_normal_dot = 0.2f;  // cosine bound between a face normal before and after
 };
 
 struct DecimateStats {

@@ -154,8 +154,8 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
       const int va = val_a - target_valence(m, a), vb = val_b - target_valence(m, b);
       const int vc = val_c - target_valence(m, c), vd = val_d - target_valence(m, d);
       const int before = va * va + vb * vb + vc * vc + vd * vd;
-      const int after = (va - 1) * (va - 1) + (vb - 1) * (vb - 1) + (vc + 1) * (vc + 1) +
-                        (vd + 1) * (vd + 1);
+      const int after =
+          (va - 1) * (va - 1) + (vb - 1) * (vb - 1) + (vc + 1) * (vc + 1) + (vd + 1) * (vd + 1);
       // valence-equalizing flips, and Delaunay-like flips that open up a sliver without
       // making a pole or a valence below 4
       if (after >= before) {

@@ -11,7 +11,7 @@ namespace sculpt::engine {
 
 namespace {
 
-constexpr float kSettled2 = 1e-6f;  // (1e-3)^2
+constexpr float kSettled2 = 1e-6f;    // (1e-3)^2
 constexpr float kPleatCosine = 0.5f;  // cos(60 degrees)
 
 // Every face around `v`, with `v` at `p`, has an incircle radius within `threshold` or no
@@ -42,8 +42,9 @@ void untangle(AdaptiveMesh& mesh, RelaxScratch& scratch) {
   std::vector<std::pair<FaceHandle, FaceHandle>>& crossed_before = scratch.crossed_before;
   crossed_before.clear();
   const auto start_of = [&](VertexHandle v) -> const Vec3* {
-    const auto it = std::lower_bound(start.begin(), start.end(), v.idx(),
-                                     [](const std::pair<int, Vec3>& a, int b) { return a.first < b; });
+    const auto it =
+        std::lower_bound(start.begin(), start.end(), v.idx(),
+                         [](const std::pair<int, Vec3>& a, int b) { return a.first < b; });
     return it != start.end() && it->first == v.idx() ? &it->second : nullptr;
   };
   const auto before = [&](VertexHandle v) {
@@ -105,7 +106,9 @@ RelaxStats relax(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
   start.clear();
   for (const VertexHandle v : vertices) start.emplace_back(v.idx(), m.point(v));
   std::sort(start.begin(), start.end(),
-            [](const std::pair<int, Vec3>& a, const std::pair<int, Vec3>& b) { return a.first < b.first; });
+            [](const std::pair<int, Vec3>& a, const std::pair<int, Vec3>& b) {
+              return a.first < b.first;
+            });
   for (int it = 0; it < options.iterations; ++it) {
     // note: targets from the old positions (Jacobi), applied in domain order, each move
     // guarded (against folds and the detail size) given the moves before it

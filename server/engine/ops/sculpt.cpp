@@ -57,9 +57,9 @@ class SculptPass {
     // torus's tube into itself, a blob's sides back onto its plane) and inverted Flatten
     // multiplies the surface's height off the brush plane until a corner folds over. The
     // others skip the crossing check (it is most of their cost otherwise).
-    pleats_ = tool == BrushTool::kPinch || tool == BrushTool::kCrease ||
-              tool == BrushTool::kGrab || tool == BrushTool::kSnakeHook ||
-              tool == BrushTool::kInflate || (tool == BrushTool::kFlatten && sign_ < 0.0f);
+    pleats_ = tool == BrushTool::kPinch || tool == BrushTool::kCrease || tool == BrushTool::kGrab ||
+              tool == BrushTool::kSnakeHook || tool == BrushTool::kInflate ||
+              (tool == BrushTool::kFlatten && sign_ < 0.0f);
     switch (tool) {
       case BrushTool::kGrab:
         return grab_brush(grab);
@@ -72,15 +72,30 @@ class SculptPass {
     if (affected_.empty()) return {};
     compute_area();
     switch (tool) {
-      case BrushTool::kDraw: draw(); break;
-      case BrushTool::kInflate: inflate(); break;
-      case BrushTool::kClay: clay(); break;
-      case BrushTool::kFlatten: flatten(); break;
-      case BrushTool::kSmooth: smooth(); break;
-      case BrushTool::kPinch: pinch(); break;
-      case BrushTool::kCrease: crease(); break;
+      case BrushTool::kDraw:
+        draw();
+        break;
+      case BrushTool::kInflate:
+        inflate();
+        break;
+      case BrushTool::kClay:
+        clay();
+        break;
+      case BrushTool::kFlatten:
+        flatten();
+        break;
+      case BrushTool::kSmooth:
+        smooth();
+        break;
+      case BrushTool::kPinch:
+        pinch();
+        break;
+      case BrushTool::kCrease:
+        crease();
+        break;
       case BrushTool::kGrab:
-      case BrushTool::kSnakeHook: break;  // handled above
+      case BrushTool::kSnakeHook:
+        break;  // handled above
     }
     return apply();
   }
@@ -124,7 +139,9 @@ class SculptPass {
     area_center_ = weight_sum > 0.0f ? point_sum / weight_sum : input_.center;
   }
 
-  void push(VertexHandle v, const Vec3& target) { moves_.push_back({v, target, Vec3(0.0f), 1.0f, -1, true}); }
+  void push(VertexHandle v, const Vec3& target) {
+    moves_.push_back({v, target, Vec3(0.0f), 1.0f, -1, true});
+  }
 
   void draw() {
     const Vec3 step = area_normal_ * (sign_ * kDrawDepth * radius_);
@@ -369,8 +386,9 @@ void extend_grab_region(const AdaptiveMesh& mesh, GrabRegion& grab, int first_ne
   const TriMesh& m = mesh.mesh();
   if (grab.vertices.empty()) return;
   const auto weight_of = [&](VertexHandle v) -> float {
-    const auto it = std::lower_bound(grab.vertices.begin(), grab.vertices.end(), v,
-                                     [](VertexHandle a, VertexHandle b) { return a.idx() < b.idx(); });
+    const auto it =
+        std::lower_bound(grab.vertices.begin(), grab.vertices.end(), v,
+                         [](VertexHandle a, VertexHandle b) { return a.idx() < b.idx(); });
     if (it == grab.vertices.end() || *it != v) return -1.0f;
     return grab.weights[static_cast<std::size_t>(it - grab.vertices.begin())];
   };

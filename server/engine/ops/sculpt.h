@@ -49,7 +49,7 @@ struct SculptInput {
   Vec3 previous_center{0.0f};  // centre of the stroke's previous dab (Grab, Snake Hook)
   bool has_previous = false;
   float radius_world = 0.1f;
-  float strength = 0.5f;       // 0..1, times pressure
+  float strength = 0.5f;  // 0..1, times pressure
   bool invert = false;
 };
 
@@ -111,9 +111,9 @@ struct SculptScratch {
 //             inverted) and always pinches toward the centre.
 //   Grab      when !input.has_previous or `grab` is empty: clears `grab`, captures the
 //             affected vertices and their weights f * min(1, 2 * strength) (the core of
-//             the region follows the cursor at strength 0.5 and above), moves nothing. Otherwise moves every
-//             captured vertex that is still live by (c - input.previous_center) * weight;
-//             the ball and `domain` are not consulted. (The pipeline refines the region
+//             the region follows the cursor at strength 0.5 and above), moves nothing. Otherwise
+//             moves every captured vertex that is still live by (c - input.previous_center) *
+//             weight; the ball and `domain` are not consulted. (The pipeline refines the region
 //             after each move and adds its new vertices with extend_grab_region.)
 //   SnakeHook when !input.has_previous: nothing. Otherwise the affected vertices are taken
 //             around input.previous_center instead (so `domain` must be the sculpt domain

@@ -108,7 +108,8 @@ class Subdivider {
       const Vec3 a = m_.point(m_.from_vertex_handle(h)), b = m_.point(m_.to_vertex_handle(h));
       const Vec3 c = m_.point(m_.to_vertex_handle(m_.next_halfedge_handle(h)));
       const Vec3 mid = (a + b) * 0.5f;
-      return std::max(min_angle_cosine(a, mid, c), min_angle_cosine(mid, b, c)) <= kGreenMinAngleCosine;
+      return std::max(min_angle_cosine(a, mid, c), min_angle_cosine(mid, b, c)) <=
+             kGreenMinAngleCosine;
     }
     return true;
   }
@@ -146,7 +147,8 @@ class Subdivider {
 
   int marked_edges(FaceHandle f) const {
     int n = 0;
-    for (auto h : face_halfedges(m_, f)) n += mesh_.edge_marked(m_.edge_handle(h), edge_mark_) ? 1 : 0;
+    for (auto h : face_halfedges(m_, f))
+      n += mesh_.edge_marked(m_.edge_handle(h), edge_mark_) ? 1 : 0;
     return n;
   }
 
@@ -232,7 +234,8 @@ class Subdivider {
     std::size_t green = 0;
     for (std::size_t i = 0; i < edges_.size(); ++i) {
       const HalfedgeHandle h = m_.halfedge_handle(edges_[i], 0);
-      const Vec3 mid = (m_.point(m_.from_vertex_handle(h)) + m_.point(m_.to_vertex_handle(h))) * 0.5f;
+      const Vec3 mid =
+          (m_.point(m_.from_vertex_handle(h)) + m_.point(m_.to_vertex_handle(h))) * 0.5f;
       const SplitResult r = mesh_.split_edge(edges_[i], mid);
       if (points_[i] != mid) new_vertices_.push_back({r.vertex, points_[i]});
       for (int k = 0; k < 2; ++k) {

@@ -15,18 +15,19 @@
 namespace sculpt::engine {
 
 struct SubdivideOptions {
-  bool loop_edge_points = true;   // new points by the Loop edge mask 3/8,3/8,1/8,1/8 (else midpoints)
-  int max_passes = 12;            // 1:4 levels per call; a face 2^12 times the detail converges over dabs
+  bool loop_edge_points =
+      true;             // new points by the Loop edge mask 3/8,3/8,1/8,1/8 (else midpoints)
+  int max_passes = 12;  // 1:4 levels per call; a face 2^12 times the detail converges over dabs
   std::size_t max_split_faces = 40000;  // per call; the rest converges over later dabs
-  bool ball_only = false;         // check only domain faces meeting the ball, even in pass 1
+  bool ball_only = false;               // check only domain faces meeting the ball, even in pass 1
 };
 
 struct SubdivideStats {
-  std::size_t faces_split = 0;   // faces given a 1:4 split
+  std::size_t faces_split = 0;  // faces given a 1:4 split
   std::size_t edges_split = 0;
-  std::size_t closure_faces = 0; // neighbours split 1:2 to conform
+  std::size_t closure_faces = 0;  // neighbours split 1:2 to conform
   int passes = 0;
-  bool converged = true;         // false when a budget stopped it
+  bool converged = true;  // false when a budget stopped it
 };
 
 // Buffers subdivide reuses across calls (scratch.h): the faces each pass checks and splits,
@@ -52,8 +53,8 @@ SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center
                          std::vector<FaceHandle>* changed = nullptr);
 
 // The same with buffers of its own for the one call (tests, one-off calls).
-SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center,
-                         float radius, float detail, const SubdivideOptions& options,
+SubdivideStats subdivide(AdaptiveMesh& mesh, FaceSet& domain, const Vec3& center, float radius,
+                         float detail, const SubdivideOptions& options,
                          std::vector<FaceHandle>* changed = nullptr);
 
 }  // namespace sculpt::engine

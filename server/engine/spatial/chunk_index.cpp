@@ -15,7 +15,8 @@ ChunkId ChunkIndex::create(std::vector<FaceHandle> faces, std::size_t live_faces
 
 void ChunkIndex::restore(ChunkId id, bool alive, std::vector<FaceHandle> faces,
                          std::size_t live_faces, const Aabb& bounds) {
-  if (static_cast<std::size_t>(id) >= chunks_.size()) chunks_.resize(static_cast<std::size_t>(id) + 1);
+  if (static_cast<std::size_t>(id) >= chunks_.size())
+    chunks_.resize(static_cast<std::size_t>(id) + 1);
   Chunk& c = at(id);
   if (c.alive && !alive) {
     remove(id);
@@ -167,7 +168,8 @@ void ChunkIndex::remove_leaf(int leaf) {
   const int sibling = p.left == leaf ? p.right : p.left;
   free_nodes_.push_back(parent);
   nodes_[static_cast<std::size_t>(parent)].chunk = kNoChunk;
-  nodes_[static_cast<std::size_t>(parent)].left = nodes_[static_cast<std::size_t>(parent)].right = -1;
+  nodes_[static_cast<std::size_t>(parent)].left = nodes_[static_cast<std::size_t>(parent)].right =
+      -1;
   nodes_[static_cast<std::size_t>(sibling)].parent = p.parent;
   if (p.parent < 0) {
     root_ = sibling;

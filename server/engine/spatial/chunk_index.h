@@ -27,11 +27,11 @@ struct Chunk {
   std::size_t live_faces = 0;     // members that are not deleted
   Aabb bounds;                    // conservative: contains every live member
   // bookkeeping below is not part of the undoable state
-  int node = -1;                  // leaf in the tree, -1 when not alive
-  std::uint64_t version = 0;      // bumped at each drain that reports the chunk
-  bool dirty = false;             // listed in the dirty set
-  bool rebalance_pending = false; // listed for the next rebalance
-  std::uint32_t journal_mark = 0; // edit that recorded this chunk's before-image
+  int node = -1;                   // leaf in the tree, -1 when not alive
+  std::uint64_t version = 0;       // bumped at each drain that reports the chunk
+  bool dirty = false;              // listed in the dirty set
+  bool rebalance_pending = false;  // listed for the next rebalance
+  std::uint32_t journal_mark = 0;  // edit that recorded this chunk's before-image
 };
 
 class ChunkIndex {
@@ -64,8 +64,7 @@ class ChunkIndex {
   // nearest entry first; visit returns the new t_max (the closest hit so far), and no box the
   // ray enters after it is visited: a pick reads the chunks in front, not all on the line.
   template <class Visit>
-  void for_each_on_ray(const Vec3& origin, const Vec3& direction, float t_max,
-                       Visit&& visit) const;
+  void for_each_on_ray(const Vec3& origin, const Vec3& direction, float t_max, Visit&& visit) const;
 
   // Ids of alive chunks whose bounds meet `box` (for merge partners).
   void chunks_touching(const Aabb& box, std::vector<ChunkId>& out) const;

@@ -75,8 +75,8 @@ TEST(BaseMesh, PrimitivesMatchTheEngineShelf) {
 }
 
 TEST(BaseMesh, PlacedComponentIsCentredAtThePoint) {
-  for (const std::string spec : {"icosphere:2@3,-1.5,0.25", "cube@3,-1.5,0.25",
-                                 "plane@3,-1.5,0.25", "torus@+3,-1.5,.25"}) {
+  for (const std::string spec :
+       {"icosphere:2@3,-1.5,0.25", "cube@3,-1.5,0.25", "plane@3,-1.5,0.25", "torus@+3,-1.5,.25"}) {
     const auto box = bounds(build({spec}));
     const Vec3 c = box.center();
     EXPECT_NEAR(c[0], 3.0f, 1e-5f) << spec;

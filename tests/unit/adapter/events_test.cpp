@@ -94,12 +94,13 @@ TEST(StrokeFile, ConvertsBrushWithDefaults) {
 TEST(StrokeFile, ConvertsEveryBrushField) {
   v1::StrokeEvent ev;
   // snake_case names are accepted too (proto3 JSON)
-  ASSERT_TRUE(parse_stroke_line(
-                  R"({"begin":{"strokeId":"7","brush":{"tool":"BRUSH_TOOL_CREASE","radius":0.25,)"
-                  R"("strength":0,"invert":true,"detail_mode":"DETAIL_MODE_RELATIVE","detailSize":3,)"
-                  R"("mirrorX":true,"mirrorZ":true,"topology":false}}})",
-                  ev)
-                  .is_ok());
+  ASSERT_TRUE(
+      parse_stroke_line(
+          R"({"begin":{"strokeId":"7","brush":{"tool":"BRUSH_TOOL_CREASE","radius":0.25,)"
+          R"("strength":0,"invert":true,"detail_mode":"DETAIL_MODE_RELATIVE","detailSize":3,)"
+          R"("mirrorX":true,"mirrorZ":true,"topology":false}}})",
+          ev)
+          .is_ok());
   EXPECT_EQ(ev.begin().stroke_id(), 7u);
   engine::BrushSettings b;
   ASSERT_TRUE(to_engine(ev.begin().brush(), b).is_ok());
@@ -130,8 +131,9 @@ TEST(StrokeFile, MapsEveryToolAndDetailMode) {
   static_assert(std::size(tools) == engine::kBrushToolCount);
   for (const auto& [name, tool] : tools) {
     v1::StrokeEvent ev;
-    const std::string line = R"({"begin":{"brush":{"tool":")" + std::string(name) +
-                             R"(","radius":0.1,"detailMode":"DETAIL_MODE_BRUSH_RELATIVE","detailSize":0.1}}})";
+    const std::string line =
+        R"({"begin":{"brush":{"tool":")" + std::string(name) +
+        R"(","radius":0.1,"detailMode":"DETAIL_MODE_BRUSH_RELATIVE","detailSize":0.1}}})";
     ASSERT_TRUE(parse_stroke_line(line, ev).is_ok()) << name;
     engine::BrushSettings b;
     ASSERT_TRUE(to_engine(ev.begin().brush(), b).is_ok()) << name;
@@ -142,23 +144,25 @@ TEST(StrokeFile, MapsEveryToolAndDetailMode) {
 
 TEST(StrokeFile, ConvertsDabsWithDefaults) {
   v1::StrokeEvent ev;
-  ASSERT_TRUE(parse_stroke_line(
-                  R"({"dab":{"point":{"position":{"x":0.5,"y":-1,"z":2},"normal":{"z":3}},"clientSeq":"12"}})",
-                  ev)
-                  .is_ok());
+  ASSERT_TRUE(
+      parse_stroke_line(
+          R"({"dab":{"point":{"position":{"x":0.5,"y":-1,"z":2},"normal":{"z":3}},"clientSeq":"12"}})",
+          ev)
+          .is_ok());
   engine::Dab d;
   d.pressure = 0.25f;
   ASSERT_TRUE(to_engine(ev.dab(), d).is_ok());
   EXPECT_EQ(d.kind, engine::Dab::Kind::kSurfacePoint);
   EXPECT_EQ(d.position, engine::Vec3(0.5f, -1.0f, 2.0f));
   EXPECT_EQ(d.direction, engine::Vec3(0.0f, 0.0f, 3.0f));  // need not be unit length
-  EXPECT_FLOAT_EQ(d.pressure, 1.0f);  // unset -> 1
+  EXPECT_FLOAT_EQ(d.pressure, 1.0f);                       // unset -> 1
   EXPECT_FLOAT_EQ(d.pixel_size_world, 0.0f);
 
-  ASSERT_TRUE(parse_stroke_line(
-                  R"({"dab":{"ray":{"origin":{"z":3},"direction":{"z":-1}},"pressure":0,"pixelSizeWorld":0.002}})",
-                  ev)
-                  .is_ok());
+  ASSERT_TRUE(
+      parse_stroke_line(
+          R"({"dab":{"ray":{"origin":{"z":3},"direction":{"z":-1}},"pressure":0,"pixelSizeWorld":0.002}})",
+          ev)
+          .is_ok());
   ASSERT_TRUE(to_engine(ev.dab(), d).is_ok());
   EXPECT_EQ(d.kind, engine::Dab::Kind::kRay);
   EXPECT_EQ(d.position, engine::Vec3(0.0f, 0.0f, 3.0f));
@@ -172,7 +176,8 @@ TEST(StrokeFile, RejectsMalformedLines) {
   expect_bad_line("not json", "cannot parse");
   expect_bad_line(R"([1, 2])", "cannot parse");
   expect_bad_line(R"({"dab":{"pont":{}}})", "cannot parse");  // unknown field (typo)
-  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_HAMMER","radius":0.1}}})", "cannot parse");
+  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_HAMMER","radius":0.1}}})",
+                  "cannot parse");
   expect_bad_line(R"({})", "none of begin");
   expect_bad_line(R"({"begin":{}})", "no brush");
   // a float beyond the float range is not silently infinite
@@ -180,26 +185,36 @@ TEST(StrokeFile, RejectsMalformedLines) {
 }
 
 TEST(StrokeFile, RejectsBadBrushes) {
-  expect_bad_line(R"({"begin":{"brush":{"radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
-                  "tool is unspecified");
-  expect_bad_line(R"({"begin":{"brush":{"tool":42,"radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
-                  "tool 42 is unknown");
-  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0.1,"detailSize":0.01}}})",
-                  "detail mode is unspecified");
-  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0.1,"detailMode":9,"detailSize":0.01}}})",
-                  "detail mode 9 is unknown");
-  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":"NaN","detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
-                  "radius must be finite");
-  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":"Infinity","detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
-                  "radius must be finite");
-  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":-1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
-                  "brush radius must be > 0, got -1");
-  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
-                  "brush radius must be > 0, got 0");
-  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT"}}})",
-                  "detail size must be > 0");
-  expect_bad_line(R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":"-Infinity"}}})",
-                  "detail size must be finite");
+  expect_bad_line(
+      R"({"begin":{"brush":{"radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
+      "tool is unspecified");
+  expect_bad_line(
+      R"({"begin":{"brush":{"tool":42,"radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
+      "tool 42 is unknown");
+  expect_bad_line(
+      R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0.1,"detailSize":0.01}}})",
+      "detail mode is unspecified");
+  expect_bad_line(
+      R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0.1,"detailMode":9,"detailSize":0.01}}})",
+      "detail mode 9 is unknown");
+  expect_bad_line(
+      R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":"NaN","detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
+      "radius must be finite");
+  expect_bad_line(
+      R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":"Infinity","detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
+      "radius must be finite");
+  expect_bad_line(
+      R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":-1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
+      "brush radius must be > 0, got -1");
+  expect_bad_line(
+      R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.01}}})",
+      "brush radius must be > 0, got 0");
+  expect_bad_line(
+      R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT"}}})",
+      "detail size must be > 0");
+  expect_bad_line(
+      R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":"-Infinity"}}})",
+      "detail size must be finite");
   expect_bad_line(begin_with(R"("strength":1.5)"), "strength must be in [0, 1], got 1.5");
   expect_bad_line(begin_with(R"("strength":-0.1)"), "strength must be in [0, 1]");
   expect_bad_line(begin_with(R"("strength":"NaN")"), "strength must be finite");
@@ -224,8 +239,9 @@ TEST(StrokeFile, RejectsBadDabs) {
                   "pressure must be in [0, 1], got 2");
   expect_bad_line(R"({"dab":{"point":{"position":{"z":1},"normal":{"z":1}},"pressure":"NaN"}})",
                   "pressure must be finite");
-  expect_bad_line(R"({"dab":{"point":{"position":{"z":1},"normal":{"z":1}},"pixelSizeWorld":-0.5}})",
-                  "pixel size must be >= 0");
+  expect_bad_line(
+      R"({"dab":{"point":{"position":{"z":1},"normal":{"z":1}},"pixelSizeWorld":-0.5}})",
+      "pixel size must be >= 0");
 }
 
 TEST(StrokeFile, EngineRefusesABadValueWithTheAdaptersMessage) {
@@ -251,15 +267,16 @@ TEST(StrokeFile, EngineRefusesABadValueWithTheAdaptersMessage) {
   ASSERT_TRUE(sculptor.begin_stroke(good).is_ok());
   EXPECT_EQ(sculptor.dab(d).message(), "dab normal must not be zero");
   v1::StrokeEvent dab_event;
-  ASSERT_TRUE(wire::parse_stroke_line(R"({"dab":{"point":{"position":{"z":1}}}})", dab_event, nullptr));
+  ASSERT_TRUE(
+      wire::parse_stroke_line(R"({"dab":{"point":{"position":{"z":1}}}})", dab_event, nullptr));
   engine::Dab converted_dab;
   EXPECT_EQ(to_engine(dab_event.dab(), converted_dab).message(), "dab normal must not be zero");
 }
 
 TEST(StrokeFile, ReportsTheFirstBadLine) {
   StrokeFile file;
-  const std::string text = std::string(kBegin) + "\n" + kDab + "\n" + "{oops\n" +
-                           R"({"dab":{"pressure":1}})" + "\n";
+  const std::string text =
+      std::string(kBegin) + "\n" + kDab + "\n" + "{oops\n" + R"({"dab":{"pressure":1}})" + "\n";
   const engine::Status s = adapter::parse_stroke_text(text, "dir/strokes.jsonl", file);
   ASSERT_FALSE(s.is_ok());
   EXPECT_EQ(s.message().rfind("dir/strokes.jsonl:3: ", 0), 0u) << s.message();
@@ -307,8 +324,8 @@ TEST(StrokeFile, ReadsTheCommittedStandardScenario) {
 TEST(StrokeFile, ExamplesAndBadFilesBehave) {
   for (const char* name : {"draw_ray", "undo_redo", "symmetry", "relative_detail"}) {
     StrokeFile file;
-    const engine::Status s =
-        adapter::read_stroke_file(std::string(SCULPT_TEST_DATA_DIR "/examples/") + name + ".jsonl", file);
+    const engine::Status s = adapter::read_stroke_file(
+        std::string(SCULPT_TEST_DATA_DIR "/examples/") + name + ".jsonl", file);
     EXPECT_TRUE(s.is_ok()) << name << ": " << s.message();
     EXPECT_FALSE(file.events.empty()) << name;
   }
@@ -323,7 +340,8 @@ TEST(StrokeFile, ExamplesAndBadFilesBehave) {
     EXPECT_EQ(s.message().rfind(path + ":" + std::to_string(line) + ": ", 0), 0u) << s.message();
   }
   StrokeFile file;
-  EXPECT_TRUE(adapter::read_stroke_file(SCULPT_TEST_DATA_DIR "/bad/dab_outside_stroke.jsonl", file).is_ok());
+  EXPECT_TRUE(adapter::read_stroke_file(SCULPT_TEST_DATA_DIR "/bad/dab_outside_stroke.jsonl", file)
+                  .is_ok());
 }
 
 TEST(StrokeFile, WriterRoundTrips) {

@@ -380,15 +380,16 @@ TEST(ChunkCodecRoundTrip, EncodedSizeOfTheTestPatch) {
 // 1/8, normals (0, 0, 1) and 3-4-5 tilts), on a fixed grid: what it encodes to depends on
 // the codec alone.
 ChunkData golden_chunk() {
-  static const float kNormals[4][3] = {{0, 0, 1}, {0.6f, 0, 0.8f}, {0, 0.6f, 0.8f}, {-0.6f, 0, 0.8f}};
+  static const float kNormals[4][3] = {
+      {0, 0, 1}, {0.6f, 0, 0.8f}, {0, 0.6f, 0.8f}, {-0.6f, 0, 0.8f}};
   ChunkData c;
   c.chunk_id = 7;
   c.version = 1;
   for (int j = 0; j <= 2; ++j)
     for (int i = 0; i <= 3; ++i) {
-      c.positions.insert(c.positions.end(), {0.25f * static_cast<float>(i),
-                                             0.25f * static_cast<float>(j),
-                                             0.125f * static_cast<float>((i + 2 * j) % 3)});
+      c.positions.insert(c.positions.end(),
+                         {0.25f * static_cast<float>(i), 0.25f * static_cast<float>(j),
+                          0.125f * static_cast<float>((i + 2 * j) % 3)});
       const float* n = kNormals[(i + j) % 4];
       c.normals.insert(c.normals.end(), {n[0], n[1], n[2]});
     }

@@ -3,11 +3,11 @@
 
 #include "engine/sculptor.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <cstdlib>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "engine/mesh/geometry.h"
 #include "engine/mesh/mesh_io.h"
@@ -62,7 +62,8 @@ TEST(Sculptor, SameEventsGiveBitIdenticalMeshes) {
     b.tool = BrushTool::kCrease;
     b.mirror[0] = true;
     EXPECT_TRUE(s.begin_stroke(b).is_ok());
-    for (int i = 0; i < 40; ++i) EXPECT_TRUE(s.dab(point_dab(Vec3(0.6f, 0.0f, 0.8f), Vec3(0.6f, 0.0f, 0.8f))).is_ok());
+    for (int i = 0; i < 40; ++i)
+      EXPECT_TRUE(s.dab(point_dab(Vec3(0.6f, 0.0f, 0.8f), Vec3(0.6f, 0.0f, 0.8f))).is_ok());
     EXPECT_TRUE(s.end_stroke().is_ok());
     EXPECT_TRUE(s.undo().is_ok());
     EXPECT_TRUE(s.redo().is_ok());
@@ -266,7 +267,7 @@ TEST(Sculptor, DetailModesResolveToTheSameWorldSize) {
     return s.mesh().fingerprint();
   };
   const auto constant = run(DetailMode::kConstant, 0.01f, 0.0f);
-  EXPECT_EQ(run(DetailMode::kRelative, 8.0f, 0.00125f), constant);  // 8 px of 1.25e-3
+  EXPECT_EQ(run(DetailMode::kRelative, 8.0f, 0.00125f), constant);   // 8 px of 1.25e-3
   EXPECT_EQ(run(DetailMode::kBrushRelative, 0.1f, 0.0f), constant);  // 0.1 of radius 0.1
   EXPECT_NE(run(DetailMode::kConstant, 0.02f, 0.0f), constant);
 }
@@ -368,7 +369,8 @@ TEST(Sculptor, SmallDabOnACubeMovesNothingBeyondTheBrush) {
   const Vec3 c(-0.2f, 0.1f, 1.0f);
   ASSERT_TRUE(s.begin_stroke(b).is_ok());
   for (int i = 0; i < 8; ++i)
-    ASSERT_TRUE(s.dab(point_dab(c + Vec3(0.02f * static_cast<float>(i), 0, 0), Vec3(0, 0, 1))).is_ok());
+    ASSERT_TRUE(
+        s.dab(point_dab(c + Vec3(0.02f * static_cast<float>(i), 0, 0), Vec3(0, 0, 1))).is_ok());
   ASSERT_TRUE(s.end_stroke().is_ok());
   const TriMesh& m = s.mesh().mesh();
   EXPECT_GT(m.n_vertices(), cube.n_vertices());  // it did refine
@@ -402,7 +404,8 @@ TEST(Sculptor, SnakeHookPullsATentacleAsFarAsTheStrokeGoes) {
   }
   ASSERT_TRUE(s.end_stroke().is_ok());
   float tip = 0.0f;
-  for (const VertexHandle v : s.mesh().mesh().vertices()) tip = std::max(tip, s.mesh().mesh().point(v)[2]);
+  for (const VertexHandle v : s.mesh().mesh().vertices())
+    tip = std::max(tip, s.mesh().mesh().point(v)[2]);
   EXPECT_GT(tip, 2.4f);
   EXPECT_EQ(surface_of(s.mesh()).intersecting_pairs, 0u);
   EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
@@ -426,7 +429,8 @@ TEST(Sculptor, GrabFollowsALongDragRefinedWithoutFolds) {
   const TriMesh& m = s.mesh().mesh();
   float reach = 0.0f;
   for (const VertexHandle v : m.vertices())
-    if (std::abs(m.point(v)[1]) < 0.05f && m.point(v)[2] > 0.9f) reach = std::max(reach, m.point(v)[0]);
+    if (std::abs(m.point(v)[1]) < 0.05f && m.point(v)[2] > 0.9f)
+      reach = std::max(reach, m.point(v)[0]);
   EXPECT_GT(reach, 0.69f);
   // every face the grab moved (a base vertex carried along the drag, +x, by more than the
   // detail size, or a vertex refinement made that lies off the base sphere by more than that)
@@ -506,7 +510,8 @@ TEST_P(RandomStrokes, InvariantsHoldAfterEveryDab) {
   int dabs = 1000;
   if (const char* env = std::getenv("SCULPT_RANDOM_DABS")) dabs = std::atoi(env);
   unsigned seed = 12345u + static_cast<unsigned>(shape.euler + 7);
-  if (const char* env = std::getenv("SCULPT_RANDOM_SEED")) seed = static_cast<unsigned>(std::atoi(env));
+  if (const char* env = std::getenv("SCULPT_RANDOM_SEED"))
+    seed = static_cast<unsigned>(std::atoi(env));
   SCOPED_TRACE(std::string(shape.name) + " seed " + std::to_string(seed));
   std::mt19937 rng(seed);
   Sculptor s{AdaptiveMesh(shape.make())};

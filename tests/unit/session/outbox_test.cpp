@@ -191,10 +191,11 @@ TEST(ThreadPool, HasAnIdleThreadOnlyWhileOneWaitsForWork) {
   std::promise<void> release;
   std::shared_future<void> released = release.get_future().share();
   std::atomic<int> running{0};
-  for (int i = 0; i < 2; ++i) pool.post([&, released] {
-    ++running;
-    released.wait();
-  });
+  for (int i = 0; i < 2; ++i)
+    pool.post([&, released] {
+      ++running;
+      released.wait();
+    });
   for (int i = 0; i < 2000 && running.load() < 2; ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   ASSERT_EQ(running.load(), 2);

@@ -42,30 +42,31 @@ std::uint64_t checkpoint_plus_tail(const std::string& data_dir) {
   engine::TriMesh mesh;
   EXPECT_TRUE(engine::decode_mesh_bytes(checkpoint->payload, mesh).is_ok());
   engine::Sculptor sculptor{engine::AdaptiveMesh(std::move(mesh))};
-  EXPECT_TRUE(store->read_events(kSession, checkpoint->seq, [&](std::int64_t, std::string_view payload) {
-    v1::LoggedEvent logged;
-    EXPECT_TRUE(logged.ParseFromArray(payload.data(), static_cast<int>(payload.size())));
-    const v1::StrokeEvent& e = logged.event();
-    const engine::StrokeKey key = logged.participant_id();
-    engine::Status s;
-    if (e.has_begin()) {
-      engine::BrushSettings brush;
-      s = adapter::to_engine(e.begin(), brush);
-      if (s) s = sculptor.begin_stroke(brush, key);
-    } else if (e.has_dab()) {
-      engine::Dab dab;
-      s = adapter::to_engine(e.dab(), dab);
-      if (s) s = sculptor.dab(dab, nullptr, key);
-    } else if (e.has_end()) {
-      s = sculptor.end_stroke(key);
-    } else if (e.has_undo()) {
-      s = sculptor.undo();
-    } else if (e.has_redo()) {
-      s = sculptor.redo();
-    }
-    EXPECT_TRUE(s.is_ok()) << s.message();
-    return true;
-  }));
+  EXPECT_TRUE(
+      store->read_events(kSession, checkpoint->seq, [&](std::int64_t, std::string_view payload) {
+        v1::LoggedEvent logged;
+        EXPECT_TRUE(logged.ParseFromArray(payload.data(), static_cast<int>(payload.size())));
+        const v1::StrokeEvent& e = logged.event();
+        const engine::StrokeKey key = logged.participant_id();
+        engine::Status s;
+        if (e.has_begin()) {
+          engine::BrushSettings brush;
+          s = adapter::to_engine(e.begin(), brush);
+          if (s) s = sculptor.begin_stroke(brush, key);
+        } else if (e.has_dab()) {
+          engine::Dab dab;
+          s = adapter::to_engine(e.dab(), dab);
+          if (s) s = sculptor.dab(dab, nullptr, key);
+        } else if (e.has_end()) {
+          s = sculptor.end_stroke(key);
+        } else if (e.has_undo()) {
+          s = sculptor.undo();
+        } else if (e.has_redo()) {
+          s = sculptor.redo();
+        }
+        EXPECT_TRUE(s.is_ok()) << s.message();
+        return true;
+      }));
   return sculptor.mesh().fingerprint();
 }
 

@@ -256,14 +256,18 @@ TEST(Session, RefusedEventsChangeNothingAndSayWhy) {
   auto p = session->join("bo", 0, false);
   const v1::SessionInfo before = describe(*session);
   const std::vector<std::pair<std::string, int>> bad = {
-      {dab_json(0), 9},                                                   // dab before begin
-      {R"({"end":{}})", 9},                                               // end without begin
-      {R"({"undo":{}})", 9},                                              // nothing to undo
-      {R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})", 3},
-      {R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":1e9,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})", 3},
-      {R"({"begin":{"brush":{"tool":99,"radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})", 3},
+      {dab_json(0), 9},       // dab before begin
+      {R"({"end":{}})", 9},   // end without begin
+      {R"({"undo":{}})", 9},  // nothing to undo
+      {R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":0,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})",
+       3},
+      {R"({"begin":{"brush":{"tool":"BRUSH_TOOL_DRAW","radius":1e9,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})",
+       3},
+      {R"({"begin":{"brush":{"tool":99,"radius":0.1,"detailMode":"DETAIL_MODE_CONSTANT","detailSize":0.03}}})",
+       3},
   };
-  for (std::size_t i = 0; i < bad.size(); ++i) session->submit(p, event_message(bad[i].first, i + 1));
+  for (std::size_t i = 0; i < bad.size(); ++i)
+    session->submit(p, event_message(bad[i].first, i + 1));
   v1::ClientMessage nan_cursor;
   nan_cursor.mutable_cursor()->mutable_position()->set_x(NAN);
   nan_cursor.set_client_seq(50);

@@ -171,7 +171,8 @@ TEST(SqliteStore, CheckpointsBeyondTheNewestTwoArePruned) {
   ASSERT_TRUE(store->create_session("s", "n", "primitive", "cube").is_ok());
   for (std::int64_t seq = 1; seq <= 10; ++seq)
     ASSERT_TRUE(append_one(*store, "s", seq, "e").is_ok());
-  for (std::int64_t seq : {0, 3, 6, 9, 9}) ASSERT_TRUE(store->put_checkpoint("s", seq, "x").is_ok());
+  for (std::int64_t seq : {0, 3, 6, 9, 9})
+    ASSERT_TRUE(store->put_checkpoint("s", seq, "x").is_ok());
   EXPECT_EQ(raw_int(store->path(), "SELECT COUNT(*) FROM snapshots"), kCheckpointsKept);
 }
 

@@ -3,10 +3,10 @@
 
 #include "engine/mesh/adaptive_mesh.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "engine/mesh/edit_record.h"
 #include "engine/mesh/primitives.h"
@@ -75,7 +75,8 @@ TEST(AdaptiveMesh, SplitEdgeAddsOneVertexTwoFaces) {
   const EdgeHandle e(7);
   const auto h = am.mesh().halfedge_handle(e, 0);
   const Vec3 mid = (am.mesh().point(am.mesh().from_vertex_handle(h)) +
-                    am.mesh().point(am.mesh().to_vertex_handle(h))) * 0.5f;
+                    am.mesh().point(am.mesh().to_vertex_handle(h))) *
+                   0.5f;
   const SplitResult r = am.split_edge(e, mid);
   EXPECT_EQ(am.n_live_vertices(), v0 + 1);
   EXPECT_EQ(am.n_live_faces(), f0 + 2);
@@ -85,7 +86,8 @@ TEST(AdaptiveMesh, SplitEdgeAddsOneVertexTwoFaces) {
     EXPECT_EQ(am.chunk_of(r.new_faces[k]), am.chunk_of(r.parent_faces[k]));
     // a connection edge joins the new vertex to an opposite corner
     const auto ch = am.mesh().halfedge_handle(r.connection_edges[k], 0);
-    EXPECT_TRUE(am.mesh().from_vertex_handle(ch) == r.vertex || am.mesh().to_vertex_handle(ch) == r.vertex);
+    EXPECT_TRUE(am.mesh().from_vertex_handle(ch) == r.vertex ||
+                am.mesh().to_vertex_handle(ch) == r.vertex);
   }
   EXPECT_TRUE(mesh_is_valid(am, 2, true));
   expect_chunks_consistent(am);

@@ -2,9 +2,9 @@
 
 #include "engine/ops/decimate.h"
 
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "engine/mesh/primitives.h"
 #include "engine/ops/subdivide.h"
@@ -68,7 +68,8 @@ TEST(Decimate, OpenPlaneKeepsItsBorder) {
     if (!am.mesh().is_boundary(v)) continue;
     ++border;
     const Vec3 p = am.mesh().point(v);
-    ASSERT_TRUE(std::fabs(std::fabs(p[0]) - 1.0f) < 1e-6f || std::fabs(std::fabs(p[1]) - 1.0f) < 1e-6f);
+    ASSERT_TRUE(std::fabs(std::fabs(p[0]) - 1.0f) < 1e-6f ||
+                std::fabs(std::fabs(p[1]) - 1.0f) < 1e-6f);
   }
   EXPECT_EQ(border, 160u);  // every border vertex survives
   EXPECT_TRUE(mesh_is_valid(am, 1, false));

@@ -3,9 +3,9 @@
 
 #include "engine/ops/domain.h"
 
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "engine/mesh/primitives.h"
 
@@ -20,11 +20,15 @@ TriMesh make_pole_disc(int spokes, int rings, float ring_width) {
   ring[0].push_back(m.add_vertex(Vec3(0, 0, 0)));
   for (int r = 1; r <= rings; ++r)
     for (int i = 0; i < spokes; ++i) {
-      const float a = 2.0f * static_cast<float>(M_PI) * static_cast<float>(i) / static_cast<float>(spokes);
+      const float a =
+          2.0f * static_cast<float>(M_PI) * static_cast<float>(i) / static_cast<float>(spokes);
       const float rad = ring_width * static_cast<float>(r);
-      ring[static_cast<std::size_t>(r)].push_back(m.add_vertex(Vec3(rad * std::cos(a), rad * std::sin(a), 0)));
+      ring[static_cast<std::size_t>(r)].push_back(
+          m.add_vertex(Vec3(rad * std::cos(a), rad * std::sin(a), 0)));
     }
-  for (int i = 0; i < spokes; ++i) m.add_face(ring[0][0], ring[1][static_cast<std::size_t>(i)], ring[1][static_cast<std::size_t>((i + 1) % spokes)]);
+  for (int i = 0; i < spokes; ++i)
+    m.add_face(ring[0][0], ring[1][static_cast<std::size_t>(i)],
+               ring[1][static_cast<std::size_t>((i + 1) % spokes)]);
   for (int r = 1; r < rings; ++r)
     for (int i = 0; i < spokes; ++i) {
       const auto j = static_cast<std::size_t>(i), k = static_cast<std::size_t>((i + 1) % spokes);

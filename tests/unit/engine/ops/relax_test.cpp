@@ -3,10 +3,10 @@
 
 #include "engine/ops/relax.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "engine/mesh/geometry.h"
 #include "engine/mesh/primitives.h"

@@ -60,9 +60,9 @@ TriMesh make_icosphere(int levels) {
                            {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
   for (Vec3& p : pts) p.normalize();
   std::vector<std::array<int, 3>> tris = {
-      {0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+      {0, 11, 5},  {0, 5, 1},  {0, 1, 7},  {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
       {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
-      {3, 8, 9},  {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+      {3, 8, 9},   {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
   for (int l = 0; l < levels; ++l) {
     std::map<std::pair<int, int>, int> mid;
     auto midpoint = [&](int a, int b) {
@@ -537,7 +537,8 @@ TEST(SculptOp, SnakeHookDragsVerticesNearPreviousCentre) {
     EXPECT_NEAR((mesh.mesh().point(v) - expected).norm(), 0.0f, 1e-6f) << "vertex " << i;
   }
   EXPECT_NEAR(mesh.mesh().point(centre)[2], 0.1f, 1e-6f);  // the core follows the pull
-  EXPECT_NEAR(mesh.mesh().point(centre)[0], before[static_cast<std::size_t>(centre.idx())][0] + 0.025f,
+  EXPECT_NEAR(mesh.mesh().point(centre)[0],
+              before[static_cast<std::size_t>(centre.idx())][0] + 0.025f,
               1e-6f);  // and drags by w = 0.5
   EXPECT_FLOAT_EQ(snake_hook_falloff(0.4f), 1.0f);
   EXPECT_FLOAT_EQ(snake_hook_falloff(0.75f), 0.5f);

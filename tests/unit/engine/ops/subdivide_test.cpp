@@ -3,9 +3,9 @@
 
 #include "engine/ops/subdivide.h"
 
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "engine/mesh/geometry.h"
 #include "engine/mesh/primitives.h"
@@ -63,7 +63,9 @@ TEST(Subdivide, MidpointsLieOnTheOldEdgesAndLoopPointsDoNot) {
     float max_gap = 0.0f;
     for (auto e : before.edges()) {
       const auto h = before.halfedge_handle(e, 0);
-      const Vec3 mid = (before.point(before.from_vertex_handle(h)) + before.point(before.to_vertex_handle(h))) * 0.5f;
+      const Vec3 mid =
+          (before.point(before.from_vertex_handle(h)) + before.point(before.to_vertex_handle(h))) *
+          0.5f;
       float best = 1e9f;
       for (auto v : am.mesh().vertices())
         if (v.idx() >= 12) best = std::min(best, (am.mesh().point(v) - mid).norm());
@@ -143,7 +145,8 @@ TEST(Subdivide, OpenPlaneKeepsItsBorder) {
     if (!am.mesh().is_boundary(v)) continue;
     ++boundary_vertices;
     // a border vertex stays on the square's border
-    const bool on_border = std::fabs(std::fabs(p[0]) - 1.0f) < 1e-6f || std::fabs(std::fabs(p[1]) - 1.0f) < 1e-6f;
+    const bool on_border =
+        std::fabs(std::fabs(p[0]) - 1.0f) < 1e-6f || std::fabs(std::fabs(p[1]) - 1.0f) < 1e-6f;
     ASSERT_TRUE(on_border) << p;
   }
   EXPECT_GT(boundary_vertices, 16u);
