@@ -17,6 +17,7 @@ namespace sculpt::engine {
 // One flag per mesh element (by handle index) that a pass sets and the next pass forgets
 // without clearing: each slot holds the number of the pass that set it. Grows on demand;
 // begin_pass costs nothing but on the one pass in 2^32 where the numbers wrap (it clears).
+// Call begin_pass before the first set.
 class PassStamps {
  public:
   // Starts a pass: every slot reads unset. Sizes the slots for `elements` (more may be set).
