@@ -13,6 +13,7 @@
 #include "engine/mesh/mesh_io.h"
 #include "engine/mesh/primitives.h"
 #include "engine/mesh/surface_quality.h"
+#include "engine/ops/sculpt.h"
 #include "support/sculpt_support.h"
 
 namespace sculpt::engine {
@@ -361,6 +362,35 @@ TEST(Sculptor, DrawStepsOfTheDetailSizeLeaveASmoothSurface) {
 // brush (the closure of a face 60 times the brush), but moves nothing away from the cube's
 // surface there and no vertex farther than the radius from the dab. Relaxation used to slide
 // the corners and edges tangentially (rounding the whole cube by 0.13).
+TEST(Sculptor, AFirstDabOnACoarseBaseRaisesTheSurfaceUnderItsCentre) {
+  // icosphere:1's faces are about 6 detail sizes across; the dab lands on a face's centre,
+  // where no vertex is. Refined first, the surface there rises; moved first, the face's
+  // three corners carried the dab and the centre ended 0.02 lower than it was.
+  // note: it reaches about a third of the full height (0.009 of 0.03), not all of it: on a
+  // base this coarse one dab's refinement does not reach the detail under the centre
+  Sculptor s{AdaptiveMesh(make_icosphere(1))};
+  const TriMesh& m = s.mesh().mesh();
+  const engine::FacePoints f = face_points(m, *m.faces_begin());
+  Vec3 centre = (f.p[0] + f.p[1] + f.p[2]) / 3.0f;
+  centre.normalize();
+  BrushSettings b = standard_brush();
+  b.radius_world = 0.3f;
+  b.detail_size = 0.05f;
+  b.strength = 1.0f;
+  ASSERT_TRUE(s.begin_stroke(b).is_ok());
+  const auto before = s.mesh().pick(centre * 2.0f, -centre);
+  ASSERT_TRUE(before.has_value());
+  ASSERT_TRUE(s.dab(point_dab(before->point, centre)).is_ok());
+  ASSERT_TRUE(s.end_stroke().is_ok());
+  const auto after = s.mesh().pick(centre * 2.0f, -centre);
+  ASSERT_TRUE(after.has_value());
+  const float raised = after->point.norm() - before->point.norm();
+  const float full = kDrawDepth * b.radius_world * b.strength;
+  EXPECT_GT(raised, 0.2f * full) << "raised " << raised << " of " << full;
+  EXPECT_LT(raised, 1.05f * full);
+  EXPECT_TRUE(mesh_is_valid(s.mesh(), 2, true));
+}
+
 TEST(Sculptor, SmallDabOnACubeMovesNothingBeyondTheBrush) {
   const TriMesh cube = make_cube(1.0f, Vec3(0.0f));
   Sculptor s{AdaptiveMesh(cube)};
