@@ -10,7 +10,7 @@
 namespace sculpt::replay {
 
 std::optional<ProfileBase> detect_profile_base(const engine::TriMesh& base) {
-  if (base.n_vertices() < 4) return std::nullopt;
+  if (base.n_vertices() < 4 || base.n_faces() == 0) return std::nullopt;
   engine::Vec3 lo(base.point(*base.vertices_begin())), hi = lo;
   double sum[3] = {0.0, 0.0, 0.0};
   for (const auto v : base.vertices()) {
