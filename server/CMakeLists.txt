@@ -77,10 +77,12 @@ target_link_libraries(sculpt_telemetry PUBLIC Threads::Threads)
 
 # session: the live sessions (one strand each on a thread pool), their subscribers and
 # persistence; net -> session -> adapter (-> engine), codec, store. Not the runner.
+# OpenSSL's libcrypto makes and hashes the session keys (session/keys.h).
 file(GLOB SESSION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/session/*.cpp)
 add_library(sculpt_session STATIC ${SESSION_SOURCES})
 target_include_directories(sculpt_session PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_session PUBLIC sculpt_adapter sculpt_codec sculpt_store sculpt_telemetry)
+target_link_libraries(sculpt_session PRIVATE OpenSSL::Crypto)
 
 # net: the gRPC service and the HTTP endpoint (metrics) over the sessions.
 file(GLOB NET_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/net/*.cpp)

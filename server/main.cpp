@@ -11,6 +11,7 @@
 #include <signal.h>
 
 #include <charconv>
+#include <fstream>
 #include <iostream>
 #include <string>
 #include <string_view>
@@ -41,6 +42,12 @@ constexpr std::string_view kUsage =
     "  --max-faces N               faces per session (default 5000000)\n"
     "  --max-upload-bytes N        uploaded base mesh size (default 67108864)\n"
     "  --max-events-per-second N   per client (default 1000, burst of the same size)\n"
+    "  --max-creates-per-hour N    sessions one caller address may create per hour\n"
+    "                              (default 8; 0: no limit; the operator is exempt)\n"
+    "  --admin-token-file FILE     the operator token is FILE's first line: it lists, opens\n"
+    "                              and deletes every session (default: no operator)\n"
+    "  --open                      no keys needed: anyone may list, join, sculpt and delete\n"
+    "                              (the behaviour before keys, for a trusted network only)\n"
     "  --checkpoint-every N        events between checkpoints (default 20000;\n"
     "                              --snapshot-every N is its deprecated old name)\n"
     "  --position-bits N           quantization of delta positions, 14..24 (default 14)\n"
@@ -167,6 +174,23 @@ struct FlagReader {
   }
 };
 
+// The operator token: the first line of `path` (a trailing CR dropped). False with *error
+// set when the file cannot be read or the line is empty.
+bool read_token_file(const std::string& path, std::string* token, std::string* error) {
+  std::ifstream in(path);
+  if (!in) {
+    *error = "cannot read --admin-token-file " + path;
+    return false;
+  }
+  std::getline(in, *token);
+  if (!token->empty() && token->back() == '\r') token->pop_back();
+  if (token->empty()) {
+    *error = "--admin-token-file " + path + ": the first line (the token) is empty";
+    return false;
+  }
+  return true;
+}
+
 int serve_main(const std::vector<std::string_view>& args) {
   sculpt::net::ServeOptions o;
   FlagReader r(args);
@@ -199,6 +223,15 @@ int serve_main(const std::vector<std::string_view>& args) {
       ok = r.number<std::size_t>(o.registry.max_upload_bytes, 1, std::size_t{1} << 30);
     } else if (f == "--max-events-per-second") {
       ok = r.number<double>(o.registry.session.max_events_per_second, 1.0, 1e6);
+    } else if (f == "--max-creates-per-hour") {
+      ok = r.number<std::size_t>(o.max_creates_per_hour, 0, 1'000'000);
+    } else if (f == "--admin-token-file") {
+      std::string error;
+      ok = r.value(text) && !text.empty();
+      if (ok && !read_token_file(text, &o.access.operator_token, &error)) return usage_error(error);
+    } else if (f == "--open") {
+      ok = !r.has_inline;
+      o.access.open = true;
     } else if (f == "--checkpoint-every" || f == "--snapshot-every") {
       // note: --snapshot-every is the old name, kept so existing command lines still work
       if (f == "--snapshot-every")

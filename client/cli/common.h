@@ -26,7 +26,17 @@ struct GlobalOptions {
   std::string server = "127.0.0.1:50051";
   // Deadline of each unary request, bound of each wait (snapshot, answers, convergence).
   std::chrono::milliseconds timeout{10000};
+  // --key: the key of the session the command names (sent as x-sculpt-key); empty: none.
+  std::string key;
+  // --admin-token-file: the operator token (the file's first line); empty: none.
+  std::string operator_token;
 };
+
+// A client of g.server carrying g's credentials: g.key for `session_id`, the operator token.
+client::SessionClient connect(const GlobalOptions& g, const std::string& session_id = {});
+// The first line of `path` (a trailing CR dropped) as the operator token; false with
+// *error set when the file cannot be read or the line is empty.
+bool read_token_file(const std::string& path, std::string* token, std::string* error);
 
 // The arguments of one command: positionals and --flag VALUE / --flag=VALUE / --switch.
 class Args {
@@ -71,6 +81,7 @@ int cmd_create(const GlobalOptions& g, Args args);
 int cmd_list(const GlobalOptions& g, Args args);
 int cmd_info(const GlobalOptions& g, Args args);
 int cmd_export(const GlobalOptions& g, Args args);
+int cmd_delete(const GlobalOptions& g, Args args);
 int cmd_replay(const GlobalOptions& g, Args args);
 int cmd_watch(const GlobalOptions& g, Args args);
 

@@ -16,15 +16,17 @@ namespace {
 using namespace sculpt::cli;
 
 constexpr const char* kUsage =
-    "usage: sculpt-client [--server HOST:PORT] [--timeout SECONDS] COMMAND [ARGS]\n"
+    "usage: sculpt-client [--server HOST:PORT] [--timeout SECONDS] [--key KEY]\n"
+    "                     [--admin-token-file FILE] COMMAND [ARGS]\n"
     "\n"
     "The command-line client of sculpt-server (docs/client.md).\n"
     "\n"
     "commands:\n"
     "  create NAME (--primitive SPEC | --mesh FILE)\n"
     "                 create a session on a primitive (icosphere:N, cube, plane, torus,\n"
-    "                 optionally @x,y,z) or an .obj/.ply/.drc file; prints its id\n"
-    "  list [--json]  every live session\n"
+    "                 optionally @x,y,z) or an .obj/.ply/.drc file; prints its id, its\n"
+    "                 editor key and its viewer key on one line\n"
+    "  list [--json]  every live session (needs --admin-token-file)\n"
     "  info ID [--json]\n"
     "                 one session: seq, faces, participants, mesh fingerprint, replica checksum\n"
     "  export ID --format ply|obj|draco --out FILE\n"
@@ -36,10 +38,15 @@ constexpr const char* kUsage =
     "  watch ID [--seconds N]\n"
     "                 follow a session: one line per second (deltas, chunks updated, bytes,\n"
     "                 faces, seq) until N seconds passed or Ctrl+C\n"
+    "  delete ID      delete the session (its editor key or the operator token)\n"
     "\n"
     "options:\n"
     "  --server HOST:PORT  the server's gRPC address (default 127.0.0.1:50051)\n"
     "  --timeout SECONDS   deadline of each request and bound of each wait (default 10)\n"
+    "  --key KEY           the key of the session the command names: the editor key to\n"
+    "                      replay or delete, either key to info, export or watch\n"
+    "  --admin-token-file FILE  the operator token, the file's first line (list, and any\n"
+    "                      session without its key)\n"
     "  -h, --help          this text; `sculpt-client COMMAND --help` for one command\n"
     "\n"
     "exit status: 0 ok; 1 failed at runtime (a server error such as NOT_FOUND, a refused or\n"
@@ -63,7 +70,8 @@ int main(int argc, char** argv) {
     const std::size_t eq = a.find('=');
     const std::string flag = a.substr(0, eq);
     std::string value;
-    if (flag != "--server" && flag != "--timeout")
+    if (flag != "--server" && flag != "--timeout" && flag != "--key" &&
+        flag != "--admin-token-file")
       return usage_error("unknown option " + flag, kUsage);
     if (eq != std::string::npos) {
       value = a.substr(eq + 1);
@@ -76,6 +84,12 @@ int main(int argc, char** argv) {
       if (value.empty() || value.find(':') == std::string::npos)
         return usage_error("--server wants HOST:PORT, got \"" + value + "\"", kUsage);
       g.server = value;
+    } else if (flag == "--key") {
+      if (value.empty()) return usage_error("--key wants a session key", kUsage);
+      g.key = value;
+    } else if (flag == "--admin-token-file") {
+      std::string error;
+      if (!read_token_file(value, &g.operator_token, &error)) return usage_error(error, kUsage);
     } else {
       const auto seconds = parse_number(value);
       if (!seconds || *seconds <= 0 || *seconds > 86400)
@@ -91,6 +105,7 @@ int main(int argc, char** argv) {
   if (command == "list") return cmd_list(g, std::move(rest));
   if (command == "info") return cmd_info(g, std::move(rest));
   if (command == "export") return cmd_export(g, std::move(rest));
+  if (command == "delete") return cmd_delete(g, std::move(rest));
   if (command == "replay") return cmd_replay(g, std::move(rest));
   if (command == "watch") return cmd_watch(g, std::move(rest));
   if (command == "help") {

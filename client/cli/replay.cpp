@@ -20,7 +20,7 @@ namespace {
 
 constexpr const char* kReplayUsage =
     "usage: sculpt-client [--server HOST:PORT] replay ID --strokes FILE [--rate DABS_PER_S]\n"
-    "                     [--name NAME] [--json]\n"
+    "                     [--name NAME] [--json]   (with the global --key EDITOR_KEY)\n"
     "Streams a stroke file (JSON Lines of sculpt.v1.StrokeEvent, docs/stroke-files.md) into\n"
     "session ID as participant NAME (default sculpt-client): dabs paced at DABS_PER_S\n"
     "(default 60; 0 sends as fast as the answers come, at most 64 unanswered), every other\n"
@@ -103,7 +103,7 @@ int cmd_replay(const GlobalOptions& g, Args args) {
   if (const wire::StrokeFileStatus s = wire::read_stroke_file(*strokes_path, file); !s)
     return fail(kExitBadInput, s.message);
 
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = connect(g, id);
   {
     const auto info = c.get_session(id, g.timeout);
     if (!info.ok()) return report_status(g, "GetSession " + id, info.status, c.channel().get());
@@ -111,6 +111,8 @@ int cmd_replay(const GlobalOptions& g, Args args) {
   client::ConnectionOptions o;
   o.target = g.server;
   o.session_id = id;
+  o.key = g.key;
+  o.operator_token = g.operator_token;
   o.display_name = name;
   o.open_timeout = g.timeout;
   grpc::Status st;

@@ -21,19 +21,27 @@ constexpr const char* kCreateUsage =
     "usage: sculpt-client [--server HOST:PORT] create NAME (--primitive SPEC | --mesh FILE)\n"
     "  --primitive SPEC  icosphere:N, cube, plane or torus, optionally @x,y,z\n"
     "  --mesh FILE       upload a mesh: .obj, .ply or .drc (Draco), by extension\n"
-    "Prints the new session's id on stdout (and a description on stderr).\n";
+    "Prints the new session's id, editor key and viewer key on stdout, one line separated by\n"
+    "spaces (`read ID KEY VIEWER_KEY < <(sculpt-client create ...)`), and a description on\n"
+    "stderr. The keys are shown only now: the server keeps their hashes.\n";
 constexpr const char* kListUsage =
     "usage: sculpt-client [--server HOST:PORT] list [--json]\n"
-    "One line per live session: id, seq, faces, participants, name.\n"
+    "One line per live session: id, seq, faces, participants, name. Needs the operator token\n"
+    "(the global option: sculpt-client --admin-token-file FILE list).\n"
     "  --json  the ListSessionsResponse in the proto3 JSON mapping\n";
 constexpr const char* kInfoUsage =
-    "usage: sculpt-client [--server HOST:PORT] info ID [--json]\n"
+    "usage: sculpt-client [--server HOST:PORT] info ID [--json]   (with the global --key KEY)\n"
     "The session's name, creation time, seq, faces, participants, mesh fingerprint (as\n"
     "`sculpt-server replay` prints it) and replica checksum, one `key value` per line.\n"
     "  --json  the SessionInfo in the proto3 JSON mapping\n";
 constexpr const char* kExportUsage =
     "usage: sculpt-client [--server HOST:PORT] export ID --format ply|obj|draco --out FILE\n"
+    "(with the global --key KEY: either key of the session)\n"
     "Writes the session's current mesh (as the server holds it) to FILE.\n";
+constexpr const char* kDeleteUsage =
+    "usage: sculpt-client [--server HOST:PORT] delete ID\n"
+    "(with the global --key EDITOR_KEY, or --admin-token-file FILE)\n"
+    "Deletes the session from the server and its store; its streams end.\n";
 
 std::string utc_time(std::int64_t ms) {
   const std::time_t t = static_cast<std::time_t>(ms / 1000);
@@ -108,10 +116,11 @@ int cmd_create(const GlobalOptions& g, Args args) {
     upload->set_format(format);
     if (!read_file(*mesh, *upload->mutable_data(), &error)) return fail(kExitBadInput, error);
   }
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = connect(g);
   const auto r = c.create_session(request, g.timeout);
   if (!r.ok()) return report_status(g, "CreateSession", r.status, c.channel().get());
-  std::cout << r.value.session_id() << "\n";
+  std::cout << r.value.session_id() << " " << r.value.editor_key() << " " << r.value.viewer_key()
+            << "\n";
   std::cerr << "created session " << r.value.session_id() << " \"" << r.value.name()
             << "\": " << r.value.faces() << " faces\n";
   return kExitOk;
@@ -125,7 +134,7 @@ int cmd_list(const GlobalOptions& g, Args args) {
     return kExitOk;
   }
   if (!args.positionals().empty()) return usage_error("list takes no arguments", kListUsage);
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = connect(g);
   const auto r = c.list_sessions(g.timeout);
   if (!r.ok()) return report_status(g, "ListSessions", r.status, c.channel().get());
   if (args.has("--json")) {
@@ -150,7 +159,7 @@ int cmd_info(const GlobalOptions& g, Args args) {
   }
   if (args.positionals().size() != 1) return usage_error("info wants one session ID", kInfoUsage);
   const std::string& id = args.positionals()[0];
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = connect(g, id);
   const auto r = c.get_session(id, g.timeout);
   if (!r.ok()) return report_status(g, "GetSession " + id, r.status, c.channel().get());
   if (args.has("--json")) {
@@ -191,7 +200,7 @@ int cmd_export(const GlobalOptions& g, Args args) {
     return usage_error("--format wants ply, obj or draco, got \"" + *format_name + "\"",
                        kExportUsage);
   const std::string& id = args.positionals()[0];
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = connect(g, id);
   const auto r = c.export_mesh(id, format, g.timeout);
   if (!r.ok()) return report_status(g, "Export " + id, r.status, c.channel().get());
   // note: written to a temporary name first, so a failed write never leaves half a file
@@ -213,6 +222,23 @@ int cmd_export(const GlobalOptions& g, Args args) {
   }
   std::cerr << "wrote " << *out << ": " << r.value.data().size() << " bytes, the mesh at seq "
             << r.value.seq() << "\n";
+  return kExitOk;
+}
+
+int cmd_delete(const GlobalOptions& g, Args args) {
+  std::string error;
+  if (!args.parse({}, {"--help"}, &error)) return usage_error(error, kDeleteUsage);
+  if (args.has("--help")) {
+    std::cout << kDeleteUsage;
+    return kExitOk;
+  }
+  if (args.positionals().size() != 1)
+    return usage_error("delete wants one session ID", kDeleteUsage);
+  const std::string& id = args.positionals()[0];
+  client::SessionClient c = connect(g, id);
+  const auto r = c.delete_session(id, g.timeout);
+  if (!r.ok()) return report_status(g, "DeleteSession " + id, r.status, c.channel().get());
+  std::cerr << "deleted session " << id << "\n";
   return kExitOk;
 }
 

@@ -18,7 +18,8 @@ using std::chrono::milliseconds;
 namespace {
 
 constexpr const char* kWatchUsage =
-    "usage: sculpt-client [--server HOST:PORT] watch ID [--seconds N]\n"
+    "usage: sculpt-client [--server HOST:PORT] watch ID [--seconds N]   (with the global --key "
+    "KEY)\n"
     "Follows session ID as a viewer and prints one line per second on stdout:\n"
     "  t=SECONDS seq=SEQ deltas=N chunks=N bytes=N faces=N\n"
     "(deltas, chunks updated and bytes received in that second; seq and faces of the\n"
@@ -56,6 +57,8 @@ int cmd_watch(const GlobalOptions& g, Args args) {
   client::ConnectionOptions o;
   o.target = g.server;
   o.session_id = id;
+  o.key = g.key;
+  o.operator_token = g.operator_token;
   o.viewer = true;
   o.open_timeout = g.timeout;
   grpc::Status st;

@@ -123,6 +123,8 @@ std::shared_ptr<Connection::Stream> Connection::attach(std::uint64_t resume_afte
   // note: a fresh channel per attempt, so gRPC's own reconnect backoff (up to minutes) never
   // delays ours
   auto s = std::make_shared<Stream>(SessionClient::connect(options_.target, options_.channel));
+  s->client.set_key(options_.session_id, options_.key);
+  s->client.set_operator_token(options_.operator_token);
   s->resume_after_seq = resume_after_seq;
   StreamOptions so;
   so.deadline = options_.stream_deadline;

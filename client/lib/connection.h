@@ -96,6 +96,10 @@ std::chrono::milliseconds backoff_delay(const ReconnectPolicy& policy, int attem
 struct ConnectionOptions {
   std::string target = "127.0.0.1:50051";  // host:port
   std::string session_id;
+  // The session's key (sent as x-sculpt-key with every stream and GetSession) and the
+  // operator token (authorization: Bearer); empty: none.
+  std::string key;
+  std::string operator_token;
   // Join as this participant (1..64 bytes); ignored for a viewer.
   std::string display_name = "sculpt-client";
   // Watch (no events) instead of Join.

@@ -204,7 +204,10 @@ void StreamBase::stop_reader(milliseconds timeout) {
 
 // --- JoinStream -----------------------------------------------------------------------------
 
-JoinStream::JoinStream(v1::Sculpt::Stub& stub, const StreamOptions& options) : StreamBase(options) {
+JoinStream::JoinStream(v1::Sculpt::Stub& stub, const StreamOptions& options,
+                       const Metadata& metadata)
+    : StreamBase(options) {
+  for (const auto& [name, value] : metadata) context_.AddMetadata(name, value);
   stream_ = stub.Join(&context_);
   start_reader([this](v1::ServerMessage& m) { return stream_->Read(&m); },
                [this] { return stream_->Finish(); });
@@ -261,8 +264,9 @@ grpc::Status JoinStream::finish(milliseconds timeout) {
 // --- WatchStream ----------------------------------------------------------------------------
 
 WatchStream::WatchStream(v1::Sculpt::Stub& stub, const v1::WatchRequest& request,
-                         const StreamOptions& options)
+                         const StreamOptions& options, const Metadata& metadata)
     : StreamBase(options) {
+  for (const auto& [name, value] : metadata) context_.AddMetadata(name, value);
   stream_ = stub.Watch(&context_, request);
   start_reader([this](v1::ServerMessage& m) { return stream_->Read(&m); },
                [this] { return stream_->Finish(); });
@@ -283,19 +287,49 @@ grpc::Status WatchStream::finish(milliseconds timeout) {
 
 // --- SessionClient --------------------------------------------------------------------------
 
-namespace {
-
-void set_deadline(grpc::ClientContext& context, milliseconds deadline) {
-  context.set_deadline(std::chrono::system_clock::now() + deadline);
-}
-
-}  // namespace
-
 SessionClient::SessionClient(std::shared_ptr<grpc::Channel> channel)
     : channel_(std::move(channel)), stub_(v1::Sculpt::NewStub(channel_)) {}
 
 SessionClient SessionClient::connect(const std::string& target, const ChannelOptions& options) {
   return SessionClient(make_channel(target, options));
+}
+
+void SessionClient::set_key(const std::string& session_id, std::string key) {
+  std::lock_guard<std::mutex> lock(credentials_->mutex);
+  if (key.empty()) {
+    credentials_->keys.erase(session_id);
+  } else {
+    credentials_->keys[session_id] = std::move(key);
+  }
+}
+
+std::string SessionClient::key(const std::string& session_id) const {
+  std::lock_guard<std::mutex> lock(credentials_->mutex);
+  const auto it = credentials_->keys.find(session_id);
+  return it == credentials_->keys.end() ? std::string() : it->second;
+}
+
+void SessionClient::set_operator_token(std::string token) {
+  std::lock_guard<std::mutex> lock(credentials_->mutex);
+  credentials_->token = std::move(token);
+}
+
+Metadata SessionClient::metadata(const std::string& session_id) const {
+  Metadata m;
+  std::lock_guard<std::mutex> lock(credentials_->mutex);
+  if (!session_id.empty()) {
+    const auto it = credentials_->keys.find(session_id);
+    if (it != credentials_->keys.end()) m.emplace_back("x-sculpt-key", it->second);
+  }
+  if (!credentials_->token.empty())
+    m.emplace_back("authorization", "Bearer " + credentials_->token);
+  return m;
+}
+
+void SessionClient::prepare(grpc::ClientContext& context, const std::string& session_id,
+                            milliseconds deadline) const {
+  context.set_deadline(std::chrono::system_clock::now() + deadline);
+  for (const auto& [name, value] : metadata(session_id)) context.AddMetadata(name, value);
 }
 
 bool SessionClient::wait_connected(milliseconds timeout) {
@@ -305,9 +339,10 @@ bool SessionClient::wait_connected(milliseconds timeout) {
 CallResult<v1::SessionInfo> SessionClient::create_session(const v1::CreateSessionRequest& request,
                                                           milliseconds deadline) {
   grpc::ClientContext context;
-  set_deadline(context, deadline);
+  prepare(context, {}, deadline);
   CallResult<v1::SessionInfo> r;
   r.status = stub_->CreateSession(&context, request, &r.value);
+  if (r.ok() && !r.value.editor_key().empty()) set_key(r.value.session_id(), r.value.editor_key());
   return r;
 }
 
@@ -322,7 +357,7 @@ CallResult<v1::SessionInfo> SessionClient::create_session(const std::string& nam
 
 CallResult<v1::ListSessionsResponse> SessionClient::list_sessions(milliseconds deadline) {
   grpc::ClientContext context;
-  set_deadline(context, deadline);
+  prepare(context, {}, deadline);
   CallResult<v1::ListSessionsResponse> r;
   r.status = stub_->ListSessions(&context, v1::ListSessionsRequest(), &r.value);
   return r;
@@ -331,7 +366,7 @@ CallResult<v1::ListSessionsResponse> SessionClient::list_sessions(milliseconds d
 CallResult<v1::SessionInfo> SessionClient::get_session(const std::string& session_id,
                                                        milliseconds deadline) {
   grpc::ClientContext context;
-  set_deadline(context, deadline);
+  prepare(context, session_id, deadline);
   v1::GetSessionRequest request;
   request.set_session_id(session_id);
   CallResult<v1::SessionInfo> r;
@@ -343,7 +378,7 @@ CallResult<v1::ExportResponse> SessionClient::export_mesh(const std::string& ses
                                                           v1::UploadedMesh::Format format,
                                                           milliseconds deadline) {
   grpc::ClientContext context;
-  set_deadline(context, deadline);
+  prepare(context, session_id, deadline);
   v1::ExportRequest request;
   request.set_session_id(session_id);
   request.set_format(format);
@@ -352,21 +387,35 @@ CallResult<v1::ExportResponse> SessionClient::export_mesh(const std::string& ses
   return r;
 }
 
+CallResult<v1::DeleteSessionResponse> SessionClient::delete_session(const std::string& session_id,
+                                                                    milliseconds deadline) {
+  grpc::ClientContext context;
+  prepare(context, session_id, deadline);
+  v1::DeleteSessionRequest request;
+  request.set_session_id(session_id);
+  CallResult<v1::DeleteSessionResponse> r;
+  r.status = stub_->DeleteSession(&context, request, &r.value);
+  if (r.ok()) set_key(session_id, {});
+  return r;
+}
+
 std::unique_ptr<JoinStream> SessionClient::join(const v1::Hello& hello,
                                                 const StreamOptions& options) {
-  std::unique_ptr<JoinStream> stream = open_join(options);
+  std::unique_ptr<JoinStream> stream = open_join(options, hello.session_id());
   // note: a failed send shows as the stream's final status; nothing more to do here
   stream->send_hello(hello);
   return stream;
 }
 
-std::unique_ptr<JoinStream> SessionClient::open_join(const StreamOptions& options) {
-  return std::unique_ptr<JoinStream>(new JoinStream(*stub_, options));
+std::unique_ptr<JoinStream> SessionClient::open_join(const StreamOptions& options,
+                                                     const std::string& session_id) {
+  return std::unique_ptr<JoinStream>(new JoinStream(*stub_, options, metadata(session_id)));
 }
 
 std::unique_ptr<WatchStream> SessionClient::watch(const v1::WatchRequest& request,
                                                   const StreamOptions& options) {
-  return std::unique_ptr<WatchStream>(new WatchStream(*stub_, request, options));
+  return std::unique_ptr<WatchStream>(
+      new WatchStream(*stub_, request, options, metadata(request.session_id())));
 }
 
 }  // namespace sculpt::client

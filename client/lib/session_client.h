@@ -4,7 +4,7 @@
 // read on their own thread into a queue the caller polls with a timeout.
 //
 //   auto client = SessionClient::connect("127.0.0.1:50051");
-//   auto created = client.create_session("demo", "icosphere:4");
+//   auto created = client.create_session("demo", "icosphere:4");  // remembers its editor key
 //   sculpt::v1::Hello hello;
 //   hello.set_session_id(created.value.session_id());
 //   hello.set_display_name("ada");
@@ -17,6 +17,11 @@
 // and next_timed() from one consumer thread at a time. Each stream owns one reader thread.
 // Every blocking call is bounded: unary calls by their deadline, next() by its timeout,
 // finish() by its timeout, the streams by an optional overall deadline.
+//
+// Access (docs/server.md, "Access"): every call about a session sends the key the client
+// knows for it as gRPC metadata `x-sculpt-key` (the editor key of each session this client
+// created, or one given with set_key()), and every call sends the operator token as
+// `authorization: Bearer <token>` once set_operator_token() gave one.
 
 #include <grpcpp/grpcpp.h>
 
@@ -26,11 +31,14 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "sculpt/v1/sculpt.grpc.pb.h"
 #include "sculpt/v1/sculpt.pb.h"
@@ -84,6 +92,9 @@ struct StreamOptions {
   // be quick and must not call the stream's next(). The counts still count.
   std::function<void(Received&&)> on_message;
 };
+
+// gRPC metadata (key, value) pairs to send with a call.
+using Metadata = std::vector<std::pair<std::string, std::string>>;
 
 namespace detail {
 
@@ -208,7 +219,8 @@ class JoinStream : public detail::StreamBase {
 
  private:
   friend class SessionClient;
-  JoinStream(sculpt::v1::Sculpt::Stub& stub, const StreamOptions& options);
+  JoinStream(sculpt::v1::Sculpt::Stub& stub, const StreamOptions& options,
+             const Metadata& metadata);
 
   std::mutex write_mutex_;
   bool writes_done_ = false;
@@ -230,7 +242,7 @@ class WatchStream : public detail::StreamBase {
  private:
   friend class SessionClient;
   WatchStream(sculpt::v1::Sculpt::Stub& stub, const sculpt::v1::WatchRequest& request,
-              const StreamOptions& options);
+              const StreamOptions& options, const Metadata& metadata);
 
   std::unique_ptr<grpc::ClientReader<sculpt::v1::ServerMessage>> stream_;
   std::optional<grpc::Status> final_status_;
@@ -244,6 +256,19 @@ class SessionClient {
   explicit SessionClient(std::shared_ptr<grpc::Channel> channel);
   // make_channel(target, options) and a client on it.
   static SessionClient connect(const std::string& target, const ChannelOptions& options = {});
+
+  // The key sent with every call about `session_id` (replaces a remembered one; empty
+  // forgets it). create_session() sets the editor key of the session it created. Copies of a
+  // client share its keys and token. Thread-safe.
+  void set_key(const std::string& session_id, std::string key);
+  // The key known for `session_id`; empty when none.
+  std::string key(const std::string& session_id) const;
+  // The operator token sent with every call (empty: none). Thread-safe.
+  void set_operator_token(std::string token);
+  // From now on this client sends the keys and token `other` knows, and shares them: what
+  // either learns later, both send (e.g. a second channel to the same server, or a new one
+  // after a server restart).
+  void share_credentials(const SessionClient& other) { credentials_ = other.credentials_; }
 
   // Waits up to `timeout` for the channel to be connected; true when it is.
   bool wait_connected(std::chrono::milliseconds timeout);
@@ -263,23 +288,40 @@ class SessionClient {
   CallResult<sculpt::v1::ExportResponse> export_mesh(
       const std::string& session_id, sculpt::v1::UploadedMesh::Format format,
       std::chrono::milliseconds deadline = kDefaultDeadline);
+  // DeleteSession; forgets the session's key when it succeeds.
+  CallResult<sculpt::v1::DeleteSessionResponse> delete_session(
+      const std::string& session_id, std::chrono::milliseconds deadline = kDefaultDeadline);
 
   // Opens a Join stream and sends `hello`. Never null; if the call fails the stream ends at
   // once with the status (check ended() / status(), or next() returning nullopt).
   std::unique_ptr<JoinStream> join(const sculpt::v1::Hello& hello,
                                    const StreamOptions& options = {});
-  // Opens a Join stream without sending anything.
-  std::unique_ptr<JoinStream> open_join(const StreamOptions& options = {});
+  // Opens a Join stream without sending anything; with the key of `session_id` (if known)
+  // in its metadata.
+  std::unique_ptr<JoinStream> open_join(const StreamOptions& options = {},
+                                        const std::string& session_id = {});
   // Opens a Watch stream.
   std::unique_ptr<WatchStream> watch(const sculpt::v1::WatchRequest& request,
                                      const StreamOptions& options = {});
 
   sculpt::v1::Sculpt::Stub& stub() { return *stub_; }
   const std::shared_ptr<grpc::Channel>& channel() const { return channel_; }
+  // The metadata a call about `session_id` carries (empty id: the token alone).
+  Metadata metadata(const std::string& session_id) const;
 
  private:
+  struct Credentials {
+    mutable std::mutex mutex;
+    std::map<std::string, std::string> keys;  // session id -> key
+    std::string token;
+  };
+  // sets the deadline and the metadata of a unary call
+  void prepare(grpc::ClientContext& context, const std::string& session_id,
+               std::chrono::milliseconds deadline) const;
+
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<sculpt::v1::Sculpt::Stub> stub_;
+  std::shared_ptr<Credentials> credentials_ = std::make_shared<Credentials>();
 };
 
 // A name for a gRPC status code ("INVALID_ARGUMENT"), for messages.

@@ -111,6 +111,8 @@ JoinOutcome LoadClient::join(milliseconds connect_timeout, milliseconds ready_ti
   channel_options.own_connection = true;
   client_ = std::make_unique<client::SessionClient>(
       client::SessionClient::connect(setup_.target, channel_options));
+  client_->set_key(setup_.session_id, setup_.key);
+  client_->set_operator_token(setup_.operator_token);
   if (!client_->wait_connected(connect_timeout)) {
     *error_message = "cannot connect to " + setup_.target;
     return JoinOutcome::kUnreachable;

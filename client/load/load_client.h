@@ -89,7 +89,9 @@ struct ClientSetup {
   int index = 0;
   std::string target;
   std::string session_id;
-  std::uint64_t seed = 0;  // the stroke generator's (client_seed(run seed, index))
+  std::string key;             // the session's editor key (x-sculpt-key)
+  std::string operator_token;  // empty: none
+  std::uint64_t seed = 0;      // the stroke generator's (client_seed(run seed, index))
   StrokeOptions strokes;
   bool keep_replica = true;
 };

@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
 #include <functional>
 #include <iostream>
 #include <map>
@@ -133,6 +134,10 @@ connection and sessions
   --base SPEC              primitive of the created sessions (default icosphere:4)
   --session ID             join this existing session instead (repeatable; replaces
                            --sessions and --base)
+  --key KEY                the editor key of each --session, in the same order (created
+                           sessions use the keys their creation returned)
+  --admin-token-file FILE  the operator token (the file's first line): opens any session,
+                           and lifts the server's limit on sessions created per hour
   --connect-timeout S      seconds to wait for the server to answer (default 5)
 
 load
@@ -225,6 +230,19 @@ std::optional<Options> parse_options(int argc, char** argv, bool* help, std::str
        [&](const std::string& v) {
          o.session_ids.push_back(v);
          return !v.empty();
+       }},
+      {"--key",
+       [&](const std::string& v) {
+         o.keys.push_back(v);
+         return !v.empty();
+       }},
+      {"--admin-token-file",
+       [&](const std::string& v) {
+         std::ifstream in(v);
+         if (!in || !std::getline(in, o.operator_token)) return false;
+         if (!o.operator_token.empty() && o.operator_token.back() == '\r')
+           o.operator_token.pop_back();
+         return !o.operator_token.empty();
        }},
       {"--connect-timeout", positive_double(&o.connect_timeout_s)},
       {"--rate", positive_double(&o.rate)},
@@ -340,6 +358,11 @@ std::optional<Options> parse_options(int argc, char** argv, bool* help, std::str
   }
   if (o.ramp && o.dabs) {
     *error = "--dabs does not combine with --ramp (each step lasts --step-seconds)";
+    return std::nullopt;
+  }
+  if (!o.keys.empty() && o.keys.size() != o.session_ids.size()) {
+    *error = "give one --key per --session (" + std::to_string(o.session_ids.size()) +
+             " sessions, " + std::to_string(o.keys.size()) + " keys)";
     return std::nullopt;
   }
   if (!o.session_ids.empty()) o.sessions = static_cast<int>(o.session_ids.size());

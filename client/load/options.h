@@ -58,6 +58,8 @@ struct Options {
   int clients = 1;
   int sessions = 1;                      // sessions to create (ignored with --session)
   std::vector<std::string> session_ids;  // --session: join these instead of creating
+  std::vector<std::string> keys;         // --key: the editor key of each --session, in order
+  std::string operator_token;            // --admin-token-file: sent with every call
   std::string base = "icosphere:4";      // primitive of created sessions
   double rate = 60.0;                    // dabs per second per client while stroking
   std::optional<double> duration_s;      // default 10 unless --dabs is given

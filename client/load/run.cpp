@@ -152,6 +152,8 @@ int Coordinator::setup_sessions() {
   client::ChannelOptions channel_options;
   control_ = std::make_unique<client::SessionClient>(
       client::SessionClient::connect(o_.server, channel_options));
+  control_->set_operator_token(o_.operator_token);
+  for (std::size_t i = 0; i < o_.keys.size(); ++i) control_->set_key(o_.session_ids[i], o_.keys[i]);
   if (!control_->wait_connected(to_ms(o_.connect_timeout_s))) {
     char buf[64];
     std::snprintf(buf, sizeof(buf), " within %g s", o_.connect_timeout_s);
@@ -200,6 +202,9 @@ int Coordinator::connect_clients() {
     setup.index = i;
     setup.target = o_.server;
     setup.session_id = session_ids_[static_cast<std::size_t>(i % m)];
+    // note: the keys of created sessions are the control client's, remembered at creation
+    setup.key = control_->key(setup.session_id);
+    setup.operator_token = o_.operator_token;
     setup.seed = client_seed(o_.seed, static_cast<std::uint64_t>(i));
     setup.strokes = o_.strokes;
     setup.keep_replica =

@@ -15,8 +15,9 @@ enum class ErrorCode {
   kNotFound,            // unknown file
   kResourceExhausted,   // a mesh beyond the face limit
   // not raised by the engine; the session layer (which reuses this type) needs them
-  kUnavailable,  // the server is shutting down; an event that could not be persisted
-  kInternal,     // the store failed
+  kUnavailable,       // the server is shutting down; an event that could not be persisted
+  kInternal,          // the store failed
+  kPermissionDenied,  // an event from a read-only participant (joined with the viewer key)
 };
 
 class Status {
@@ -48,6 +49,9 @@ inline Status resource_exhausted(std::string m) {
 
 inline Status unavailable(std::string m) { return {ErrorCode::kUnavailable, std::move(m)}; }
 inline Status internal_error(std::string m) { return {ErrorCode::kInternal, std::move(m)}; }
+inline Status permission_denied(std::string m) {
+  return {ErrorCode::kPermissionDenied, std::move(m)};
+}
 
 const char* error_code_name(ErrorCode code);
 

@@ -20,9 +20,10 @@ namespace {
 template <class Reactor>
 class DrivenReactor : public Reactor, private ParticipantDriver::Transport {
  public:
-  DrivenReactor(session::SessionRegistry& registry, std::shared_ptr<StreamMetrics> metrics,
+  DrivenReactor(session::SessionRegistry& registry, const Access& access, Credentials credentials,
+                std::shared_ptr<StreamMetrics> metrics,
                 std::shared_ptr<std::atomic<int>> open_streams, std::string peer)
-      : driver_(registry, *this, std::move(metrics)),
+      : driver_(registry, access, std::move(credentials), *this, std::move(metrics)),
         open_streams_(std::move(open_streams)),
         peer_(std::move(peer)) {
     ++*open_streams_;
@@ -76,8 +77,12 @@ class WatchReactor final : public DrivenReactor<grpc::ServerWriteReactor<v1::Ser
 
 }  // namespace
 
-SculptService::SculptService(session::SessionRegistry& registry, telemetry::Registry* metrics)
-    : registry_(registry), metrics_(StreamMetrics::create(metrics)) {
+SculptService::SculptService(session::SessionRegistry& registry, const Access& access,
+                             CreationLimit& creation_limit, telemetry::Registry* metrics)
+    : registry_(registry),
+      access_(access),
+      creation_limit_(creation_limit),
+      metrics_(StreamMetrics::create(metrics)) {
   if (metrics)
     metrics->gauge_fn("sculpt_streams_open", "Join and Watch streams in progress",
                       [open = open_streams_] { return static_cast<double>(open->load()); });
@@ -87,10 +92,22 @@ grpc::ServerUnaryReactor* SculptService::CreateSession(grpc::CallbackServerConte
                                                        const v1::CreateSessionRequest* request,
                                                        v1::SessionInfo* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  const bool limited = !access_.unlimited_creation(credentials_of(*context));
+  const std::string address = peer_address(context->peer());
+  if (limited) {
+    if (grpc::Status s = creation_limit_.take(address); !s.ok()) {
+      log(Level::kInfo, "create session refused",
+          {{"code", "RESOURCE_EXHAUSTED"}, {"remote", address}, {"error", s.error_message()}});
+      reactor->Finish(s);
+      return reactor;
+    }
+  }
   const engine::Status s = registry_.create(*request, response);
-  if (!s)
+  if (!s) {
+    if (limited) creation_limit_.give_back(address);
     log(Level::kInfo, "create session refused",
         {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
+  }
   reactor->Finish(to_grpc(s));
   return reactor;
 }
@@ -98,22 +115,45 @@ grpc::ServerUnaryReactor* SculptService::CreateSession(grpc::CallbackServerConte
 grpc::ServerUnaryReactor* SculptService::ListSessions(grpc::CallbackServerContext* context,
                                                       const v1::ListSessionsRequest*,
                                                       v1::ListSessionsResponse* response) {
-  for (const session::SessionSummary& s : registry_.list())
-    *response->add_sessions() = session::to_session_info(s);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  reactor->Finish(grpc::Status::OK);
+  grpc::Status allowed = access_.check_list(credentials_of(*context));
+  if (allowed.ok()) {
+    for (const session::SessionSummary& s : registry_.list())
+      *response->add_sessions() = session::to_session_info(s);
+  }
+  reactor->Finish(allowed);
   return reactor;
 }
+
+namespace {
+
+// The session a unary call names, when `need` of it is allowed; else null, with the call
+// finished with the refusal (NOT_FOUND, UNAUTHENTICATED, PERMISSION_DENIED).
+std::shared_ptr<Session> authorized(session::SessionRegistry& registry, const Access& access,
+                                    grpc::CallbackServerContext* context,
+                                    grpc::ServerUnaryReactor* reactor, const std::string& id,
+                                    Need need) {
+  std::shared_ptr<Session> session = registry.find(id);
+  if (!session) {
+    reactor->Finish(unknown_session(id));
+    return nullptr;
+  }
+  if (grpc::Status s = access.check(*session, credentials_of(*context), need); !s.ok()) {
+    reactor->Finish(s);
+    return nullptr;
+  }
+  return session;
+}
+
+}  // namespace
 
 grpc::ServerUnaryReactor* SculptService::GetSession(grpc::CallbackServerContext* context,
                                                     const v1::GetSessionRequest* request,
                                                     v1::SessionInfo* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  const std::shared_ptr<Session> session = registry_.find(request->session_id());
-  if (!session) {
-    reactor->Finish(unknown_session(request->session_id()));
-    return reactor;
-  }
+  const std::shared_ptr<Session> session =
+      authorized(registry_, access_, context, reactor, request->session_id(), Need::kView);
+  if (!session) return reactor;
   session->describe([reactor, response](v1::SessionInfo info) {
     *response = std::move(info);
     reactor->Finish(grpc::Status::OK);
@@ -125,11 +165,9 @@ grpc::ServerUnaryReactor* SculptService::Export(grpc::CallbackServerContext* con
                                                 const v1::ExportRequest* request,
                                                 v1::ExportResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  const std::shared_ptr<Session> session = registry_.find(request->session_id());
-  if (!session) {
-    reactor->Finish(unknown_session(request->session_id()));
-    return reactor;
-  }
+  const std::shared_ptr<Session> session =
+      authorized(registry_, access_, context, reactor, request->session_id(), Need::kView);
+  if (!session) return reactor;
   session->export_mesh(request->format(),
                        [reactor, response](engine::Status s, v1::ExportResponse out) {
                          if (s) *response = std::move(out);
@@ -138,16 +176,29 @@ grpc::ServerUnaryReactor* SculptService::Export(grpc::CallbackServerContext* con
   return reactor;
 }
 
+grpc::ServerUnaryReactor* SculptService::DeleteSession(grpc::CallbackServerContext* context,
+                                                       const v1::DeleteSessionRequest* request,
+                                                       v1::DeleteSessionResponse*) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  const std::shared_ptr<Session> session =
+      authorized(registry_, access_, context, reactor, request->session_id(), Need::kEdit);
+  if (!session) return reactor;
+  registry_.remove(session->id(), [reactor](engine::Status s) { reactor->Finish(to_grpc(s)); });
+  return reactor;
+}
+
 grpc::ServerBidiReactor<v1::ClientMessage, v1::ServerMessage>* SculptService::Join(
     grpc::CallbackServerContext* context) {
-  auto* reactor = new JoinReactor(registry_, metrics_, open_streams_, context->peer());
+  auto* reactor = new JoinReactor(registry_, access_, credentials_of(*context), metrics_,
+                                  open_streams_, context->peer());
   reactor->start();
   return reactor;
 }
 
 grpc::ServerWriteReactor<v1::ServerMessage>* SculptService::Watch(
     grpc::CallbackServerContext* context, const v1::WatchRequest* request) {
-  auto* reactor = new WatchReactor(registry_, metrics_, open_streams_, context->peer());
+  auto* reactor = new WatchReactor(registry_, access_, credentials_of(*context), metrics_,
+                                   open_streams_, context->peer());
   reactor->start(*request);
   return reactor;
 }

@@ -6,12 +6,16 @@
 // participant's coalescing Outbox, the end). Every request is validated here, in the
 // driver or in the session; errors are statuses with a message (net/status.h:
 // INVALID_ARGUMENT, NOT_FOUND, RESOURCE_EXHAUSTED, FAILED_PRECONDITION, UNAVAILABLE).
+// Every call is authorized by net/access.h from its metadata (UNAUTHENTICATED,
+// PERMISSION_DENIED); CreateSession counts against the caller's CreationLimit.
 
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
 #include <memory>
 
+#include "net/access.h"
+#include "net/creation_limit.h"
 #include "net/participant_driver.h"
 #include "sculpt/v1/sculpt.grpc.pb.h"
 #include "session/registry.h"
@@ -21,7 +25,9 @@ namespace sculpt::net {
 
 class SculptService final : public v1::Sculpt::CallbackService {
  public:
-  SculptService(session::SessionRegistry& registry, telemetry::Registry* metrics);
+  // Every argument outlives the service; `metrics` may be null.
+  SculptService(session::SessionRegistry& registry, const Access& access,
+                CreationLimit& creation_limit, telemetry::Registry* metrics);
 
   grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* context,
                                           const v1::CreateSessionRequest* request,
@@ -35,6 +41,9 @@ class SculptService final : public v1::Sculpt::CallbackService {
   grpc::ServerUnaryReactor* Export(grpc::CallbackServerContext* context,
                                    const v1::ExportRequest* request,
                                    v1::ExportResponse* response) override;
+  grpc::ServerUnaryReactor* DeleteSession(grpc::CallbackServerContext* context,
+                                          const v1::DeleteSessionRequest* request,
+                                          v1::DeleteSessionResponse* response) override;
   grpc::ServerBidiReactor<v1::ClientMessage, v1::ServerMessage>* Join(
       grpc::CallbackServerContext* context) override;
   grpc::ServerWriteReactor<v1::ServerMessage>* Watch(grpc::CallbackServerContext* context,
@@ -45,6 +54,8 @@ class SculptService final : public v1::Sculpt::CallbackService {
 
  private:
   session::SessionRegistry& registry_;
+  const Access& access_;
+  CreationLimit& creation_limit_;
   std::shared_ptr<StreamMetrics> metrics_;  // null without a telemetry registry
   std::shared_ptr<std::atomic<int>> open_streams_ = std::make_shared<std::atomic<int>>(0);
 };

@@ -145,6 +145,9 @@ class Connection : public std::enable_shared_from_this<Connection> {
     request.method = head ? std::string("GET") : std::string(req.method_string());
     request.target = std::string(req.target());
     request.body = std::move(req.body());
+    beast::error_code endpoint_ec;
+    const tcp::endpoint remote = stream_.socket().remote_endpoint(endpoint_ec);
+    if (!endpoint_ec) request.remote_address = remote.address().to_string();
     for (const auto& field : req) {
       std::string name(field.name_string().data(), field.name_string().size());
       for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));

@@ -64,6 +64,8 @@ struct HttpRequest {
   std::string body;
   // Every request header, names lower-cased ("if-none-match"), in arrival order.
   std::vector<std::pair<std::string, std::string>> headers;
+  // The peer's IP address as text ("127.0.0.1", "::1"); empty when the socket cannot say.
+  std::string remote_address;
 
   // The target before '?': "/metrics".
   std::string_view path() const;

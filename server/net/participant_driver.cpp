@@ -34,9 +34,14 @@ std::shared_ptr<StreamMetrics> StreamMetrics::create(telemetry::Registry* regist
   return registry ? std::make_shared<StreamMetrics>(*registry) : nullptr;
 }
 
-ParticipantDriver::ParticipantDriver(session::SessionRegistry& registry, Transport& transport,
+ParticipantDriver::ParticipantDriver(session::SessionRegistry& registry, const Access& access,
+                                     Credentials credentials, Transport& transport,
                                      std::shared_ptr<StreamMetrics> metrics)
-    : registry_(registry), metrics_(std::move(metrics)), transport_(&transport) {
+    : registry_(registry),
+      access_(access),
+      credentials_(std::move(credentials)),
+      metrics_(std::move(metrics)),
+      transport_(&transport) {
   if (metrics_) metrics_->streams.inc();
 }
 
@@ -75,8 +80,15 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
     fail(unknown_session(h.session_id()));
     return false;
   }
+  Credentials credentials = credentials_;
+  if (credentials.key.empty()) credentials.key = h.key();
+  bool read_only = false;
+  if (grpc::Status s = access_.check_join(*session, credentials, &read_only); !s.ok()) {
+    fail(s);
+    return false;
+  }
   std::shared_ptr<Participant> participant =
-      session->join(h.display_name(), h.resume_after_seq(), /*viewer=*/false);
+      session->join(h.display_name(), h.resume_after_seq(), /*viewer=*/read_only);
   if (!participant) {
     fail(shutting_down());
     return false;
@@ -84,7 +96,8 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
   log(Level::kDebug, "join",
       {{"remote", transport_->peer()},
        {"session", h.session_id()},
-       {"participant", participant->id()}});
+       {"participant", participant->id()},
+       {"read_only", read_only}});
   attach(std::move(session), std::move(participant));
   return true;
 }
@@ -93,6 +106,7 @@ void ParticipantDriver::watch(const v1::WatchRequest& request) {
   if (!registry_.accepting()) return fail(shutting_down());
   std::shared_ptr<Session> session = registry_.find(request.session_id());
   if (!session) return fail(unknown_session(request.session_id()));
+  if (grpc::Status s = access_.check(*session, credentials_, Need::kView); !s.ok()) return fail(s);
   std::shared_ptr<Participant> participant =
       session->join("viewer", request.resume_after_seq(), /*viewer=*/true);
   if (!participant) return fail(shutting_down());

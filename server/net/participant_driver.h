@@ -5,9 +5,11 @@
 // not a copy of this protocol.
 //
 // In (a Join): the first message must be a Hello (display name 1..kMaxDisplayNameBytes
-// bytes, an existing session, a server that accepts); it joins the session, and every
-// later message goes to it (Session::submit, which validates events). A Watch joins a
-// viewer and reads nothing.
+// bytes, an existing session, a server that accepts, credentials that open it: net/access.h,
+// the transport's own or else Hello.key); it joins the session, as a sculptor with the
+// editor key, read-only (a viewer: every event refused) with the viewer key, and every later
+// message goes to it (Session::submit, which validates events). A Watch joins a viewer
+// (either key) and reads nothing.
 // Out: the participant's Outbox (session/outbox.h), one message at a time: when a write
 // completes the driver takes whatever the outbox holds by then, so a slow reader gets
 // coalesced updates and never holds up the session. Once the outbox is closed and drained
@@ -33,6 +35,7 @@
 #include <optional>
 #include <string>
 
+#include "net/access.h"
 #include "session/registry.h"
 #include "telemetry/metrics.h"
 
@@ -64,8 +67,11 @@ class ParticipantDriver {
     virtual std::string peer() const = 0;
   };
 
-  // `registry` and `transport` outlive the driver; `metrics` may be null. Counts a stream.
-  ParticipantDriver(session::SessionRegistry& registry, Transport& transport,
+  // `registry`, `access` and `transport` outlive the driver; `credentials` are what the
+  // transport carried (gRPC metadata; none on the WebSocket); `metrics` may be null. Counts
+  // a stream.
+  ParticipantDriver(session::SessionRegistry& registry, const Access& access,
+                    Credentials credentials, Transport& transport,
                     std::shared_ptr<StreamMetrics> metrics);
   ParticipantDriver(const ParticipantDriver&) = delete;
   ParticipantDriver& operator=(const ParticipantDriver&) = delete;
@@ -102,6 +108,8 @@ class ParticipantDriver {
   bool ending_locked() const { return finished_ || pending_finish_.has_value(); }
 
   session::SessionRegistry& registry_;
+  const Access& access_;
+  const Credentials credentials_;
   const std::shared_ptr<StreamMetrics> metrics_;
   mutable std::mutex mutex_;
   Transport* transport_;  // null after on_done()

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <thread>
 
+#include "net/access.h"
+#include "net/creation_limit.h"
 #include "net/grpc_service.h"
 #include "net/http_server.h"
 #include "net/status.h"
@@ -55,14 +57,20 @@ HttpResponse json_response(int status, std::string body) {
 }
 
 // {"code": <gRPC code number>, "status": "NOT_FOUND", "message": "..."}
-std::string error_body(const engine::Status& s) {
-  return "{\"code\":" + std::to_string(wire_code(s.code())) + ",\"status\":\"" +
-         engine::error_code_name(s.code()) + "\",\"message\":\"" + json_escape(s.message()) + "\"}";
+std::string error_body(const grpc::Status& s) {
+  const int code = static_cast<int>(s.error_code());
+  return "{\"code\":" + std::to_string(code) + ",\"status\":\"" + grpc_code_name(code) +
+         "\",\"message\":\"" + json_escape(s.error_message()) + "\"}";
 }
 
 // The error's body with the HTTP status of that error (net/status.h).
-HttpResponse api_error(const engine::Status& s) {
-  return json_response(http_status(s.code()), error_body(s));
+HttpResponse api_error(const grpc::Status& s) {
+  return json_response(http_status(s.error_code()), error_body(s));
+}
+
+// The caller's credentials on the JSON API: the operator token of `Authorization: Bearer`.
+Credentials http_credentials(const HttpRequest& request) {
+  return Credentials{{}, bearer_token(request.header("authorization"))};
 }
 
 // The proto3 JSON mapping with the .proto field names, every field printed.
@@ -75,39 +83,60 @@ std::string to_json(const google::protobuf::Message& m) {
   return out;
 }
 
-// GET /api/sessions: ListSessionsResponse as JSON.
-HttpResponse list_sessions(const session::SessionRegistry& registry) {
+// GET /api/sessions: ListSessionsResponse as JSON; the operator's (net/access.h).
+HttpResponse list_sessions(const session::SessionRegistry& registry, const Access& access,
+                           const HttpRequest& request) {
+  if (grpc::Status s = access.check_list(http_credentials(request)); !s.ok()) {
+    HttpResponse r = api_error(s);
+    if (s.error_code() == grpc::StatusCode::UNAUTHENTICATED)
+      r.headers.emplace_back("WWW-Authenticate", "Bearer");
+    return r;
+  }
   v1::ListSessionsResponse response;
   for (const session::SessionSummary& s : registry.list())
     *response.add_sessions() = session::to_session_info(s);
   return json_response(200, to_json(response));
 }
 
-// POST /api/sessions: a CreateSessionRequest as JSON -> 201 and its SessionInfo.
-HttpResponse create_session(session::SessionRegistry& registry, const HttpRequest& request) {
+// POST /api/sessions: a CreateSessionRequest as JSON -> 201 and its SessionInfo, keys
+// included; counted against the remote address's creation limit.
+HttpResponse create_session(session::SessionRegistry& registry, const Access& access,
+                            CreationLimit& limit, const HttpRequest& request) {
   // note: a JSON content type makes a cross-site POST need a CORS preflight, which this
   // server never grants: another site cannot create sessions through a visitor's browser
   const std::string_view type = request.header("content-type");
   if (type.substr(0, type.find(';')) != "application/json") {
-    return json_response(415,
-                         error_body(engine::invalid_argument("the body must be application/json")));
+    return json_response(415, error_body(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                                      "the body must be application/json")));
   }
   v1::CreateSessionRequest create;
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;
   const auto parsed = google::protobuf::util::JsonStringToMessage(request.body, &create, options);
   if (!parsed.ok()) {
-    return api_error(engine::invalid_argument(
-        "the body must be a sculpt.v1.CreateSessionRequest in JSON, e.g. "
-        "{\"name\": \"demo\", \"base\": {\"primitive\": \"icosphere:4\"}}: " +
-        std::string(parsed.message().data(), parsed.message().size())));
+    return api_error(
+        grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                     "the body must be a sculpt.v1.CreateSessionRequest in JSON, e.g. "
+                     "{\"name\": \"demo\", \"base\": {\"primitive\": \"icosphere:4\"}}: " +
+                         std::string(parsed.message().data(), parsed.message().size())));
+  }
+  const bool limited = !access.unlimited_creation(http_credentials(request));
+  if (limited) {
+    if (grpc::Status s = limit.take(request.remote_address); !s.ok()) {
+      log(Level::kInfo, "create session refused",
+          {{"code", "RESOURCE_EXHAUSTED"},
+           {"remote", request.remote_address},
+           {"error", s.error_message()}});
+      return api_error(s);
+    }
   }
   v1::SessionInfo info;
   const engine::Status s = registry.create(create, &info);
   if (!s) {
+    if (limited) limit.give_back(request.remote_address);
     log(Level::kInfo, "create session refused",
         {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
-    return api_error(s);
+    return api_error(to_grpc(s));
   }
   return json_response(201, to_json(info));
 }
@@ -115,7 +144,11 @@ HttpResponse create_session(session::SessionRegistry& registry, const HttpReques
 }  // namespace
 
 struct SculptServer::Impl {
+  explicit Impl(const ServeOptions& o)
+      : options(o), access(o.access), creation_limit(o.max_creates_per_hour) {}
   ServeOptions options;
+  Access access;
+  CreationLimit creation_limit;
   telemetry::Registry metrics;
   std::unique_ptr<session::SessionRegistry> registry;
   std::unique_ptr<SculptService> service;
@@ -135,8 +168,7 @@ std::uint16_t SculptServer::grpc_port() const {
 std::uint16_t SculptServer::http_port() const { return impl_->http->port(); }
 
 std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, std::string* error) {
-  auto impl = std::make_unique<Impl>();
-  impl->options = options;
+  auto impl = std::make_unique<Impl>(options);
   const auto t0 = std::chrono::steady_clock::now();
   impl->registry = session::SessionRegistry::open(options.registry, &impl->metrics, error);
   if (!impl->registry) return nullptr;
@@ -146,7 +178,8 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
        {"ms",
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()}});
 
-  impl->service = std::make_unique<SculptService>(*impl->registry, &impl->metrics);
+  impl->service = std::make_unique<SculptService>(*impl->registry, impl->access,
+                                                  impl->creation_limit, &impl->metrics);
   grpc::ServerBuilder builder;
   const std::string address = options.bind_address + ":" + std::to_string(options.grpc_port);
   builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &impl->grpc_port);
@@ -196,10 +229,14 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
     r.body = registry->accepting() ? "ok\n" : "shutting down\n";
     return r;
   });
-  router.add("GET", "/api/sessions",
-             [registry](const HttpRequest&) { return list_sessions(*registry); });
-  router.add("POST", "/api/sessions",
-             [registry](const HttpRequest& request) { return create_session(*registry, request); });
+  const Access* access = &impl->access;
+  CreationLimit* limit = &impl->creation_limit;
+  router.add("GET", "/api/sessions", [registry, access](const HttpRequest& request) {
+    return list_sessions(*registry, *access, request);
+  });
+  router.add("POST", "/api/sessions", [registry, access, limit](const HttpRequest& request) {
+    return create_session(*registry, *access, *limit, request);
+  });
   router.set_fallback(StaticFiles(web_dir.empty() ? "web/dist" : web_dir, missing_page));
 
   HttpServerOptions http_options;
@@ -208,7 +245,7 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
   // an uploaded base travels base64 in the JSON body: 4/3 of the upload limit, plus slack
   http_options.max_request_bytes = options.registry.max_upload_bytes / 3 * 4 + (64 << 10);
   WebSocketRoutes websockets;
-  websockets[kWebSocketPath] = join_endpoint(*impl->registry, &impl->metrics);
+  websockets[kWebSocketPath] = join_endpoint(*impl->registry, impl->access, &impl->metrics);
   impl->http = HttpServer::start(options.bind_address, options.http_port, router, error,
                                  http_options, std::move(websockets));
   if (!impl->http) {
@@ -220,7 +257,10 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
       {{"grpc", options.bind_address + ":" + std::to_string(impl->grpc_port)},
        {"http", options.bind_address + ":" + std::to_string(impl->http->port())},
        {"web_dir", web_dir.empty() ? std::string("(none)") : web_dir},
-       {"tick_hz", options.registry.tick_hz}});
+       {"tick_hz", options.registry.tick_hz},
+       {"access", impl->access.mode()},
+       {"operator", impl->access.has_operator() ? "yes" : "no"},
+       {"max_creates_per_hour", options.max_creates_per_hour}});
   return std::unique_ptr<SculptServer>(new SculptServer(std::move(impl)));
 }
 

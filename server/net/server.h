@@ -3,12 +3,14 @@
 // registry (restored from the data dir), the gRPC service on one port and the HTTP endpoint
 // on another: /metrics (Prometheus text format), /healthz, the browser client's JSON API
 // (GET and POST /api/sessions), its WebSocket (GET /ws, net/websocket_join.h) and its
-// static files (docs/web.md).
+// static files (docs/web.md). Both ports authorize by net/access.h and count creations by
+// one net/creation_limit.h.
 
 #include <cstdint>
 #include <memory>
 #include <string>
 
+#include "net/access.h"
 #include "session/registry.h"
 
 namespace sculpt::net {
@@ -21,6 +23,10 @@ struct ServeOptions {
   // exists, else the page's paths answer 404 saying how to build it. A given directory
   // that does not exist fails start().
   std::string web_dir;
+  // Who may do what (net/access.h): --open, --admin-token-file.
+  AccessOptions access;
+  // Sessions one caller address may create per hour (net/creation_limit.h); 0: no limit.
+  std::size_t max_creates_per_hour = 8;
   session::RegistryOptions registry;
 };
 

@@ -22,6 +22,8 @@ grpc::StatusCode grpc_code(engine::ErrorCode code) {
       return grpc::StatusCode::INTERNAL;
     case engine::ErrorCode::kUnavailable:
       return grpc::StatusCode::UNAVAILABLE;
+    case engine::ErrorCode::kPermissionDenied:
+      return grpc::StatusCode::PERMISSION_DENIED;
   }
   return grpc::StatusCode::UNKNOWN;
 }
@@ -61,23 +63,26 @@ const char* grpc_code_name(int grpc_code) {
   return kNames[grpc_code];
 }
 
-int http_status(engine::ErrorCode code) {
+int http_status(grpc::StatusCode code) {
   switch (code) {
-    case engine::ErrorCode::kOk:
+    case grpc::StatusCode::OK:
       return 200;
-    case engine::ErrorCode::kNotFound:
+    case grpc::StatusCode::INVALID_ARGUMENT:
+    case grpc::StatusCode::FAILED_PRECONDITION:
+      return 400;
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return 401;
+    case grpc::StatusCode::PERMISSION_DENIED:
+      return 403;
+    case grpc::StatusCode::NOT_FOUND:
       return 404;
-    case engine::ErrorCode::kResourceExhausted:
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
       return 429;
-    case engine::ErrorCode::kUnavailable:
+    case grpc::StatusCode::UNAVAILABLE:
       return 503;
-    case engine::ErrorCode::kInternal:
+    default:
       return 500;
-    case engine::ErrorCode::kInvalidArgument:
-    case engine::ErrorCode::kFailedPrecondition:
-      break;
   }
-  return 400;
 }
 
 std::uint16_t ws_close_code(int grpc_code) {

@@ -13,6 +13,8 @@
 //   kResourceExhausted     8  RESOURCE_EXHAUSTED 429              1008
 //   kUnavailable          14  UNAVAILABLE       503               1013
 //   kInternal             13  INTERNAL          500               1011
+//   kPermissionDenied      7  PERMISSION_DENIED 403               1008
+//   (net/access.h)        16  UNAUTHENTICATED   401               1008
 //
 // A third transport adds its column here, as a function of the gRPC code.
 
@@ -38,8 +40,9 @@ grpc::Status unknown_session(const std::string& id);
 // "NOT_FOUND" for 5; "UNKNOWN" for a number that is not a gRPC code.
 const char* grpc_code_name(int grpc_code);
 
-// The HTTP status of the JSON API's answer for an error code.
-int http_status(engine::ErrorCode code);
+// The HTTP status of the JSON API's answer for a gRPC status code (the table above; 500 for
+// a code outside it).
+int http_status(grpc::StatusCode code);
 
 // The WebSocket close code for a stream's closing gRPC status code (net/websocket_join.h):
 // 1000 OK, 1013 UNAVAILABLE, 1011 INTERNAL, UNKNOWN, DATA_LOSS, DEADLINE_EXCEEDED, 1008 the

@@ -16,9 +16,9 @@ namespace {
 // call runs on its strand (posted there when the driver calls from the session's strand).
 class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantDriver::Transport {
  public:
-  WsJoin(session::SessionRegistry& registry, std::shared_ptr<StreamMetrics> metrics,
-         std::shared_ptr<WebSocket> ws)
-      : ws_(std::move(ws)), driver_(registry, *this, std::move(metrics)) {}
+  WsJoin(session::SessionRegistry& registry, const Access& access,
+         std::shared_ptr<StreamMetrics> metrics, std::shared_ptr<WebSocket> ws)
+      : ws_(std::move(ws)), driver_(registry, access, Credentials{}, *this, std::move(metrics)) {}
 
   void open() {
     // note: the callbacks hold this object; the WebSocket drops them after on_closed
@@ -76,10 +76,11 @@ class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantD
 
 }  // namespace
 
-WebSocketHandler join_endpoint(session::SessionRegistry& registry, telemetry::Registry* metrics) {
+WebSocketHandler join_endpoint(session::SessionRegistry& registry, const Access& access,
+                               telemetry::Registry* metrics) {
   auto shared_metrics = StreamMetrics::create(metrics);
-  return [&registry, shared_metrics](std::shared_ptr<WebSocket> ws) {
-    std::make_shared<WsJoin>(registry, shared_metrics, std::move(ws))->open();
+  return [&registry, &access, shared_metrics](std::shared_ptr<WebSocket> ws) {
+    std::make_shared<WsJoin>(registry, access, shared_metrics, std::move(ws))->open();
   };
 }
 

@@ -5,19 +5,21 @@
 // are equal.
 //
 // Frames: client -> server one binary message per serialized sculpt.v1.ClientMessage, the
-// first a Hello (exactly like Join); server -> client one binary message per serialized
-// sculpt.v1.ServerMessage: Joined, Snapshot (or the Delta since Hello.resume_after_seq),
-// Presence, then Deltas, Acks, EventErrors and Presence as the session produces them. One
-// write is in flight at a time; when it completes the connection takes whatever the
-// participant's Outbox holds by then, so a slow browser gets coalesced updates and never
-// holds up the session.
+// first a Hello (exactly like Join; a browser cannot set headers, so the session key comes in
+// Hello.key and authorizes the join as gRPC's x-sculpt-key does: net/access.h); server -> client
+// one binary message per serialized sculpt.v1.ServerMessage: Joined, Snapshot (or the Delta since
+// Hello.resume_after_seq), Presence, then Deltas, Acks, EventErrors and Presence as the session
+// produces them. One write is in flight at a time; when it completes the connection takes whatever
+// the participant's Outbox holds by then, so a slow browser gets coalesced updates and never holds
+// up the session.
 //
 // The end is a close frame whose reason is "<gRPC code number> <CODE_NAME>: <message>"
 // (cut to 123 bytes), with the code ws_close_code() gives (net/status.h):
 //   1000  the outbox finished with OK (the participant left)
 //   1008  INVALID_ARGUMENT and the other caller errors: a first message that is not a
 //         Hello, a bad display name, a malformed ClientMessage, an unknown session
-//         (5 NOT_FOUND)
+//         (5 NOT_FOUND), a missing or wrong key (16 UNAUTHENTICATED, 7 PERMISSION_DENIED),
+//         a deleted session (5 NOT_FOUND)
 //   1003  a text message (only binary messages carry protobuf)
 //   1009  a message above WebSocketOptions::max_message_bytes (sent by Beast)
 //   1011  INTERNAL, UNKNOWN, DATA_LOSS, DEADLINE_EXCEEDED (e.g. the session's storage failed)
@@ -27,6 +29,7 @@
 #include <cstdint>
 #include <string>
 
+#include "net/access.h"
 #include "net/status.h"
 #include "net/websocket.h"
 #include "session/registry.h"
@@ -36,7 +39,9 @@ namespace sculpt::net {
 
 // The endpoint: one Join per accepted WebSocket. `metrics` may be null; with it the
 // connections count in sculpt_streams_total, sculpt_bytes_out_total and
-// sculpt_messages_out_total like gRPC streams. `registry` must outlive the HttpServer.
-WebSocketHandler join_endpoint(session::SessionRegistry& registry, telemetry::Registry* metrics);
+// sculpt_messages_out_total like gRPC streams. `registry` and `access` must outlive the
+// HttpServer.
+WebSocketHandler join_endpoint(session::SessionRegistry& registry, const Access& access,
+                               telemetry::Registry* metrics);
 
 }  // namespace sculpt::net

@@ -126,10 +126,13 @@ engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
                                       std::to_string(options_.max_sessions) + " sessions");
   engine::TriMesh base;
   if (engine::Status s = build_base(request.base(), base); !s) return s;
+  SessionKeys keys;
+  if (engine::Status s = new_session_keys(&keys); !s) return s;
   std::shared_ptr<Session> session;
   const std::string id = new_session_id();
-  if (engine::Status s = Session::create(id, request.name(), std::move(base), *store_, pool_,
-                                         options_.session, metrics_.get(), &session);
+  if (engine::Status s =
+          Session::create(id, request.name(), std::move(base), hash_keys(keys), *store_, pool_,
+                          options_.session, metrics_.get(), &session);
       !s)
     return s;
   {
@@ -143,8 +146,31 @@ engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
   }
   const SessionSummary s = session->summary();
   *out = to_session_info(s);
+  out->set_editor_key(std::move(keys.editor));
+  out->set_viewer_key(std::move(keys.viewer));
   log(Level::kInfo, "session created", {{"session", id}, {"faces", s.faces}});
   return engine::Status::ok();
+}
+
+void SessionRegistry::remove(const std::string& id, std::function<void(engine::Status)> done) {
+  std::shared_ptr<Session> session;
+  {
+    std::lock_guard lock(mutex_);
+    const auto it = sessions_.find(id);
+    if (it != sessions_.end()) {
+      session = std::move(it->second);
+      sessions_.erase(it);
+    }
+  }
+  if (!session) return done(engine::not_found("no session '" + id.substr(0, 80) + "'"));
+  // note: the store row goes only once the session's strand has flushed and stopped writing,
+  // so no append of it can reach the store after the delete
+  session->end_deleted([this, id, done = std::move(done)] {
+    const store::Status s = store_->delete_session(id);
+    if (s) log(Level::kInfo, "session deleted", {{"session", id}});
+    done(s ? engine::Status::ok()
+           : engine::internal_error("deleting session " + id + ": " + s.message()));
+  });
 }
 
 std::shared_ptr<Session> SessionRegistry::find(const std::string& id) const {

@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -48,8 +49,15 @@ class SessionRegistry {
   ~SessionRegistry();  // shutdown() if not done
 
   // CreateSession: validates the name and base (a primitive spec, or an upload within the
-  // size and face limits), builds the mesh and stores it. Changes nothing on error.
+  // size and face limits), makes the session's keys (session/keys.h), builds the mesh and
+  // stores it with the keys' hashes. `out` carries the keys themselves (editor_key,
+  // viewer_key): the only time they are shown. Changes nothing on error.
   engine::Status create(const v1::CreateSessionRequest& request, v1::SessionInfo* out);
+  // DeleteSession: the session leaves the registry at once (find() no longer gives it), its
+  // streams end with NOT_FOUND "session ... was deleted", and once nothing of it is in flight
+  // it is deleted from the store. `done` runs with the outcome, on a pool thread (at once,
+  // with NOT_FOUND, for an unknown id).
+  void remove(const std::string& id, std::function<void(engine::Status)> done);
   std::shared_ptr<Session> find(const std::string& id) const;
   std::vector<SessionSummary> list() const;
   std::size_t size() const;

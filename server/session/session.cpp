@@ -8,11 +8,12 @@
 namespace sculpt::session {
 
 Session::Session(std::string id, std::string name, std::int64_t created_at_ms,
-                 store::SessionStore& store, ThreadPool& pool, const SessionOptions& options,
-                 SessionMetrics* metrics)
+                 store::KeyHashes keys, store::SessionStore& store, ThreadPool& pool,
+                 const SessionOptions& options, SessionMetrics* metrics)
     : id_(std::move(id)),
       name_(std::move(name)),
       created_at_ms_(created_at_ms),
+      keys_(std::move(keys)),
       store_(store),
       options_(options),
       metrics_(metrics),
@@ -104,12 +105,22 @@ void Session::export_mesh(v1::UploadedMesh::Format format,
 }
 
 void Session::shutdown(std::function<void()> done) {
+  close(engine::unavailable("server shutting down"), std::move(done));
+}
+
+void Session::end_deleted(std::function<void()> done) {
+  close(engine::not_found("session " + id_ + " was deleted"), std::move(done));
+}
+
+void Session::close(engine::Status reason, std::function<void()> done) {
   closing_ = true;
-  strand_->post([self = shared_from_this(), done = std::move(done)] {
+  strand_->post([self = shared_from_this(), reason = std::move(reason), done = std::move(done)] {
     self->flush();
+    // note: start_flush() does nothing from now on: no event, stroke end or checkpoint of
+    // this session reaches the store again
     self->shut_down_ = true;
-    for (const auto& p : self->recipients())
-      p->outbox().close(engine::unavailable("server shutting down"));
+    self->shut_down_reason_ = reason;
+    for (const auto& p : self->recipients()) p->outbox().close(reason);
     done();
   });
 }

@@ -50,6 +50,7 @@
 #include "engine/sculptor.h"
 #include "sculpt/v1/sculpt.pb.h"
 #include "session/chunk_cache.h"
+#include "session/keys.h"
 #include "session/participant.h"
 #include "session/publication.h"
 #include "session/session_metrics.h"
@@ -86,12 +87,13 @@ v1::SessionInfo to_session_info(const SessionSummary& summary);
 
 class Session : public std::enable_shared_from_this<Session> {
  public:
-  // A new session on `base` (already validated against the face limit). Stores it (the
-  // base as exact mesh bytes) and encodes every chunk. Fails with the store's error.
+  // A new session on `base` (already validated against the face limit) with the hashes of
+  // its keys. Stores it (the base as exact mesh bytes) and encodes every chunk. Fails with
+  // the store's error.
   static engine::Status create(const std::string& id, const std::string& name, engine::TriMesh base,
-                               store::SessionStore& store, ThreadPool& pool,
-                               const SessionOptions& options, SessionMetrics* metrics,
-                               std::shared_ptr<Session>* out);
+                               const store::KeyHashes& keys, store::SessionStore& store,
+                               ThreadPool& pool, const SessionOptions& options,
+                               SessionMetrics* metrics, std::shared_ptr<Session>* out);
 
   // A stored session: newest loadable checkpoint (else the base) + the log after it; strokes
   // left open are ended (and the ends logged).
@@ -103,6 +105,10 @@ class Session : public std::enable_shared_from_this<Session> {
 
   const std::string& id() const { return id_; }
   SessionSummary summary() const;
+  // What `key` opens of this session (session/keys.h); kNone for every key of a session
+  // without keys (one stored before keys existed).
+  KeyRole key_role(std::string_view key) const { return session::key_role(keys_, key); }
+  bool has_keys() const { return !keys_.empty(); }
 
   // A new participant (viewer: a watcher, id 0) with a display name. Its outbox gets
   // Joined, then a Snapshot, or the Delta since `resume_after_seq` when the session can
@@ -129,10 +135,17 @@ class Session : public std::enable_shared_from_this<Session> {
   // runs on the strand when finished. No checkpoint: a restart replays the log since the
   // last one and so reproduces this very mesh, handle for handle.
   void shutdown(std::function<void()> done);
+  // DeleteSession's half: flushes, then closes every outbox with NOT_FOUND "session deleted";
+  // from then on nothing reaches the store (the registry deletes the session there once
+  // `done` ran) and every event is refused with that status.
+  void end_deleted(std::function<void()> done);
 
  private:
-  Session(std::string id, std::string name, std::int64_t created_at_ms, store::SessionStore& store,
-          ThreadPool& pool, const SessionOptions& options, SessionMetrics* metrics);
+  Session(std::string id, std::string name, std::int64_t created_at_ms, store::KeyHashes keys,
+          store::SessionStore& store, ThreadPool& pool, const SessionOptions& options,
+          SessionMetrics* metrics);
+  // shutdown() and end_deleted(): flush, then every outbox closed with `reason`
+  void close(engine::Status reason, std::function<void()> done);
 
   // --- events and strokes (session_events.cpp), on the strand ---------------------------
   // A participant's message: a cursor, or an event applied, logged (pending_log_) and
@@ -183,6 +196,7 @@ class Session : public std::enable_shared_from_this<Session> {
   const std::string id_;
   const std::string name_;
   const std::int64_t created_at_ms_;
+  const store::KeyHashes keys_;
   store::SessionStore& store_;
   const SessionOptions options_;
   SessionMetrics* const metrics_;  // may be null
@@ -206,6 +220,7 @@ class Session : public std::enable_shared_from_this<Session> {
   std::atomic<std::uint32_t> next_participant_id_{1};
   bool presence_dirty_ = false;
   bool shut_down_ = false;
+  engine::Status shut_down_reason_;  // what events get once shut_down_
   Clock::time_point last_flush_ = Clock::now();
 
   std::atomic<bool> tick_posted_{false};

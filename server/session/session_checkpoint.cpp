@@ -59,12 +59,14 @@ engine::Status Session::from_store(const store::Status& s) {
 }
 
 engine::Status Session::create(const std::string& id, const std::string& name, engine::TriMesh base,
-                               store::SessionStore& store, ThreadPool& pool,
-                               const SessionOptions& options, SessionMetrics* metrics,
-                               std::shared_ptr<Session>* out) {
+                               const store::KeyHashes& keys, store::SessionStore& store,
+                               ThreadPool& pool, const SessionOptions& options,
+                               SessionMetrics* metrics, std::shared_ptr<Session>* out) {
   const std::string bytes = engine::encode_mesh_bytes(base);
-  if (store::Status s = store.create_session(id, name, kBaseKind, bytes); !s) return from_store(s);
-  std::shared_ptr<Session> session(new Session(id, name, now_ms(), store, pool, options, metrics));
+  if (store::Status s = store.create_session(id, name, kBaseKind, bytes, keys); !s)
+    return from_store(s);
+  std::shared_ptr<Session> session(
+      new Session(id, name, now_ms(), keys, store, pool, options, metrics));
   if (engine::Status s = session->load_from_store(); !s) {
     store.delete_session(id);
     return s;
@@ -78,8 +80,8 @@ engine::Status Session::restore(const std::string& id, store::SessionStore& stor
                                 std::shared_ptr<Session>* out) {
   store::StoredSession stored;
   if (store::Status s = store.load_session(id, &stored); !s) return from_store(s);
-  std::shared_ptr<Session> session(
-      new Session(id, stored.info.name, stored.info.created_at_ms, store, pool, options, metrics));
+  std::shared_ptr<Session> session(new Session(id, stored.info.name, stored.info.created_at_ms,
+                                               stored.keys, store, pool, options, metrics));
   if (engine::Status s = session->load_from_store(); !s) return s;
   *out = std::move(session);
   return engine::Status::ok();
@@ -230,8 +232,8 @@ void Session::reload_after_store_failure(const engine::Status& why) {
     log(Level::kError, "session reload failed; closing it",
         {{"session", id_}, {"error", s.message()}});
     shut_down_ = true;
-    for (const auto& p : recipients())
-      p->outbox().close(engine::internal_error("session storage failed"));
+    shut_down_reason_ = engine::internal_error("session storage failed");
+    for (const auto& p : recipients()) p->outbox().close(shut_down_reason_);
   }
 }
 

@@ -32,13 +32,18 @@ void Session::submit(const std::shared_ptr<Participant>& participant,
 void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMessage& message,
                      Clock::time_point arrival) {
   if (shut_down_) {
-    p->outbox().push_error(engine::unavailable("server shutting down"), message.client_seq());
+    p->outbox().push_error(shut_down_reason_, message.client_seq());
     return;
   }
   const auto refuse = [&](const engine::Status& s) {
     if (metrics_) metrics_->events_refused.inc();
     p->outbox().push_error(s, message.client_seq());
   };
+  // note: a viewer (a Watch, or a Join with the viewer key) has no stroke identity (id 0)
+  if (p->viewer())
+    return refuse(engine::permission_denied(
+        "read-only: this stream joined with the viewer key; sculpting, undo, redo and a cursor "
+        "need a Join with the editor key"));
   switch (message.message_case()) {
     case v1::ClientMessage::kCursor: {
       const v1::Cursor& c = message.cursor();

@@ -42,7 +42,7 @@ std::vector<std::shared_ptr<Participant>> Session::recipients() const {
 
 void Session::welcome(const std::shared_ptr<Participant>& p, std::uint64_t resume_after_seq) {
   if (shut_down_) {
-    p->outbox().close(engine::unavailable("server shutting down"));
+    p->outbox().close(shut_down_reason_);
     return;
   }
   flush();  // the newcomer starts from the published state, with nothing in flight

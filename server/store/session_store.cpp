@@ -43,7 +43,8 @@ std::unique_ptr<SessionStore> SessionStore::open(const std::string& data_dir, st
 SessionStore::~SessionStore() = default;
 
 Status SessionStore::create_session(const std::string& id, const std::string& name,
-                                    const std::string& base_kind, std::string_view base) {
+                                    const std::string& base_kind, std::string_view base,
+                                    const KeyHashes& keys) {
   if (auto s = check_id(id); !s) return s;
   if (!is_valid_id(base_kind)) {
     return invalid_argument("store: base kind must match [A-Za-z0-9_-]{1,64}");
@@ -52,8 +53,12 @@ Status SessionStore::create_session(const std::string& id, const std::string& na
     return invalid_argument("store: session name of " + std::to_string(name.size()) +
                             " bytes exceeds the limit of " + std::to_string(kMaxNameBytes));
   }
+  if (keys.editor.size() > kMaxKeyHashBytes || keys.viewer.size() > kMaxKeyHashBytes) {
+    return invalid_argument("store: a key hash is above the limit of " +
+                            std::to_string(kMaxKeyHashBytes) + " bytes");
+  }
   if (auto s = check_payload("session base", base.size()); !s) return s;
-  return do_create_session(id, name, base_kind, base);
+  return do_create_session(id, name, base_kind, base, keys);
 }
 
 Status SessionStore::list_sessions(std::vector<SessionInfo>* out) {

@@ -4,8 +4,9 @@
 // implementation the server runs, and every implementation passes the conformance suite in
 // tests/unit/store/store_conformance.h unchanged.
 //
-// What is stored, per session: its row (id, display name, creation time, closed flag), its
-// base (a primitive spec or mesh bytes, read as `base_kind` says), its event log (seq 1, 2,
+// What is stored, per session: its row (id, display name, creation time, closed flag, the
+// hashes of its access keys), its base (a primitive spec or mesh bytes, read as `base_kind` says),
+// its event log (seq 1, 2,
 // ...: one serialized `sculpt.v1.LoggedEvent` each) and its newest kCheckpointsKept checkpoints
 // (the session's checkpoints: opaque mesh bytes, each tagged with the last event it
 // includes). On a restart a session comes back as its newest checkpoint + the events after
@@ -46,14 +47,15 @@
 namespace sculpt::store {
 
 inline constexpr std::size_t kMaxPayloadBytes = std::size_t{64} << 20;  // 64 MiB, per blob
-inline constexpr std::size_t kMaxIdLength = 64;     // session ids and base kinds
-inline constexpr std::size_t kMaxNameBytes = 1024;  // session display names
+inline constexpr std::size_t kMaxIdLength = 64;      // session ids and base kinds
+inline constexpr std::size_t kMaxNameBytes = 1024;   // session display names
+inline constexpr std::size_t kMaxKeyHashBytes = 64;  // each access key hash
 inline constexpr int kCheckpointsKept = 2;  // newest two: the older one is a fallback when the
                                             // newest cannot be loaded
 
 enum class StoreCode {
   kOk = 0,
-  kInvalidArgument,     // bad id (see is_valid_id), oversized name, a seq below 1
+  kInvalidArgument,     // bad id (see is_valid_id), oversized name or key hash, a seq below 1
   kNotFound,            // unknown session
   kAlreadyExists,       // create_session with a taken id; an event seq already stored
   kFailedPrecondition,  // a gap in the seqs, an append to a closed session, a checkpoint seq
@@ -102,10 +104,20 @@ struct SessionInfo {
   bool closed = false;
 };
 
+// The hashes of a session's two access keys (session/keys.h makes and checks them): opaque
+// bytes to the store, at most kMaxKeyHashBytes each. Both empty: a session without keys (one
+// stored before keys existed, schema version 1), which the server opens to the operator only.
+struct KeyHashes {
+  std::string editor;
+  std::string viewer;
+  bool empty() const { return editor.empty() && viewer.empty(); }
+};
+
 struct StoredSession {
   SessionInfo info;
   std::string base_kind;
   std::string base;  // opaque bytes, exactly as given to create_session
+  KeyHashes keys;    // exactly as given to create_session
 };
 
 struct Checkpoint {
@@ -136,13 +148,14 @@ class SessionStore {
   SessionStore& operator=(const SessionStore&) = delete;
 
   // Stores a new open session with no events, no checkpoints, the creation time now, and
-  // `base` byte-exact. `base_kind` names how `base` is to be read (for example "primitive"
-  // or "mesh"); it follows the id rule. Fails with kAlreadyExists when `id` is taken (also
-  // by a closed session; the message names the id), kInvalidArgument for a bad id, base
-  // kind or a name above kMaxNameBytes, kResourceExhausted for a base above
-  // kMaxPayloadBytes.
+  // `base` and `keys` byte-exact. `base_kind` names how `base` is to be read (for example
+  // "primitive" or "mesh"); it follows the id rule. Fails with kAlreadyExists when `id` is
+  // taken (also by a closed session; the message names the id), kInvalidArgument for a bad
+  // id, base kind, a name above kMaxNameBytes or a key hash above kMaxKeyHashBytes,
+  // kResourceExhausted for a base above kMaxPayloadBytes.
   Status create_session(const std::string& id, const std::string& name,
-                        const std::string& base_kind, std::string_view base);
+                        const std::string& base_kind, std::string_view base,
+                        const KeyHashes& keys = {});
 
   // Every stored session (open and closed), ordered by creation time, then id.
   Status list_sessions(std::vector<SessionInfo>* out);
@@ -202,7 +215,8 @@ class SessionStore {
   // minimum); it enforces the rest of the contract: existence, the seq rules, the closed
   // flag, atomicity, durability.
   virtual Status do_create_session(const std::string& id, const std::string& name,
-                                   const std::string& base_kind, std::string_view base) = 0;
+                                   const std::string& base_kind, std::string_view base,
+                                   const KeyHashes& keys) = 0;
   virtual Status do_list_sessions(std::vector<SessionInfo>* out) = 0;
   virtual Status do_load_session(const std::string& id, StoredSession* out) = 0;
   virtual Status do_close_session(const std::string& session_id) = 0;

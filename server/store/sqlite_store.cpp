@@ -5,6 +5,7 @@
 #include <cassert>
 #include <chrono>
 #include <filesystem>
+#include <iterator>
 #include <system_error>
 #include <utility>
 
@@ -65,7 +66,7 @@ CREATE TABLE sessions(
   created_at_ms INTEGER NOT NULL,
   base          BLOB NOT NULL,
   base_kind     TEXT NOT NULL,
-  closed        INTEGER NOT NULL DEFAULT 0);
+  closed        INTEGER NOT NULL DEFAULT 0, editor_key_hash BLOB, viewer_key_hash BLOB);
 CREATE TABLE events(
   session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
   seq        INTEGER NOT NULL,
@@ -78,6 +79,22 @@ CREATE TABLE snapshots(
   created_at_ms INTEGER NOT NULL,
   PRIMARY KEY(session_id, seq));
 )sql";
+
+// note: one step per version, applied in order; a step only adds, so the sessions a file
+// holds restore exactly as the build that wrote them restored them. A migrated file's schema
+// text equals a new file's (kSchemaSql writes the added columns the way ALTER TABLE does)
+constexpr const char* kMigrationSql[] = {
+    // 1 -> 2: access keys (sessions stored before them have none)
+    "ALTER TABLE sessions ADD COLUMN editor_key_hash BLOB;"
+    "ALTER TABLE sessions ADD COLUMN viewer_key_hash BLOB;",
+};
+static_assert(std::size(kMigrationSql) == kSchemaVersion - 1, "one migration per version step");
+
+// A key hash as a column: NULL for none.
+int bind_key_hash(sqlite3_stmt* s, int index, std::string_view hash) {
+  if (hash.empty()) return sqlite3_bind_null(s, index);
+  return sqlite3_bind_blob64(s, index, hash.data(), hash.size(), SQLITE_STATIC);
+}
 
 }  // namespace
 
@@ -110,14 +127,14 @@ constexpr const char* kStatementSql[] = {
     "ROLLBACK",
     "SELECT closed, (SELECT COALESCE(MAX(seq), 0) FROM events WHERE session_id = ?1) "
     "FROM sessions WHERE id = ?1",
-    "INSERT INTO sessions(id, name, created_at_ms, base, base_kind, closed) "
-    "VALUES(?1, ?2, ?3, ?4, ?5, 0)",
+    "INSERT INTO sessions(id, name, created_at_ms, base, base_kind, closed, editor_key_hash, "
+    "viewer_key_hash) VALUES(?1, ?2, ?3, ?4, ?5, 0, ?6, ?7)",
     "SELECT s.id, s.name, s.created_at_ms, s.closed, "
     "(SELECT COALESCE(MAX(e.seq), 0) FROM events e WHERE e.session_id = s.id) "
     "FROM sessions s ORDER BY s.created_at_ms, s.id",
     "SELECT name, created_at_ms, closed, base_kind, base, "
-    "(SELECT COALESCE(MAX(seq), 0) FROM events WHERE session_id = ?1) "
-    "FROM sessions WHERE id = ?1",
+    "(SELECT COALESCE(MAX(seq), 0) FROM events WHERE session_id = ?1), "
+    "editor_key_hash, viewer_key_hash FROM sessions WHERE id = ?1",
     "INSERT INTO events(session_id, seq, payload) VALUES(?1, ?2, ?3)",
     "SELECT seq, payload FROM events WHERE session_id = ?1 AND seq > ?2 ORDER BY seq",
     "SELECT MAX(seq) FROM snapshots WHERE session_id = ?1",
@@ -281,6 +298,8 @@ Status SqliteStore::ensure_schema() {
   } else if (s && *version < 1) {
     s = internal_error("store: '" + path_ + "' has an invalid schema version " +
                        std::to_string(*version));
+  } else if (s && *version < kSchemaVersion) {
+    s = in_file(migrate(*version));
   }
   if (s) s = in_file(exec("COMMIT", "commit the schema"));
   if (!s) exec("ROLLBACK", "rollback");
@@ -312,6 +331,13 @@ Status SqliteStore::create_schema() {
                            std::to_string(kSchemaVersion) +
                            "); PRAGMA application_id = " + std::to_string(kApplicationId) + ";";
   return exec(init.c_str(), "record the schema version");
+}
+
+Status SqliteStore::migrate(int from_version) {
+  for (int v = from_version; v < kSchemaVersion; ++v)
+    if (auto s = exec(kMigrationSql[v - 1], "migrate the schema"); !s) return s;
+  return exec(("UPDATE schema_version SET version = " + std::to_string(kSchemaVersion)).c_str(),
+              "record the schema version");
 }
 
 SqliteStore::SqliteStore(sqlite3* db, std::string path)
@@ -399,7 +425,8 @@ Status SqliteStore::lookup(const std::string& session_id, bool* closed, std::int
 }
 
 Status SqliteStore::do_create_session(const std::string& id, const std::string& name,
-                                      const std::string& base_kind, std::string_view base) {
+                                      const std::string& base_kind, std::string_view base,
+                                      const KeyHashes& keys) {
   std::lock_guard lock(mutex_);
   Transaction tx(*this);
   if (auto s = tx.begin(); !s) return s;
@@ -415,6 +442,8 @@ Status SqliteStore::do_create_session(const std::string& id, const std::string& 
     sqlite3_bind_int64(s, 3, now_ms());
     bind_blob(s, 4, base);
     bind_text(s, 5, base_kind);
+    bind_key_hash(s, 6, keys.editor);
+    bind_key_hash(s, 7, keys.viewer);
     if (sqlite3_step(s) != SQLITE_DONE) return sqlite_error("insert session");
   }
   return tx.commit();
@@ -454,6 +483,8 @@ Status SqliteStore::do_load_session(const std::string& id, StoredSession* out) {
   out->base_kind = column_text(s, 3);
   out->base = std::string(column_blob(s, 4));
   out->info.last_seq = sqlite3_column_int64(s, 5);
+  out->keys.editor = std::string(column_blob(s, 6));
+  out->keys.viewer = std::string(column_blob(s, 7));
   return Status::ok();
 }
 

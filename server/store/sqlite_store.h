@@ -3,15 +3,17 @@
 //
 // `--data-dir` holds one SQLite database, `<data_dir>/sculpt.db`, in WAL mode.
 //
-// Schema (version 1, `kSchemaVersion`; created when absent):
+// Schema (version 2, `kSchemaVersion`; created when absent):
 //
-//   schema_version(version INTEGER NOT NULL)              -- one row: 1
+//   schema_version(version INTEGER NOT NULL)              -- one row: 2
 //   sessions(id            TEXT PRIMARY KEY,              -- [A-Za-z0-9_-]{1,64}
 //            name          TEXT NOT NULL,                 -- display name, <= kMaxNameBytes
 //            created_at_ms INTEGER NOT NULL,              -- Unix epoch, milliseconds
 //            base          BLOB NOT NULL,                 -- the base mesh or its spec, opaque
 //            base_kind     TEXT NOT NULL,                 -- how to read `base`, same rule as ids
-//            closed        INTEGER NOT NULL)              -- 0 open, 1 closed (read-only log)
+//            closed        INTEGER NOT NULL,              -- 0 open, 1 closed (read-only log)
+//            editor_key_hash BLOB,                        -- KeyHashes, opaque; NULL: none
+//            viewer_key_hash BLOB)
 //   events(session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
 //          seq        INTEGER NOT NULL,                   -- session-wide, 1-based, no gaps
 //          payload    BLOB NOT NULL,                      -- one serialized LoggedEvent
@@ -26,6 +28,10 @@
 // file in the data directory is refused instead of being written into. A file written by
 // an earlier build restores unchanged: tests/data/store/ keeps one, and
 // tests/unit/store/sqlite_store_test.cpp opens it.
+//
+// Migrations, in open()'s schema transaction: version 1 (before access keys) gets the two
+// key hash columns, NULL for its sessions (a session without keys: KeyHashes empty), and
+// becomes version 2. Nothing else changes, so its sessions restore bit for bit.
 //
 // Durability: `PRAGMA synchronous=FULL`. Every write method commits its own transaction and
 // SQLite fsyncs the WAL before the commit returns, so an event is durable (survives a
@@ -68,7 +74,7 @@ struct sqlite3_stmt;
 
 namespace sculpt::store {
 
-inline constexpr int kSchemaVersion = 1;
+inline constexpr int kSchemaVersion = 2;
 inline constexpr std::int32_t kApplicationId = 0x53434C50;  // "SCLP"
 
 // What the connection actually runs with, as SQLite reports it (for the startup log line
@@ -111,7 +117,8 @@ class SqliteStore final : public SessionStore {
   SqliteStore(sqlite3* db, std::string path);
 
   Status do_create_session(const std::string& id, const std::string& name,
-                           const std::string& base_kind, std::string_view base) override;
+                           const std::string& base_kind, std::string_view base,
+                           const KeyHashes& keys) override;
   Status do_list_sessions(std::vector<SessionInfo>* out) override;
   Status do_load_session(const std::string& id, StoredSession* out) override;
   Status do_close_session(const std::string& session_id) override;
@@ -134,6 +141,7 @@ class SqliteStore final : public SessionStore {
   // Parts of ensure_schema(), inside its transaction.
   Status read_schema_version(std::optional<int>* version);  // nullopt: no schema yet
   Status create_schema();
+  Status migrate(int from_version);  // up to kSchemaVersion
 
   sqlite3_stmt* stmt(Stmt s);
   Status sqlite_error(const char* what) const;

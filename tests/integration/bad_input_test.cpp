@@ -319,7 +319,7 @@ std::vector<CreateCase> create_cases() {
 TEST_F(BadInput, RefusedCreateSessionCreatesNothing) {
   ASSERT_NO_FATAL_FAILURE(start_server(limit_args()));
   create_session("icosphere:1", "existing");
-  const auto listed_before = client_->list_sessions();
+  const auto listed_before = operator_->list_sessions();
   ASSERT_TRUE(listed_before.ok()) << describe(listed_before.status);
   ASSERT_EQ(listed_before.value.sessions_size(), 1);
   for (const CreateCase& c : create_cases()) {
@@ -330,7 +330,7 @@ TEST_F(BadInput, RefusedCreateSessionCreatesNothing) {
     if (r.status.error_code() != grpc::StatusCode::OK) {
       EXPECT_FALSE(r.status.error_message().empty()) << "the status must say what was wrong";
     }
-    const auto listed = client_->list_sessions();
+    const auto listed = operator_->list_sessions();
     ASSERT_TRUE(listed.ok());
     EXPECT_EQ(listed.value.sessions_size(), 1) << "a refused CreateSession created a session";
     if (listed.value.sessions_size() != 1) {

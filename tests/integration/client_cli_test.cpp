@@ -94,10 +94,11 @@ std::string show(const ProcessResult& r) {
 
 // Connection options for a test: bounded everywhere, quick reconnects.
 client::ConnectionOptions connection_options(const std::string& target, const std::string& id,
-                                             const std::string& name) {
+                                             const std::string& name, const std::string& key = {}) {
   client::ConnectionOptions o;
   o.target = target;
   o.session_id = id;
+  o.key = key;
   o.display_name = name;
   o.open_timeout = kWait;
   o.stream_deadline = kStreamDeadline;
@@ -161,7 +162,8 @@ TEST_F(Connection, SculptsAndItsReplicaMatchesTheServer) {
   ASSERT_NO_FATAL_FAILURE(start_server());
   const std::string id = create_session().session_id();
   grpc::Status st;
-  auto c = client::Connection::open(connection_options(server_->grpc_target(), id, "ada"), &st);
+  auto c = client::Connection::open(
+      connection_options(server_->grpc_target(), id, "ada", client_->key(id)), &st);
   ASSERT_TRUE(c) << describe(st);
   EXPECT_EQ(c->state(), client::ConnectionState::kLive);
   EXPECT_NE(c->participant_id(), 0u);
@@ -214,7 +216,8 @@ TEST_F(Connection, ClientSideDropResumesWithADeltaNotASnapshot) {
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   const std::string id = create_session().session_id();
   grpc::Status st;
-  auto c = client::Connection::open(connection_options(server_->grpc_target(), id, "bob"), &st);
+  auto c = client::Connection::open(
+      connection_options(server_->grpc_target(), id, "bob", client_->key(id)), &st);
   ASSERT_TRUE(c) << describe(st);
   Participant ada(*client_, id, "ada", 1000);
   ASSERT_TRUE(ada.wait_ready());
@@ -267,7 +270,8 @@ TEST_F(Connection, ServerKilledAndRestartedReconnectsAndConverges) {
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   const std::string id = create_session().session_id();
   grpc::Status st;
-  auto c = client::Connection::open(connection_options(server_->grpc_target(), id, "ada"), &st);
+  auto c = client::Connection::open(
+      connection_options(server_->grpc_target(), id, "ada", client_->key(id)), &st);
   ASSERT_TRUE(c) << describe(st);
   ASSERT_TRUE(send_events(*c, stroke(test_brush(), arc_dabs(30, 0.3, 0.0, 2.0))));
   EXPECT_TRUE(all_acked(*c));
@@ -324,7 +328,8 @@ TEST_F(Connection, KillDuringAStrokeMarksUnansweredEventsLostAndConverges) {
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   const std::string id = create_session().session_id();
   grpc::Status st;
-  auto c = client::Connection::open(connection_options(server_->grpc_target(), id, "ada"), &st);
+  auto c = client::Connection::open(
+      connection_options(server_->grpc_target(), id, "ada", client_->key(id)), &st);
   ASSERT_TRUE(c) << describe(st);
   ASSERT_TRUE(c->send(client::make_begin(test_brush())).ok());
   // a dab every 2 ms (faster than the ticks answer them); kill once 40 events are acked
@@ -383,7 +388,8 @@ TEST_F(Connection, GracefulRestartReconnectsAndConverges) {
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   const std::string id = create_session().session_id();
   grpc::Status st;
-  auto c = client::Connection::open(connection_options(server_->grpc_target(), id, "ada"), &st);
+  auto c = client::Connection::open(
+      connection_options(server_->grpc_target(), id, "ada", client_->key(id)), &st);
   ASSERT_TRUE(c) << describe(st);
   ASSERT_TRUE(send_events(*c, stroke(test_brush(), arc_dabs(20, 0.3, 0.0, 2.0))));
   ASSERT_NO_FATAL_FAILURE(expect_converged(*c, id));
@@ -420,7 +426,7 @@ TEST_F(Connection, GracefulRestartReconnectsAndConverges) {
 TEST_F(Connection, ReconnectGivesUpWithinItsBounds) {
   ASSERT_NO_FATAL_FAILURE(start_server());
   const std::string id = create_session().session_id();
-  auto o = connection_options(server_->grpc_target(), id, "ada");
+  auto o = connection_options(server_->grpc_target(), id, "ada", client_->key(id));
   o.reconnect.max_total = milliseconds(1500);
   grpc::Status st;
   auto c = client::Connection::open(o, &st);
@@ -448,14 +454,27 @@ class ClientCli : public ServerTest {
     ASSERT_TRUE(std::filesystem::exists(client_binary()))
         << client_binary() << " is missing: build the sculpt-client target";
   }
+  // Runs sculpt-client with `args`; when args[1] names a session whose key client_ knows, the
+  // key goes first (`--key KEY`), as a user passes the key their link gave them.
   ProcessResult cli(std::vector<std::string> args, const std::string& target = "") {
     std::vector<std::string> argv = {client_binary(), "--server",
                                      target.empty() ? server_->grpc_target() : target};
+    if (client_ && args.size() >= 2 && !client_->key(args[1]).empty())
+      argv.insert(argv.end(), {"--key", client_->key(args[1])});
     argv.insert(argv.end(), args.begin(), args.end());
     return run_process(argv, std::chrono::seconds(45));
   }
   static bool exited_with(const ProcessResult& r, int code) {
     return r.status.exited && r.status.code == code;
+  }
+  // create's one line, "ID EDITOR_KEY VIEWER_KEY": the id, with its editor key now known to
+  // client_; empty when the line is not that.
+  std::string created_id(const ProcessResult& r) {
+    std::istringstream line(r.out);
+    std::string id, editor, viewer, more;
+    if (!(line >> id >> editor >> viewer) || (line >> more)) return {};
+    client_->set_key(id, editor);
+    return id;
   }
 };
 
@@ -464,12 +483,15 @@ TEST_F(ClientCli, CreateListInfoExportRoundTrip) {
   TempDir tmp;
   const ProcessResult created = cli({"create", "round trip", "--primitive", "icosphere:3"});
   ASSERT_TRUE(exited_with(created, 0)) << show(created);
-  const auto out = lines_of(created.out);
-  ASSERT_EQ(out.size(), 1u) << "create prints the id alone: " << show(created);
-  const std::string id = out[0];
+  ASSERT_EQ(lines_of(created.out).size(), 1u) << show(created);
+  const std::string id = created_id(created);
+  ASSERT_FALSE(id.empty()) << "create prints the id and its two keys: " << show(created);
   EXPECT_EQ(get_session(id).faces(), 1280u);
 
-  const ProcessResult listed = cli({"list"});
+  const ProcessResult refused = cli({"list"});
+  EXPECT_TRUE(exited_with(refused, 1)) << show(refused);
+  EXPECT_NE(refused.err.find("UNAUTHENTICATED"), std::string::npos) << show(refused);
+  const ProcessResult listed = cli({"--admin-token-file", secrets_.file("admin-token"), "list"});
   ASSERT_TRUE(exited_with(listed, 0)) << show(listed);
   EXPECT_NE(listed.out.find(id), std::string::npos) << show(listed);
   EXPECT_NE(listed.out.find("round trip"), std::string::npos) << show(listed);
@@ -504,8 +526,15 @@ TEST_F(ClientCli, CreateListInfoExportRoundTrip) {
   for (const std::string& path : {ply, obj, drc}) {
     const ProcessResult r = cli({"create", "from " + path, "--mesh", path});
     ASSERT_TRUE(exited_with(r, 0)) << path << ": " << show(r);
-    EXPECT_EQ(get_session(lines_of(r.out).at(0)).faces(), si.faces()) << path;
+    EXPECT_EQ(get_session(created_id(r)).faces(), si.faces()) << path;
   }
+
+  // delete: the editor key does it; the session is gone after
+  const ProcessResult deleted = cli({"delete", id});
+  ASSERT_TRUE(exited_with(deleted, 0)) << show(deleted);
+  const ProcessResult gone = cli({"info", id});
+  EXPECT_TRUE(exited_with(gone, 1)) << show(gone);
+  EXPECT_NE(gone.err.find("NOT_FOUND"), std::string::npos) << show(gone);
 }
 
 // The stroke file streamed through the service ends as the offline runner's mesh.
@@ -646,7 +675,7 @@ TEST_F(ClientCli, HelpForEveryCommand) {
   ASSERT_NO_FATAL_FAILURE(start_server());
   const ProcessResult top = cli({"--help"});
   ASSERT_TRUE(exited_with(top, 0)) << show(top);
-  for (const char* c : {"create", "list", "info", "export", "replay", "watch"}) {
+  for (const char* c : {"create", "list", "info", "export", "replay", "watch", "delete"}) {
     EXPECT_NE(top.out.find(std::string("  ") + c + " "), std::string::npos) << c;
     const ProcessResult r = cli({c, "--help"});
     EXPECT_TRUE(exited_with(r, 0)) << c << ": " << show(r);

@@ -298,7 +298,7 @@ TEST_F(Durability, SigtermEndsStreamsUnavailableExitsZeroAndKeepsEverything) {
   std::string error;
   ASSERT_TRUE(server_->restart(&error)) << error;
   ASSERT_NO_FATAL_FAILURE(connect());
-  const auto listed = client_->list_sessions();
+  const auto listed = operator_->list_sessions();
   ASSERT_TRUE(listed.ok()) << describe(listed.status);
   EXPECT_EQ(listed.value.sessions_size(), 2) << "both sessions survive the restart";
   const auto got = client_->get_session(id);

@@ -46,7 +46,7 @@ TEST_F(Export, PlyObjAndDracoOfASculptedSession) {
   const auto created = client_->create_session(up);
   ASSERT_TRUE(created.ok()) << describe(created.status);
   EXPECT_EQ(created.value.faces(), info.faces());
-  const auto listed = client_->list_sessions();
+  const auto listed = operator_->list_sessions();
   ASSERT_TRUE(listed.ok());
   EXPECT_EQ(listed.value.sessions_size(), 2);
 }

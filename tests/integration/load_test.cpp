@@ -178,9 +178,11 @@ TEST_F(Load, ShortRunOfSeveralClientsHasNoErrorsAndNoMismatches) {
     EXPECT_EQ(f.at("clients").number_value(), 2);
     EXPECT_EQ(f.at("mirrors_checked").number_value(), 2);
     EXPECT_GT(f.at("seq").number_value(), 0);
-    // the server agrees about the events it applied
-    const v1::SessionInfo info = get_session(f.at("id").string_value());
-    EXPECT_EQ(static_cast<double>(info.seq()), f.at("seq").number_value());
+    // the server agrees about the events it applied (asked by the operator: the keys of
+    // these sessions are sculpt-load's)
+    const auto info = operator_->get_session(f.at("id").string_value());
+    ASSERT_TRUE(info.ok()) << describe(info.status);
+    EXPECT_EQ(static_cast<double>(info.value.seq()), f.at("seq").number_value());
   }
   // the human table on stdout
   EXPECT_NE(r.out.find("replica mismatches      0"), std::string::npos) << r.out;
@@ -216,7 +218,7 @@ TEST_F(Load, SameSeedSculptsTheSameMesh) {
     }
     const std::string id =
         sessions->list_value().values(0).struct_value().fields().at("id").string_value();
-    return get_session(id).mesh_fingerprint();
+    return operator_->get_session(id).value.mesh_fingerprint();
   };
   const std::uint64_t a = fingerprint("11", "a"), b = fingerprint("11", "b"),
                       c = fingerprint("12", "c");

@@ -41,6 +41,7 @@ TEST_F(SlowConsumer, StalledReaderDoesNotSlowOthersAndConverges) {
   slow_channel.bdp_probe = false;
   client::SessionClient slow_client =
       client::SessionClient::connect(server_->grpc_target(), slow_channel);
+  slow_client.share_credentials(*client_);
   Participant stalled(slow_client, id, "stalled", 9000);
   ASSERT_TRUE(live.wait_ready());
   ASSERT_TRUE(stalled.wait_ready());

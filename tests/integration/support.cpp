@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -532,9 +533,16 @@ std::vector<std::string> ServerTest::default_args() {
   return {"--max-events-per-second", "100000"};
 }
 
+std::vector<std::string> ServerTest::access_args() const {
+  const std::string token_file = secrets_.file("admin-token");
+  if (!std::filesystem::exists(token_file)) std::ofstream(token_file) << kOperatorToken << "\n";
+  return {"--admin-token-file", token_file, "--max-creates-per-hour", "0"};
+}
+
 void ServerTest::start_server(std::vector<std::string> extra_args) {
   ServerOptions options;
-  options.extra_args = std::move(extra_args);
+  options.extra_args = access_args();
+  options.extra_args.insert(options.extra_args.end(), extra_args.begin(), extra_args.end());
   server_ = std::make_unique<ServerProcess>(options);
   std::string error;
   ASSERT_TRUE(server_->start(&error)) << error;
@@ -543,7 +551,8 @@ void ServerTest::start_server(std::vector<std::string> extra_args) {
 
 ServerProcess* ServerTest::start_extra_server(std::vector<std::string> extra_args) {
   ServerOptions options;
-  options.extra_args = std::move(extra_args);
+  options.extra_args = access_args();
+  options.extra_args.insert(options.extra_args.end(), extra_args.begin(), extra_args.end());
   extra_servers_.push_back(std::make_unique<ServerProcess>(options));
   std::string error;
   const bool ok = extra_servers_.back()->start(&error);
@@ -552,10 +561,16 @@ ServerProcess* ServerTest::start_extra_server(std::vector<std::string> extra_arg
 }
 
 void ServerTest::connect() {
-  client_ = std::make_unique<client::SessionClient>(
+  auto fresh = std::make_unique<client::SessionClient>(
       client::SessionClient::connect(server_->grpc_target()));
+  // note: a reconnect (after a restart) keeps the keys of the sessions created before it
+  if (client_) fresh->share_credentials(*client_);
+  client_ = std::move(fresh);
   ASSERT_TRUE(client_->wait_connected(milliseconds(10000)))
       << "cannot connect to " << server_->grpc_target();
+  operator_ = std::make_unique<client::SessionClient>(
+      client::SessionClient::connect(server_->grpc_target()));
+  operator_->set_operator_token(kOperatorToken);
 }
 
 void ServerTest::TearDown() {

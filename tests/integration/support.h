@@ -24,6 +24,7 @@
 #include "lib/replica.h"
 #include "lib/session_client.h"
 #include "sculpt/v1/sculpt.pb.h"
+#include "support/temp_dir.h"
 
 namespace sculpt::integration {
 
@@ -182,11 +183,21 @@ double quantile(std::vector<double> v, double q);
 // --- the fixture ----------------------------------------------------------------------------
 
 // One real server per test. TearDown prints every server log when the test failed.
+//
+// Access: every server the fixture starts has an operator (--admin-token-file with
+// kOperatorToken) and no creation limit (--max-creates-per-hour 0), both given before the
+// test's own flags, which may override them. client_ carries no token: it reaches a session
+// with the key it remembered from creating it, as a real client does; operator_ is the
+// operator (for ListSessions, and for sessions whose key a test withholds).
 class ServerTest : public ::testing::Test {
  protected:
+  static constexpr const char* kOperatorToken = "integration-operator-token";
+
   // The server's flags beyond the harness's own; by default a rate limit high enough never
   // to interfere (tests of the limit start their own server).
   static std::vector<std::string> default_args();
+  // The flags every fixture server starts with, before the test's (see above).
+  std::vector<std::string> access_args() const;
 
   // Starts server_ (or another server, returned) with these extra flags; fails the test
   // (fatally) when it does not come up.
@@ -204,7 +215,9 @@ class ServerTest : public ::testing::Test {
 
   std::unique_ptr<ServerProcess> server_;
   std::unique_ptr<client::SessionClient> client_;
+  std::unique_ptr<client::SessionClient> operator_;
   std::vector<std::unique_ptr<ServerProcess>> extra_servers_;
+  test::TempDir secrets_{"sculpt-secrets"};  // the operator token's file
 };
 
 // Prints a gRPC status for assertion messages.

@@ -1,8 +1,9 @@
 // The browser client's transport, through a real SculptServer on 127.0.0.1 (ports 0, a temp
 // data dir and web dir), with Beast's WebSocket and HTTP clients on real sockets: the
 // handshake, Hello -> Joined + Snapshot + Presence, an event -> Ack and a Delta echoing the
-// dab, every error before a Hello as a close frame with its code and reason, the size limit
-// (1009), shutdown (1013), the JSON session API and the static page routes.
+// dab, every error before a Hello as a close frame with its code and reason, the key in the
+// Hello (none: 16, a viewer key: read-only), the size limit (1009), shutdown (1013), the JSON
+// session API (the operator's list) and the static page routes.
 
 #include "net/websocket.h"
 
@@ -18,6 +19,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <optional>
 #include <string>
 #include <thread>
@@ -57,7 +59,8 @@ struct HttpAnswer {
 // the wire exactly as given (no normalization): "/../x" reaches the server as "/../x".
 HttpAnswer http_request(std::uint16_t port, http::verb method, const std::string& target,
                         const std::string& body = {},
-                        const std::string& content_type = "application/json") {
+                        const std::string& content_type = "application/json",
+                        const std::string& authorization = {}) {
   asio::io_context ioc;
   beast::tcp_stream stream(ioc);
   stream.expires_after(5s);
@@ -67,6 +70,7 @@ HttpAnswer http_request(std::uint16_t port, http::verb method, const std::string
         if (ec) return;
         auto req = std::make_shared<http::request<http::string_body>>(method, target, 11);
         req->set(http::field::host, "127.0.0.1");
+        if (!authorization.empty()) req->set(http::field::authorization, authorization);
         if (!body.empty()) {
           req->set(http::field::content_type, content_type);
           req->body() = body;
@@ -173,15 +177,6 @@ class WsClient {
   websocket::response_type response_;
 };
 
-v1::ClientMessage hello(const std::string& session_id, const std::string& name = "tester",
-                        std::uint64_t resume_after_seq = 0) {
-  v1::ClientMessage m;
-  m.mutable_hello()->set_session_id(session_id);
-  m.mutable_hello()->set_display_name(name);
-  m.mutable_hello()->set_resume_after_seq(resume_after_seq);
-  return m;
-}
-
 v1::ClientMessage begin(std::uint64_t client_seq) {
   v1::ClientMessage m;
   m.set_client_seq(client_seq);
@@ -217,6 +212,7 @@ class WebSocketServerTest : public ::testing::Test {
     o.registry.data_dir = (data_.path() / "data").string();
     o.registry.threads = 2;
     o.registry.max_sessions = 4;
+    o.access.operator_token = kToken;
     std::string error;
     server_ = SculptServer::start(o, &error);
     ASSERT_NE(server_, nullptr) << error;
@@ -227,6 +223,7 @@ class WebSocketServerTest : public ::testing::Test {
     if (server_) server_->shutdown();
   }
 
+  // Creates a session through the JSON API; its keys go to editor_keys_ and viewer_keys_.
   std::string create_session(const std::string& primitive = "icosphere:2") {
     const HttpAnswer a =
         http_request(port_, http::verb::post, "/api/sessions",
@@ -234,8 +231,31 @@ class WebSocketServerTest : public ::testing::Test {
     EXPECT_EQ(a.status, 201) << a.body;
     v1::SessionInfo info;
     EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(a.body, &info).ok()) << a.body;
+    EXPECT_FALSE(info.editor_key().empty()) << a.body;
+    editor_keys_[info.session_id()] = info.editor_key();
+    viewer_keys_[info.session_id()] = info.viewer_key();
     return info.session_id();
   }
+
+  // A Hello with the session's editor key (none for an id this test did not create), or
+  // `key` when given.
+  v1::ClientMessage hello(const std::string& session_id, const std::string& name = "tester",
+                          std::uint64_t resume_after_seq = 0,
+                          const std::optional<std::string>& key = std::nullopt) const {
+    v1::ClientMessage m;
+    m.mutable_hello()->set_session_id(session_id);
+    m.mutable_hello()->set_display_name(name);
+    m.mutable_hello()->set_resume_after_seq(resume_after_seq);
+    const auto known = editor_keys_.find(session_id);
+    if (key)
+      m.mutable_hello()->set_key(*key);
+    else if (known != editor_keys_.end())
+      m.mutable_hello()->set_key(known->second);
+    return m;
+  }
+
+  static constexpr const char* kToken = "unit-operator-token";
+  std::map<std::string, std::string> editor_keys_, viewer_keys_;
 
   TempDir data_;
   TempDir web_;
@@ -419,19 +439,69 @@ TEST_F(WebSocketServerTest, AnUpgradeAtAnotherPathGets404) {
   EXPECT_EQ(status, 404);
 }
 
-TEST_F(WebSocketServerTest, SessionApiListsAndCreatesAsJson) {
-  HttpAnswer empty = http_request(port_, http::verb::get, "/api/sessions");
+TEST_F(WebSocketServerTest, AHelloWithoutTheKeyClosesWithUnauthenticated) {
+  const std::string id = create_session();
+  WsClient c;
+  ASSERT_TRUE(c.connect(port_));
+  c.send(hello(id, "tester", 0, std::string()));
+  ASSERT_TRUE(c.read_close());
+  EXPECT_EQ(c.close_code(), 1008);
+  EXPECT_EQ(c.close_reason().rfind("16 UNAUTHENTICATED: session '" + id + "' needs its editor", 0),
+            0u)
+      << c.close_reason();
+  WsClient wrong;
+  ASSERT_TRUE(wrong.connect(port_));
+  wrong.send(hello(id, "tester", 0, std::string("not-the-key")));
+  ASSERT_TRUE(wrong.read_close());
+  EXPECT_EQ(wrong.close_reason().rfind("7 PERMISSION_DENIED: the key does not open", 0), 0u)
+      << wrong.close_reason();
+}
+
+// The viewer key joins read-only: the snapshot comes (participant id 0, no presence entry),
+// every event is refused with PERMISSION_DENIED and changes nothing.
+TEST_F(WebSocketServerTest, TheViewerKeyJoinsReadOnly) {
+  const std::string id = create_session();
+  WsClient c;
+  ASSERT_TRUE(c.connect(port_));
+  c.send(hello(id, "watcher", 0, viewer_keys_.at(id)));
+  auto joined = c.read();
+  ASSERT_TRUE(joined && joined->has_joined());
+  EXPECT_EQ(joined->joined().participant_id(), 0u);
+  ASSERT_TRUE(c.read_until(v1::ServerMessage::kSnapshot));
+  c.send(begin(7));
+  auto error = c.read_until(v1::ServerMessage::kError);
+  ASSERT_TRUE(error);
+  EXPECT_EQ(error->error().code(), 7);  // PERMISSION_DENIED
+  EXPECT_EQ(error->error().client_seq(), 7u);
+  EXPECT_NE(error->error().message().find("viewer key"), std::string::npos)
+      << error->error().message();
+}
+
+TEST_F(WebSocketServerTest, SessionApiListsForTheOperatorOnly) {
+  HttpAnswer anonymous = http_request(port_, http::verb::get, "/api/sessions");
+  EXPECT_EQ(anonymous.status, 401);
+  EXPECT_EQ(anonymous.content_type, "application/json");
+  EXPECT_NE(anonymous.body.find("\"status\":\"UNAUTHENTICATED\""), std::string::npos)
+      << anonymous.body;
+  HttpAnswer wrong = http_request(port_, http::verb::get, "/api/sessions", {}, "application/json",
+                                  "Bearer not-the-token");
+  EXPECT_EQ(wrong.status, 403) << wrong.body;
+  const std::string bearer = std::string("Bearer ") + kToken;
+  HttpAnswer empty =
+      http_request(port_, http::verb::get, "/api/sessions", {}, "application/json", bearer);
   EXPECT_EQ(empty.status, 200);
   EXPECT_EQ(empty.content_type, "application/json");
   EXPECT_EQ(empty.body, "{\"sessions\":[]}\n");
   const std::string id = create_session("cube");
-  HttpAnswer list = http_request(port_, http::verb::get, "/api/sessions");
+  HttpAnswer list =
+      http_request(port_, http::verb::get, "/api/sessions", {}, "application/json", bearer);
   v1::ListSessionsResponse sessions;
   ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(list.body, &sessions).ok()) << list.body;
   ASSERT_EQ(sessions.sessions_size(), 1);
   EXPECT_EQ(sessions.sessions(0).session_id(), id);
   EXPECT_EQ(sessions.sessions(0).faces(), 12u);
   EXPECT_NE(list.body.find("\"session_id\""), std::string::npos);  // the .proto field names
+  EXPECT_EQ(sessions.sessions(0).editor_key(), "") << "keys are shown at creation only";
 }
 
 TEST_F(WebSocketServerTest, SessionApiErrorsAreJsonWithTheirHttpStatus) {

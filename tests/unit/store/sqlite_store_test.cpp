@@ -195,10 +195,11 @@ TEST(SqliteStore, RefusesNewerSchemaForeignAndCorruptFiles) {
   {
     TempDir tmp;
     { ASSERT_NE(open_or_die(tmp.str()), nullptr); }
-    raw_exec(db_path(tmp), "UPDATE schema_version SET version = 2");
+    const std::string newer = std::to_string(kSchemaVersion + 1);
+    raw_exec(db_path(tmp), ("UPDATE schema_version SET version = " + newer).c_str());
     std::string error;
     EXPECT_EQ(SqliteStore::open(tmp.str(), &error), nullptr);
-    EXPECT_NE(error.find("schema version 2"), std::string::npos) << error;
+    EXPECT_NE(error.find("schema version " + newer), std::string::npos) << error;
     EXPECT_NE(error.find("newer"), std::string::npos) << error;
   }
   {
@@ -249,18 +250,21 @@ TEST(SqliteStore, CommitsCountsOneTransactionPerLoneAppend) {
 }
 
 // tests/data/store/v1.db was written by sculpt-server at 2e8c0fb, before the store had an
-// interface (how: tests/data/store/README.md). It must open as it is: same schema as a new
-// file, every row readable. (tests/unit/session/restore_compat_test.cpp restores it.)
+// interface (how: tests/data/store/README.md), schema version 1. It must open: migrated to
+// the schema a new file gets, every row readable, its session without keys.
+// (tests/unit/session/restore_compat_test.cpp restores it.)
 TEST(SqliteStore, ReadsAStoreWrittenByAnEarlierBuild) {
   TempDir tmp;
   fs::copy_file(fs::path(SCULPT_TEST_DATA_DIR) / "store" / "v1.db", db_path(tmp));
-  const std::vector<std::string> old_schema = raw_schema(db_path(tmp));
+  ASSERT_EQ(raw_int(db_path(tmp), "SELECT version FROM schema_version"), 1);
   TempDir fresh;
   { ASSERT_NE(open_or_die(fresh.str()), nullptr); }
-  EXPECT_EQ(raw_schema(db_path(fresh)), old_schema) << "a schema change needs a migration";
 
   auto store = open_or_die(tmp.str());
   ASSERT_NE(store, nullptr);
+  EXPECT_EQ(raw_schema(db_path(tmp)), raw_schema(db_path(fresh)))
+      << "a migrated file has the schema of a new one";
+  EXPECT_EQ(raw_int(db_path(tmp), "SELECT version FROM schema_version"), kSchemaVersion);
   std::vector<SessionInfo> list;
   ASSERT_TRUE(store->list_sessions(&list).is_ok());
   ASSERT_EQ(list.size(), 1u);
@@ -272,6 +276,7 @@ TEST(SqliteStore, ReadsAStoreWrittenByAnEarlierBuild) {
   ASSERT_TRUE(store->load_session(list[0].id, &loaded).is_ok());
   EXPECT_EQ(loaded.base_kind, "mesh");
   EXPECT_EQ(loaded.base.size(), 5808u);
+  EXPECT_TRUE(loaded.keys.empty()) << "a session stored before keys existed has none";
   std::optional<Checkpoint> snap;
   ASSERT_TRUE(store->latest_checkpoint(list[0].id, &snap).is_ok());
   ASSERT_TRUE(snap.has_value());

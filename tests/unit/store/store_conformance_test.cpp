@@ -145,6 +145,34 @@ TEST_P(StoreConformance, CreateListLoad) {
   EXPECT_EQ(store->load_session("nope", &loaded).code(), StoreCode::kNotFound);
 }
 
+// Key hashes are bytes in, bytes out (any byte value, NUL included), kept across a reopen;
+// a session created without keys reads back without keys; an oversized hash is refused and
+// stores nothing.
+TEST_P(StoreConformance, KeyHashesRoundTripByteExact) {
+  KeyHashes keys;
+  keys.editor = std::string("\0editor\xff", 8) + std::string(24, '\x01');
+  keys.viewer = std::string(kMaxKeyHashBytes, '\x80');
+  {
+    auto store = open_store();
+    ASSERT_NE(store, nullptr);
+    ASSERT_TRUE(store->create_session("keyed", "n", "primitive", "cube", keys).is_ok());
+    ASSERT_TRUE(store->create_session("open", "n", "primitive", "cube").is_ok());
+    KeyHashes too_long = keys;
+    too_long.viewer += 'x';
+    EXPECT_EQ(store->create_session("long", "n", "primitive", "cube", too_long).code(),
+              StoreCode::kInvalidArgument);
+  }
+  auto store = open_store();  // durable, like every other field
+  ASSERT_NE(store, nullptr);
+  StoredSession loaded;
+  ASSERT_TRUE(store->load_session("keyed", &loaded).is_ok());
+  EXPECT_EQ(loaded.keys.editor, keys.editor);
+  EXPECT_EQ(loaded.keys.viewer, keys.viewer);
+  ASSERT_TRUE(store->load_session("open", &loaded).is_ok());
+  EXPECT_TRUE(loaded.keys.empty());
+  EXPECT_EQ(store->load_session("long", &loaded).code(), StoreCode::kNotFound);
+}
+
 TEST_P(StoreConformance, EventsRoundTripByteExact) {
   auto store = open_store();
   ASSERT_NE(store, nullptr);
