@@ -117,6 +117,12 @@ std::optional<std::uint64_t> replay_fingerprint(const std::string& base_spec,
 // --- HTTP -----------------------------------------------------------------------------------
 
 HttpResponse http_get(int port, const std::string& path, milliseconds timeout) {
+  return http_request(port, "GET", path, {}, {}, timeout);
+}
+
+HttpResponse http_request(int port, const std::string& method, const std::string& path,
+                          const std::string& body, const std::vector<std::string>& headers,
+                          milliseconds timeout) {
   HttpResponse r;
   const auto deadline = Clock::now() + timeout;
   const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
@@ -137,9 +143,12 @@ HttpResponse http_get(int port, const std::string& path, milliseconds timeout) {
     close(fd);
     return r;
   }
-  const std::string request = "GET " + path +
-                              " HTTP/1.0\r\nHost: 127.0.0.1:" + std::to_string(port) +
-                              "\r\nConnection: close\r\n\r\n";
+  std::string request = method + " " + path +
+                        " HTTP/1.0\r\nHost: 127.0.0.1:" + std::to_string(port) +
+                        "\r\nConnection: close\r\n";
+  for (const std::string& h : headers) request += h + "\r\n";
+  if (!body.empty()) request += "Content-Length: " + std::to_string(body.size()) + "\r\n";
+  request += "\r\n" + body;
   if (send(fd, request.data(), request.size(), MSG_NOSIGNAL) !=
       static_cast<ssize_t>(request.size())) {
     r.error = std::string("send: ") + std::strerror(errno);

@@ -77,6 +77,11 @@ struct HttpResponse {
 };
 // GET http://127.0.0.1:PORT/PATH with HTTP/1.0 and Connection: close, bounded by `timeout`.
 HttpResponse http_get(int port, const std::string& path, milliseconds timeout = milliseconds(5000));
+// The same for any method, with a body (Content-Length set) and more header lines
+// ("Authorization: Bearer x").
+HttpResponse http_request(int port, const std::string& method, const std::string& path,
+                          const std::string& body, const std::vector<std::string>& headers,
+                          milliseconds timeout = milliseconds(5000));
 // The sum of every sample of metric `name` (any labels) in a Prometheus text exposition;
 // nullopt when there is none.
 std::optional<double> metric_sum(const std::string& text, const std::string& name);
