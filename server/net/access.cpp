@@ -51,7 +51,7 @@ grpc::Status Access::check(const session::Session& session, const Credentials& c
     return c.key.empty() && c.token.empty() ? unauthenticated(m) : denied(m);
   }
   if (c.key.empty()) {
-    std::string m = session_name(session) + " needs " + needed + " (gRPC metadata " + kKeyMetadata +
+    std::string m = session_name(session) + " needs " + needed + " (" + kKeyMetadata +
                     ", or Hello.key on the WebSocket)";
     return c.token.empty() ? unauthenticated(std::move(m)) : denied(std::move(m));
   }

@@ -4,15 +4,21 @@
 //   node tests/e2e/browser_test.mjs --server build/release/server/sculpt-server \
 //        [--web-dir web/dist] [--chromium /usr/bin/chromium] [--screenshot docs/screenshot.png]
 //
-// 1. start the server on free ports with a temp data dir, create a session over HTTP;
-// 2. page A opens it, reads the face count, drags across the model with the mouse: the
-//    face count grows, every dab comes back in a delta, the canvas pixels change;
-// 3. page B (its own browser context) opens the same session: same seq, same face count,
+// 1. start the server on free ports with a temp data dir;
+// 2. page A creates a session with the page's form: it lands on ?session=ID&key=KEY and
+//    shows the editor and viewer links; it reads the face count, drags across the model
+//    with the mouse: the face count grows, every dab comes back in a delta, the canvas
+//    pixels change;
+// 3. page B (its own browser context) opens the editor link: same seq, same face count,
 //    the same chunk bytes (the page's hash) and a canvas that shows the stroke (close to
-//    A's render, far from the unsculpted one); A sees B among the participants;
+//    A's render, far from the unsculpted one); A sees B among the participants, labelled
+//    "bob #ID";
 // 4. B strokes, A shows it live; Ctrl+Z in A undoes it in B, Ctrl+Shift+Z redoes it;
-// 5. the server stops: the pages say so, reconnect when it is back, and resume;
-// 6. with --screenshot PNG: a sculpted session for docs/ (PNG and PNG-wireframe.png).
+// 5. page V: the link without its key is refused with a clear message; the viewer link
+//    opens read-only (same chunk bytes, a notice, a drag sends nothing, Ctrl+Z undoes
+//    nothing);
+// 6. the server stops: the pages say so, reconnect when it is back, and resume;
+// 7. with --screenshot PNG: a sculpted session for docs/ (PNG and PNG-wireframe.png).
 // Every wait is bounded; the server is stopped (SIGTERM, then SIGKILL) whatever happens.
 //
 // Exit status 0 on success, 1 on a failed check, 2 on bad usage, 77 (ctest's "skipped")
@@ -194,14 +200,6 @@ async function main() {
   const base = `http://127.0.0.1:${port}`;
   log(`server up on ${base} (data ${dataDir})`);
 
-  const res = await fetch(`${base}/api/sessions`, {
-    method: 'POST', headers: { 'Content-Type': 'application/json' },
-    body: JSON.stringify({ name: 'e2e', base: { primitive: 'icosphere:4' } }),
-  });
-  check(res.status === 201, `POST /api/sessions answers 201 (got ${res.status})`);
-  const session = await res.json();
-  log(`session ${session.session_id}, ${session.faces} faces`);
-
   browser = await chromium.launch({
     executablePath: chromiumPath,
     headless: !headed,
@@ -213,7 +211,20 @@ async function main() {
   const pageA = await contextA.newPage();
   const errors = [];
   pageA.on('pageerror', (e) => errors.push(`A: ${e.message}`));
-  await pageA.goto(`${base}/?session=${session.session_id}&name=alice`, { timeout: 20_000 });
+  // the page's own create form (icosphere:4 is its default base): the editor link follows
+  await pageA.goto(`${base}/?name=alice`, { timeout: 20_000 });
+  await pageA.fill('#new-name', 'e2e');
+  await pageA.click('#create-button');
+  await pageA.waitForURL(/[?&]session=[^&]+&key=[A-Za-z0-9_-]{22,}/, { timeout: 20_000 });
+  const url = new URL(pageA.url());
+  const session = { session_id: url.searchParams.get('session'), faces: 5120 };
+  const editorLink = await pageA.evaluate(() => sculptTest.editorLink());
+  const viewerLink = await pageA.evaluate(() => sculptTest.viewerLink());
+  check(new URL(editorLink).searchParams.get('key') === url.searchParams.get('key'), `the editor link carries the editor key (${editorLink})`);
+  const viewerKey = new URL(viewerLink).searchParams.get('key');
+  check(viewerKey && viewerKey !== url.searchParams.get('key'), 'the viewer link carries another key');
+  check(await pageA.isVisible('#copy-editor-link') && await pageA.isVisible('#copy-viewer-link'), 'the page offers "copy editor link" and "copy viewer link"');
+  log(`session ${session.session_id}`);
   await waitFor(pageA, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'page A: joined, snapshot drawn');
   await parkMouse(pageA);
   const before = await stats(pageA);
@@ -240,11 +251,11 @@ async function main() {
   const changed = difference(imgBefore, imgAfter);
   check(changed > 0.002, `the canvas changed (${(changed * 100).toFixed(1)}% of cells)`);
 
-  // a second participant on the same session
+  // a second participant on the same session, through the editor link
   const contextB = await browser.newContext({ viewport });
   const pageB = await contextB.newPage();
   pageB.on('pageerror', (e) => errors.push(`B: ${e.message}`));
-  await pageB.goto(`${base}/?session=${session.session_id}&name=bob`, { timeout: 20_000 });
+  await pageB.goto(`${editorLink}&name=bob`, { timeout: 20_000 });
   await waitFor(pageB, (seq) => window.sculptTest && sculptTest.connected() && sculptTest.seq() === seq && sculptTest.drawn(), after.seq, `page B at seq ${after.seq}`);
   const b = await stats(pageB);
   check(b.faces === after.faces, `page B shows page A's face count (${b.faces})`);
@@ -256,6 +267,9 @@ async function main() {
   check(vsFresh > 0.002 && vsA < vsFresh / 4, `page B's canvas shows the stroke (${(vsFresh * 100).toFixed(1)}% off the unsculpted render, ${(vsA * 100).toFixed(2)}% off page A's)`);
   await waitFor(pageA, () => document.querySelector('#participants').textContent === '2', null, 'page A sees two participants');
   log('ok: page A sees page B in its presence');
+  const bId = await pageB.evaluate(() => sculptTest.participantId());
+  await waitFor(pageA, (label) => sculptTest.labels().includes(label), `bob #${bId}`, `page A labels page B "bob #${bId}"`);
+  log(`ok: page A labels page B "bob #${bId}" (names are not identities)`);
 
   // B sculpts too: A gets it live
   await drag(pageB, [-0.2, 0.55], [0.3, -0.5], 30);
@@ -271,6 +285,27 @@ async function main() {
   await pageA.keyboard.press('Control+Shift+z');
   await waitFor(pageB, (faces) => sculptTest.faces() === faces, bAfter.faces, 'redo: page B shows its stroke again');
   log('ok: undo and redo from the keyboard reach every participant');
+
+  // the link without its key is refused, saying which key it needs; the viewer link is read-only
+  const contextV = await browser.newContext({ viewport });
+  const pageV = await contextV.newPage();
+  pageV.on('pageerror', (e) => errors.push(`V: ${e.message}`));
+  await pageV.goto(`${base}/?session=${session.session_id}&name=eve`, { timeout: 20_000 });
+  await waitFor(pageV, () => window.sculptTest && sculptTest.state() === 'closed', null, 'page V without a key: refused');
+  const refusal = await pageV.textContent('#banner');
+  check(/UNAUTHENTICATED.*needs its editor or viewer key/.test(refusal), `page V says which key it needs: "${refusal}"`);
+  const atView = await stats(pageB);
+  await pageV.goto(`${viewerLink}&name=vic`, { timeout: 20_000 });
+  await waitFor(pageV, (seq) => window.sculptTest && sculptTest.connected() && sculptTest.seq() === seq && sculptTest.drawn(), atView.seq, `viewer page at seq ${atView.seq}`);
+  check(await pageV.evaluate(() => sculptTest.readOnly()), 'the viewer link opens read-only');
+  check(await pageV.isVisible('#read-only'), `page V says so: "${(await pageV.textContent('#read-only')).replace(/\s+/g, ' ').trim()}"`);
+  check((await stats(pageV)).hash === atView.hash, 'page V holds the same chunk bytes');
+  await drag(pageV, [-0.5, 0.0], [0.5, 0.1], 20);
+  await pageV.keyboard.press('Control+z');
+  await pageV.waitForTimeout(500);
+  check(await pageV.evaluate(() => sculptTest.dabsSent()) === 0, 'a drag on the viewer page sends no dab');
+  check((await stats(pageB)).seq === atView.seq, 'nothing the viewer page did reached the session');
+  await contextV.close();
 
   // the server goes away: a clear message, then an automatic reconnect that resumes
   const seqBefore = await pageB.evaluate(() => sculptTest.seq());
@@ -303,10 +338,10 @@ async function beautyShot(browser, base, path) {
     method: 'POST', headers: { 'Content-Type': 'application/json' },
     body: JSON.stringify({ name: 'clay study', base: { primitive: 'icosphere:4' } }),
   });
-  const { session_id: id } = await res.json();
+  const { session_id: id, editor_key: key } = await res.json();
   const context = await browser.newContext({ viewport });
   const page = await context.newPage();
-  await page.goto(`${base}/?session=${id}&name=alice`, { timeout: 20_000 });
+  await page.goto(`${base}/?session=${id}&key=${key}&name=alice`, { timeout: 20_000 });
   await waitFor(page, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'beauty page');
   // orbit to face the model (right drag): the symmetry plane x = 0 runs down the middle
   await page.mouse.move(1000, 700);
@@ -338,7 +373,7 @@ async function beautyShot(browser, base, path) {
   // bob hovers over the cheek: alice sees his cursor and name
   const contextB = await browser.newContext({ viewport });
   const bob = await contextB.newPage();
-  await bob.goto(`${base}/?session=${id}&name=bob`, { timeout: 20_000 });
+  await bob.goto(`${base}/?session=${id}&key=${key}&name=bob`, { timeout: 20_000 });
   await waitFor(bob, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'bob joined');
   const p = await bob.evaluate(() => {
     const [x, y, z] = sculptTest.target();

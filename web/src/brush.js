@@ -117,12 +117,12 @@ export class BrushPanel {
 }
 
 // Turns pointer drags on the canvas into StrokeBegin, Dab... StrokeEnd, and pointer moves
-// into (rate-limited) cursor messages.
+// into (rate-limited) cursor messages; nothing while the page is read-only (a viewer link).
 export class Stroker {
   constructor({ viewer, panel, net, onDab }) {
     this.viewer = viewer;
     this.panel = panel;
-    this.net = net;        // () => Connection or null
+    this.net = net;        // () => Connection or null (null also while read-only)
     this.onDab = onDab;    // (clientSeq): a dab was sent (latency bookkeeping)
     this.stroking = null;  // { pointerId, last: Vector3, lastX, lastY, anchor, normal }
     this.nextStrokeId = 1;

@@ -1,5 +1,6 @@
-// The browser client of sculpt-server (docs/web.md): the session list and create form, and
-// with ?session=ID the live session: replica, viewer, brush, status overlay.
+// The browser client of sculpt-server (docs/web.md): the create form and the sessions made
+// in this browser, and with ?session=ID&key=KEY the live session: replica, viewer, brush,
+// status overlay, share links. A viewer key's page is read-only.
 
 import './style.css';
 import { BrushPanel, Stroker } from './brush.js';
@@ -11,6 +12,7 @@ import { Viewer } from './viewer.js';
 const $ = (sel) => document.querySelector(sel);
 const params = new URLSearchParams(location.search);
 const sessionId = params.get('session') || '';
+const linkKey = params.get('key') || '';
 
 // --- display name ---------------------------------------------------------------------
 // at most 64 bytes of UTF-8 (Hello.display_name), cut at a character
@@ -36,7 +38,9 @@ nameInput.addEventListener('change', () => {
   if (v) localStorage.setItem('sculpt.name', v);
 });
 
-// --- sessions (GET / POST /api/sessions) ----------------------------------------------
+// --- sessions (POST /api/sessions) ----------------------------------------------------
+// The server lists sessions to its operator only; the page remembers the ones created in
+// this browser, with their keys (localStorage: they are this browser's to share).
 async function api(method, body) {
   const res = await fetch('/api/sessions', {
     method,
@@ -48,26 +52,43 @@ async function api(method, body) {
   return data;
 }
 
-async function refreshSessions() {
-  const list = $('#session-list');
+const SESSIONS_KEY = 'sculpt.sessions';
+function mySessions() {
   try {
-    const { sessions = [] } = await api('GET');
-    sessions.sort((a, b) => Number(b.created_at_ms) - Number(a.created_at_ms));
-    list.replaceChildren(...sessions.map((s) => {
-      const li = document.createElement('li');
-      const a = document.createElement('a');
-      a.href = `?session=${encodeURIComponent(s.session_id)}`;
-      a.textContent = s.name;
-      if (s.session_id === sessionId) li.className = 'current';
-      const meta = document.createElement('span');
-      meta.className = 'meta';
-      meta.textContent = `${Number(s.faces).toLocaleString()} faces · ${s.participants} here`;
-      li.append(a, meta);
-      return li;
-    }));
-    if (!sessions.length) list.innerHTML = '<li class="empty">no sessions yet: create one</li>';
-  } catch (err) {
-    list.innerHTML = `<li class="empty">cannot list sessions: ${escapeHtml(err.message)}</li>`;
+    const list = JSON.parse(localStorage.getItem(SESSIONS_KEY) || '[]');
+    return Array.isArray(list) ? list : [];
+  } catch {
+    return [];
+  }
+}
+function remember(info) {
+  const list = mySessions().filter((s) => s.id !== info.session_id);
+  list.unshift({
+    id: info.session_id, name: info.name, editorKey: info.editor_key, viewerKey: info.viewer_key,
+  });
+  localStorage.setItem(SESSIONS_KEY, JSON.stringify(list.slice(0, 50)));
+}
+
+// ?session=ID&key=KEY of this page
+function link(id, key) {
+  const q = new URLSearchParams({ session: id, key });
+  return `${location.origin}${location.pathname}?${q}`;
+}
+
+function refreshSessions() {
+  const list = $('#session-list');
+  const sessions = mySessions();
+  list.replaceChildren(...sessions.map((s) => {
+    const li = document.createElement('li');
+    const a = document.createElement('a');
+    a.href = link(s.id, s.editorKey);
+    a.textContent = s.name;
+    if (s.id === sessionId) li.className = 'current';
+    li.append(a);
+    return li;
+  }));
+  if (!sessions.length) {
+    list.innerHTML = '<li class="empty">none created in this browser: create one, or open a link</li>';
   }
 }
 
@@ -79,15 +100,35 @@ $('#create-form').addEventListener('submit', async (e) => {
   button.disabled = true;
   try {
     const info = await api('POST', { name, base: { primitive } });
-    location.search = `?session=${encodeURIComponent(info.session_id)}`;
+    remember(info);
+    location.href = link(info.session_id, info.editor_key);
   } catch (err) {
     toast(`cannot create the session: ${err.message}`);
     button.disabled = false;
   }
 });
 
+// the share links of a session this browser created (it alone knows both keys)
+function showShareLinks() {
+  const mine = mySessions().find((s) => s.id === sessionId);
+  if (!mine || !mine.editorKey || !mine.viewerKey) return;
+  $('#editor-link').value = link(sessionId, mine.editorKey);
+  $('#viewer-link').value = link(sessionId, mine.viewerKey);
+  $('#share').hidden = false;
+}
+async function copyLink(input) {
+  input.select();
+  try {
+    await navigator.clipboard.writeText(input.value);
+    toast('link copied');
+  } catch {
+    toast('select the link and copy it (the clipboard is not available here)');
+  }
+}
+$('#copy-editor-link').addEventListener('click', () => copyLink($('#editor-link')));
+$('#copy-viewer-link').addEventListener('click', () => copyLink($('#viewer-link')));
+
 refreshSessions();
-setInterval(refreshSessions, 5000);
 
 // --- messages -------------------------------------------------------------------------
 let toastTimer = null;
@@ -99,23 +140,20 @@ function toast(text) {
   toastTimer = setTimeout(() => { t.hidden = true; }, 4000);
 }
 
-function escapeHtml(s) {
-  return String(s).replace(/[&<>"']/g, (c) => `&#${c.charCodeAt(0)};`);
-}
-
 // --- the live session -----------------------------------------------------------------
 const viewer = new Viewer($('#stage'));
 const panel = new BrushPanel($('#brush'), () => {});
 let net = null;
 let replica = null;
 let ownId = 0;
+let readOnly = false;  // joined with the viewer key (Joined.participant_id 0)
 let framed = false;
 let lastError = '';
 const dabSent = new Map();  // Dab.client_seq -> send time (ms)
 let latencyMs = NaN;
 
 const stroker = new Stroker({
-  viewer, panel, net: () => net,
+  viewer, panel, net: () => (readOnly ? null : net),
   onDab: (seq) => {
     dabSent.set(seq, performance.now());
     if (dabSent.size > 4096) dabSent.delete(dabSent.keys().next().value);
@@ -143,6 +181,10 @@ function onMessage(m) {
   switch (m.message) {
     case 'joined':
       ownId = m.joined.participantId;
+      // note: the server decides what the key opens; id 0 is a viewer, whose events it refuses
+      readOnly = ownId === 0;
+      document.body.classList.toggle('read-only', readOnly);
+      $('#read-only').hidden = !readOnly;
       $('#session-name').textContent = m.joined.session ? m.joined.session.name : sessionId;
       document.title = `${$('#session-name').textContent} · sculpt`;
       break;
@@ -197,6 +239,7 @@ async function join() {
   });
   net = new Connection({
     sessionId,
+    key: linkKey,
     displayName: clampName(nameInput.value.trim()) || 'guest',
     resumeSeq: () => (replica ? replica.seq : 0),
     onMessage,
@@ -207,6 +250,7 @@ async function join() {
 
 if (sessionId) {
   document.body.classList.add('in-session');
+  showShareLinks();
   join();
 } else {
   document.body.classList.add('no-session');
@@ -214,8 +258,8 @@ if (sessionId) {
 }
 
 // --- undo / redo / wireframe ----------------------------------------------------------
-function undo() { if (net) net.send({ event: { undo: {} } }); }
-function redo() { if (net) net.send({ event: { redo: {} } }); }
+function undo() { if (net && !readOnly) net.send({ event: { undo: {} } }); }
+function redo() { if (net && !readOnly) net.send({ event: { redo: {} } }); }
 $('#undo').addEventListener('click', undo);
 $('#redo').addEventListener('click', redo);
 const wire = $('#wireframe');
@@ -278,6 +322,11 @@ window.sculptTest = {
   connected: () => !!(net && net.connected),
   state: () => (net ? net.state : 'none'),
   participantId: () => ownId,
+  // the labels of the other participants' cursors ("name #id")
+  labels: () => [...viewer.cursors.values()].map((c) => c.el.textContent),
+  readOnly: () => readOnly,
+  editorLink: () => $('#editor-link').value,
+  viewerLink: () => $('#viewer-link').value,
   dabsSent: () => stroker.dabs,
   pendingDabs: () => dabSent.size,
   latencyMs: () => latencyMs,

@@ -2,7 +2,7 @@
 // one serialized protobuf per binary message. Reconnects with backoff, resuming from the
 // newest seq the page applied (Hello.resume_after_seq).
 //
-//   const net = new Connection({ sessionId, displayName, resumeSeq: () => replica.seq,
+//   const net = new Connection({ sessionId, key, displayName, resumeSeq: () => replica.seq,
 //                                onMessage: (m) => ..., onState: (state, detail) => ... });
 //   net.connect();
 //   net.send({ event: { dab: {...} } });      // a ClientMessage; returns its client_seq
@@ -10,7 +10,10 @@
 //
 // States: 'connecting', 'connected' (after Joined), 'reconnecting' (detail: why, and when
 // the next try is), 'closed' (detail: why; no retry: the server refused us for a reason a
-// retry cannot fix, e.g. an unknown session).
+// retry cannot fix, e.g. an unknown session or a missing or wrong key).
+//
+// The session key (the link's ?key=) travels in Hello.key: a browser cannot set the
+// x-sculpt-key header a gRPC client sends.
 
 import { sculpt } from '../gen/sculpt.js';
 
@@ -29,8 +32,9 @@ export function num(v) {
 }
 
 export class Connection {
-  constructor({ sessionId, displayName, resumeSeq, onMessage, onState }) {
+  constructor({ sessionId, key, displayName, resumeSeq, onMessage, onState }) {
     this.sessionId = sessionId;
+    this.key = key || '';
     this.displayName = displayName;
     this.resumeSeq = resumeSeq;
     this.onMessage = onMessage;
@@ -62,7 +66,9 @@ export class Connection {
     let opened = false;
     ws.onopen = () => {
       opened = true;
-      const hello = { hello: { sessionId: this.sessionId, displayName: this.displayName } };
+      const hello = {
+        hello: { sessionId: this.sessionId, displayName: this.displayName, key: this.key },
+      };
       const resume = this.resumeSeq();
       if (resume > 0) hello.hello.resumeAfterSeq = resume;
       this.sendRaw(hello);

@@ -220,7 +220,8 @@ export class Viewer {
         c = { sphere, label, el };
         this.cursors.set(p.participantId, c);
       }
-      c.el.textContent = p.displayName;
+      // note: names are not identities: the server's participant id tells two "ada"s apart
+      c.el.textContent = `${p.displayName} #${p.participantId}`;
       c.sphere.scale.setScalar(this.scale * 0.025);
       if (p.cursor) {
         c.sphere.position.set(p.cursor.x || 0, p.cursor.y || 0, p.cursor.z || 0);
