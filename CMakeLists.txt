@@ -33,6 +33,7 @@ find_package(Protobuf REQUIRED)          # CMake's FindProtobuf: protobuf::libpr
 find_package(gRPC CONFIG REQUIRED)       # gRPC::grpc++, gRPC::grpc_cpp_plugin
 find_package(Threads REQUIRED)
 find_package(SQLite3 REQUIRED)           # CMake's FindSQLite3: SQLite::SQLite3 (Debian libsqlite3-dev)
+find_package(OpenSSL REQUIRED)           # OpenSSL::SSL, OpenSSL::Crypto (Debian libssl-dev): HTTPS/WSS
 
 add_subdirectory(proto)
 add_subdirectory(server)

@@ -12,6 +12,7 @@ packages=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libgtest-dev libgmock-dev libbenchmark-dev
   libboost-dev libsqlite3-dev
+  libssl-dev openssl       # HTTPS/WSS (Beast over OpenSSL); tests make certificates with openssl
   libgoogle-perftools-dev  # tcmalloc for sculpt-server
   clang-format             # scripts/check-format.sh: CI fails on a difference from .clang-format
 )

@@ -87,6 +87,8 @@ file(GLOB NET_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/net/*.cpp)
 add_library(sculpt_net STATIC ${NET_SOURCES})
 target_include_directories(sculpt_net PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_net PUBLIC sculpt_session sculpt_telemetry)
+# TLS on both ports: gRPC brings its own; Beast runs over the system OpenSSL (libssl-dev)
+target_link_libraries(sculpt_net PRIVATE OpenSSL::SSL OpenSSL::Crypto)
 
 add_executable(sculpt-server main.cpp)
 target_link_libraries(sculpt-server PRIVATE sculpt_replay sculpt_net)

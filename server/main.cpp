@@ -11,6 +11,7 @@
 #include <signal.h>
 
 #include <charconv>
+#include <chrono>
 #include <iostream>
 #include <string>
 #include <string_view>
@@ -34,6 +35,10 @@ constexpr std::string_view kUsage =
     "  --grpc-port N               gRPC port (default 50051; 0 picks a free one)\n"
     "  --http-port N               HTTP port: the page, /ws, /metrics (default 8080; 0: free)\n"
     "  --web-dir DIR               the built web page (default ./web/dist if present)\n"
+    "  --tls-cert FILE             TLS on both ports (gRPC, HTTPS/WSS): PEM certificate chain\n"
+    "  --tls-key FILE              its PEM private key (unencrypted); both or neither\n"
+    "  --allow-origin ORIGIN       another origin whose pages may open /ws (repeatable; e.g.\n"
+    "                              https://sculpt.example.org); default: the server's own\n"
     "  --data-dir DIR              the SQLite database of sessions (default ./sculpt-data)\n"
     "  --tick-hz N                 delta flushes per second per session (default 60)\n"
     "  --threads N                 session worker threads (default: one per core)\n"
@@ -41,6 +46,8 @@ constexpr std::string_view kUsage =
     "  --max-faces N               faces per session (default 5000000)\n"
     "  --max-upload-bytes N        uploaded base mesh size (default 67108864)\n"
     "  --max-events-per-second N   per client (default 1000, burst of the same size)\n"
+    "  --idle-unload SECONDS       drop a session from memory after this long with nobody in it\n"
+    "                              (it stays listed and reloads on demand; default: never)\n"
     "  --checkpoint-every N        events between checkpoints (default 20000;\n"
     "                              --snapshot-every N is its deprecated old name)\n"
     "  --position-bits N           quantization of delta positions, 14..24 (default 14)\n"
@@ -185,6 +192,13 @@ int serve_main(const std::vector<std::string_view>& args) {
       ok = r.number<std::uint16_t>(o.http_port, 0, 65535);
     } else if (f == "--web-dir") {
       ok = r.value(o.web_dir) && !o.web_dir.empty();
+    } else if (f == "--tls-cert") {
+      ok = r.value(o.tls_cert_file) && !o.tls_cert_file.empty();
+    } else if (f == "--tls-key") {
+      ok = r.value(o.tls_key_file) && !o.tls_key_file.empty();
+    } else if (f == "--allow-origin") {
+      ok = r.value(text) && !text.empty();
+      if (ok) o.allowed_origins.push_back(text);
     } else if (f == "--data-dir") {
       ok = r.value(o.registry.data_dir) && !o.registry.data_dir.empty();
     } else if (f == "--tick-hz") {
@@ -199,6 +213,12 @@ int serve_main(const std::vector<std::string_view>& args) {
       ok = r.number<std::size_t>(o.registry.max_upload_bytes, 1, std::size_t{1} << 30);
     } else if (f == "--max-events-per-second") {
       ok = r.number<double>(o.registry.session.max_events_per_second, 1.0, 1e6);
+    } else if (f == "--idle-unload") {
+      double seconds = 0;
+      ok = r.number<double>(seconds, 0.001, 1e7);
+      if (ok)
+        o.registry.idle_unload = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+            std::chrono::duration<double>(seconds));
     } else if (f == "--checkpoint-every" || f == "--snapshot-every") {
       // note: --snapshot-every is the old name, kept so existing command lines still work
       if (f == "--snapshot-every")

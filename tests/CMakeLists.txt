@@ -32,6 +32,8 @@ if(INTEGRATION_TEST_SOURCES)
   add_executable(sculpt_integration_tests ${INTEGRATION_TEST_SOURCES})
   target_include_directories(sculpt_integration_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(sculpt_integration_tests PRIVATE sculpt_client sculpt_replay GTest::gtest_main)
+  # tls_test.cpp speaks HTTPS and WSS with OpenSSL directly
+  target_link_libraries(sculpt_integration_tests PRIVATE OpenSSL::SSL OpenSSL::Crypto)
   target_compile_definitions(sculpt_integration_tests PRIVATE
     SCULPT_SERVER_BINARY="$<TARGET_FILE:sculpt-server>"
     SCULPT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")

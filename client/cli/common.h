@@ -24,6 +24,8 @@ enum ExitCode : int {
 
 struct GlobalOptions {
   std::string server = "127.0.0.1:50051";
+  // --tls and --ca FILE (a server started with --tls-cert)
+  client::ChannelOptions channel;
   // Deadline of each unary request, bound of each wait (snapshot, answers, convergence).
   std::chrono::milliseconds timeout{10000};
 };

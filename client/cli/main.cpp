@@ -16,7 +16,8 @@ namespace {
 using namespace sculpt::cli;
 
 constexpr const char* kUsage =
-    "usage: sculpt-client [--server HOST:PORT] [--timeout SECONDS] COMMAND [ARGS]\n"
+    "usage: sculpt-client [--server HOST:PORT] [--tls [--ca FILE]] [--timeout SECONDS] COMMAND\n"
+    "                     [ARGS]\n"
     "\n"
     "The command-line client of sculpt-server (docs/client.md).\n"
     "\n"
@@ -39,6 +40,10 @@ constexpr const char* kUsage =
     "\n"
     "options:\n"
     "  --server HOST:PORT  the server's gRPC address (default 127.0.0.1:50051)\n"
+    "  --tls               speak TLS (a server started with --tls-cert); the server's name\n"
+    "                      (HOST) must match its certificate\n"
+    "  --ca FILE           PEM certificate(s) to verify the server with (its CA, or its\n"
+    "                      self-signed certificate); default: the system's roots\n"
     "  --timeout SECONDS   deadline of each request and bound of each wait (default 10)\n"
     "  -h, --help          this text; `sculpt-client COMMAND --help` for one command\n"
     "\n"
@@ -60,10 +65,14 @@ int main(int argc, char** argv) {
       return kExitOk;
     }
     if (a.rfind("--", 0) != 0) break;
+    if (a == "--tls") {
+      g.channel.tls = true;
+      continue;
+    }
     const std::size_t eq = a.find('=');
     const std::string flag = a.substr(0, eq);
     std::string value;
-    if (flag != "--server" && flag != "--timeout")
+    if (flag != "--server" && flag != "--timeout" && flag != "--ca")
       return usage_error("unknown option " + flag, kUsage);
     if (eq != std::string::npos) {
       value = a.substr(eq + 1);
@@ -76,6 +85,9 @@ int main(int argc, char** argv) {
       if (value.empty() || value.find(':') == std::string::npos)
         return usage_error("--server wants HOST:PORT, got \"" + value + "\"", kUsage);
       g.server = value;
+    } else if (flag == "--ca") {
+      if (value.empty()) return usage_error("--ca needs a FILE", kUsage);
+      g.channel.ca_file = value;
     } else {
       const auto seconds = parse_number(value);
       if (!seconds || *seconds <= 0 || *seconds > 86400)
@@ -83,6 +95,8 @@ int main(int argc, char** argv) {
       g.timeout = std::chrono::milliseconds(static_cast<long long>(*seconds * 1000.0));
     }
   }
+  if (const std::string why = sculpt::client::check_channel_options(g.channel); !why.empty())
+    return usage_error(why, kUsage);
   if (i >= args.size()) return usage_error("no command given", kUsage);
   const std::string command = args[i];
   Args rest(

@@ -103,13 +103,14 @@ int cmd_replay(const GlobalOptions& g, Args args) {
   if (const wire::StrokeFileStatus s = wire::read_stroke_file(*strokes_path, file); !s)
     return fail(kExitBadInput, s.message);
 
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = client::SessionClient::connect(g.server, g.channel);
   {
     const auto info = c.get_session(id, g.timeout);
     if (!info.ok()) return report_status(g, "GetSession " + id, info.status, c.channel().get());
   }
   client::ConnectionOptions o;
   o.target = g.server;
+  o.channel = g.channel;
   o.session_id = id;
   o.display_name = name;
   o.open_timeout = g.timeout;

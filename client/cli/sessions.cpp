@@ -108,7 +108,7 @@ int cmd_create(const GlobalOptions& g, Args args) {
     upload->set_format(format);
     if (!read_file(*mesh, *upload->mutable_data(), &error)) return fail(kExitBadInput, error);
   }
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = client::SessionClient::connect(g.server, g.channel);
   const auto r = c.create_session(request, g.timeout);
   if (!r.ok()) return report_status(g, "CreateSession", r.status, c.channel().get());
   std::cout << r.value.session_id() << "\n";
@@ -125,7 +125,7 @@ int cmd_list(const GlobalOptions& g, Args args) {
     return kExitOk;
   }
   if (!args.positionals().empty()) return usage_error("list takes no arguments", kListUsage);
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = client::SessionClient::connect(g.server, g.channel);
   const auto r = c.list_sessions(g.timeout);
   if (!r.ok()) return report_status(g, "ListSessions", r.status, c.channel().get());
   if (args.has("--json")) {
@@ -150,7 +150,7 @@ int cmd_info(const GlobalOptions& g, Args args) {
   }
   if (args.positionals().size() != 1) return usage_error("info wants one session ID", kInfoUsage);
   const std::string& id = args.positionals()[0];
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = client::SessionClient::connect(g.server, g.channel);
   const auto r = c.get_session(id, g.timeout);
   if (!r.ok()) return report_status(g, "GetSession " + id, r.status, c.channel().get());
   if (args.has("--json")) {
@@ -191,7 +191,7 @@ int cmd_export(const GlobalOptions& g, Args args) {
     return usage_error("--format wants ply, obj or draco, got \"" + *format_name + "\"",
                        kExportUsage);
   const std::string& id = args.positionals()[0];
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = client::SessionClient::connect(g.server, g.channel);
   const auto r = c.export_mesh(id, format, g.timeout);
   if (!r.ok()) return report_status(g, "Export " + id, r.status, c.channel().get());
   // note: written to a temporary name first, so a failed write never leaves half a file

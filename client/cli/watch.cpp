@@ -55,6 +55,7 @@ int cmd_watch(const GlobalOptions& g, Args args) {
 
   client::ConnectionOptions o;
   o.target = g.server;
+  o.channel = g.channel;
   o.session_id = id;
   o.viewer = true;
   o.open_timeout = g.timeout;

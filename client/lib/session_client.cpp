@@ -1,5 +1,9 @@
 #include "lib/session_client.h"
 
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <sstream>
 #include <utility>
 
 namespace sculpt::client {
@@ -7,6 +11,33 @@ namespace sculpt::client {
 namespace v1 = sculpt::v1;
 using std::chrono::milliseconds;
 using Clock = std::chrono::steady_clock;
+
+namespace {
+
+bool read_file(const std::string& path, std::string* out, std::string* why) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    if (why) *why = std::strerror(errno);
+    return false;
+  }
+  std::ostringstream text;
+  text << in.rdbuf();
+  *out = text.str();
+  return true;
+}
+
+}  // namespace
+
+std::string check_channel_options(const ChannelOptions& options) {
+  if (options.ca_file.empty()) return {};
+  if (!options.tls) return "--ca " + options.ca_file + " needs --tls";
+  std::string pem, why;
+  if (!read_file(options.ca_file, &pem, &why))
+    return "cannot read --ca " + options.ca_file + ": " + why;
+  if (pem.find("-----BEGIN CERTIFICATE-----") == std::string::npos)
+    return "--ca " + options.ca_file + ": no PEM certificate in it";
+  return {};
+}
 
 std::shared_ptr<grpc::Channel> make_channel(const std::string& target,
                                             const ChannelOptions& options) {
@@ -17,7 +48,11 @@ std::shared_ptr<grpc::Channel> make_channel(const std::string& target,
     args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, options.stream_window_bytes);
   }
   if (!options.bdp_probe) args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
-  return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  if (!options.tls)
+    return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  grpc::SslCredentialsOptions ssl;
+  if (!options.ca_file.empty()) read_file(options.ca_file, &ssl.pem_root_certs, nullptr);
+  return grpc::CreateCustomChannel(target, grpc::SslCredentials(ssl), args);
 }
 
 const char* status_code_name(grpc::StatusCode code) {

@@ -50,9 +50,19 @@ struct ChannelOptions {
   // consumer sets a small fixed window so that what it does not read stays at the server.
   int stream_window_bytes = 0;
   bool bdp_probe = true;
+  // TLS (a server started with --tls-cert): the server's certificate is verified against
+  // `ca_file` (PEM: the CA, or a self-signed server certificate itself), or against the
+  // system's roots when it is empty; its name must match the target's host.
+  bool tls = false;
+  std::string ca_file;
 };
 
-// An insecure channel to `target` ("host:port").
+// Empty when `options` can make a channel; else why not, naming the file ("cannot read
+// --ca FILE: No such file or directory"). The CLI and the load generator check it first.
+std::string check_channel_options(const ChannelOptions& options);
+
+// A channel to `target` ("host:port"): plaintext, or TLS with options.tls. A ca_file that
+// check_channel_options() refuses leaves the channel with the system's roots only.
 std::shared_ptr<grpc::Channel> make_channel(const std::string& target,
                                             const ChannelOptions& options = {});
 

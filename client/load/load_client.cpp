@@ -109,6 +109,8 @@ JoinOutcome LoadClient::join(milliseconds connect_timeout, milliseconds ready_ti
                              std::string* error_message) {
   client::ChannelOptions channel_options;
   channel_options.own_connection = true;
+  channel_options.tls = setup_.tls;
+  channel_options.ca_file = setup_.ca_file;
   client_ = std::make_unique<client::SessionClient>(
       client::SessionClient::connect(setup_.target, channel_options));
   if (!client_->wait_connected(connect_timeout)) {

@@ -88,6 +88,8 @@ struct ClientCounters {
 struct ClientSetup {
   int index = 0;
   std::string target;
+  bool tls = false;     // ChannelOptions::tls
+  std::string ca_file;  // ChannelOptions::ca_file
   std::string session_id;
   std::uint64_t seed = 0;  // the stroke generator's (client_seed(run seed, index))
   StrokeOptions strokes;

@@ -8,6 +8,8 @@
 #include <map>
 #include <sstream>
 
+#include "lib/session_client.h"
+
 namespace sculpt::load {
 
 namespace v1 = sculpt::v1;
@@ -128,6 +130,9 @@ against the session's checksum at the end, and reports (docs/load.md).
 
 connection and sessions
   --server HOST:PORT       gRPC address of the server (default 127.0.0.1:50051)
+  --tls                    speak TLS (a server started with --tls-cert)
+  --ca FILE                PEM certificate(s) to verify the server with (default: the
+                           system's roots)
   --clients N              simulated sculptors, each with its own connection (default 1)
   --sessions M             sessions to create, clients spread round-robin (default 1)
   --base SPEC              primitive of the created sessions (default icosphere:4)
@@ -212,6 +217,11 @@ std::optional<Options> parse_options(int argc, char** argv, bool* help, std::str
       {"--server",
        [&](const std::string& v) {
          o.server = v;
+         return !v.empty();
+       }},
+      {"--ca",
+       [&](const std::string& v) {
+         o.ca_file = v;
          return !v.empty();
        }},
       {"--clients", positive_int(&o.clients)},
@@ -306,13 +316,15 @@ std::optional<Options> parse_options(int argc, char** argv, bool* help, std::str
       *help = true;
       return Options{};
     }
-    if (flag == "--ramp" || flag == "--quiet") {
+    if (flag == "--ramp" || flag == "--quiet" || flag == "--tls") {
       if (value) {
         *error = flag + " takes no value";
         return std::nullopt;
       }
       if (flag == "--ramp")
         o.ramp = true;
+      else if (flag == "--tls")
+        o.tls = true;
       else
         o.progress = false;
       continue;
@@ -336,6 +348,13 @@ std::optional<Options> parse_options(int argc, char** argv, bool* help, std::str
   }
   if (o.server.find(':') == std::string::npos) {
     *error = "--server must be HOST:PORT, got \"" + o.server + "\"";
+    return std::nullopt;
+  }
+  client::ChannelOptions channel;
+  channel.tls = o.tls;
+  channel.ca_file = o.ca_file;
+  if (std::string why = client::check_channel_options(channel); !why.empty()) {
+    *error = why;
     return std::nullopt;
   }
   if (o.ramp && o.dabs) {

@@ -55,6 +55,8 @@ struct StrokeOptions {
 
 struct Options {
   std::string server = "127.0.0.1:50051";
+  bool tls = false;     // --tls
+  std::string ca_file;  // --ca FILE
   int clients = 1;
   int sessions = 1;                      // sessions to create (ignored with --session)
   std::vector<std::string> session_ids;  // --session: join these instead of creating

@@ -150,6 +150,8 @@ WindowFigures Coordinator::window(const Reading& a, const Reading& b) const {
 
 int Coordinator::setup_sessions() {
   client::ChannelOptions channel_options;
+  channel_options.tls = o_.tls;
+  channel_options.ca_file = o_.ca_file;
   control_ = std::make_unique<client::SessionClient>(
       client::SessionClient::connect(o_.server, channel_options));
   if (!control_->wait_connected(to_ms(o_.connect_timeout_s))) {
@@ -199,6 +201,8 @@ int Coordinator::connect_clients() {
     ClientSetup setup;
     setup.index = i;
     setup.target = o_.server;
+    setup.tls = o_.tls;
+    setup.ca_file = o_.ca_file;
     setup.session_id = session_ids_[static_cast<std::size_t>(i % m)];
     setup.seed = client_seed(o_.seed, static_cast<std::uint64_t>(i));
     setup.strokes = o_.strokes;

@@ -20,7 +20,7 @@ constexpr int kTorusMajorSegments = 64, kTorusMinorSegments = 24;
 constexpr float kTorusMajorRadius = 1.0f, kTorusMinorRadius = 0.35f;
 
 engine::Status bad_spec(std::string_view spec, const std::string& why) {
-  return engine::invalid_argument("base '" + std::string(spec) + "': " + why);
+  return engine::invalid_argument("base " + engine::quote_text(spec) + ": " + why);
 }
 
 // Parses all of `text` as one finite float.
@@ -101,7 +101,7 @@ engine::Status append_base(std::string_view spec, engine::TriMesh& mesh) {
     }
     engine::TriMesh file_mesh;
     if (auto s = engine::read_mesh(std::string(spec), file_mesh); !s) {
-      return {s.code(), "base '" + std::string(spec) + "': " + s.message()};
+      return {s.code(), "base " + engine::quote_text(spec) + ": " + s.message()};
     }
     append_mesh(file_mesh, engine::Vec3(0.0f), mesh);
     return engine::Status::ok();
@@ -124,9 +124,14 @@ engine::Status append_base(std::string_view spec, engine::TriMesh& mesh) {
 
   engine::Vec3 center(0.0f);
   if (has_at && !parse_point(at, center)) {
-    return bad_spec(
-        spec, "malformed position '" + std::string(at) + "' (expected three finite numbers x,y,z)");
+    return bad_spec(spec, "malformed position " + engine::quote_text(at) +
+                              " (expected three finite numbers x,y,z)");
   }
+  // note: the primitive's own size is a few units; placed far out, its extent overflows
+  // as an upload's would (engine/mesh/mesh_limits.h)
+  const engine::Vec3 reach(3.0f);
+  const engine::Vec3 corners[2] = {center - reach, center + reach};
+  if (auto s = engine::check_extent(corners); !s) return bad_spec(spec, s.message());
 
   if (name == "icosphere") {
     if (!has_arg) {
@@ -136,8 +141,8 @@ engine::Status append_base(std::string_view spec, engine::TriMesh& mesh) {
     int level = -1;
     if (!parse_int(arg, level) || level < 0 || level > kMaxBaseIcosphereLevel) {
       return bad_spec(spec, "icosphere level must be an integer in 0.." +
-                                std::to_string(kMaxBaseIcosphereLevel) + ", got '" +
-                                std::string(arg) + "'");
+                                std::to_string(kMaxBaseIcosphereLevel) + ", got " +
+                                engine::quote_text(arg));
     }
     append_mesh(engine::make_icosphere(level, 1.0f, center), engine::Vec3(0.0f), mesh);
     return engine::Status::ok();
@@ -183,7 +188,7 @@ engine::Status build_primitive_mesh(std::string_view spec, std::size_t max_faces
     if (parse_int(arg, level) && level >= 0 && level <= kMaxBaseIcosphereLevel &&
         (std::size_t{20} << (2 * level)) > max_faces)
       return {engine::ErrorCode::kResourceExhausted,
-              "base '" + std::string(spec) + "' has " +
+              "base " + engine::quote_text(spec) + " has " +
                   std::to_string(std::size_t{20} << (2 * level)) + " faces, above the limit of " +
                   std::to_string(max_faces)};
   }
@@ -191,7 +196,7 @@ engine::Status build_primitive_mesh(std::string_view spec, std::size_t max_faces
   if (auto s = append_base(spec, mesh); !s) return s;
   if (mesh.n_faces() > max_faces)
     return {engine::ErrorCode::kResourceExhausted,
-            "base '" + std::string(spec) + "' has " + std::to_string(mesh.n_faces()) +
+            "base " + engine::quote_text(spec) + " has " + std::to_string(mesh.n_faces()) +
                 " faces, above the limit of " + std::to_string(max_faces)};
   out = std::move(mesh);
   return engine::Status::ok();

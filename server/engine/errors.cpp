@@ -22,4 +22,25 @@ const char* error_code_name(ErrorCode code) {
   return "UNKNOWN";
 }
 
+std::string quote_text(std::string_view text) {
+  std::size_t shown = text.size();
+  if (shown > kMaxQuotedBytes) {
+    shown = kMaxQuotedBytes;
+    // note: back up over continuation bytes (10xxxxxx) so no UTF-8 sequence is split
+    while (shown > 0 && (static_cast<unsigned char>(text[shown]) & 0xC0) == 0x80) --shown;
+  }
+  std::string out;
+  out.reserve(shown + 32);
+  out.push_back('\'');
+  out.append(text.data(), shown);
+  if (shown == text.size()) {
+    out.push_back('\'');
+  } else {
+    out.append("...' (");
+    out.append(std::to_string(text.size()));
+    out.append(" bytes)");
+  }
+  return out;
+}
+
 }  // namespace sculpt::engine

@@ -3,7 +3,9 @@
 // A caller mistake is validated once, up front, and reported here; a rejected call changes
 // nothing. net/ maps the codes to gRPC statuses.
 
+#include <cstddef>
 #include <string>
+#include <string_view>
 #include <utility>
 
 namespace sculpt::engine {
@@ -50,5 +52,14 @@ inline Status unavailable(std::string m) { return {ErrorCode::kUnavailable, std:
 inline Status internal_error(std::string m) { return {ErrorCode::kInternal, std::move(m)}; }
 
 const char* error_code_name(ErrorCode code);
+
+// The most of a caller's text an error message quotes: a message never echoes a whole
+// 10 KB spec, name or id back (into the reply, the log and the JSON API).
+inline constexpr std::size_t kMaxQuotedBytes = 100;
+
+// `text` in single quotes for an error message: whole when it has at most kMaxQuotedBytes
+// bytes, else its first kMaxQuotedBytes (cut at a UTF-8 boundary) followed by "..." and the
+// full size: 'icosphere:xxxx...' (10240 bytes).
+std::string quote_text(std::string_view text);
 
 }  // namespace sculpt::engine

@@ -87,11 +87,15 @@ grpc::ServerUnaryReactor* SculptService::CreateSession(grpc::CallbackServerConte
                                                        const v1::CreateSessionRequest* request,
                                                        v1::SessionInfo* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  const engine::Status s = registry_.create(*request, response);
-  if (!s)
-    log(Level::kInfo, "create session refused",
-        {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
-  reactor->Finish(to_grpc(s));
+  // note: on the registry's creation thread, not this callback thread (registry.h)
+  registry_.create_async(*request, [reactor, response](engine::Status s, v1::SessionInfo info) {
+    if (!s)
+      log(Level::kInfo, "create session refused",
+          {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
+    else
+      *response = std::move(info);
+    reactor->Finish(to_grpc(s));
+  });
   return reactor;
 }
 

@@ -2,14 +2,17 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
+#include <boost/asio/ssl/context.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket/rfc6455.hpp>
 #include <cctype>
 #include <exception>
@@ -19,6 +22,7 @@
 #include <sstream>
 #include <system_error>
 #include <thread>
+#include <type_traits>
 
 #include "net/websocket_accept.h"
 #include "telemetry/log.h"
@@ -41,8 +45,9 @@ constexpr std::chrono::milliseconds kLinger{2000};
 constexpr std::chrono::milliseconds kAcceptRetry{100};
 
 struct Shared {
-  HttpHandler handler;
+  HttpAsyncHandler handler;
   HttpServerOptions options;
+  bool tls = false;
   WebSocketRoutes websockets;
   // registers an upgraded connection with the server (so stop() can close it); false
   // when the server is stopping
@@ -76,21 +81,48 @@ HttpResponse plain(int status, std::string body) {
   return res;
 }
 
-// One accepted connection: read a request, answer it, repeat while keep-alive holds.
-// Owned by its pending operation's handler (shared_from_this); every member is touched only
-// on the connection's strand.
-class Connection : public std::enable_shared_from_this<Connection> {
+// What the server holds of a connection, whatever its stream.
+class ConnectionBase {
  public:
-  Connection(tcp::socket socket, std::shared_ptr<const Shared> shared)
-      : stream_(std::move(socket)), shared_(std::move(shared)) {}
+  virtual ~ConnectionBase() = default;
+  virtual void start() = 0;
+  // From any thread: closes the socket on the strand; pending operations end aborted.
+  virtual void close() = 0;
+};
 
-  void start() {
-    asio::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->read_request(); });
+// One accepted connection over `Stream` (PlainStream, or TlsStream after its handshake):
+// read a request, answer it, repeat while keep-alive holds. Owned by its pending
+// operation's handler (shared_from_this); every member is touched only on the connection's
+// strand.
+template <class Stream>
+class Connection final : public ConnectionBase,
+                         public std::enable_shared_from_this<Connection<Stream>> {
+ public:
+  // `args` make the stream: a socket, and for TLS the SSL context.
+  template <class... Args>
+  explicit Connection(std::shared_ptr<const Shared> shared, Args&&... args)
+      : stream_(std::forward<Args>(args)...), shared_(std::move(shared)) {}
+
+  void start() override {
+    asio::dispatch(stream_.get_executor(), [self = this->shared_from_this()] {
+      if constexpr (std::is_same_v<Stream, TlsStream>) {
+        // note: the handshake counts against the read timeout, as a slow request would
+        beast::get_lowest_layer(self->stream_).expires_after(self->shared_->options.read_timeout);
+        self->stream_.async_handshake(asio::ssl::stream_base::server, [self](beast::error_code ec) {
+          if (ec) {
+            log(Level::kDebug, "tls handshake failed", {{"error", ec.message()}});
+            return self->shut();
+          }
+          self->read_request();
+        });
+      } else {
+        self->read_request();
+      }
+    });
   }
 
-  // From any thread: closes the socket on the strand; pending operations end aborted.
-  void close() {
-    asio::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->shut(); });
+  void close() override {
+    asio::dispatch(stream_.get_executor(), [self = this->shared_from_this()] { self->shut(); });
   }
 
  private:
@@ -99,9 +131,9 @@ class Connection : public std::enable_shared_from_this<Connection> {
     parser_.emplace();
     parser_->body_limit(static_cast<std::uint64_t>(shared_->options.max_request_bytes));
     parser_->header_limit(shared_->options.max_header_bytes);
-    stream_.expires_after(shared_->options.read_timeout);
+    beast::get_lowest_layer(stream_).expires_after(shared_->options.read_timeout);
     http::async_read(stream_, buffer_, *parser_,
-                     beast::bind_front_handler(&Connection::on_read, shared_from_this()));
+                     beast::bind_front_handler(&Connection::on_read, this->shared_from_this()));
   }
 
   void on_read(beast::error_code ec, std::size_t /*bytes*/) {
@@ -133,6 +165,15 @@ class Connection : public std::enable_shared_from_this<Connection> {
         answer_error(404, "no WebSocket endpoint at this path\n");
         return;
       }
+      const auto origin = req.find(http::field::origin);
+      if (origin != req.end() &&
+          !is_allowed_origin(
+              std::string_view(origin->value().data(), origin->value().size()),
+              std::string_view(req[http::field::host].data(), req[http::field::host].size()),
+              shared_->tls, shared_->options.websocket.allowed_origins)) {
+        answer_error(403, "this origin may not open a WebSocket here (docs/server.md, Origin)\n");
+        return;
+      }
       closed_ = true;
       auto ws = accept_websocket(std::move(stream_), std::move(req), shared_->options.websocket,
                                  route->second);
@@ -152,19 +193,29 @@ class Connection : public std::enable_shared_from_this<Connection> {
                                    std::string(field.value().data(), field.value().size()));
     }
 
-    HttpResponse answer = call_handler(request);
-    send(std::move(answer), req.version(), req.keep_alive(), head);
+    call_handler(request, req.version(), req.keep_alive(), head);
   }
 
-  HttpResponse call_handler(const HttpRequest& request) {
-    try {
-      HttpResponse answer = shared_->handler(request);
+  // The handler answers through a responder, now or later from any thread; its answer is
+  // sent on this connection's strand. The next request is read only after it is sent.
+  void call_handler(const HttpRequest& request, unsigned version, bool keep_alive, bool head) {
+    auto answered = std::make_shared<std::atomic<bool>>(false);
+    HttpResponder respond = [self = this->shared_from_this(), answered, target = request.target,
+                             version, keep_alive, head](HttpResponse answer) {
+      if (answered->exchange(true)) return;  // note: only the first answer counts
       if (answer.status < 100 || answer.status > 599) {
         log(Level::kError, "http handler returned a bad status",
-            {{"target", request.target}, {"status", answer.status}});
-        return plain(500, "internal server error\n");
+            {{"target", target}, {"status", answer.status}});
+        answer = plain(500, "internal server error\n");
       }
-      return answer;
+      asio::dispatch(self->stream_.get_executor(),
+                     [self, answer = std::move(answer), version, keep_alive, head]() mutable {
+                       self->send(std::move(answer), version, keep_alive, head);
+                     });
+    };
+    try {
+      shared_->handler(request, respond);
+      return;
     } catch (const std::exception& e) {
       log(Level::kError, "http handler threw",
           {{"method", request.method}, {"target", request.target}, {"error", e.what()}});
@@ -172,7 +223,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
       log(Level::kError, "http handler threw",
           {{"method", request.method}, {"target", request.target}, {"error", "unknown"}});
     }
-    return plain(500, "internal server error\n");
+    respond(plain(500, "internal server error\n"));
   }
 
   void answer_error(int status, std::string body) {
@@ -180,6 +231,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   void send(HttpResponse answer, unsigned version, bool keep_alive, bool head) {
+    if (closed_) return;  // stopped while the handler worked
     res_ = http::response<http::string_body>{};
     res_.version(version);
     res_.result(static_cast<unsigned>(answer.status));
@@ -206,11 +258,10 @@ class Connection : public std::enable_shared_from_this<Connection> {
       if (code >= 200 && code != 204 && code != 304) res_.content_length(body_size);
     }
     const bool close_after = !res_.keep_alive();
-    stream_.expires_after(shared_->options.write_timeout);
+    beast::get_lowest_layer(stream_).expires_after(shared_->options.write_timeout);
     http::async_write(stream_, res_,
-                      [self = shared_from_this(), close_after](beast::error_code ec, std::size_t) {
-                        self->on_write(close_after, ec);
-                      });
+                      [self = this->shared_from_this(), close_after](
+                          beast::error_code ec, std::size_t) { self->on_write(close_after, ec); });
   }
 
   void on_write(bool close_after, beast::error_code ec) {
@@ -229,14 +280,14 @@ class Connection : public std::enable_shared_from_this<Connection> {
   void linger() {
     if (closed_) return;
     beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
-    stream_.expires_after(kLinger);
+    beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_send, ignored);
+    beast::get_lowest_layer(stream_).expires_after(kLinger);
     drain();
   }
 
   void drain() {
     stream_.async_read_some(asio::buffer(drain_buffer_),
-                            [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                            [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
                               if (ec) {
                                 self->shut();
                                 return;
@@ -249,11 +300,11 @@ class Connection : public std::enable_shared_from_this<Connection> {
     if (closed_) return;
     closed_ = true;
     beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
-    stream_.close();
+    beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_both, ignored);
+    beast::get_lowest_layer(stream_).close();
   }
 
-  beast::tcp_stream stream_;
+  Stream stream_;
   std::shared_ptr<const Shared> shared_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
@@ -282,16 +333,30 @@ std::string_view HttpRequest::header(std::string_view lower_case_name) const {
 }
 
 void HttpRouter::add(std::string method, std::string path, HttpHandler handler) {
+  add_async(std::move(method), std::move(path),
+            [handler = std::move(handler)](const HttpRequest& request, HttpResponder respond) {
+              respond(handler(request));
+            });
+}
+
+void HttpRouter::add_async(std::string method, std::string path, HttpAsyncHandler handler) {
   routes_[std::move(path)][std::move(method)] = std::move(handler);
 }
 
 void HttpRouter::set_fallback(HttpHandler handler) { fallback_ = std::move(handler); }
 
 HttpResponse HttpRouter::operator()(const HttpRequest& request) const {
+  // note: only for routers without asynchronous routes (see the header)
+  std::optional<HttpResponse> answer;
+  dispatch(request, [&answer](HttpResponse r) { answer = std::move(r); });
+  return answer ? std::move(*answer) : plain(500, "internal server error\n");
+}
+
+void HttpRouter::dispatch(const HttpRequest& request, HttpResponder respond) const {
   const auto route = routes_.find(request.path());
   if (route == routes_.end()) {
-    if (fallback_) return fallback_(request);
-    return plain(404, "not found\n");
+    respond(fallback_ ? fallback_(request) : plain(404, "not found\n"));
+    return;
   }
   const auto method = route->second.find(request.method);
   if (method == route->second.end()) {
@@ -303,9 +368,30 @@ HttpResponse HttpRouter::operator()(const HttpRequest& request) const {
       if (name == "GET") allow += ", HEAD";
     }
     res.headers.emplace_back("Allow", std::move(allow));
-    return res;
+    respond(std::move(res));
+    return;
   }
-  return method->second(request);
+  method->second(request, std::move(respond));
+}
+
+namespace {
+
+std::string lower(std::string_view s) {
+  std::string out(s);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+}  // namespace
+
+bool is_allowed_origin(std::string_view origin, std::string_view host, bool tls,
+                       const std::vector<std::string>& allowed) {
+  const std::string o = lower(origin);
+  if (o == "null") return false;
+  if (!host.empty() && o == (tls ? "https://" : "http://") + lower(host)) return true;
+  for (const std::string& a : allowed)
+    if (o == lower(a)) return true;
+  return false;
 }
 
 namespace {
@@ -433,6 +519,8 @@ HttpResponse StaticFiles::operator()(const HttpRequest& request) const {
 }
 
 struct HttpServer::Impl {
+  // note: declared before the io_context, destroyed after every stream that uses it
+  std::optional<asio::ssl::context> tls;
   // note: declared first, destroyed last: every socket, timer and pending handler belongs to it
   asio::io_context ioc;
   tcp::acceptor acceptor{asio::make_strand(ioc)};
@@ -443,7 +531,7 @@ struct HttpServer::Impl {
 
   std::mutex mutex;  // guards stopping, connections and websockets
   bool stopping = false;
-  std::vector<std::weak_ptr<Connection>> connections;
+  std::vector<std::weak_ptr<ConnectionBase>> connections;
   std::vector<std::weak_ptr<WebSocketConnection>> websockets;
 
   bool adopt(const std::shared_ptr<WebSocketConnection>& ws) {
@@ -480,7 +568,12 @@ struct HttpServer::Impl {
       // note: small answers (and, later, WebSocket frames) must not wait for Nagle + delayed ACK
       beast::error_code ignored;
       socket.set_option(tcp::no_delay(true), ignored);
-      auto connection = std::make_shared<Connection>(std::move(socket), shared);
+      std::shared_ptr<ConnectionBase> connection;
+      if (tls) {
+        connection = std::make_shared<Connection<TlsStream>>(shared, std::move(socket), *tls);
+      } else {
+        connection = std::make_shared<Connection<PlainStream>>(shared, std::move(socket));
+      }
       {
         std::lock_guard lock(mutex);
         if (stopping) return;  // the socket closes with `connection`
@@ -501,6 +594,36 @@ std::unique_ptr<HttpServer> HttpServer::start(const std::string& bind_address, s
                                               HttpHandler handler, std::string* error,
                                               const HttpServerOptions& options,
                                               WebSocketRoutes websockets) {
+  if (!handler) {
+    if (error)
+      *error = "http: cannot listen on " + endpoint_text(bind_address, port) + ": no handler";
+    return nullptr;
+  }
+  return start_async(
+      bind_address, port,
+      [handler = std::move(handler)](const HttpRequest& request, HttpResponder respond) {
+        respond(handler(request));
+      },
+      error, options, std::move(websockets));
+}
+
+std::unique_ptr<HttpServer> HttpServer::start(const std::string& bind_address, std::uint16_t port,
+                                              HttpRouter router, std::string* error,
+                                              const HttpServerOptions& options,
+                                              WebSocketRoutes websockets) {
+  return start_async(
+      bind_address, port,
+      [router = std::move(router)](const HttpRequest& request, HttpResponder respond) {
+        router.dispatch(request, std::move(respond));
+      },
+      error, options, std::move(websockets));
+}
+
+std::unique_ptr<HttpServer> HttpServer::start_async(const std::string& bind_address,
+                                                    std::uint16_t port, HttpAsyncHandler handler,
+                                                    std::string* error,
+                                                    const HttpServerOptions& options,
+                                                    WebSocketRoutes websockets) {
   const auto fail = [&](const std::string& why) -> std::unique_ptr<HttpServer> {
     if (error) *error = "http: cannot listen on " + endpoint_text(bind_address, port) + ": " + why;
     return nullptr;
@@ -509,9 +632,24 @@ std::unique_ptr<HttpServer> HttpServer::start(const std::string& bind_address, s
   if (options.io_threads < 1) return fail("io_threads must be >= 1");
 
   auto impl = std::make_unique<Impl>(options.io_threads);
+  if (!options.tls_cert_pem.empty() || !options.tls_key_pem.empty()) {
+    impl->tls.emplace(asio::ssl::context::tls_server);
+    asio::ssl::context& ctx = *impl->tls;
+    beast::error_code ec;
+    ctx.set_options(asio::ssl::context::default_workarounds | asio::ssl::context::no_sslv2 |
+                        asio::ssl::context::no_sslv3 | asio::ssl::context::no_tlsv1 |
+                        asio::ssl::context::no_tlsv1_1,
+                    ec);
+    if (!ec) ctx.use_certificate_chain(asio::buffer(options.tls_cert_pem), ec);
+    if (ec) return fail("TLS certificate refused: " + ec.message());
+    ctx.use_private_key(asio::buffer(options.tls_key_pem), asio::ssl::context::pem, ec);
+    if (ec) return fail("TLS private key refused: " + ec.message());
+    if (SSL_CTX_check_private_key(ctx.native_handle()) != 1)
+      return fail("the TLS private key does not match the certificate");
+  }
   Impl* raw_impl = impl.get();
   impl->shared = std::make_shared<const Shared>(Shared{
-      std::move(handler), options, std::move(websockets),
+      std::move(handler), options, impl->tls.has_value(), std::move(websockets),
       [raw_impl](const std::shared_ptr<WebSocketConnection>& ws) { return raw_impl->adopt(ws); }});
 
   // note: numeric addresses only (and "localhost"): no DNS lookup at startup
@@ -548,7 +686,7 @@ std::uint16_t HttpServer::port() const { return impl_->port; }
 void HttpServer::stop(std::chrono::milliseconds grace) {
   std::lock_guard stop_lock(impl_->stop_mutex);
   if (impl_->stopped) return;
-  std::vector<std::weak_ptr<Connection>> connections;
+  std::vector<std::weak_ptr<ConnectionBase>> connections;
   std::vector<std::weak_ptr<WebSocketConnection>> websockets;
   {
     std::lock_guard lock(impl_->mutex);

@@ -19,7 +19,13 @@
 // `io_threads` threads, so one connection's requests never run concurrently, but different
 // connections' may: the handler must be thread-safe when io_threads > 1. The handler runs
 // on an io thread: it must not block (it holds up every connection on that thread) and must
-// not call stop().
+// not call stop(). Slow work goes through an asynchronous handler (HttpAsyncHandler,
+// HttpRouter::add_async): it hands the work to another thread and answers from there; the
+// connection reads its next request once the answer is sent, the others go on meanwhile.
+//
+// TLS: with HttpServerOptions::tls_cert_pem and tls_key_pem every connection is HTTPS (and
+// its WebSockets WSS): the same code path over a TLS stream, after a TLS handshake that
+// must finish within read_timeout (TLS 1.2 or newer).
 //
 // What the server answers itself, without calling the handler (and then closes):
 //   400  a malformed request (bad request line, header or chunk encoding)
@@ -37,7 +43,8 @@
 // in the connection's request step, before the handler: the connection's stream becomes a
 // WebSocket (RFC 6455 handshake by Beast) and, once the handshake is done, that route's
 // WebSocketHandler gets it (net/websocket.h). An upgrade request for any other path gets
-// 404; plain requests keep going through the HttpHandler.
+// 404, one whose Origin is_allowed_origin() refuses 403 (before any handshake); plain
+// requests keep going through the HttpHandler.
 //
 // Thread-safety: start(), port() and stop() may be called from any thread but not from
 // a handler; stop() is idempotent and may race with itself.
@@ -84,22 +91,41 @@ struct HttpResponse {
 };
 
 using HttpHandler = std::function<HttpResponse(const HttpRequest&)>;
+// Sends the answer of one request; call it once, from any thread (later calls are ignored).
+using HttpResponder = std::function<void(HttpResponse)>;
+// A handler that may answer later: it copies what it needs of the request (which is gone
+// when it returns) and calls `respond` when done, e.g. from a worker thread.
+using HttpAsyncHandler = std::function<void(const HttpRequest&, HttpResponder respond)>;
+
+// Whether a page of `origin` (the Origin header of a WebSocket upgrade) may open one on this
+// server: its own origin (scheme by `tls`, then the Host header, compared case-insensitively)
+// or one of `allowed`. "null" (sandboxed frames, file: pages) never is. A request without an
+// Origin is not a browser's and is not checked (the caller skips it): Origin defends a
+// visitor's browser against other sites, and a non-browser client could send any Origin.
+bool is_allowed_origin(std::string_view origin, std::string_view host, bool tls,
+                       const std::vector<std::string>& allowed);
 
 // Routes by exact path and method: 405 (with an Allow header) for a known path and another
 // method; an unknown path goes to the fallback (404 without one). A HEAD request matches
 // the GET route. Add every route before the router is handed to a server; after that
-// operator() is thread-safe. Copyable, so it converts to an HttpHandler.
+// dispatch() and operator() are thread-safe. Copyable.
 class HttpRouter {
  public:
   // Replaces any handler of the same method and path. `method` is upper case ("GET").
   void add(std::string method, std::string path, HttpHandler handler);
+  // The same for a handler that answers later (see HttpAsyncHandler).
+  void add_async(std::string method, std::string path, HttpAsyncHandler handler);
   // Answers every request whose path has no route (e.g. StaticFiles).
   void set_fallback(HttpHandler handler);
 
+  // Routes `request`; `respond` gets the answer (at once, or later for an async route).
+  void dispatch(const HttpRequest& request, HttpResponder respond) const;
+  // The answer of a router whose routes all answer at once (500 for one that did not).
   HttpResponse operator()(const HttpRequest& request) const;
 
  private:
-  std::map<std::string, std::map<std::string, HttpHandler>, std::less<>> routes_;  // path -> method
+  std::map<std::string, std::map<std::string, HttpAsyncHandler>, std::less<>>
+      routes_;  // path -> method
   HttpHandler fallback_;
 };
 
@@ -135,6 +161,10 @@ struct HttpServerOptions {
   std::chrono::milliseconds read_timeout{30'000};   // a whole request, idle time included
   std::chrono::milliseconds write_timeout{30'000};  // a whole response
   WebSocketOptions websocket;                       // every WebSocket route
+  // Both set: HTTPS and WSS with this certificate chain and private key (PEM text). A chain
+  // or key that does not parse, or a key that is not the certificate's, fails start().
+  std::string tls_cert_pem;
+  std::string tls_key_pem;
 };
 
 class HttpServer {
@@ -149,6 +179,17 @@ class HttpServer {
                                            HttpHandler handler, std::string* error,
                                            const HttpServerOptions& options = {},
                                            WebSocketRoutes websockets = {});
+  // The same with a router, whose asynchronous routes answer later.
+  static std::unique_ptr<HttpServer> start(const std::string& bind_address, std::uint16_t port,
+                                           HttpRouter router, std::string* error,
+                                           const HttpServerOptions& options = {},
+                                           WebSocketRoutes websockets = {});
+  // The same with one handler that answers through its responder.
+  static std::unique_ptr<HttpServer> start_async(const std::string& bind_address,
+                                                 std::uint16_t port, HttpAsyncHandler handler,
+                                                 std::string* error,
+                                                 const HttpServerOptions& options = {},
+                                                 WebSocketRoutes websockets = {});
 
   // Stops and joins (see stop()).
   ~HttpServer();

@@ -41,6 +41,12 @@ ParticipantDriver::ParticipantDriver(session::SessionRegistry& registry, Transpo
 }
 
 bool ParticipantDriver::on_message(const v1::ClientMessage& message) {
+  if (const std::size_t size = message.ByteSizeLong(); size > kMaxJoinMessageBytes) {
+    fail(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      "a Join message of " + std::to_string(size) +
+                          " bytes is above the limit of " + std::to_string(kMaxJoinMessageBytes)));
+    return false;
+  }
   std::shared_ptr<Session> session;
   std::shared_ptr<Participant> participant;
   {
@@ -77,6 +83,11 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
   }
   std::shared_ptr<Participant> participant =
       session->join(h.display_name(), h.resume_after_seq(), /*viewer=*/false);
+  if (!participant && registry_.accepting()) {
+    // note: it was being unloaded as we found it (idle); finding it again reloads it
+    session = registry_.find(h.session_id());
+    if (session) participant = session->join(h.display_name(), h.resume_after_seq(), false);
+  }
   if (!participant) {
     fail(shutting_down());
     return false;
@@ -95,6 +106,11 @@ void ParticipantDriver::watch(const v1::WatchRequest& request) {
   if (!session) return fail(unknown_session(request.session_id()));
   std::shared_ptr<Participant> participant =
       session->join("viewer", request.resume_after_seq(), /*viewer=*/true);
+  if (!participant && registry_.accepting()) {
+    // note: it was being unloaded as we found it (idle); finding it again reloads it
+    session = registry_.find(request.session_id());
+    if (session) participant = session->join("viewer", request.resume_after_seq(), true);
+  }
   if (!participant) return fail(shutting_down());
   attach(std::move(session), std::move(participant));
 }

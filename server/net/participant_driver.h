@@ -39,6 +39,10 @@
 namespace sculpt::net {
 
 inline constexpr std::size_t kMaxDisplayNameBytes = 64;
+// The largest Join message (a serialized ClientMessage), as on /ws (WebSocketOptions): an
+// event or a cursor takes under 100 bytes. gRPC's own receive limit must stay at the upload
+// size for CreateSession (it is per server, not per method), so the driver checks this.
+inline constexpr std::size_t kMaxJoinMessageBytes = std::size_t{1} << 20;
 
 // The stream series every transport counts in (the same names and help, so one series).
 struct StreamMetrics {
@@ -70,8 +74,9 @@ class ParticipantDriver {
   ParticipantDriver(const ParticipantDriver&) = delete;
   ParticipantDriver& operator=(const ParticipantDriver&) = delete;
 
-  // A Join's message from the client: the Hello first, then events and cursors. Returns
-  // false once the stream is ending (nothing more need be read).
+  // A Join's message from the client: the Hello first, then events and cursors. A message
+  // above kMaxJoinMessageBytes ends the stream with RESOURCE_EXHAUSTED. Returns false once
+  // the stream is ending (nothing more need be read).
   bool on_message(const v1::ClientMessage& message);
   // A Join's client ended its side: the participant leaves (the stream ends once its outbox
   // drains); before a Hello the stream ends with INVALID_ARGUMENT.

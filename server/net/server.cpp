@@ -10,6 +10,7 @@
 #include "net/grpc_service.h"
 #include "net/http_server.h"
 #include "net/status.h"
+#include "net/tls.h"
 #include "net/websocket_join.h"
 #include "telemetry/log.h"
 #include "telemetry/metrics.h"
@@ -83,33 +84,37 @@ HttpResponse list_sessions(const session::SessionRegistry& registry) {
   return json_response(200, to_json(response));
 }
 
-// POST /api/sessions: a CreateSessionRequest as JSON -> 201 and its SessionInfo.
-HttpResponse create_session(session::SessionRegistry& registry, const HttpRequest& request) {
+// POST /api/sessions: a CreateSessionRequest as JSON -> 201 and its SessionInfo, answered
+// when the registry's creation thread is done.
+void create_session(session::SessionRegistry& registry, const HttpRequest& request,
+                    HttpResponder respond) {
   // note: a JSON content type makes a cross-site POST need a CORS preflight, which this
   // server never grants: another site cannot create sessions through a visitor's browser
   const std::string_view type = request.header("content-type");
   if (type.substr(0, type.find(';')) != "application/json") {
-    return json_response(415,
-                         error_body(engine::invalid_argument("the body must be application/json")));
+    return respond(json_response(
+        415, error_body(engine::invalid_argument("the body must be application/json"))));
   }
   v1::CreateSessionRequest create;
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;
   const auto parsed = google::protobuf::util::JsonStringToMessage(request.body, &create, options);
   if (!parsed.ok()) {
-    return api_error(engine::invalid_argument(
+    return respond(api_error(engine::invalid_argument(
         "the body must be a sculpt.v1.CreateSessionRequest in JSON, e.g. "
         "{\"name\": \"demo\", \"base\": {\"primitive\": \"icosphere:4\"}}: " +
-        std::string(parsed.message().data(), parsed.message().size())));
+        engine::quote_text(std::string_view(parsed.message().data(), parsed.message().size())))));
   }
-  v1::SessionInfo info;
-  const engine::Status s = registry.create(create, &info);
-  if (!s) {
-    log(Level::kInfo, "create session refused",
-        {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
-    return api_error(s);
-  }
-  return json_response(201, to_json(info));
+  // note: off the io thread: a big base takes seconds to build and encode (registry.h)
+  registry.create_async(
+      std::move(create), [respond = std::move(respond)](engine::Status s, v1::SessionInfo info) {
+        if (!s) {
+          log(Level::kInfo, "create session refused",
+              {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
+          return respond(api_error(s));
+        }
+        respond(json_response(201, to_json(info)));
+      });
 }
 
 }  // namespace
@@ -127,7 +132,12 @@ struct SculptServer::Impl {
 
 SculptServer::SculptServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
-SculptServer::~SculptServer() { shutdown(); }
+SculptServer::~SculptServer() {
+  shutdown();
+  // note: the registry goes first: a creation still queued answers into listeners that are
+  // stopped but not yet destroyed
+  if (impl_) impl_->registry.reset();
+}
 
 std::uint16_t SculptServer::grpc_port() const {
   return static_cast<std::uint16_t>(impl_->grpc_port);
@@ -137,6 +147,16 @@ std::uint16_t SculptServer::http_port() const { return impl_->http->port(); }
 std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, std::string* error) {
   auto impl = std::make_unique<Impl>();
   impl->options = options;
+  const bool tls = !options.tls_cert_file.empty() || !options.tls_key_file.empty();
+  TlsMaterial tls_material;
+  if (tls) {
+    if (options.tls_cert_file.empty() || options.tls_key_file.empty()) {
+      if (error) *error = "TLS needs both --tls-cert FILE and --tls-key FILE";
+      return nullptr;
+    }
+    if (!load_tls_material(options.tls_cert_file, options.tls_key_file, &tls_material, error))
+      return nullptr;
+  }
   const auto t0 = std::chrono::steady_clock::now();
   impl->registry = session::SessionRegistry::open(options.registry, &impl->metrics, error);
   if (!impl->registry) return nullptr;
@@ -149,7 +169,13 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
   impl->service = std::make_unique<SculptService>(*impl->registry, &impl->metrics);
   grpc::ServerBuilder builder;
   const std::string address = options.bind_address + ":" + std::to_string(options.grpc_port);
-  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &impl->grpc_port);
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  if (tls) {
+    grpc::SslServerCredentialsOptions ssl;
+    ssl.pem_key_cert_pairs.push_back({tls_material.private_key_pem, tls_material.cert_chain_pem});
+    credentials = grpc::SslServerCredentials(ssl);
+  }
+  builder.AddListeningPort(address, credentials, &impl->grpc_port);
   builder.RegisterService(impl->service.get());
   // an upload travels in one message: allow it, plus room for the rest of the request
   const std::size_t max_message = options.registry.max_upload_bytes + (std::size_t{1} << 20);
@@ -198,13 +224,17 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
   });
   router.add("GET", "/api/sessions",
              [registry](const HttpRequest&) { return list_sessions(*registry); });
-  router.add("POST", "/api/sessions",
-             [registry](const HttpRequest& request) { return create_session(*registry, request); });
+  router.add_async("POST", "/api/sessions",
+                   [registry](const HttpRequest& request, HttpResponder respond) {
+                     create_session(*registry, request, std::move(respond));
+                   });
   router.set_fallback(StaticFiles(web_dir.empty() ? "web/dist" : web_dir, missing_page));
 
   HttpServerOptions http_options;
-  // note: two io threads: creating a session (building and encoding its mesh) runs on one
   http_options.io_threads = 2;
+  http_options.tls_cert_pem = tls_material.cert_chain_pem;
+  http_options.tls_key_pem = tls_material.private_key_pem;
+  http_options.websocket.allowed_origins = options.allowed_origins;
   // an uploaded base travels base64 in the JSON body: 4/3 of the upload limit, plus slack
   http_options.max_request_bytes = options.registry.max_upload_bytes / 3 * 4 + (64 << 10);
   WebSocketRoutes websockets;
@@ -220,6 +250,7 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
       {{"grpc", options.bind_address + ":" + std::to_string(impl->grpc_port)},
        {"http", options.bind_address + ":" + std::to_string(impl->http->port())},
        {"web_dir", web_dir.empty() ? std::string("(none)") : web_dir},
+       {"tls", tls ? "on" : "off"},
        {"tick_hz", options.registry.tick_hz}});
   return std::unique_ptr<SculptServer>(new SculptServer(std::move(impl)));
 }

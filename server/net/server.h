@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "session/registry.h"
 
@@ -21,6 +22,12 @@ struct ServeOptions {
   // exists, else the page's paths answer 404 saying how to build it. A given directory
   // that does not exist fails start().
   std::string web_dir;
+  // Both set: TLS on both ports (gRPC, HTTPS/WSS) with this PEM certificate chain and key
+  // (net/tls.h); a file that cannot be read or does not fit fails start(). Empty: plaintext.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  // Origins besides the server's own whose pages may open /ws (WebSocketOptions).
+  std::vector<std::string> allowed_origins;
   session::RegistryOptions registry;
 };
 

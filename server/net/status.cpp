@@ -36,7 +36,7 @@ grpc::Status to_grpc(const engine::Status& status) {
 }
 
 grpc::Status unknown_session(const std::string& id) {
-  return grpc::Status(grpc::StatusCode::NOT_FOUND, "no session '" + id.substr(0, 80) + "'");
+  return grpc::Status(grpc::StatusCode::NOT_FOUND, "no session " + engine::quote_text(id));
 }
 
 const char* grpc_code_name(int grpc_code) {

@@ -32,7 +32,8 @@ std::int32_t wire_code(engine::ErrorCode code);
 // engine/session error -> gRPC status (its message kept).
 grpc::Status to_grpc(const engine::Status& status);
 
-// NOT_FOUND "no session '<id, cut to 80 bytes>'" (every call naming a session).
+// NOT_FOUND "no session '<id>'" (every call naming a session), the id quoted as every
+// echo of client text is: at most engine::kMaxQuotedBytes of it (engine/errors.h).
 grpc::Status unknown_session(const std::string& id);
 
 // "NOT_FOUND" for 5; "UNKNOWN" for a number that is not a gRPC code.

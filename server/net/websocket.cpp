@@ -2,8 +2,10 @@
 
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/post.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <optional>
 #include <utility>
 
@@ -28,13 +30,21 @@ std::string truncate_utf8(std::string reason, std::size_t max_bytes) {
   return reason;
 }
 
-// One connection. Every member is touched on the strand only (the stream's executor).
-class WebSocketConnection final : public WebSocket,
-                                  public std::enable_shared_from_this<WebSocketConnection> {
+namespace {
+
+// One connection over `Stream` (PlainStream or TlsStream). Every member is touched on the
+// strand only (the stream's executor).
+template <class Stream>
+class Connection final : public WebSocketConnection,
+                         public std::enable_shared_from_this<Connection<Stream>> {
  public:
-  WebSocketConnection(beast::tcp_stream stream, http::request<http::string_body> request,
-                      const WebSocketOptions& options, WebSocketHandler handler)
-      : ws_(std::move(stream)), request_(std::move(request)), handler_(std::move(handler)) {
+  Connection(Stream stream, http::request<http::string_body> request,
+             const WebSocketOptions& options, WebSocketHandler handler)
+      : ws_(std::move(stream)),
+        timer_(ws_.get_executor()),
+        request_(std::move(request)),
+        handler_(std::move(handler)),
+        max_message_bytes_(options.max_message_bytes) {
     beast::error_code ec;
     const auto endpoint = beast::get_lowest_layer(ws_).socket().remote_endpoint(ec);
     if (!ec) remote_ = endpoint.address().to_string() + ":" + std::to_string(endpoint.port());
@@ -47,13 +57,14 @@ class WebSocketConnection final : public WebSocket,
     ws_.set_option(timeouts);
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, "sculpt-server"); }));
-    ws_.read_message_max(options.max_message_bytes);
+    // note: no limit in Beast, whose 1009 carries no reason; read_some() enforces ours
+    ws_.read_message_max(0);
     // note: chunk deltas are Draco (already compressed): no permessage-deflate
     ws_.write_buffer_bytes(64 * 1024);
   }
 
   void accept() {
-    ws_.async_accept(request_, [self = shared_from_this()](beast::error_code ec) {
+    ws_.async_accept(request_, [self = this->shared_from_this()](beast::error_code ec) {
       self->request_ = {};
       if (ec) {
         log(Level::kDebug, "websocket handshake failed",
@@ -79,9 +90,10 @@ class WebSocketConnection final : public WebSocket,
     writing_ = true;
     out_ = std::move(message);
     ws_.binary(true);
-    ws_.async_write(
-        asio::buffer(out_),
-        [self = shared_from_this()](beast::error_code ec, std::size_t) { self->on_write(ec); });
+    ws_.async_write(asio::buffer(out_),
+                    [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
+                      self->on_write(ec);
+                    });
   }
 
   void close(std::uint16_t code, std::string reason) override {
@@ -94,10 +106,18 @@ class WebSocketConnection final : public WebSocket,
 
   void post(std::function<void()> fn) override { asio::post(ws_.get_executor(), std::move(fn)); }
 
+  void after(std::chrono::milliseconds delay, std::function<void()> fn) override {
+    if (ended_) return;
+    timer_.expires_after(delay);
+    timer_.async_wait([self = this->shared_from_this(), fn = std::move(fn)](beast::error_code ec) {
+      if (!ec && !self->ended_) fn();
+    });
+  }
+
   const std::string& remote() const override { return remote_; }
 
-  void abort() {
-    asio::dispatch(ws_.get_executor(), [self = shared_from_this()] {
+  void abort() override {
+    asio::dispatch(ws_.get_executor(), [self = this->shared_from_this()] {
       beast::error_code ignored;
       beast::get_lowest_layer(self->ws_).socket().close(ignored);
       // note: with no operation pending nothing else would report the end
@@ -107,20 +127,28 @@ class WebSocketConnection final : public WebSocket,
   }
 
  private:
+  // Reads some of the current message: at most one byte past the limit, so a message above
+  // it is detected having buffered no more than that.
   void read() {
     reading_ = true;
-    ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      self->on_read(ec);
-    });
+    const std::size_t room = max_message_bytes_ + 1 - buffer_.size();
+    ws_.async_read_some(buffer_, std::min<std::size_t>(room, kReadChunkBytes),
+                        [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
+                          self->on_read(ec);
+                        });
   }
 
   void on_read(beast::error_code ec) {
     reading_ = false;
+    if (!ec && buffer_.size() > max_message_bytes_) {
+      buffer_.consume(buffer_.size());
+      close(kCloseTooBig,
+            "message too big: above " + std::to_string(max_message_bytes_) + " bytes");
+      return;
+    }
+    if (!ec && !ws_.is_message_done()) return read();
     if (ec) {
-      if (ec == websocket::error::message_too_big) {
-        // note: Beast has sent the close frame (1009) itself
-        end(kCloseTooBig, "message too big");
-      } else if (closing_) {
+      if (closing_) {
         end(our_code_, our_reason_);
       } else if (ec == websocket::error::closed) {
         end(ws_.reason().code, std::string(ws_.reason().reason.data(), ws_.reason().reason.size()));
@@ -158,7 +186,7 @@ class WebSocketConnection final : public WebSocket,
     close_pending_ = true;
     ws_.async_close(websocket::close_reason(static_cast<websocket::close_code>(our_code_),
                                             beast::string_view(our_reason_)),
-                    [self = shared_from_this()](beast::error_code) {
+                    [self = this->shared_from_this()](beast::error_code) {
                       self->close_pending_ = false;
                       // note: a pending read ends too (with `closed` or aborted) and may
                       // report first; end() runs once
@@ -169,14 +197,19 @@ class WebSocketConnection final : public WebSocket,
   void end(std::uint16_t code, const std::string& reason) {
     if (ended_) return;
     ended_ = true;
+    timer_.cancel();
     Callbacks callbacks = std::move(callbacks_);
     callbacks_ = {};
     if (callbacks.on_closed) callbacks.on_closed(code, reason);
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
+  static constexpr std::size_t kReadChunkBytes = 64 * 1024;
+
+  websocket::stream<Stream> ws_;
+  asio::steady_timer timer_;                  // after()
   http::request<http::string_body> request_;  // until the handshake is done
   WebSocketHandler handler_;
+  const std::size_t max_message_bytes_;
   std::string remote_ = "?";
   Callbacks callbacks_;
   beast::flat_buffer buffer_;
@@ -191,14 +224,30 @@ class WebSocketConnection final : public WebSocket,
   std::string our_reason_;
 };
 
-std::shared_ptr<WebSocketConnection> accept_websocket(beast::tcp_stream stream,
+template <class Stream>
+std::shared_ptr<WebSocketConnection> accept(Stream stream, http::request<http::string_body> request,
+                                            const WebSocketOptions& options,
+                                            WebSocketHandler handler) {
+  auto connection = std::make_shared<Connection<Stream>>(std::move(stream), std::move(request),
+                                                         options, std::move(handler));
+  connection->accept();
+  return connection;
+}
+
+}  // namespace
+
+std::shared_ptr<WebSocketConnection> accept_websocket(PlainStream stream,
                                                       http::request<http::string_body> request,
                                                       const WebSocketOptions& options,
                                                       WebSocketHandler handler) {
-  auto connection = std::make_shared<WebSocketConnection>(std::move(stream), std::move(request),
-                                                          options, std::move(handler));
-  connection->accept();
-  return connection;
+  return accept(std::move(stream), std::move(request), options, std::move(handler));
+}
+
+std::shared_ptr<WebSocketConnection> accept_websocket(TlsStream stream,
+                                                      http::request<http::string_body> request,
+                                                      const WebSocketOptions& options,
+                                                      WebSocketHandler handler) {
+  return accept(std::move(stream), std::move(request), options, std::move(handler));
 }
 
 void abort_websocket(const std::shared_ptr<WebSocketConnection>& connection) {

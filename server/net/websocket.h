@@ -11,9 +11,11 @@
 //   }}};
 //
 // Messages, not frames: an incoming message (however fragmented) arrives whole, at most
-// WebSocketOptions::max_message_bytes (a larger one closes the connection with 1009, done by
-// Beast); outgoing messages are binary. Pings from the peer are answered by Beast, and the
-// server pings an idle peer (idle_timeout / 2) and drops it when no answer comes in time.
+// WebSocketOptions::max_message_bytes (a larger one closes the connection with 1009 and the
+// reason "message too big: above N bytes", once N + 1 of its bytes have arrived); outgoing
+// messages are binary. Every close frame the server sends carries a reason. Pings from the peer are
+// answered by Beast, and the server pings an idle peer (idle_timeout / 2) and drops it when no
+// answer comes in time.
 //
 // Threading: every callback runs on the connection's strand (an io thread of the server).
 // start(), send() and close() must be called on that strand: from the WebSocketHandler,
@@ -30,6 +32,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace sculpt::net {
 
@@ -48,6 +51,10 @@ struct WebSocketOptions {
   std::size_t max_message_bytes = std::size_t{1} << 20;  // incoming; larger -> close 1009
   std::chrono::milliseconds handshake_timeout{30'000};   // the opening and closing handshakes
   std::chrono::milliseconds idle_timeout{60'000};        // silence (after a ping) -> dropped
+  // Origins besides the server's own whose pages may open a WebSocket, exactly as browsers
+  // send them ("https://sculpt.example.org"; compared case-insensitively). The upgrade
+  // request's Origin is checked by HttpServer before the handshake (http_server.h).
+  std::vector<std::string> allowed_origins;
 };
 
 class WebSocket {
@@ -75,6 +82,10 @@ class WebSocket {
   virtual void close(std::uint16_t code, std::string reason) = 0;
   // Runs `fn` on the connection's strand; from any thread. After the end `fn` still runs.
   virtual void post(std::function<void()> fn) = 0;
+  // Runs `fn` on the strand `delay` from now, unless the connection has ended by then (its
+  // end cancels it). One timer: a later call replaces an earlier one not yet run. On the
+  // strand only, after start().
+  virtual void after(std::chrono::milliseconds delay, std::function<void()> fn) = 0;
   // The peer's address, "127.0.0.1:53412", for log lines.
   virtual const std::string& remote() const = 0;
 };

@@ -16,14 +16,16 @@
 // (cut to 123 bytes), with the code ws_close_code() gives (net/status.h):
 //   1000  the outbox finished with OK (the participant left)
 //   1008  INVALID_ARGUMENT and the other caller errors: a first message that is not a
-//         Hello, a bad display name, a malformed ClientMessage, an unknown session
-//         (5 NOT_FOUND)
+//         Hello, no message within kHelloTimeout of the upgrade, a bad display name, a
+//         malformed ClientMessage, an unknown session (5 NOT_FOUND)
 //   1003  a text message (only binary messages carry protobuf)
-//   1009  a message above WebSocketOptions::max_message_bytes (sent by Beast)
+//   1009  a message above WebSocketOptions::max_message_bytes (reason "message too big:
+//         above N bytes", from net/websocket.h)
 //   1011  INTERNAL, UNKNOWN, DATA_LOSS, DEADLINE_EXCEEDED (e.g. the session's storage failed)
 //   1013  UNAVAILABLE: the server is shutting down (try again later)
 // A refused event is not an end: it arrives as an EventError message, as on gRPC.
 
+#include <chrono>
 #include <cstdint>
 #include <string>
 
@@ -33,6 +35,9 @@
 #include "telemetry/metrics.h"
 
 namespace sculpt::net {
+
+// How long an upgraded /ws connection may go without its first message (the Hello).
+inline constexpr std::chrono::milliseconds kHelloTimeout{10'000};
 
 // The endpoint: one Join per accepted WebSocket. `metrics` may be null; with it the
 // connections count in sculpt_streams_total, sculpt_bytes_out_total and

@@ -134,7 +134,7 @@ engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
     return s;
   {
     std::lock_guard lock(mutex_);
-    if (sessions_.size() >= options_.max_sessions) {
+    if (sessions_.size() + unloaded_.size() >= options_.max_sessions) {
       store_->delete_session(id);
       return engine::resource_exhausted("the server holds its maximum of " +
                                         std::to_string(options_.max_sessions) + " sessions");
@@ -147,16 +147,73 @@ engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
   return engine::Status::ok();
 }
 
-std::shared_ptr<Session> SessionRegistry::find(const std::string& id) const {
-  std::lock_guard lock(mutex_);
-  const auto it = sessions_.find(id);
-  return it == sessions_.end() ? nullptr : it->second;
+void SessionRegistry::create_async(v1::CreateSessionRequest request,
+                                   std::function<void(engine::Status, v1::SessionInfo)> done) {
+  creator_.post([this, request = std::move(request), done = std::move(done)] {
+    v1::SessionInfo info;
+    engine::Status s = create(request, &info);
+    done(std::move(s), std::move(info));
+  });
+}
+
+std::shared_ptr<Session> SessionRegistry::find(const std::string& id) {
+  const auto loaded = [&]() -> std::pair<std::shared_ptr<Session>, bool> {
+    std::lock_guard lock(mutex_);
+    const auto it = sessions_.find(id);
+    if (it != sessions_.end()) return {it->second, false};
+    return {nullptr, unloaded_.count(id) > 0};
+  };
+  if (auto [session, unloaded] = loaded(); session || !unloaded) return session;
+  std::lock_guard load(load_mutex_);
+  // note: another caller may have reloaded it meanwhile
+  if (auto [session, unloaded] = loaded(); session || !unloaded) return session;
+  if (stopping_) return nullptr;
+  const auto t0 = Clock::now();
+  std::shared_ptr<Session> session;
+  if (engine::Status s =
+          Session::restore(id, *store_, pool_, options_.session, metrics_.get(), &session);
+      !s) {
+    log(Level::kError, "session reload failed", {{"session", id}, {"error", s.message()}});
+    return nullptr;
+  }
+  {
+    std::lock_guard lock(mutex_);
+    unloaded_.erase(id);
+    sessions_[id] = session;
+  }
+  log(Level::kInfo, "session reloaded",
+      {{"session", id}, {"seq", session->summary().seq}, {"ms", seconds_since(t0) * 1e3}});
+  return session;
+}
+
+void SessionRegistry::unload_idle() {
+  std::vector<std::shared_ptr<Session>> candidates;
+  {
+    std::lock_guard lock(mutex_);
+    for (const auto& [id, s] : sessions_) candidates.push_back(s);
+  }
+  for (const auto& s : candidates) {
+    std::unique_lock load(load_mutex_, std::try_to_lock);
+    if (!load || stopping_) return;  // a reload is running: next tick
+    if (!s->begin_unload(options_.idle_unload)) continue;
+    {
+      std::lock_guard lock(mutex_);
+      sessions_.erase(s->id());
+      unloaded_[s->id()] = s->summary();
+    }
+    // the log complete in the store before any reload reads it
+    std::promise<void> flushed;
+    s->shutdown([&flushed] { flushed.set_value(); });
+    flushed.get_future().wait();
+    log(Level::kInfo, "session unloaded", {{"session", s->id()}, {"seq", s->summary().seq}});
+  }
 }
 
 std::vector<SessionSummary> SessionRegistry::list() const {
   std::lock_guard lock(mutex_);
   std::vector<SessionSummary> all;
   for (const auto& [id, s] : sessions_) all.push_back(s->summary());
+  for (const auto& [id, s] : unloaded_) all.push_back(s);
   std::sort(all.begin(), all.end(), [](const SessionSummary& a, const SessionSummary& b) {
     return a.created_at_ms != b.created_at_ms ? a.created_at_ms < b.created_at_ms : a.id < b.id;
   });
@@ -165,7 +222,7 @@ std::vector<SessionSummary> SessionRegistry::list() const {
 
 std::size_t SessionRegistry::size() const {
   std::lock_guard lock(mutex_);
-  return sessions_.size();
+  return sessions_.size() + unloaded_.size();
 }
 
 void SessionRegistry::run_ticker() {
@@ -184,6 +241,11 @@ void SessionRegistry::run_ticker() {
       for (const auto& [id, s] : sessions_) all.push_back(s);
     }
     for (const auto& s : all) s->tick();
+    if (options_.idle_unload > Clock::duration::zero()) {
+      lock.unlock();  // note: shutdown() must not wait for an unload's flush behind this lock
+      unload_idle();
+      lock.lock();
+    }
   }
 }
 

@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -36,6 +37,12 @@ struct RegistryOptions {
   std::size_t max_sessions = 64;
   std::size_t max_upload_bytes = std::size_t{64} << 20;
   std::size_t max_name_bytes = 256;
+  // A session with no participant or viewer and no join, leave, GetSession or Export for this
+  // long is flushed and dropped from memory; it stays listed and comes back on demand
+  // (find()). Zero: never. No checkpoint is taken for it: one off the --checkpoint-every rule
+  // would make the session's mesh depend on when it sat idle, which no replay of its events
+  // could reproduce; the reload replays at most checkpoint_every events, as a restart does.
+  Clock::duration idle_unload{0};
   SessionOptions session;
 };
 
@@ -50,7 +57,17 @@ class SessionRegistry {
   // CreateSession: validates the name and base (a primitive spec, or an upload within the
   // size and face limits), builds the mesh and stores it. Changes nothing on error.
   engine::Status create(const v1::CreateSessionRequest& request, v1::SessionInfo* out);
-  std::shared_ptr<Session> find(const std::string& id) const;
+  // The same off the caller's thread: on the registry's one creation thread, so that
+  // building and encoding a big base (icosphere:8 takes seconds) holds up neither the
+  // caller (an HTTP io thread, a gRPC callback) nor the sessions' pool; creations run one
+  // at a time, in order. `done` runs there with create()'s status and reply.
+  void create_async(v1::CreateSessionRequest request,
+                    std::function<void(engine::Status, v1::SessionInfo)> done);
+  // The live session `id`, reloaded from the store first when it was unloaded (idle_unload):
+  // that replays its log since the last checkpoint on the caller's thread, one reload at a
+  // time. Null for an unknown id, while shutting down, or when the reload fails (logged).
+  std::shared_ptr<Session> find(const std::string& id);
+  // Every session, loaded or not (an unloaded one by the summary it had when unloaded).
   std::vector<SessionSummary> list() const;
   std::size_t size() const;
   bool accepting() const { return !stopping_; }
@@ -62,6 +79,8 @@ class SessionRegistry {
  private:
   explicit SessionRegistry(const RegistryOptions& options, telemetry::Registry* metrics);
   void run_ticker();
+  // The ticker's idle check: unloads every session idle for options_.idle_unload.
+  void unload_idle();
   engine::Status build_base(const v1::BaseMesh& base, engine::TriMesh& out) const;
 
   RegistryOptions options_;  // session.tick_period filled from tick_hz
@@ -70,10 +89,16 @@ class SessionRegistry {
   ThreadPool pool_;
   mutable std::mutex mutex_;
   std::map<std::string, std::shared_ptr<Session>> sessions_;
+  std::map<std::string, SessionSummary> unloaded_;  // in the store only (idle_unload)
+  // note: held across an unload and a reload, so a reload never reads the store before
+  // the unloaded session's last flush is in it; taken before mutex_, never inside it
+  std::mutex load_mutex_;
   std::atomic<bool> stopping_{false};
   std::mutex ticker_mutex_;
   std::condition_variable ticker_wake_;
   std::thread ticker_;
+  // note: last, so destroyed first: it finishes the creations queued while the rest is alive
+  ThreadPool creator_{1};
 };
 
 }  // namespace sculpt::session

@@ -51,7 +51,17 @@ void Session::tick() {
   });
 }
 
+bool Session::begin_unload(Clock::duration idle) {
+  std::lock_guard lock(attach_mutex_);
+  if (closing_ || attached_ > 0 ||
+      Clock::now() - Clock::time_point(Clock::duration(last_active_.load())) < idle)
+    return false;
+  closing_ = true;
+  return true;
+}
+
 void Session::describe(std::function<void(v1::SessionInfo)> done) {
+  touch();
   strand_->post([self = shared_from_this(), done = std::move(done)] {
     self->flush();
     v1::SessionInfo info = to_session_info(self->summary());
@@ -66,6 +76,7 @@ void Session::describe(std::function<void(v1::SessionInfo)> done) {
 
 void Session::export_mesh(v1::UploadedMesh::Format format,
                           std::function<void(engine::Status, v1::ExportResponse)> done) {
+  touch();
   strand_->post([self = shared_from_this(), format, done = std::move(done)] {
     self->flush();
     v1::ExportResponse response;

@@ -125,6 +125,12 @@ class Session : public std::enable_shared_from_this<Session> {
   void export_mesh(v1::UploadedMesh::Format format,
                    std::function<void(engine::Status, v1::ExportResponse)> done);
 
+  // Idle unload (the registry's --idle-unload): true when no participant or viewer is
+  // attached and none left, and no GetSession or Export came, within `idle`; from then on
+  // join() refuses (null) and the registry calls shutdown() and drops the session. A later
+  // restore() gives it back bit-identical, as a restart would.
+  bool begin_unload(Clock::duration idle);
+
   // Flushes (the log is then complete), then closes every outbox with UNAVAILABLE; `done`
   // runs on the strand when finished. No checkpoint: a restart replays the log since the
   // last one and so reproduces this very mesh, handle for handle.
@@ -207,6 +213,13 @@ class Session : public std::enable_shared_from_this<Session> {
   bool presence_dirty_ = false;
   bool shut_down_ = false;
   Clock::time_point last_flush_ = Clock::now();
+
+  // attached participants and viewers, and the last join, leave, GetSession or Export: what
+  // begin_unload() looks at; attach_mutex_ orders join() against begin_unload()
+  std::mutex attach_mutex_;
+  std::size_t attached_ = 0;
+  std::atomic<Clock::rep> last_active_{Clock::now().time_since_epoch().count()};
+  void touch() { last_active_ = Clock::now().time_since_epoch().count(); }
 
   std::atomic<bool> tick_posted_{false};
   std::atomic<bool> work_pending_{false};

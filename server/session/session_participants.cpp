@@ -6,7 +6,12 @@ namespace sculpt::session {
 
 std::shared_ptr<Participant> Session::join(const std::string& display_name,
                                            std::uint64_t resume_after_seq, bool viewer) {
-  if (closing_) return nullptr;
+  {
+    std::lock_guard lock(attach_mutex_);
+    if (closing_) return nullptr;
+    ++attached_;
+  }
+  touch();
   const std::uint32_t id = viewer ? 0 : next_participant_id_++;
   auto p = std::make_shared<Participant>(id, display_name, viewer, options_.max_events_per_second,
                                          metrics_ ? &metrics_->outbox_pending_bytes : nullptr);
@@ -18,6 +23,11 @@ std::shared_ptr<Participant> Session::join(const std::string& display_name,
 
 void Session::leave(const std::shared_ptr<Participant>& participant) {
   if (metrics_) metrics_->participants.dec();
+  {
+    std::lock_guard lock(attach_mutex_);
+    --attached_;
+  }
+  touch();
   strand_->post([self = shared_from_this(), participant] {
     if (participant->viewer()) {
       std::erase(self->viewers_, participant);

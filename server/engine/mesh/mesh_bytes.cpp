@@ -111,7 +111,9 @@ Status decode_mesh_bytes(std::string_view bytes, TriMesh& out, const MeshLimits&
     if (Status s = sink.add_face(face); !s) return at(where + ": face " + std::to_string(f), s);
   }
   // note: every vertex must be used: removing one would renumber the rest
-  if (Status b = sink.build(out, io::MeshSink::Unused::kReject); !b) return at(where, b);
+  if (Status b = sink.build(out, io::MeshSink::Unused::kReject, io::MeshSink::Geometry::kAsStored);
+      !b)
+    return at(where, b);
   return Status::ok();
 }
 

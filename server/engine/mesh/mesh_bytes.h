@@ -54,7 +54,10 @@ std::string encode_mesh_bytes(const TriMesh& mesh);
 // limits.max_input_faces faces (checked before anything is allocated), a checksum mismatch,
 // a non-finite coordinate, a corner index >= V, a face repeating a vertex, no faces, a
 // vertex no face uses, or topology read_mesh rejects (non-manifold, inconsistently oriented,
-// duplicate faces). On success `out` is compacted, normals zero. Thread-safe; cost: linear.
+// duplicate faces). Geometry read_mesh refuses (a zero-area face, coordinates beyond
+// kMaxCoordinate) is restored as stored: these bytes hold a mesh the engine already had, and
+// a session stored by an earlier build must still restore. On success `out` is compacted,
+// normals zero. Thread-safe; cost: linear.
 Status decode_mesh_bytes(std::string_view bytes, TriMesh& out, const MeshLimits& limits = {});
 
 }  // namespace sculpt::engine

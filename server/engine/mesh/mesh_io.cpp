@@ -1,10 +1,13 @@
 #include "engine/mesh/mesh_io.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <system_error>
 #include <utility>
 #include <vector>
@@ -138,6 +141,27 @@ Status build_mesh(std::span<const float> positions_xyz, std::span<const std::uin
   }
   // note: indices >= the vertex count are reported by the build ("face F: vertex index ...")
   if (Status b = sink.build(out); !b) return at(name, b);
+  return Status::ok();
+}
+
+Status check_extent(std::span<const Vec3> points) {
+  for (int k = 0; k < 3; ++k) {
+    float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+    for (const Vec3& p : points) {
+      lo = std::min(lo, p[k]);
+      hi = std::max(hi, p[k]);
+    }
+    if (points.empty() || (lo >= -kMaxCoordinate && hi <= kMaxCoordinate)) continue;
+    // note: in double, where the extent of finite floats is finite too
+    char text[160];
+    std::snprintf(text, sizeof(text),
+                  "mesh extent %g along %c (%g .. %g) is beyond the limit: every coordinate "
+                  "must lie within +-%g",
+                  static_cast<double>(hi) - static_cast<double>(lo), "xyz"[k],
+                  static_cast<double>(lo), static_cast<double>(hi),
+                  static_cast<double>(kMaxCoordinate));
+    return invalid_argument(text);
+  }
   return Status::ok();
 }
 

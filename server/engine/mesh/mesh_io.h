@@ -44,12 +44,15 @@ namespace sculpt::engine {
 //                      elements than its header declares, a cut-off line, trailing
 //                      garbage); no faces; a non-finite coordinate; a face with fewer than
 //                      3, more than 1024, out-of-range or repeated vertex indices;
-//                      non-manifold or inconsistently oriented input ("non-manifold ...");
-//                      duplicate faces. Messages start with the path, and give the line
-//                      (text formats) or the element number;
+//                      a coordinate beyond +-kMaxCoordinate (check_extent: "mesh extent
+//                      ..."); a triangle of zero area ("face N has zero area": its corners
+//                      coincide or are collinear; no normal, no incircle, nothing the
+//                      engine can refine); non-manifold or inconsistently oriented input
+//                      ("non-manifold ..."); duplicate faces. Messages start with the path,
+//                      and give the line (text formats) or the element number;
 //   kResourceExhausted more than limits.max_input_faces triangles,
 //                      limits.max_input_vertices vertices or limits.max_file_bytes bytes.
-// Degenerate (zero-area) or folded faces are accepted: they are geometry, not topology.
+// Folded faces are accepted: they are geometry, not topology.
 // On any error `out` is unchanged (the mesh is built in a temporary). On success `out` is
 // compacted (no deleted elements) and handles follow file order.
 // Thread-safe; cost: linear in the file size.
@@ -81,6 +84,13 @@ Status read_mesh_data(std::string_view bytes, MeshFormat format, const std::stri
 // Thread-safe; cost: linear in the input.
 Status build_mesh(std::span<const float> positions_xyz, std::span<const std::uint32_t> indices,
                   const std::string& name, TriMesh& out, const MeshLimits& limits = {});
+
+// kInvalidArgument when a coordinate of `points` lies beyond +-kMaxCoordinate (mesh_limits.h),
+// naming the bounding box's extent on that axis: "mesh extent 6e+38 along x (-3e+38 ..
+// 3e+38) is beyond the limit: every coordinate must lie within +-1e+09". Every reader runs
+// it before the mesh exists; a caller that builds a mesh itself (a primitive placed with
+// @x,y,z) runs it on the result. Precondition: the points are finite.
+Status check_extent(std::span<const Vec3> points);
 
 // Writes the positions and faces of `mesh` to `path`, the format chosen by the extension:
 // the bytes of write_mesh_data below. Overwrites an existing file.

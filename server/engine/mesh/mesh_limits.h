@@ -7,6 +7,12 @@
 
 namespace sculpt::engine {
 
+// The largest coordinate magnitude a mesh from outside may have, world units. Finite is not
+// enough: +-3e38 is finite but its bounding box's extent (6e38) is not, nor is the session
+// grid built on it, and squared lengths overflow float far earlier (at 1.8e19). Within
+// +-1e9 every product of up to four lengths the engine forms stays finite in float.
+inline constexpr float kMaxCoordinate = 1e9f;
+
 struct MeshLimits {
   // more triangles than this (after fan-triangulating polygons) -> kResourceExhausted
   std::size_t max_input_faces = 20'000'000;

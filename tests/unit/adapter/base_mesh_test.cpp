@@ -145,6 +145,9 @@ TEST(BaseMesh, RejectsBadSpecs) {
   expect_bad_spec("cube@1,2,inf", ErrorCode::kInvalidArgument, "malformed position");
   expect_bad_spec("cube@1e39,0,0", ErrorCode::kInvalidArgument, "malformed position");
   expect_bad_spec("plane:4", ErrorCode::kInvalidArgument, "takes no ':' argument");
+  // finite, but out where the mesh's extent overflows (engine/mesh/mesh_limits.h)
+  expect_bad_spec("icosphere:1@3e38,0,0", ErrorCode::kInvalidArgument, "mesh extent");
+  expect_bad_spec("torus@0,0,-2e9", ErrorCode::kInvalidArgument, "along z");
   expect_bad_spec("/nonexistent/mesh.obj", ErrorCode::kNotFound, "/nonexistent/mesh.obj");
   expect_bad_spec("sphere:3", ErrorCode::kInvalidArgument, "no such primitive");
   expect_bad_spec("Cube", ErrorCode::kInvalidArgument, "no such primitive");
@@ -157,6 +160,22 @@ TEST(BaseMesh, RejectsBadSpecs) {
   const engine::Status s = build_base_mesh({"icosphere:1", "torus@1,2"}, m);
   EXPECT_NE(s.message().find("torus@1,2"), std::string::npos) << s.message();
   EXPECT_EQ(m.n_faces(), 12u);
+}
+
+TEST(BaseMesh, ALongSpecIsQuotedToAHundredBytes) {
+  // a spec comes from the network: its error quotes at most engine::kMaxQuotedBytes of it
+  const std::string junk(10 * 1024, '9');
+  for (const std::string& spec :
+       {"icosphere:" + junk, "cube@" + junk, "tor" + junk, "icosphere:1@1,2," + junk}) {
+    TriMesh m;
+    const engine::Status s = build_primitive_mesh(spec, 1'000'000, m);
+    EXPECT_EQ(s.code(), engine::ErrorCode::kInvalidArgument) << s.message();
+    EXPECT_LT(s.message().size(), 2 * engine::kMaxQuotedBytes + 150) << s.message();
+    std::string expected(1, '\'');
+    expected.append(spec, 0, engine::kMaxQuotedBytes);
+    expected.append("...' (").append(std::to_string(spec.size())).append(" bytes)");
+    EXPECT_NE(s.message().find(expected), std::string::npos) << s.message();
+  }
 }
 
 }  // namespace

@@ -22,6 +22,7 @@
 #include <string>
 #include <thread>
 
+#include "net/http_server.h"
 #include "net/server.h"
 #include "net/websocket_join.h"
 #include "sculpt/v1/sculpt.pb.h"
@@ -94,8 +95,13 @@ HttpAnswer http_request(std::uint16_t port, http::verb method, const std::string
 // A Beast WebSocket client; every operation runs the io_context for at most 5 s.
 class WsClient {
  public:
-  // Connects and upgrades at `path`; false (and *status the HTTP answer) when refused.
-  bool connect(std::uint16_t port, const std::string& path = "/ws", int* status = nullptr) {
+  // Connects and upgrades at `path`, sending `origin` as the Origin header when not empty;
+  // false (and *status the HTTP answer) when refused.
+  bool connect(std::uint16_t port, const std::string& path = "/ws", int* status = nullptr,
+               const std::string& origin = {}) {
+    if (!origin.empty())
+      ws_.set_option(websocket::stream_base::decorator(
+          [origin](websocket::request_type& req) { req.set(http::field::origin, origin); }));
     beast::error_code result = asio::error::timed_out;
     beast::get_lowest_layer(ws_).expires_after(5s);
     beast::get_lowest_layer(ws_).async_connect(
@@ -157,6 +163,16 @@ class WsClient {
       if (!read(&ec)) return ec == websocket::error::closed;
     }
     return false;
+  }
+
+  // Waits up to `bound` for the server's close frame, reading nothing else.
+  bool wait_close(std::chrono::milliseconds bound) {
+    beast::flat_buffer buffer;
+    beast::error_code result = asio::error::timed_out;
+    ws_.async_read(buffer, [&](beast::error_code ec, std::size_t) { result = ec; });
+    ioc_.restart();
+    ioc_.run_for(bound);
+    return result == websocket::error::closed;
   }
 
   int close_code() const { return ws_.reason().code; }
@@ -396,6 +412,65 @@ TEST_F(WebSocketServerTest, AMessageAboveTheLimitClosesWith1009) {
   c.send(std::string((std::size_t{1} << 20) + 1, 'x'));
   ASSERT_TRUE(c.read_close());
   EXPECT_EQ(c.close_code(), 1009);
+  // every close frame says why
+  EXPECT_EQ(c.close_reason(), "message too big: above 1048576 bytes");
+}
+
+TEST_F(WebSocketServerTest, AMessageAtTheLimitIsRead) {
+  const std::string id = create_session();
+  WsClient c;
+  ASSERT_TRUE(c.connect(port_));
+  c.send(hello(id));
+  ASSERT_TRUE(c.read_until(v1::ServerMessage::kSnapshot));
+  // exactly the limit: read whole and parsed ("xx" is field 15 = 120, an unknown field, so
+  // it is a ClientMessage with nothing in it), refused as an event, and the stream goes on
+  c.send(std::string(std::size_t{1} << 20, 'x'));
+  const auto error = c.read_until(v1::ServerMessage::kError);
+  ASSERT_TRUE(error);
+  EXPECT_EQ(error->error().message(), "empty client message");
+}
+
+TEST_F(WebSocketServerTest, ForeignOriginsGet403BeforeTheUpgrade) {
+  // note: WsClient sends "Host: 127.0.0.1" (no port), so that is the server's own origin
+  const std::string own = "http://127.0.0.1";
+  const std::vector<std::string> foreign = {"http://evil.example", "null", "https://127.0.0.1",
+                                            "http://127.0.0.1:" + std::to_string(port_)};
+  for (const std::string& origin : foreign) {
+    SCOPED_TRACE(origin);
+    WsClient c;
+    int status = 0;
+    EXPECT_FALSE(c.connect(port_, "/ws", &status, origin));
+    EXPECT_EQ(status, 403);
+  }
+  WsClient same;
+  EXPECT_TRUE(same.connect(port_, "/ws", nullptr, own)) << "the page's own origin";
+  WsClient upper;
+  EXPECT_TRUE(upper.connect(port_, "/ws", nullptr, "HTTP://127.0.0.1"));
+}
+
+TEST_F(WebSocketServerTest, NoHelloWithinTenSecondsClosesWith1008AndAReason) {
+  WsClient c;
+  ASSERT_TRUE(c.connect(port_));
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(c.wait_close(kHelloTimeout + 5s));
+  const auto waited = std::chrono::steady_clock::now() - t0;
+  EXPECT_GE(waited, kHelloTimeout - 1s);
+  EXPECT_EQ(c.close_code(), 1008);
+  EXPECT_EQ(c.close_reason(), "3 INVALID_ARGUMENT: no Hello within 10 s of the upgrade");
+}
+
+TEST(AllowedOrigins, SameOriginByDefaultAndTheListBesides) {
+  const std::vector<std::string> none;
+  EXPECT_TRUE(is_allowed_origin("http://127.0.0.1:8080", "127.0.0.1:8080", false, none));
+  EXPECT_TRUE(is_allowed_origin("https://Sculpt.Example", "sculpt.example", true, none));
+  EXPECT_FALSE(is_allowed_origin("http://sculpt.example", "sculpt.example", true, none))
+      << "a plaintext page of the same host is another origin";
+  EXPECT_FALSE(is_allowed_origin("null", "null", false, none));
+  EXPECT_FALSE(is_allowed_origin("http://evil.example", "127.0.0.1:8080", false, none));
+  EXPECT_FALSE(is_allowed_origin("http://127.0.0.1:8080", "", false, none)) << "no Host";
+  const std::vector<std::string> list{"https://app.example"};
+  EXPECT_TRUE(is_allowed_origin("https://APP.example", "127.0.0.1:8080", false, list));
+  EXPECT_FALSE(is_allowed_origin("https://app.example.evil", "127.0.0.1:8080", false, list));
 }
 
 TEST_F(WebSocketServerTest, ShutdownClosesWith1013AndTheStatus) {

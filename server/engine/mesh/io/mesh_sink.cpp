@@ -9,6 +9,7 @@
 
 #include "engine/mesh/invariants.h"
 #include "engine/mesh/io/support.h"
+#include "engine/mesh/mesh_io.h"
 
 namespace sculpt::engine::io {
 namespace {
@@ -67,7 +68,7 @@ Status MeshSink::add_face(const std::vector<std::int64_t>& idx) {
   return Status::ok();
 }
 
-Status MeshSink::build(TriMesh& out, Unused unused) const {
+Status MeshSink::build(TriMesh& out, Unused unused, Geometry geometry) const {
   if (triangles_.empty()) return invalid_argument("no faces");
   const auto nv = static_cast<std::uint32_t>(points_.size());
   for (std::size_t t = 0; t < triangles_.size(); ++t) {
@@ -77,6 +78,29 @@ Status MeshSink::build(TriMesh& out, Unused unused) const {
                                 std::to_string(v) + " out of range (" + std::to_string(nv) +
                                 " vertices)");
     }
+  }
+
+  // before any grid or area is computed: coordinates whose extent overflows
+  if (geometry == Geometry::kCheck) {
+    if (Status s = check_extent(points_); !s) return s;
+  }
+  // in double, where the cross product of float differences is exact enough that only
+  // coincident or collinear corners give zero
+  for (std::size_t t = 0; geometry == Geometry::kCheck && t < triangles_.size(); ++t) {
+    const Vec3& a = points_[triangles_[t][0]];
+    const Vec3& b = points_[triangles_[t][1]];
+    const Vec3& c = points_[triangles_[t][2]];
+    double u[3], v[3];
+    for (int k = 0; k < 3; ++k) {
+      u[k] = static_cast<double>(b[k]) - a[k];
+      v[k] = static_cast<double>(c[k]) - a[k];
+    }
+    const double nx = u[1] * v[2] - u[2] * v[1];
+    const double ny = u[2] * v[0] - u[0] * v[2];
+    const double nz = u[0] * v[1] - u[1] * v[0];
+    if (nx == 0.0 && ny == 0.0 && nz == 0.0)
+      return invalid_argument("face " + std::to_string(triangle_face_[t]) +
+                              " has zero area (its corners coincide or are collinear)");
   }
 
   // note: isolated vertices are removed by renumbering before the mesh exists (stable,

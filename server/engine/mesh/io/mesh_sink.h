@@ -41,10 +41,17 @@ class MeshSink {
 
   enum class Unused { kRemove, kReject };
 
-  // Builds the OpenMesh mesh: drops unused vertices (or, with Unused::kReject, refuses
-  // them), adds faces in file order, then checks the manifold invariants OpenMesh's
-  // add_face does not enforce.
-  Status build(TriMesh& out, Unused unused = Unused::kRemove) const;
+  // kCheck: refuse coordinates beyond +-kMaxCoordinate (check_extent) and zero-area
+  // triangles ("face N has zero area", N the file's face number). kAsStored: mesh bytes
+  // (mesh_bytes.h) hold a mesh the engine already had (a base an earlier build accepted, a
+  // checkpoint); it comes back as it was, or a stored session could no longer restore.
+  enum class Geometry { kCheck, kAsStored };
+
+  // Builds the OpenMesh mesh: checks the geometry, drops unused vertices (or, with
+  // Unused::kReject, refuses them), adds faces in file order, then checks the manifold
+  // invariants OpenMesh's add_face does not enforce.
+  Status build(TriMesh& out, Unused unused = Unused::kRemove,
+               Geometry geometry = Geometry::kCheck) const;
 
  private:
   const MeshLimits& limits_;

@@ -203,6 +203,16 @@ TEST(MeshBytesExact, RoundTripIsExactForEveryPrimitive) {
   }
 }
 
+TEST(MeshBytesExact, GeometryTheReadersRefuseIsRestoredAsStored) {
+  // a zero-area face and a coordinate beyond kMaxCoordinate: read_mesh refuses both, but a
+  // base an earlier build stored with them must still restore
+  const TriMesh mesh = test::mesh_from_arrays(
+      {Vec3(0.0f), Vec3(2.0f, 0.0f, 0.0f), Vec3(0.0f, 2.0f, 3e30f), Vec3(1.0f, 0.0f, 0.0f)},
+      {{0, 2, 1}, {0, 1, 3}});
+  const TriMesh back = bytes_round_trip(mesh);
+  EXPECT_TRUE(identical(mesh, back));
+}
+
 TEST(MeshBytesExact, RoundTripIsExactForASculptedExport) {
   // why: this is what the server persists: export_mesh() of a mesh dynamic topology has
   // split, collapsed and flipped (and whose live array holds deleted elements)
@@ -435,7 +445,8 @@ TEST_P(MeshBytesReadFormats, BytesReadAsTheSameFileDoes) {
 
 TEST_P(MeshBytesReadFormats, WrittenBytesRoundTripArbitraryFloatsExactly) {
   // why: the text writers must print enough digits for every float, however small, large
-  // or subnormal; the positions here are random bit patterns
+  // or subnormal; the positions here are random bit patterns (within the readers' coordinate
+  // limit, kMaxCoordinate: beyond it a mesh is refused)
   const std::string ext = GetParam();
   TriMesh mesh = make_icosphere(2);
   std::mt19937 rng(20240521);
@@ -444,12 +455,12 @@ TEST_P(MeshBytesReadFormats, WrittenBytesRoundTripArbitraryFloatsExactly) {
     for (int c = 0; c < 3; ++c) {
       do {
         p[c] = std::bit_cast<float>(static_cast<std::uint32_t>(rng()));
-      } while (!std::isfinite(p[c]));
+      } while (!std::isfinite(p[c]) || std::abs(p[c]) > kMaxCoordinate);
     }
     mesh.set_point(v, p);
   }
   mesh.set_point(VertexHandle(0), Vec3(-0.0f, std::numeric_limits<float>::denorm_min(),
-                                       std::numeric_limits<float>::max()));
+                                       std::nextafter(kMaxCoordinate, 0.0f)));
   std::string bytes;
   ASSERT_TRUE(write_mesh_data(mesh, format_for(ext), bytes));
   TriMesh back;

@@ -89,7 +89,7 @@ INSTANTIATE_TEST_SUITE_P(Formats, RoundTrip, ::testing::Values(".obj", ".ply", "
 TEST(MeshIo, TextFormatsRoundTripFloatsExactly) {
   // 9 significant digits are enough for every float: values that need all of them
   const TriMesh mesh = test::mesh_from_arrays(
-      {Vec3(0.1f, 1.0f / 3.0f, 16777217.0f), Vec3(-1e-30f, 3.4e38f, 1.17549435e-38f),
+      {Vec3(0.1f, 1.0f / 3.0f, 16777217.0f), Vec3(-1e-30f, 987654.321f, 1.17549435e-38f),
        Vec3(2.0f / 3.0f, -0.0f, 123456.789f)},
       {{0, 1, 2}});
   for (const char* ext : {".obj", ".off", ".ply"}) {
@@ -278,6 +278,16 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"ObjNan", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 nan\nf 1 2 3\n", "non-finite"},
         BadFile{"ObjInf", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 -inf\nf 1 2 3\n", "non-finite"},
         BadFile{"ObjOverflow", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 1e39\nf 1 2 3\n", "malformed"},
+        // finite coordinates whose extent is not (6e38 in float is infinite)
+        BadFile{"ObjExtentOverflows", ".obj", "v -3e38 0 0\nv 3e38 0 0\nv 0 1 0\nf 1 2 3\n",
+                "mesh extent 6e+38 along x"},
+        BadFile{"ObjBeyondTheCoordinateLimit", ".obj", "v 0 0 0\nv 1 0 0\nv 0 1 2e9\nf 1 2 3\n",
+                "along z"},
+        // the second triangle's corners lie on one line: no normal, no incircle
+        BadFile{"ObjZeroAreaFace", ".obj", "v 0 0 0\nv 2 0 0\nv 0 2 0\nv 1 0 0\nf 1 3 2\nf 1 2 4\n",
+                "face 1 has zero area"},
+        BadFile{"ObjCoincidentCorners", ".obj", "v 0 0 0\nv 1 0 0\nv 1 0 0\nf 1 2 3\n",
+                "face 0 has zero area"},
         BadFile{"OffNan", ".off", "OFF\n3 1 0\n0 0 0\n1 0 0\nnan 1 0\n3 0 1 2\n", "non-finite"},
         BadFile{"PlyAsciiNan", ".ply", kPlyHead + "0 0 0\n1 0 0\n0 NaN 0\n3 0 1 2\n", "non-finite"},
         BadFile{"PlyBinaryNan", ".ply", tetrahedron_ply(false, true), "non-finite"},
