@@ -150,7 +150,7 @@ std::string json_string(const std::string& s) {
 }
 
 client::SessionClient connect(const GlobalOptions& g, const std::string& session_id) {
-  client::SessionClient c = client::SessionClient::connect(g.server);
+  client::SessionClient c = client::SessionClient::connect(g.server, g.channel);
   if (!session_id.empty()) c.set_key(session_id, g.key);
   c.set_operator_token(g.operator_token);
   return c;

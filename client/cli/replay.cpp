@@ -110,6 +110,7 @@ int cmd_replay(const GlobalOptions& g, Args args) {
   }
   client::ConnectionOptions o;
   o.target = g.server;
+  o.channel = g.channel;
   o.session_id = id;
   o.key = g.key;
   o.operator_token = g.operator_token;

@@ -56,6 +56,7 @@ int cmd_watch(const GlobalOptions& g, Args args) {
 
   client::ConnectionOptions o;
   o.target = g.server;
+  o.channel = g.channel;
   o.session_id = id;
   o.key = g.key;
   o.operator_token = g.operator_token;

@@ -88,6 +88,8 @@ struct ClientCounters {
 struct ClientSetup {
   int index = 0;
   std::string target;
+  bool tls = false;     // ChannelOptions::tls
+  std::string ca_file;  // ChannelOptions::ca_file
   std::string session_id;
   std::string key;             // the session's editor key (x-sculpt-key)
   std::string operator_token;  // empty: none

@@ -102,13 +102,18 @@ grpc::ServerUnaryReactor* SculptService::CreateSession(grpc::CallbackServerConte
       return reactor;
     }
   }
-  const engine::Status s = registry_.create(*request, response);
-  if (!s) {
-    if (limited) creation_limit_.give_back(address);
-    log(Level::kInfo, "create session refused",
-        {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
-  }
-  reactor->Finish(to_grpc(s));
+  // note: on the registry's creation thread, not this callback thread (registry.h)
+  registry_.create_async(*request, [this, reactor, response, limited, address](
+                                       engine::Status s, v1::SessionInfo info) {
+    if (!s) {
+      if (limited) creation_limit_.give_back(address);
+      log(Level::kInfo, "create session refused",
+          {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
+    } else {
+      *response = std::move(info);
+    }
+    reactor->Finish(to_grpc(s));
+  });
   return reactor;
 }
 

@@ -46,6 +46,12 @@ ParticipantDriver::ParticipantDriver(session::SessionRegistry& registry, const A
 }
 
 bool ParticipantDriver::on_message(const v1::ClientMessage& message) {
+  if (const std::size_t size = message.ByteSizeLong(); size > kMaxJoinMessageBytes) {
+    fail(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      "a Join message of " + std::to_string(size) +
+                          " bytes is above the limit of " + std::to_string(kMaxJoinMessageBytes)));
+    return false;
+  }
   std::shared_ptr<Session> session;
   std::shared_ptr<Participant> participant;
   {
@@ -89,6 +95,12 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
   }
   std::shared_ptr<Participant> participant =
       session->join(h.display_name(), h.resume_after_seq(), /*viewer=*/read_only);
+  if (!participant && registry_.accepting()) {
+    // note: it was being unloaded as we found it (idle); finding it again reloads it
+    session = registry_.find(h.session_id());
+    if (session)
+      participant = session->join(h.display_name(), h.resume_after_seq(), /*viewer=*/read_only);
+  }
   if (!participant) {
     fail(shutting_down());
     return false;
@@ -109,6 +121,11 @@ void ParticipantDriver::watch(const v1::WatchRequest& request) {
   if (grpc::Status s = access_.check(*session, credentials_, Need::kView); !s.ok()) return fail(s);
   std::shared_ptr<Participant> participant =
       session->join("viewer", request.resume_after_seq(), /*viewer=*/true);
+  if (!participant && registry_.accepting()) {
+    // note: it was being unloaded as we found it (idle); finding it again reloads it
+    session = registry_.find(request.session_id());
+    if (session) participant = session->join("viewer", request.resume_after_seq(), true);
+  }
   if (!participant) return fail(shutting_down());
   attach(std::move(session), std::move(participant));
 }

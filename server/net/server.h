@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "net/access.h"
 #include "session/registry.h"
@@ -27,6 +28,12 @@ struct ServeOptions {
   AccessOptions access;
   // Sessions one caller address may create per hour (net/creation_limit.h); 0: no limit.
   std::size_t max_creates_per_hour = 8;
+  // Both set: TLS on both ports (gRPC, HTTPS/WSS) with this PEM certificate chain and key
+  // (net/tls.h); a file that cannot be read or does not fit fails start(). Empty: plaintext.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  // Origins besides the server's own whose pages may open /ws (WebSocketOptions).
+  std::vector<std::string> allowed_origins;
   session::RegistryOptions registry;
 };
 
