@@ -187,7 +187,8 @@ class Connection final : public ConnectionBase,
     request.target = std::string(req.target());
     request.body = std::move(req.body());
     beast::error_code endpoint_ec;
-    const tcp::endpoint remote = stream_.socket().remote_endpoint(endpoint_ec);
+    const tcp::endpoint remote =
+        beast::get_lowest_layer(stream_).socket().remote_endpoint(endpoint_ec);
     if (!endpoint_ec) request.remote_address = remote.address().to_string();
     for (const auto& field : req) {
       std::string name(field.name_string().data(), field.name_string().size());

@@ -102,26 +102,27 @@ HttpResponse list_sessions(const session::SessionRegistry& registry, const Acces
 // POST /api/sessions: a CreateSessionRequest as JSON -> 201 and its SessionInfo, keys
 // included, answered when the registry's creation thread is done; counted against the
 // remote address's creation limit.
-void create_session(session::SessionRegistry& registry, const Access& access,
-                    CreationLimit& limit, const HttpRequest& request, HttpResponder respond) {
+void create_session(session::SessionRegistry& registry, const Access& access, CreationLimit& limit,
+                    const HttpRequest& request, HttpResponder respond) {
   // note: a JSON content type makes a cross-site POST need a CORS preflight, which this
   // server never grants: another site cannot create sessions through a visitor's browser
   const std::string_view type = request.header("content-type");
   if (type.substr(0, type.find(';')) != "application/json") {
-    return respond(json_response(415, error_body(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                                              "the body must be application/json"))));
+    return respond(
+        json_response(415, error_body(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                                   "the body must be application/json"))));
   }
   v1::CreateSessionRequest create;
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;
   const auto parsed = google::protobuf::util::JsonStringToMessage(request.body, &create, options);
   if (!parsed.ok()) {
-    return respond(api_error(grpc::Status(
-        grpc::StatusCode::INVALID_ARGUMENT,
-        "the body must be a sculpt.v1.CreateSessionRequest in JSON, e.g. "
-        "{\"name\": \"demo\", \"base\": {\"primitive\": \"icosphere:4\"}}: " +
-            engine::quote_text(
-                std::string_view(parsed.message().data(), parsed.message().size())))));
+    return respond(api_error(
+        grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                     "the body must be a sculpt.v1.CreateSessionRequest in JSON, e.g. "
+                     "{\"name\": \"demo\", \"base\": {\"primitive\": \"icosphere:4\"}}: " +
+                         engine::quote_text(
+                             std::string_view(parsed.message().data(), parsed.message().size())))));
   }
   const bool limited = !access.unlimited_creation(http_credentials(request));
   if (limited) {
@@ -134,17 +135,17 @@ void create_session(session::SessionRegistry& registry, const Access& access,
     }
   }
   // note: off the io thread: a big base takes seconds to build and encode (registry.h)
-  registry.create_async(std::move(create), [&limit, limited, remote = request.remote_address,
-                                            respond = std::move(respond)](engine::Status s,
-                                                                          v1::SessionInfo info) {
-    if (!s) {
-      if (limited) limit.give_back(remote);
-      log(Level::kInfo, "create session refused",
-          {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
-      return respond(api_error(to_grpc(s)));
-    }
-    respond(json_response(201, to_json(info)));
-  });
+  registry.create_async(
+      std::move(create), [&limit, limited, remote = request.remote_address,
+                          respond = std::move(respond)](engine::Status s, v1::SessionInfo info) {
+        if (!s) {
+          if (limited) limit.give_back(remote);
+          log(Level::kInfo, "create session refused",
+              {{"code", engine::error_code_name(s.code())}, {"error", s.message()}});
+          return respond(api_error(to_grpc(s)));
+        }
+        respond(json_response(201, to_json(info)));
+      });
 }
 
 }  // namespace

@@ -61,8 +61,8 @@ class SessionRegistry {
   engine::Status create(const v1::CreateSessionRequest& request, v1::SessionInfo* out);
   // DeleteSession: the session leaves the registry at once (find() no longer gives it), its
   // streams end with NOT_FOUND "session ... was deleted", and once nothing of it is in flight
-  // it is deleted from the store (an unloaded session is reloaded for it first). `done` runs with the outcome, on a pool thread (at once,
-  // with NOT_FOUND, for an unknown id).
+  // it is deleted from the store (an unloaded session is reloaded for it first). `done` runs with
+  // the outcome, on a pool thread (at once, with NOT_FOUND, for an unknown id).
   void remove(const std::string& id, std::function<void(engine::Status)> done);
   // The same off the caller's thread: on the registry's one creation thread, so that
   // building and encoding a big base (icosphere:8 takes seconds) holds up neither the

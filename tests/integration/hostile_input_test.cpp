@@ -107,7 +107,7 @@ TEST_F(HostileInput, AnUploadWhoseExtentOverflowsIsRefusedNamingTheExtent) {
   const auto far = client_->create_session(primitive("icosphere:1@3e38,0,0"));
   EXPECT_EQ(far.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << describe(far.status);
   EXPECT_EQ(contains(far.status.error_message(), "mesh extent"), "");
-  const auto listed = client_->list_sessions();
+  const auto listed = operator_->list_sessions();
   ASSERT_TRUE(listed.ok());
   EXPECT_EQ(listed.value.sessions_size(), 1) << "a refused upload created a session";
   expect_server_unharmed();

@@ -86,7 +86,7 @@ TEST_F(HttpResponsive, HealthzAnswersWhileTwoLargeSessionsAreCreated) {
             << quantile(healthz_ms, 0.99) << " ms, max " << worst << " ms\n";
   EXPECT_LT(worst, 1000.0) << "/healthz waited for a creation";
   // the sessions exist and are whole
-  const auto listed = client_->list_sessions();
+  const auto listed = operator_->list_sessions();
   ASSERT_TRUE(listed.ok()) << describe(listed.status);
   ASSERT_EQ(listed.value.sessions_size(), 2);
   for (const auto& s : listed.value.sessions()) EXPECT_EQ(s.faces(), 1310720u);

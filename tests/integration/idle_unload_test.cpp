@@ -55,7 +55,7 @@ TEST_F(IdleUnload, AnIdleSessionIsUnloadedListedAndReloadedBitIdentical) {
   ASSERT_TRUE(wait_unloaded(id, 1)) << "not unloaded after ada left";
 
   // listed while unloaded, with what it had
-  const auto listed = client_->list_sessions();
+  const auto listed = operator_->list_sessions();
   ASSERT_TRUE(listed.ok()) << describe(listed.status);
   ASSERT_EQ(listed.value.sessions_size(), 1);
   EXPECT_EQ(listed.value.sessions(0).session_id(), id);

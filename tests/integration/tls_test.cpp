@@ -175,7 +175,7 @@ TEST_F(Tls, APlaintextClientCannotTalkToTheTlsPort) {
   // plain HTTP against the HTTPS port gets no HTTP answer
   EXPECT_EQ(http_get(server_->http_port(), "/healthz", milliseconds(3000)).status, 0);
   // and the server still serves its TLS clients
-  EXPECT_TRUE(client_->list_sessions().ok());
+  EXPECT_FALSE(create_session("icosphere:1", "still served").session_id().empty());
 }
 
 TEST_F(Tls, HttpsHealthzAndAWssHandshakeWork) {
@@ -207,8 +207,8 @@ TEST_F(Tls, TheCliSpeaksTlsWithCa) {
   const std::string cli =
       (fs::path(server_binary()).parent_path().parent_path() / "client" / "sculpt-client").string();
   const std::string target = "localhost:" + std::to_string(server_->grpc_port());
-  const ProcessResult ok =
-      run_process({cli, "--server", target, "--tls", "--ca", cert_.cert, "info", id});
+  const ProcessResult ok = run_process({cli, "--server", target, "--tls", "--ca", cert_.cert,
+                                        "--key", client_->key(id), "info", id});
   EXPECT_EQ(ok.status.code, 0) << ok.out << ok.err;
   EXPECT_NE(ok.out.find(id), std::string::npos) << ok.out;
   const ProcessResult missing =
