@@ -8,3 +8,9 @@ target_link_libraries(sculpt_codec_bench PRIVATE sculpt_codec benchmark::benchma
 
 add_executable(sculpt_delta_bench delta_bench.cpp)
 target_link_libraries(sculpt_delta_bench PRIVATE sculpt_engine sculpt_codec benchmark::benchmark)
+
+# The dab cost model's calibration and error (docs/benchmarks.md, "Dab cost model").
+add_executable(sculpt_dab_cost_bench dab_cost_bench.cpp)
+target_link_libraries(sculpt_dab_cost_bench PRIVATE sculpt_session)
+target_compile_definitions(sculpt_dab_cost_bench PRIVATE
+  SCULPT_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")

@@ -10,6 +10,7 @@
 #include <google/protobuf/stubs/common.h>
 #include <signal.h>
 
+#include <algorithm>
 #include <charconv>
 #include <iostream>
 #include <string>
@@ -41,6 +42,13 @@ constexpr std::string_view kUsage =
     "  --max-faces N               faces per session (default 5000000)\n"
     "  --max-upload-bytes N        uploaded base mesh size (default 67108864)\n"
     "  --max-events-per-second N   per client (default 1000, burst of the same size)\n"
+    "  --max-engine-ms-per-second N  engine time per participant, ms per second (default\n"
+    "                              250, burst of the same size): its dabs beyond it are refused\n"
+    "  --max-queued-events N       a participant's events not yet applied (default 128)\n"
+    "  --max-dab-ms N              a dab estimated above N ms of engine time is refused\n"
+    "                              (default 50)\n"
+    "  --max-memory BYTES          the sessions' estimated memory; new sessions and dabs that\n"
+    "                              could refine past it are refused (default: 3/4 of RAM)\n"
     "  --checkpoint-every N        events between checkpoints (default 20000;\n"
     "                              --snapshot-every N is its deprecated old name)\n"
     "  --position-bits N           quantization of delta positions, 14..24 (default 14)\n"
@@ -199,6 +207,14 @@ int serve_main(const std::vector<std::string_view>& args) {
       ok = r.number<std::size_t>(o.registry.max_upload_bytes, 1, std::size_t{1} << 30);
     } else if (f == "--max-events-per-second") {
       ok = r.number<double>(o.registry.session.max_events_per_second, 1.0, 1e6);
+    } else if (f == "--max-engine-ms-per-second") {
+      ok = r.number<double>(o.registry.session.work.engine_ms_per_second, 1.0, 1e6);
+    } else if (f == "--max-queued-events") {
+      ok = r.number<std::size_t>(o.registry.session.work.max_queued_events, 1, 1'000'000);
+    } else if (f == "--max-dab-ms") {
+      ok = r.number<double>(o.registry.session.max_dab_ms, 0.1, 1e6);
+    } else if (f == "--max-memory") {
+      ok = r.number<std::uint64_t>(o.registry.max_memory_bytes, 1, UINT64_MAX);
     } else if (f == "--checkpoint-every" || f == "--snapshot-every") {
       // note: --snapshot-every is the old name, kept so existing command lines still work
       if (f == "--snapshot-every")
@@ -228,6 +244,10 @@ int serve_main(const std::vector<std::string_view>& args) {
     }
     if (!ok) return usage_error("bad or missing value for " + std::string(f));
   }
+
+  // note: the bucket holds a second of budget, and always room for the largest dab admitted
+  o.registry.session.work.burst_ms =
+      std::max(o.registry.session.work.engine_ms_per_second, o.registry.session.max_dab_ms);
 
   // note: block the stop signals before any thread starts, so every thread inherits the
   // mask and only sigwait() below receives them

@@ -93,6 +93,8 @@ void ChunkCache::encode(std::vector<EncodeJob>& jobs) {
 }
 
 void ChunkCache::commit(const EncodeJob& job, std::uint64_t seq, ChunkState& state) {
+  if (state.draco) bytes_ -= state.draco->size();
+  bytes_ += job.bytes->size();
   state.version = ++version_counter_;
   state.draco = job.bytes;
   state.changed_seq = seq;
@@ -110,6 +112,8 @@ void ChunkCache::commit(const std::vector<EncodeJob>& jobs,
     updates->push_back({static_cast<std::uint32_t>(job.id), state.version, state.draco});
   }
   for (const engine::ChunkId id : removed) {
+    if (const auto it = chunks_.find(id); it != chunks_.end() && it->second.draco)
+      bytes_ -= it->second.draco->size();
     if (chunks_.erase(id)) {
       removed_ids->push_back(static_cast<std::uint32_t>(id));
       removals_.emplace_back(seq, id);
@@ -124,6 +128,7 @@ void ChunkCache::commit(const std::vector<EncodeJob>& jobs,
 void ChunkCache::reencode_all(engine::AdaptiveMesh& mesh, std::uint64_t seq) {
   encoder_.emplace(grid_, codec::EncodeOptions{encode_speed_});
   chunks_.clear();
+  bytes_ = 0;
   removals_.clear();
   const engine::ChunkIndex& index = mesh.chunks();
   std::vector<EncodeJob> jobs;

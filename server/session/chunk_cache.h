@@ -77,6 +77,8 @@ class ChunkCache {
   std::shared_ptr<const v1::Snapshot> snapshot(std::uint64_t seq);
   // codec::replica_checksum of the chunks as a recipient decodes them (cached per chunk).
   std::uint64_t replica_checksum();
+  // The encoded bytes the cache holds (the memory budget's estimate counts them).
+  std::size_t bytes() const { return bytes_; }
 
  private:
   struct ChunkState {
@@ -102,6 +104,7 @@ class ChunkCache {
   std::deque<std::pair<std::uint64_t, engine::ChunkId>> removals_;  // (seq, id), bounded
   std::uint64_t resume_floor_ = 0;  // a resume from this seq or older gets a snapshot
   std::uint64_t version_counter_ = 0;
+  std::size_t bytes_ = 0;  // sum of the chunks' encoded sizes
 };
 
 }  // namespace sculpt::session

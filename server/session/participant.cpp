@@ -6,14 +6,16 @@
 namespace sculpt::session {
 
 Participant::Participant(std::uint32_t id, std::string display_name, bool viewer,
-                         double events_per_second, telemetry::Gauge* pending_bytes)
+                         double events_per_second, const WorkLimits& work,
+                         telemetry::Gauge* pending_bytes)
     : id_(id),
       display_name_(std::move(display_name)),
       viewer_(viewer),
       outbox_(OutboxLimits{}, pending_bytes),
       rate_(events_per_second),
       tokens_(events_per_second),
-      last_refill_(Clock::now()) {}
+      last_refill_(Clock::now()),
+      budget_(work) {}
 
 bool Participant::take_token(Clock::time_point now) {
   const double elapsed = std::chrono::duration<double>(now - last_refill_).count();

@@ -1,19 +1,24 @@
 #pragma once
 // Participant: one participant (or viewer) of a session: its identity, its Outbox (what it
-// has yet to be sent, session/outbox.h) and its event budget. The connection that drives
-// it (net/participant_driver.h) reads the outbox and spends the budget; the session's
-// strand pushes to the outbox and keeps the participant's presence (cursor) and the dabs
-// of its own that the next flush's Delta names.
+// has yet to be sent, session/outbox.h), its message rate and its work budget
+// (session/work_budget.h). The connection that drives it (net/participant_driver.h) reads
+// the outbox and spends the budgets (Session::submit, on the connection's thread); the
+// session's strand pushes to the outbox, settles the work budget and keeps the
+// participant's presence (cursor), the brush of its open stroke and the dabs of its own that
+// the next flush's Delta names.
 
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "engine/brush.h"
 #include "sculpt/v1/sculpt.pb.h"
 #include "session/outbox.h"
 #include "session/session_metrics.h"
+#include "session/work_budget.h"
 #include "telemetry/metrics.h"
 
 namespace sculpt::session {
@@ -21,12 +26,15 @@ namespace sculpt::session {
 class Participant {
  public:
   Participant(std::uint32_t id, std::string display_name, bool viewer, double events_per_second,
-              telemetry::Gauge* pending_bytes = nullptr);
+              const WorkLimits& work = {}, telemetry::Gauge* pending_bytes = nullptr);
 
   std::uint32_t id() const { return id_; }  // 0 for viewers
   const std::string& display_name() const { return display_name_; }
   bool viewer() const { return viewer_; }
   Outbox& outbox() { return outbox_; }
+  WorkBudget& budget() { return budget_; }
+  // True once the participant has left: its events still queued are dropped.
+  bool left() const { return left_; }
 
   // Token bucket (rate per second, burst of the same size). Called by the connection's
   // reader only.
@@ -41,7 +49,12 @@ class Participant {
   const double rate_;
   double tokens_;
   Clock::time_point last_refill_;
+  WorkBudget budget_;
+  std::atomic<bool> left_{false};
+  // the connection's reader only: the brush of the newest Begin it sent, to estimate dabs
+  std::optional<engine::BrushSettings> sent_brush_;
   // strand only
+  std::optional<engine::BrushSettings> stroke_brush_;  // of its open stroke
   std::optional<v1::Vec3> cursor_;
   std::vector<std::uint64_t> tick_dabs_;  // own Dab.client_seq applied since the last flush
 };

@@ -1,5 +1,7 @@
 #include "session/registry.h"
 
+#include <unistd.h>
+
 #include <chrono>
 #include <future>
 #include <random>
@@ -20,6 +22,13 @@ std::size_t pool_threads(std::size_t requested) {
   return std::max(1u, std::thread::hardware_concurrency());
 }
 
+std::uint64_t memory_limit(std::uint64_t requested) {
+  if (requested > 0) return requested;
+  const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGE_SIZE);
+  if (pages <= 0 || page <= 0) return 0;  // unknown: no limit
+  return static_cast<std::uint64_t>(pages) * static_cast<std::uint64_t>(page) / 4 * 3;
+}
+
 // 16 characters of [A-Za-z0-9]: 95 bits, unguessable enough to share as a link.
 std::string new_session_id() {
   static constexpr char kAlphabet[] =
@@ -35,13 +44,21 @@ std::string new_session_id() {
 
 SessionRegistry::SessionRegistry(const RegistryOptions& options, telemetry::Registry* metrics)
     : options_(options),
+      memory_(memory_limit(options.max_memory_bytes)),
       metrics_(metrics ? std::make_unique<SessionMetrics>(*metrics) : nullptr),
       pool_(pool_threads(options.threads)) {
   options_.session.tick_period = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(1.0 / std::max(options_.tick_hz, 1.0)));
+  options_.max_memory_bytes = memory_.max_bytes();
+  options_.session.memory = &memory_;
   if (metrics) {
     metrics->gauge_fn("sculpt_sessions", "Live sessions",
                       [this] { return static_cast<double>(size()); });
+    metrics->gauge_fn("sculpt_memory_estimate_bytes",
+                      "The sessions' memory estimate that --max-memory bounds",
+                      [this] { return static_cast<double>(memory_.used_bytes()); });
+    metrics->gauge_fn("sculpt_memory_budget_bytes", "--max-memory (0: no limit)",
+                      [this] { return static_cast<double>(memory_.max_bytes()); });
   }
 }
 
@@ -126,6 +143,13 @@ engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
                                       std::to_string(options_.max_sessions) + " sessions");
   engine::TriMesh base;
   if (engine::Status s = build_base(request.base(), base); !s) return s;
+  if (const std::uint64_t need = MemoryBudget::session_bytes(base.n_faces(), 0, 0);
+      !memory_.fits(need))
+    return engine::resource_exhausted(
+        "the server's memory budget (--max-memory " + std::to_string(memory_.max_bytes()) +
+        " bytes) leaves no room for a session of " + std::to_string(base.n_faces()) +
+        " faces (about " + std::to_string(need) + " bytes; " +
+        std::to_string(memory_.used_bytes()) + " are estimated in use)");
   std::shared_ptr<Session> session;
   const std::string id = new_session_id();
   if (engine::Status s = Session::create(id, request.name(), std::move(base), *store_, pool_,

@@ -36,6 +36,9 @@ struct RegistryOptions {
   std::size_t max_sessions = 64;
   std::size_t max_upload_bytes = std::size_t{64} << 20;
   std::size_t max_name_bytes = 256;
+  // The memory budget of every session together (session/memory_budget.h): new sessions
+  // and dabs that could refine past it are refused. 0: three quarters of the machine's memory.
+  std::uint64_t max_memory_bytes = 0;
   SessionOptions session;
 };
 
@@ -54,6 +57,7 @@ class SessionRegistry {
   std::vector<SessionSummary> list() const;
   std::size_t size() const;
   bool accepting() const { return !stopping_; }
+  const MemoryBudget& memory() const { return memory_; }
 
   // Flushes every session (no checkpoint: Session::shutdown) and closes every stream with
   // UNAVAILABLE; returns when every session has done so. Further calls do nothing.
@@ -64,7 +68,8 @@ class SessionRegistry {
   void run_ticker();
   engine::Status build_base(const v1::BaseMesh& base, engine::TriMesh& out) const;
 
-  RegistryOptions options_;  // session.tick_period filled from tick_hz
+  RegistryOptions options_;  // session.tick_period filled from tick_hz, session.memory set
+  MemoryBudget memory_;
   std::unique_ptr<SessionMetrics> metrics_;
   std::unique_ptr<store::SessionStore> store_;
   ThreadPool pool_;

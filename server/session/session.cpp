@@ -25,7 +25,9 @@ Session::Session(std::string id, std::string name, std::int64_t created_at_ms,
   summary_.created_at_ms = created_at_ms_;
 }
 
-Session::~Session() = default;
+Session::~Session() {
+  if (options_.memory) options_.memory->update(memory_bytes_, 0);
+}
 
 v1::SessionInfo to_session_info(const SessionSummary& summary) {
   v1::SessionInfo info;
@@ -104,8 +106,9 @@ void Session::export_mesh(v1::UploadedMesh::Format format,
 }
 
 void Session::shutdown(std::function<void()> done) {
-  closing_ = true;
-  strand_->post([self = shared_from_this(), done = std::move(done)] {
+  closing_ = true;  // the events still queued are dropped unapplied
+  // note: urgent, so it runs after the task in progress rather than behind the backlog
+  strand_->post_urgent([self = shared_from_this(), done = std::move(done)] {
     self->flush();
     self->shut_down_ = true;
     for (const auto& p : self->recipients())

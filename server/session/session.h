@@ -26,7 +26,12 @@
 // checkpoint, and every recipient gets a full snapshot (chunk ids are renumbered).
 //
 // Concurrency: the public methods may be called from any thread; they post to the strand.
-// submit() checks the sender's event rate on the calling thread, before posting.
+// submit() admits on the calling thread, before posting: the sender's message rate, then its
+// work budget (session/work_budget.h: estimated engine time, and a bound on its events not
+// yet handled). On the strand a dab estimated above max_dab_ms, or one that could grow the
+// server past its memory budget, is refused before the engine sees it; the events of a
+// participant that has left, or of a session shutting down, are dropped unapplied (they
+// were never acknowledged).
 //
 // Files, one concern each: session.cpp (construction, GetSession, Export, shutdown),
 // session_events.cpp (applying events and strokes), session_flush.cpp (the flush pipeline:
@@ -50,10 +55,12 @@
 #include "engine/sculptor.h"
 #include "sculpt/v1/sculpt.pb.h"
 #include "session/chunk_cache.h"
+#include "session/memory_budget.h"
 #include "session/participant.h"
 #include "session/publication.h"
 #include "session/session_metrics.h"
 #include "session/thread_pool.h"
+#include "session/work_budget.h"
 #include "store/session_store.h"
 
 namespace sculpt::session {
@@ -61,8 +68,14 @@ namespace sculpt::session {
 struct SessionOptions {
   std::size_t max_session_faces = 5'000'000;  // a base above it is refused, so is a dab beyond it
   double max_events_per_second = 1000.0;      // per participant; burst of the same size
-  std::uint64_t checkpoint_every = 20'000;    // events between checkpoints
-  int position_bits = 14;                     // the session grid's quantization
+  WorkLimits work;           // per participant: engine ms per second, burst, queued events
+  double max_dab_ms = 50.0;  // a dab whose estimated engine time is above it is refused
+  // A dab estimated above it runs in the pool's heavy lane (session/thread_pool.h), which
+  // always leaves one thread to the cheap work of the other sessions.
+  double heavy_dab_ms = 5.0;
+  MemoryBudget* memory = nullptr;           // the server's (the registry owns it); null: no limit
+  std::uint64_t checkpoint_every = 20'000;  // events between checkpoints
+  int position_bits = 14;                   // the session grid's quantization
   int normal_bits = 10;
   int encode_speed = 7;  // Draco speed for live deltas
   // The ticker flushes a session with pending work every period; a strand busy with a
@@ -137,8 +150,12 @@ class Session : public std::enable_shared_from_this<Session> {
   // --- events and strokes (session_events.cpp), on the strand ---------------------------
   // A participant's message: a cursor, or an event applied, logged (pending_log_) and
   // acknowledged at the next flush; refused with an EventError, nothing changed.
+  // `charged_ms`: what admission took from the sender's work budget, settled here.
   void handle(const std::shared_ptr<Participant>& p, const v1::ClientMessage& message,
-              Clock::time_point arrival);
+              Clock::time_point arrival, double charged_ms);
+  // A dab's refusal before the engine sees it: estimated above max_dab_ms, or growth that
+  // does not fit the memory budget. OK when it may be applied; `estimate_ms` gets the model's.
+  engine::Status admit_dab(const Participant& p, const v1::Dab& dab, double* estimate_ms) const;
   // The wire event through the engine, validated there; stroke `key` is the participant's.
   engine::Status apply_event(std::uint32_t key, const v1::StrokeEvent& event);
   void record(std::uint32_t key, const v1::StrokeEvent& event);  // an applied event
@@ -206,6 +223,7 @@ class Session : public std::enable_shared_from_this<Session> {
   std::atomic<std::uint32_t> next_participant_id_{1};
   bool presence_dirty_ = false;
   bool shut_down_ = false;
+  std::uint64_t memory_bytes_ = 0;  // this session's share of options_.memory, as reported
   Clock::time_point last_flush_ = Clock::now();
 
   std::atomic<bool> tick_posted_{false};

@@ -1,6 +1,8 @@
 #include <cmath>
+#include <cstdio>
 
 #include "adapter/events.h"
+#include "session/dab_cost.h"
 #include "session/session.h"
 
 namespace sculpt::session {
@@ -8,6 +10,20 @@ namespace {
 
 bool finite(const v1::Vec3& v) {
   return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z());
+}
+
+std::string fixed(double v, int digits = 1) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.*f", digits, v);
+  return text;
+}
+
+// The model's estimate of a dab of the wire, with `brush` (0 when either does not convert:
+// the strand refuses it then).
+double estimate_ms(const engine::BrushSettings& brush, const v1::Dab& wire_dab) {
+  engine::Dab dab;
+  if (!adapter::to_engine(wire_dab, dab)) return 0.0;
+  return estimate_dab_ms(brush, dab);
 }
 
 }  // namespace
@@ -24,19 +40,112 @@ void Session::submit(const std::shared_ptr<Participant>& participant,
         message.client_seq());
     return;
   }
-  strand_->post([self = shared_from_this(), participant, message, arrival] {
-    self->handle(participant, message, arrival);
-  });
+  // the work this event asks for, as far as the reader can tell: a dab with the brush of
+  // the newest Begin this participant sent (the strand checks it against the real one)
+  Participant& p = *participant;
+  double charge_ms = 0.0;
+  if (message.has_event() && message.event().has_begin()) {
+    engine::BrushSettings brush;
+    if (adapter::to_engine(message.event().begin(), brush)) p.sent_brush_ = brush;
+  } else if (message.has_event() && message.event().has_dab() && p.sent_brush_) {
+    charge_ms = p.budget().corrected(estimate_ms(*p.sent_brush_, message.event().dab()));
+  }
+  const WorkLimits& work = options_.work;
+  switch (p.budget().admit(charge_ms, arrival)) {
+    case WorkBudget::Admission::kAdmitted:
+      break;
+    case WorkBudget::Admission::kQueueFull:
+      if (metrics_) {
+        metrics_->events_refused.inc();
+        metrics_->events_over_budget.inc();
+      }
+      p.outbox().push_error(
+          engine::resource_exhausted("more than " + std::to_string(work.max_queued_events) +
+                                     " of your events wait to be applied; this one was dropped"),
+          message.client_seq());
+      return;
+    case WorkBudget::Admission::kOverBudget:
+      if (metrics_) {
+        metrics_->events_refused.inc();
+        metrics_->events_over_budget.inc();
+      }
+      p.outbox().push_error(
+          engine::resource_exhausted(
+              "engine budget spent: this dab is estimated at " + fixed(charge_ms) +
+              " ms of engine time and your budget is " + fixed(work.engine_ms_per_second, 0) +
+              " ms per second (burst " + fixed(work.burst_ms, 0) + " ms); this one was dropped"),
+          message.client_seq());
+      return;
+  }
+  if (metrics_) {
+    metrics_->queued_events.inc();
+    metrics_->queued_engine_seconds.add(charge_ms / 1e3);
+  }
+  strand_->post([self = shared_from_this(), participant, message, arrival,
+                 charge_ms] { self->handle(participant, message, arrival, charge_ms); },
+                /*heavy=*/charge_ms > options_.heavy_dab_ms);
+}
+
+engine::Status Session::admit_dab(const Participant& p, const v1::Dab& wire_dab,
+                                  double* estimate) const {
+  *estimate = 0.0;
+  if (!p.stroke_brush_) return engine::Status::ok();  // the engine refuses it: no stroke
+  engine::Dab dab;
+  if (!adapter::to_engine(wire_dab, dab)) return engine::Status::ok();  // the engine's message
+  const engine::BrushSettings& brush = *p.stroke_brush_;
+  *estimate = estimate_dab_ms(brush, dab);
+  const float detail = dab_detail_world(brush, dab);
+  if (*estimate > options_.max_dab_ms) {
+    const double ratio = brush.radius_world / detail;
+    return engine::resource_exhausted(
+        "dab too expensive: brush radius / detail size = " + fixed(ratio) + " (radius " +
+        fixed(brush.radius_world, 3) + ", detail " + fixed(detail, 4) + ") is estimated at " +
+        fixed(*estimate) + " ms of engine time, above the bound of " +
+        fixed(options_.max_dab_ms, 0) + " ms; the largest ratio accepted for this tool" +
+        (brush.mirror[0] || brush.mirror[1] || brush.mirror[2] ? " and mirroring" : "") + " is " +
+        fixed(largest_ratio_within(brush, options_.max_dab_ms)));
+  }
+  if (options_.memory && detail > 0.0f) {
+    const std::uint64_t growth = MemoryBudget::dab_growth_bytes(dab_cells(brush, detail));
+    if (!options_.memory->fits(growth))
+      return engine::resource_exhausted(
+          "the server's memory budget (--max-memory " +
+          std::to_string(options_.memory->max_bytes()) +
+          " bytes) leaves no room: " + std::to_string(options_.memory->used_bytes()) +
+          " bytes are estimated in use and this dab could refine up to " + std::to_string(growth) +
+          " more; nothing was applied");
+  }
+  return engine::Status::ok();
 }
 
 void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMessage& message,
-                     Clock::time_point arrival) {
-  if (shut_down_) {
-    p->outbox().push_error(engine::unavailable("server shutting down"), message.client_seq());
+                     Clock::time_point arrival, double charged_ms) {
+  double estimate = 0.0, measured_ms = 0.0;
+  struct Settle {  // on every way out: the budget and the backlog learn what it cost
+    Session& s;
+    Participant& p;
+    double charged, &estimate, &measured;
+    ~Settle() {
+      p.budget().settle(charged, estimate, measured);
+      if (s.metrics_) {
+        s.metrics_->queued_events.dec();
+        s.metrics_->queued_engine_seconds.sub(charged / 1e3);
+      }
+    }
+  } settle{*this, *p, charged_ms, estimate, measured_ms};
+  // note: never acknowledged, so dropped: nothing acknowledged is ever lost, and neither a
+  // participant's backlog nor a stopping server waits for them
+  if (p->left() || closing_ || shut_down_) {
+    if (metrics_) metrics_->events_dropped.inc();
+    if (!p->left())
+      p->outbox().push_error(engine::unavailable("server shutting down"), message.client_seq());
     return;
   }
   const auto refuse = [&](const engine::Status& s) {
-    if (metrics_) metrics_->events_refused.inc();
+    if (metrics_) {
+      metrics_->events_refused.inc();
+      if (s.code() == engine::ErrorCode::kResourceExhausted) metrics_->events_over_budget.inc();
+    }
     p->outbox().push_error(s, message.client_seq());
   };
   switch (message.message_case()) {
@@ -62,12 +171,22 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
       return refuse(engine::invalid_argument("empty client message"));
   }
   const v1::StrokeEvent& event = message.event();
+  if (event.has_dab())
+    if (engine::Status s = admit_dab(*p, event.dab(), &estimate); !s) return refuse(s);
   const auto t0 = Clock::now();
   if (engine::Status s = apply_event(p->id(), event); !s) return refuse(s);
+  if (event.has_begin()) {
+    p->stroke_brush_.emplace();
+    (void)adapter::to_engine(event.begin(), *p->stroke_brush_);  // applied: it converts
+  } else if (event.has_end()) {
+    p->stroke_brush_.reset();
+  }
   if (event.has_dab()) {
+    measured_ms = seconds_since(t0) * 1e3;
     if (metrics_) {
-      metrics_->dab_apply_seconds.observe(seconds_since(t0));
+      metrics_->dab_apply_seconds.observe(measured_ms / 1e3);
       metrics_->dabs_applied.inc();
+      if (estimate > 0) metrics_->dab_cost_ratio.observe(measured_ms / estimate);
     }
     p->tick_dabs_.push_back(event.dab().client_seq());
     pending_dab_arrivals_.push_back(arrival);

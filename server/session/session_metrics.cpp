@@ -19,6 +19,11 @@ SessionMetrics::SessionMetrics(telemetry::Registry& r)
       snapshots_sent(r.counter("sculpt_snapshots_total", "Full snapshots queued to recipients")),
       checkpoints(r.counter("sculpt_checkpoints_total", "Session checkpoints stored")),
       regrids(r.counter("sculpt_regrids_total", "Sessions moved to a new quantization grid")),
+      events_dropped(r.counter("sculpt_events_dropped_total",
+                               "Events never applied: their sender left or the server stopped")),
+      events_over_budget(r.counter(
+          "sculpt_events_over_budget_total",
+          "Events refused by a work budget, the queue bound, the dab cost bound or --max-memory")),
       dab_apply_seconds(
           r.histogram("sculpt_dab_apply_seconds", "Engine time of one dab", kSecondsBuckets)),
       dab_to_publish_seconds(
@@ -31,7 +36,14 @@ SessionMetrics::SessionMetrics(telemetry::Registry& r)
           kSecondsBuckets)),
       chunk_encode_seconds(
           r.histogram("sculpt_chunk_encode_seconds", "One chunk's Draco encode", kSecondsBuckets)),
+      dab_cost_ratio(r.histogram("sculpt_dab_cost_ratio",
+                                 "A dab's engine time over the cost model's estimate",
+                                 {0.25, 0.5, 0.67, 0.8, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0, 4.0})),
       participants(r.gauge("sculpt_clients", "Connected participants and viewers")),
+      queued_events(r.gauge("sculpt_queued_events",
+                            "Events admitted to the session strands and not yet handled")),
+      queued_engine_seconds(
+          r.gauge("sculpt_queued_engine_seconds", "Estimated engine time of the queued events")),
       outbox_pending_bytes(r.gauge("sculpt_outbox_pending_bytes",
                                    "Chunk bytes queued for recipients (coalesced), all sessions")) {
 }

@@ -24,11 +24,17 @@ struct SessionMetrics {
   telemetry::Counter& snapshots_sent;
   telemetry::Counter& checkpoints;
   telemetry::Counter& regrids;
+  telemetry::Counter& events_dropped;            // never applied: the sender left, or shutdown
+  telemetry::Counter& events_over_budget;        // refused by a work or memory budget, the dab cap
   telemetry::Histogram& dab_apply_seconds;       // engine time of one dab
   telemetry::Histogram& dab_to_publish_seconds;  // arrival -> durable, encoded, in outboxes
   telemetry::Histogram& store_append_seconds;    // one tick's log append (one fsync)
   telemetry::Histogram& chunk_encode_seconds;    // one chunk's Draco encode
+  telemetry::Histogram& dab_cost_ratio;          // a dab's engine time / the model's estimate
   telemetry::Gauge& participants;
+  // the strands' backlog: events admitted and not yet handled, and their charged engine time
+  telemetry::Gauge& queued_events;
+  telemetry::Gauge& queued_engine_seconds;
   telemetry::Gauge& outbox_pending_bytes;  // chunk bytes queued for recipients, all sessions
 
   explicit SessionMetrics(telemetry::Registry& r);

@@ -9,6 +9,7 @@ std::shared_ptr<Participant> Session::join(const std::string& display_name,
   if (closing_) return nullptr;
   const std::uint32_t id = viewer ? 0 : next_participant_id_++;
   auto p = std::make_shared<Participant>(id, display_name, viewer, options_.max_events_per_second,
+                                         options_.work,
                                          metrics_ ? &metrics_->outbox_pending_bytes : nullptr);
   if (metrics_) metrics_->participants.inc();
   strand_->post(
@@ -18,6 +19,7 @@ std::shared_ptr<Participant> Session::join(const std::string& display_name,
 
 void Session::leave(const std::shared_ptr<Participant>& participant) {
   if (metrics_) metrics_->participants.dec();
+  participant->left_ = true;  // its events still queued are dropped (none was acknowledged)
   strand_->post([self = shared_from_this(), participant] {
     if (participant->viewer()) {
       std::erase(self->viewers_, participant);
@@ -88,6 +90,13 @@ void Session::update_summary() {
   summary_.seq = published_seq_;
   summary_.faces = static_cast<std::uint32_t>(sculptor_->mesh().n_live_faces());
   summary_.participants = static_cast<std::uint32_t>(participants_.size());
+  if (options_.memory) {
+    const engine::AdaptiveMesh& mesh = sculptor_->mesh();
+    const std::uint64_t bytes = MemoryBudget::session_bytes(
+        mesh.n_live_faces() + mesh.n_deleted_faces(), chunks_.bytes(), sculptor_->history_bytes());
+    options_.memory->update(memory_bytes_, bytes);
+    memory_bytes_ = bytes;
+  }
 }
 
 }  // namespace sculpt::session

@@ -1,9 +1,12 @@
 #include "session/thread_pool.h"
 
+#include <algorithm>
+
 namespace sculpt::session {
 
 ThreadPool::ThreadPool(std::size_t threads) {
   if (threads == 0) threads = 1;
+  heavy_limit_ = threads > 1 ? threads - 1 : 1;
   threads_.reserve(threads);
   for (std::size_t i = 0; i < threads; ++i) threads_.emplace_back([this] { run(); });
 }
@@ -17,10 +20,11 @@ ThreadPool::~ThreadPool() {
   for (std::thread& t : threads_) t.join();
 }
 
-void ThreadPool::post(Task task) {
+void ThreadPool::post(Task task, bool heavy) {
   {
     std::lock_guard lock(mutex_);
-    tasks_.push_back(std::move(task));
+    tasks_.push_back({std::move(task), heavy});
+    if (heavy) ++heavy_queued_;
   }
   wake_.notify_one();
 }
@@ -35,26 +39,58 @@ void ThreadPool::post_urgent(Task task) {
 
 bool ThreadPool::has_idle_thread() {
   std::lock_guard lock(mutex_);
-  return idle_ > urgent_.size() + tasks_.size();
+  return idle_ > runnable();
+}
+
+std::size_t ThreadPool::runnable() const {
+  const std::size_t heavy_room = heavy_limit_ > heavy_running_ ? heavy_limit_ - heavy_running_ : 0;
+  return urgent_.size() + (tasks_.size() - heavy_queued_) + std::min(heavy_queued_, heavy_room);
+}
+
+std::deque<ThreadPool::Entry>::iterator ThreadPool::next_runnable() {
+  const bool heavy_ok = heavy_running_ < heavy_limit_;
+  for (auto it = tasks_.begin(); it != tasks_.end(); ++it)
+    if (!it->heavy || heavy_ok) return it;
+  return tasks_.end();
 }
 
 void ThreadPool::run() {
   for (;;) {
     Task task;
+    bool heavy = false;
     {
       std::unique_lock lock(mutex_);
-      const auto empty = [&] { return urgent_.empty() && tasks_.empty(); };
-      if (empty() && !stopping_) {
+      const auto none = [&] { return urgent_.empty() && next_runnable() == tasks_.end(); };
+      if (none() && !(stopping_ && tasks_.empty())) {
         ++idle_;
-        wake_.wait(lock, [&] { return stopping_ || !empty(); });
+        wake_.wait(lock, [&] { return !none() || (stopping_ && tasks_.empty()); });
         --idle_;
       }
-      if (empty()) return;  // stopping, and everything posted has run
-      std::deque<Task>& lane = urgent_.empty() ? tasks_ : urgent_;
-      task = std::move(lane.front());
-      lane.pop_front();
+      if (urgent_.empty() && tasks_.empty()) return;  // stopping, and everything posted has run
+      if (!urgent_.empty()) {
+        task = std::move(urgent_.front());
+        urgent_.pop_front();
+      } else {
+        const auto it = next_runnable();
+        task = std::move(it->task);
+        heavy = it->heavy;
+        tasks_.erase(it);
+        if (heavy) {
+          --heavy_queued_;
+          ++heavy_running_;
+        }
+      }
     }
     task();
+    if (heavy) {
+      task = nullptr;
+      {
+        std::lock_guard lock(mutex_);
+        --heavy_running_;
+      }
+      // note: a heavy task queued behind the limit may start now
+      wake_.notify_all();
+    }
   }
 }
 
@@ -62,15 +98,16 @@ std::shared_ptr<Strand> Strand::create(ThreadPool& pool) {
   return std::shared_ptr<Strand>(new Strand(pool));
 }
 
-void Strand::post(ThreadPool::Task task) {
+void Strand::post(ThreadPool::Task task, bool heavy) {
   std::lock_guard lock(mutex_);
-  tasks_.push_back(std::move(task));
+  tasks_.push_back({std::move(task), heavy});
   schedule(/*urgent=*/false);
 }
 
 void Strand::post_urgent(ThreadPool::Task task) {
   std::lock_guard lock(mutex_);
-  tasks_.insert(tasks_.begin() + static_cast<std::ptrdiff_t>(urgent_queued_), std::move(task));
+  tasks_.insert(tasks_.begin() + static_cast<std::ptrdiff_t>(urgent_queued_),
+                Entry{std::move(task), false});
   ++urgent_queued_;
   schedule(/*urgent=*/true);
 }
@@ -82,10 +119,12 @@ void Strand::schedule(bool urgent) {
   // first runs the tasks, the other finds the strand running or empty and returns
   if (urgent) {
     urgent_turn_posted_ = true;
-    pool_.post_urgent([self = shared_from_this()] { self->drain(/*urgent=*/true); });
+    pool_.post_urgent(
+        [self = shared_from_this()] { self->drain(/*urgent=*/true, /*heavy=*/false); });
   } else {
     normal_turn_posted_ = true;
-    pool_.post([self = shared_from_this()] { self->drain(/*urgent=*/false); });
+    const bool heavy = tasks_.front().heavy;
+    pool_.post([self = shared_from_this(), heavy] { self->drain(/*urgent=*/false, heavy); }, heavy);
   }
 }
 
@@ -99,19 +138,25 @@ std::size_t Strand::queued() const {
   return tasks_.size();
 }
 
-void Strand::drain(bool urgent) {
+void Strand::drain(bool urgent, bool heavy) {
   std::unique_lock lock(mutex_);
   (urgent ? urgent_turn_posted_ : normal_turn_posted_) = false;
   if (running_) return;
   running_ = true;
+  const auto started = std::chrono::steady_clock::now();
   for (int i = 0; i < kBatch && !tasks_.empty(); ++i) {
-    ThreadPool::Task task = std::move(tasks_.front());
+    // a heavy task runs only first in a heavy turn: else the turn ends and a heavy one is
+    // posted for it
+    const bool task_heavy = tasks_.front().heavy;
+    if (task_heavy && (i > 0 || !heavy)) break;
+    ThreadPool::Task task = std::move(tasks_.front().task);
     tasks_.pop_front();
     if (urgent_queued_ > 0) --urgent_queued_;
     lock.unlock();
     task();
     task = nullptr;  // note: its captures die outside the lock (a destructor may post here)
     lock.lock();
+    if (task_heavy || std::chrono::steady_clock::now() - started >= kSlice) break;
   }
   running_ = false;
   // note: a full turn gives the other strands a turn before the rest of this queue
