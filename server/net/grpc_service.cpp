@@ -1,5 +1,9 @@
 #include "net/grpc_service.h"
 
+#include <grpcpp/alarm.h>
+
+#include <chrono>
+#include <mutex>
 #include <string>
 #include <utility>
 
@@ -60,11 +64,35 @@ class JoinReactor final
 
   void OnReadDone(bool ok) override {
     if (!ok) return driver_.on_read_end();  // the client closed its side, or the call ended
-    if (driver_.on_message(in_)) StartRead(&in_);
+    std::chrono::milliseconds pause{0};
+    if (!driver_.on_message(in_, &pause)) return;
+    if (pause.count() <= 0) return StartRead(&in_);
+    // note: a participant over its work budget is read again once the budget has refilled;
+    // meanwhile its flood waits in its own connection (HTTP/2 flow control) instead of
+    // costing the server a read and a refusal per message
+    paused_read_.Set(std::chrono::system_clock::now() + pause, [paused = paused_](bool fired) {
+      std::lock_guard lock(paused->mutex);
+      if (fired && paused->reactor && !paused->reactor->driver_.ending())
+        paused->reactor->StartRead(&paused->reactor->in_);
+    });
+  }
+  void OnDone() override {
+    {
+      std::lock_guard lock(paused_->mutex);
+      paused_->reactor = nullptr;  // an alarm that fires later reads nothing
+    }
+    DrivenReactor::OnDone();
   }
 
  private:
+  struct PausedRead {
+    explicit PausedRead(JoinReactor* r) : reactor(r) {}
+    std::mutex mutex;
+    JoinReactor* reactor;  // null once done
+  };
   v1::ClientMessage in_;
+  const std::shared_ptr<PausedRead> paused_ = std::make_shared<PausedRead>(this);
+  grpc::Alarm paused_read_;  // its destructor cancels it; the callback then sees no reactor
 };
 
 // A viewer's stream: the outbox of a participant with no events.

@@ -40,7 +40,8 @@ ParticipantDriver::ParticipantDriver(session::SessionRegistry& registry, Transpo
   if (metrics_) metrics_->streams.inc();
 }
 
-bool ParticipantDriver::on_message(const v1::ClientMessage& message) {
+bool ParticipantDriver::on_message(const v1::ClientMessage& message,
+                                   std::chrono::milliseconds* pause) {
   std::shared_ptr<Session> session;
   std::shared_ptr<Participant> participant;
   {
@@ -51,7 +52,8 @@ bool ParticipantDriver::on_message(const v1::ClientMessage& message) {
   }
   if (!participant) return hello(message);
   // note: outside the lock: a refusal pushes to the outbox, whose wake pumps here
-  session->submit(participant, message);
+  const auto wait = session->submit(participant, message);
+  if (pause) *pause = std::chrono::ceil<std::chrono::milliseconds>(wait);
   return true;
 }
 

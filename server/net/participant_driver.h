@@ -26,6 +26,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <chrono>
 #include <cstddef>
 #include <deque>
 #include <memory>
@@ -71,8 +72,10 @@ class ParticipantDriver {
   ParticipantDriver& operator=(const ParticipantDriver&) = delete;
 
   // A Join's message from the client: the Hello first, then events and cursors. Returns
-  // false once the stream is ending (nothing more need be read).
-  bool on_message(const v1::ClientMessage& message);
+  // false once the stream is ending (nothing more need be read). `*pause` (when given) gets
+  // how long the transport should wait before it reads the next message (Session::submit:
+  // the participant is over its work budget); a transport that cannot wait reads on.
+  bool on_message(const v1::ClientMessage& message, std::chrono::milliseconds* pause = nullptr);
   // A Join's client ended its side: the participant leaves (the stream ends once its outbox
   // drains); before a Hello the stream ends with INVALID_ARGUMENT.
   void on_read_end();

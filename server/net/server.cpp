@@ -229,17 +229,19 @@ void SculptServer::shutdown() {
   impl_->shut_down = true;
   log(Level::kInfo, "shutting down");
   impl_->registry->shutdown();  // streams end with UNAVAILABLE once their outboxes drain
-  // note: give the streams up to 2 s to deliver what is pending and their status; then
-  // cancel what is left (a client that stopped reading) and unary calls after 0.5 s more
-  const auto streams_deadline = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+  // note: the whole stop stays within 3 s of the signal (the sessions dropped their queued
+  // events, so the flush above waits for at most one dab and one append): the streams get
+  // 1.5 s to deliver what is pending and their status; then what is left (a client that
+  // stopped reading) and unary calls are cancelled after 0.5 s more, the WebSockets 0.5 s after
+  const auto streams_deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(1500);
   while (impl_->service->open_streams() > 0 && std::chrono::steady_clock::now() < streams_deadline)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   log(Level::kInfo, "streams ended", {{"still_open", impl_->service->open_streams()}});
   impl_->grpc_server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(500));
   impl_->grpc_server->Wait();
   // the WebSockets closed themselves alongside (1013) once their outboxes drained; those of
-  // clients that stopped reading get 1 s more
-  impl_->http->stop(std::chrono::seconds(1));
+  // clients that stopped reading get 0.5 s more
+  impl_->http->stop(std::chrono::milliseconds(500));
   log(Level::kInfo, "stopped");
 }
 

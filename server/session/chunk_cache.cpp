@@ -76,7 +76,13 @@ void ChunkCache::encode_range(EncodeJob* begin, EncodeJob* end,
 // up by the time this one is done, this thread does it too (ClaimableTask). When no thread
 // is idle the other cores are busy with other sessions: the split would only add a
 // hand-off, so it all runs here.
-void ChunkCache::encode(std::vector<EncodeJob>& jobs) {
+bool ChunkCache::is_heavy(const std::vector<EncodeJob>& jobs) {
+  std::size_t faces = 0;
+  for (const EncodeJob& job : jobs) faces += job.data.indices.size() / 3;
+  return faces > kHeavyEncodeFaces;
+}
+
+void ChunkCache::encode(std::vector<EncodeJob>& jobs, bool heavy) {
   const std::size_t n = jobs.size();
   if (n < 2 || !pool_.has_idle_thread()) {
     encode_range(jobs.data(), jobs.data() + n, *encoder_);
@@ -84,10 +90,13 @@ void ChunkCache::encode(std::vector<EncodeJob>& jobs) {
   }
   EncodeJob* const begin = jobs.data();
   EncodeJob* const mid = jobs.data() + n / 2;
-  const auto first_half = ClaimableTask::post_urgent(pool_, [this, begin, mid] {
-    codec::ChunkEncoder encoder(grid_, codec::EncodeOptions{encode_speed_});
-    encode_range(begin, mid, encoder);
-  });
+  const auto first_half = ClaimableTask::post_urgent(
+      pool_,
+      [this, begin, mid] {
+        codec::ChunkEncoder encoder(grid_, codec::EncodeOptions{encode_speed_});
+        encode_range(begin, mid, encoder);
+      },
+      heavy);
   encode_range(mid, jobs.data() + n, *encoder_);
   first_half->run_or_wait();
 }

@@ -56,8 +56,15 @@ class ChunkCache {
   // outside the grid (the session needs a new one).
   bool extract(engine::AdaptiveMesh& mesh, engine::ChunkId id, EncodeJob& job,
                bool* outside_grid) const;
-  // Encodes every job (ok false and a log line for one that fails).
-  void encode(std::vector<EncodeJob>& jobs);
+  // Encodes every job (ok false and a log line for one that fails). `heavy`: a share handed
+  // to another pool thread goes to the pool's heavy lane (see is_heavy()).
+  void encode(std::vector<EncodeJob>& jobs, bool heavy = false);
+  // True when encoding `jobs` is heavy work (more than kHeavyEncodeFaces triangles, 3 to 6
+  // ms of Draco): it then never takes the pool's last thread (session/thread_pool.h), so
+  // that a session whose every dab changes most of a big mesh cannot fill the pool with its
+  // encodes.
+  static bool is_heavy(const std::vector<EncodeJob>& jobs);
+  static constexpr std::size_t kHeavyEncodeFaces = 20'000;
   // A landed flush at `seq`: each encoded job's chunk takes the next version, each id of
   // `removed` that the cache holds leaves it (and enters the removal log). Fills what the
   // recipients' Delta carries.

@@ -125,8 +125,14 @@ class Session : public std::enable_shared_from_this<Session> {
   // The participant is gone: its open stroke is ended, its outbox closed.
   void leave(const std::shared_ptr<Participant>& participant);
   // An event or a cursor from `participant`. Refused (an EventError in its outbox,
-  // nothing changed) when invalid, out of order, or beyond its event rate.
-  void submit(const std::shared_ptr<Participant>& participant, const v1::ClientMessage& message);
+  // nothing changed) when invalid, out of order, or beyond its event rate or work budget.
+  // Returns how long the sender's connection should wait before reading its next message
+  // (0 but after a refusal by the work budget: until the budget has refilled for it, at most
+  // kMaxReadPause), so that a flood waits in the sender's own connection and costs the
+  // server at most 1 / kMaxReadPause refusals per second.
+  Clock::duration submit(const std::shared_ptr<Participant>& participant,
+                         const v1::ClientMessage& message);
+  static constexpr std::chrono::milliseconds kMaxReadPause{50};
 
   // Posts a flush when events, changes or presence are pending (the registry's ticker).
   void tick();

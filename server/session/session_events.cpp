@@ -28,8 +28,8 @@ double estimate_ms(const engine::BrushSettings& brush, const v1::Dab& wire_dab) 
 
 }  // namespace
 
-void Session::submit(const std::shared_ptr<Participant>& participant,
-                     const v1::ClientMessage& message) {
+Clock::duration Session::submit(const std::shared_ptr<Participant>& participant,
+                                const v1::ClientMessage& message) {
   const Clock::time_point arrival = Clock::now();
   if (!participant->take_token(arrival)) {
     if (metrics_) metrics_->events_refused.inc();
@@ -38,7 +38,7 @@ void Session::submit(const std::shared_ptr<Participant>& participant,
             "more than " + std::to_string(static_cast<long long>(options_.max_events_per_second)) +
             " messages per second; this one was dropped"),
         message.client_seq());
-    return;
+    return {};
   }
   // the work this event asks for, as far as the reader can tell: a dab with the brush of
   // the newest Begin this participant sent (the strand checks it against the real one)
@@ -51,7 +51,8 @@ void Session::submit(const std::shared_ptr<Participant>& participant,
     charge_ms = p.budget().corrected(estimate_ms(*p.sent_brush_, message.event().dab()));
   }
   const WorkLimits& work = options_.work;
-  switch (p.budget().admit(charge_ms, arrival)) {
+  double refill_ms = 0.0;
+  switch (p.budget().admit(charge_ms, arrival, &refill_ms)) {
     case WorkBudget::Admission::kAdmitted:
       break;
     case WorkBudget::Admission::kQueueFull:
@@ -63,7 +64,7 @@ void Session::submit(const std::shared_ptr<Participant>& participant,
           engine::resource_exhausted("more than " + std::to_string(work.max_queued_events) +
                                      " of your events wait to be applied; this one was dropped"),
           message.client_seq());
-      return;
+      return {};
     case WorkBudget::Admission::kOverBudget:
       if (metrics_) {
         metrics_->events_refused.inc();
@@ -75,7 +76,11 @@ void Session::submit(const std::shared_ptr<Participant>& participant,
               " ms of engine time and your budget is " + fixed(work.engine_ms_per_second, 0) +
               " ms per second (burst " + fixed(work.burst_ms, 0) + " ms); this one was dropped"),
           message.client_seq());
-      return;
+      // note: its next message would be refused too until the bucket refills: the
+      // connection waits that long before reading it
+      return std::min<Clock::duration>(kMaxReadPause,
+                                       std::chrono::duration_cast<Clock::duration>(
+                                           std::chrono::duration<double, std::milli>(refill_ms)));
   }
   if (metrics_) {
     metrics_->queued_events.inc();
@@ -84,6 +89,7 @@ void Session::submit(const std::shared_ptr<Participant>& participant,
   strand_->post([self = shared_from_this(), participant, message, arrival,
                  charge_ms] { self->handle(participant, message, arrival, charge_ms); },
                 /*heavy=*/charge_ms > options_.heavy_dab_ms);
+  return {};
 }
 
 engine::Status Session::admit_dab(const Participant& p, const v1::Dab& wire_dab,

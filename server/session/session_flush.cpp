@@ -72,11 +72,16 @@ void Session::start_flush(bool wait) {
   in_flight_ = pub;
   pub->parts_pending = pub->jobs.empty() ? 1 : 2;
   if (!pub->jobs.empty()) {
-    // note: the Draco work leaves the strand, which applies the next events meanwhile
-    pub->encode = ClaimableTask::post_urgent(pool_, [self = shared_from_this(), pub] {
-      self->chunks_.encode(pub->jobs);
-      finish_part(self, pub);
-    });
+    // note: the Draco work leaves the strand, which applies the next events meanwhile; a
+    // big one in the pool's heavy lane, so that it never holds the other sessions up
+    const bool heavy = ChunkCache::is_heavy(pub->jobs);
+    pub->encode = ClaimableTask::post_urgent(
+        pool_,
+        [self = shared_from_this(), pub, heavy] {
+          self->chunks_.encode(pub->jobs, heavy);
+          finish_part(self, pub);
+        },
+        heavy);
   }
   store_.append_events_async(id_, first_seq, std::move(log_batch),
                              [weak = weak_from_this(), pub](store::Status status) {

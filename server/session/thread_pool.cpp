@@ -163,9 +163,13 @@ void Strand::drain(bool urgent, bool heavy) {
   if (!tasks_.empty()) schedule(/*urgent=*/urgent_queued_ > 0);
 }
 
-std::shared_ptr<ClaimableTask> ClaimableTask::post_urgent(ThreadPool& pool, ThreadPool::Task work) {
+std::shared_ptr<ClaimableTask> ClaimableTask::post_urgent(ThreadPool& pool, ThreadPool::Task work,
+                                                          bool heavy) {
   std::shared_ptr<ClaimableTask> task(new ClaimableTask(std::move(work)));
-  pool.post_urgent([task] { task->claim_and_run(); });
+  if (heavy)
+    pool.post([task] { task->claim_and_run(); }, /*heavy=*/true);
+  else
+    pool.post_urgent([task] { task->claim_and_run(); });
   return task;
 }
 

@@ -126,8 +126,10 @@ class Strand : public std::enable_shared_from_this<Strand> {
 // hand-offs cannot deadlock the pool (every pool thread could be waiting like this one).
 class ClaimableTask {
  public:
-  // Posts `work` to `pool`'s urgent lane (it finishes something under way).
-  static std::shared_ptr<ClaimableTask> post_urgent(ThreadPool& pool, ThreadPool::Task work);
+  // Posts `work` to `pool`'s urgent lane (it finishes something under way); `heavy` work to
+  // its heavy lane instead (it must not take the last thread: ThreadPool).
+  static std::shared_ptr<ClaimableTask> post_urgent(ThreadPool& pool, ThreadPool::Task work,
+                                                    bool heavy = false);
 
   // Runs the work on this thread unless a pool thread has claimed it, then waits until it
   // has finished. Called by the poster, at most once.

@@ -24,7 +24,8 @@ double WorkBudget::corrected(double estimate_ms) const {
   return estimate_ms * correction_;
 }
 
-WorkBudget::Admission WorkBudget::admit(double cost_ms, std::chrono::steady_clock::time_point now) {
+WorkBudget::Admission WorkBudget::admit(double cost_ms, std::chrono::steady_clock::time_point now,
+                                        double* refill_ms) {
   std::lock_guard lock(mutex_);
   if (queued_ >= limits_.max_queued_events) return Admission::kQueueFull;
   const double elapsed = std::chrono::duration<double>(now - last_refill_).count();
@@ -32,7 +33,10 @@ WorkBudget::Admission WorkBudget::admit(double cost_ms, std::chrono::steady_cloc
     last_refill_ = now;
     tokens_ms_ = std::min(limits_.burst_ms, tokens_ms_ + elapsed * limits_.engine_ms_per_second);
   }
-  if (cost_ms > 0 && tokens_ms_ < cost_ms) return Admission::kOverBudget;
+  if (cost_ms > 0 && tokens_ms_ < cost_ms) {
+    if (refill_ms) *refill_ms = (cost_ms - tokens_ms_) / limits_.engine_ms_per_second * 1e3;
+    return Admission::kOverBudget;
+  }
   tokens_ms_ -= cost_ms;
   ++queued_;
   return Admission::kAdmitted;

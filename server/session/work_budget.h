@@ -34,8 +34,10 @@ class WorkBudget {
   double corrected(double estimate_ms) const;
   // An event of charge `cost_ms` (0 for events the engine does next to nothing for): room in
   // the queue and `cost_ms` in the bucket (refilled up to `now`) -> taken and queued; else
-  // refused and nothing changes.
-  Admission admit(double cost_ms, std::chrono::steady_clock::time_point now);
+  // refused and nothing changes. Over budget, `*refill_ms` (when given) is how long the
+  // bucket takes to refill for `cost_ms`.
+  Admission admit(double cost_ms, std::chrono::steady_clock::time_point now,
+                  double* refill_ms = nullptr);
   // An admitted event left the queue having taken `measured_ms` of engine time (0: dropped or
   // refused) against its charge. `estimate_ms` > 0 with `measured_ms` > 0: a dab the engine
   // applied; the correction moves toward measured / estimate.
