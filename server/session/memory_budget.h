@@ -25,7 +25,7 @@ namespace sculpt::session {
 
 class MemoryBudget {
  public:
-  static constexpr std::uint64_t kBytesPerFace = 400;
+  static constexpr std::uint64_t kBytesPerFace = 520;
   // New faces a dab may make per detail cell of its brush area (a face at the detail size
   // covers about two cells: its incircle radius is at most the detail size).
   static constexpr double kFacesPerCell = 0.5;

@@ -344,5 +344,45 @@ TEST_F(HostileBudget, SigtermDuringAFloodExitsWithinThreeSecondsAndKeepsEveryAck
                              server_->data_dir()));
 }
 
+TEST_F(HostileBudget, BeyondTheMemoryBudgetNewSessionsAndGrowthAreRefused) {
+  // note: icosphere:6 and :5 take some 55 MB of the 60 (MemoryBudget::kBytesPerFace); no dab
+  // cost bound, so that a dab can ask for more growth than the room left
+  auto args = default_args();
+  args.insert(args.end(), {"--max-memory", "60000000", "--max-dab-ms", "1000000"});
+  ASSERT_NO_FATAL_FAILURE(start_server(args));
+  create_session("icosphere:6", "big");
+  const std::string id = create_session("icosphere:5", "second").session_id();
+  const auto third = client_->create_session("third", "icosphere:5");
+  EXPECT_EQ(third.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
+      << describe(third.status);
+  EXPECT_NE(third.status.error_message().find("memory budget (--max-memory 60000000 bytes) "
+                                              "leaves no room for a session of 20480 faces"),
+            std::string::npos)
+      << third.status.error_message();
+  const auto metrics = http_get(server_->http_port(), "/metrics");
+  EXPECT_EQ(metric_sum(metrics.body, "sculpt_sessions").value_or(-1), 2.0);
+  const double estimate = metric_sum(metrics.body, "sculpt_memory_estimate_bytes").value_or(0);
+  std::cerr << "[ info ] 102,400 faces in two sessions: estimate " << estimate
+            << " bytes, server RSS " << server_->rss_bytes() << " bytes\n";
+
+  Participant p(*client_, id, "grower", 1);
+  ASSERT_TRUE(p.wait_ready());
+  v1::BrushSettings fine = expensive_brush();
+  fine.set_radius(1.0f);
+  fine.set_detail_size(0.005f);  // 125,000 cells: some 30 MB of new faces at most
+  std::mt19937 rng(9);
+  ASSERT_TRUE(send_all(p, stroke(test_brush(), arc_dabs(5, 0.2, 0.0, 0.3))));
+  ASSERT_TRUE(send_all(p, {client::make_begin(fine), random_dab(rng)}));
+  ASSERT_EQ(p.errors.size(), 1u);
+  const v1::EventError& e = p.errors.begin()->second;
+  EXPECT_EQ(e.code(), static_cast<int>(grpc::StatusCode::RESOURCE_EXHAUSTED)) << e.message();
+  EXPECT_NE(e.message().find("memory budget (--max-memory 60000000 bytes) leaves no room"),
+            std::string::npos)
+      << e.message();
+  EXPECT_NE(e.message().find("nothing was applied"), std::string::npos) << e.message();
+  EXPECT_TRUE(matches_replay(*this, *client_, id, "icosphere:5", acked_events(p, /*left=*/false),
+                             server_->data_dir()));
+}
+
 }  // namespace
 }  // namespace sculpt::integration
