@@ -4,8 +4,9 @@
 //      dabs and the model's estimate, then per tool the least-squares line
 //      ms = fixed + per_kcell x cells / 1000 that session/dab_cost.cpp should hold;
 //   2. the model's error on the standard stroke (tests/data/standard.jsonl on icosphere:3)
-//      and on the flood's dabs (Smooth, radius 1.5, detail 0.02 on icosphere:5), both raw
-//      and with the per-participant correction a session applies (WorkBudget).
+//      and on the flood's dabs (Smooth, radius 1.5, detail 0.02 on icosphere:5, and the
+//      radius 0.8 that the default 50 ms bound still admits), both raw and with the
+//      per-participant correction a session applies (WorkBudget).
 //
 //   sculpt_dab_cost_bench [--quick]   (--quick: fewer cases, for a smoke run)
 
@@ -183,5 +184,8 @@ int main(int argc, char** argv) {
   for (int i = 0; i < (quick ? 4 : 40); ++i)
     flood.dabs.push_back(surface_dab(i * 0.7, std::sin(i * 1.3) * 1.2));
   report_error("flood dabs (smooth r1.5 d0.02, icosphere:5)", "icosphere:5", flood);
+  // the flood test's dabs: the dearest Smooth the default 50 ms bound admits
+  flood.brush.radius_world = 0.8f;
+  report_error("flood test dabs (smooth r0.8 d0.02, icosphere:5)", "icosphere:5", flood);
   return 0;
 }
