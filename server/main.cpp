@@ -43,7 +43,7 @@ constexpr std::string_view kUsage =
     "  --max-upload-bytes N        uploaded base mesh size (default 67108864)\n"
     "  --max-events-per-second N   per client (default 1000, burst of the same size)\n"
     "  --max-engine-ms-per-second N  engine time per participant, ms per second (default\n"
-    "                              250, burst of the same size): its dabs beyond it are refused\n"
+    "                              250, burst of 2 s of it): its dabs beyond it are refused\n"
     "  --max-queued-events N       a participant's events not yet applied (default 128)\n"
     "  --max-dab-ms N              a dab estimated above N ms of engine time is refused\n"
     "                              (default 50)\n"
@@ -245,9 +245,10 @@ int serve_main(const std::vector<std::string_view>& args) {
     if (!ok) return usage_error("bad or missing value for " + std::string(f));
   }
 
-  // note: the bucket holds a second of budget, and always room for the largest dab admitted
+  // note: the bucket holds two seconds of budget (a stroke file replayed at full speed
+  // fits), and always room for the largest dab admitted
   o.registry.session.work.burst_ms =
-      std::max(o.registry.session.work.engine_ms_per_second, o.registry.session.max_dab_ms);
+      std::max(2 * o.registry.session.work.engine_ms_per_second, o.registry.session.max_dab_ms);
 
   // note: block the stop signals before any thread starts, so every thread inherits the
   // mask and only sigwait() below receives them

@@ -37,7 +37,10 @@ if(INTEGRATION_TEST_SOURCES)
     SCULPT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
   add_dependencies(sculpt_integration_tests sculpt-server)
   gtest_discover_tests(sculpt_integration_tests TEST_PREFIX "integration." DISCOVERY_TIMEOUT 60
-                       PROPERTIES TIMEOUT 300)
+                       TEST_FILTER "-HostileBudget.Flood*" PROPERTIES TIMEOUT 300)
+  # note: the flood measures latency on a 2-core machine: alone, not beside another test
+  gtest_discover_tests(sculpt_integration_tests TEST_PREFIX "integration." DISCOVERY_TIMEOUT 60
+                       TEST_FILTER "HostileBudget.Flood*" PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 endif()
 
 # The browser client end to end: the real server, the built page (web/dist) and Debian's

@@ -20,7 +20,7 @@ namespace sculpt::session {
 
 struct WorkLimits {
   double engine_ms_per_second = 250.0;  // refill rate of the bucket
-  double burst_ms = 250.0;              // its capacity (at least the largest admitted dab)
+  double burst_ms = 500.0;              // its capacity (at least the largest admitted dab)
   std::size_t max_queued_events = 128;  // posted and not yet handled
 };
 
