@@ -10,6 +10,7 @@
 #include <google/protobuf/stubs/common.h>
 #include <signal.h>
 
+#include <algorithm>
 #include <charconv>
 #include <chrono>
 #include <fstream>
@@ -55,6 +56,13 @@ constexpr std::string_view kUsage =
     "                              (the behaviour before keys, for a trusted network only)\n"
     "  --idle-unload SECONDS       drop a session from memory after this long with nobody in it\n"
     "                              (it stays listed and reloads on demand; default: never)\n"
+    "  --max-engine-ms-per-second N  engine time per participant, ms per second (default\n"
+    "                              250, burst of 2 s of it): its dabs beyond it are refused\n"
+    "  --max-queued-events N       a participant's events not yet applied (default 128)\n"
+    "  --max-dab-ms N              a dab estimated above N ms of engine time is refused\n"
+    "                              (default 50)\n"
+    "  --max-memory BYTES          the sessions' estimated memory; new sessions and dabs that\n"
+    "                              could refine past it are refused (default: 3/4 of RAM)\n"
     "  --checkpoint-every N        events between checkpoints (default 20000;\n"
     "                              --snapshot-every N is its deprecated old name)\n"
     "  --position-bits N           quantization of delta positions, 14..24 (default 14)\n"
@@ -252,6 +260,14 @@ int serve_main(const std::vector<std::string_view>& args) {
       if (ok)
         o.registry.idle_unload = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
             std::chrono::duration<double>(seconds));
+    } else if (f == "--max-engine-ms-per-second") {
+      ok = r.number<double>(o.registry.session.work.engine_ms_per_second, 1.0, 1e6);
+    } else if (f == "--max-queued-events") {
+      ok = r.number<std::size_t>(o.registry.session.work.max_queued_events, 1, 1'000'000);
+    } else if (f == "--max-dab-ms") {
+      ok = r.number<double>(o.registry.session.max_dab_ms, 0.1, 1e6);
+    } else if (f == "--max-memory") {
+      ok = r.number<std::uint64_t>(o.registry.max_memory_bytes, 1, UINT64_MAX);
     } else if (f == "--checkpoint-every" || f == "--snapshot-every") {
       // note: --snapshot-every is the old name, kept so existing command lines still work
       if (f == "--snapshot-every")
@@ -281,6 +297,11 @@ int serve_main(const std::vector<std::string_view>& args) {
     }
     if (!ok) return usage_error("bad or missing value for " + std::string(f));
   }
+
+  // note: the bucket holds two seconds of budget (a stroke file replayed at full speed
+  // fits), and always room for the largest dab admitted
+  o.registry.session.work.burst_ms =
+      std::max(2 * o.registry.session.work.engine_ms_per_second, o.registry.session.max_dab_ms);
 
   // note: block the stop signals before any thread starts, so every thread inherits the
   // mask and only sigwait() below receives them

@@ -45,7 +45,8 @@ ParticipantDriver::ParticipantDriver(session::SessionRegistry& registry, const A
   if (metrics_) metrics_->streams.inc();
 }
 
-bool ParticipantDriver::on_message(const v1::ClientMessage& message) {
+bool ParticipantDriver::on_message(const v1::ClientMessage& message,
+                                   std::chrono::milliseconds* pause) {
   if (const std::size_t size = message.ByteSizeLong(); size > kMaxJoinMessageBytes) {
     fail(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                       "a Join message of " + std::to_string(size) +
@@ -62,7 +63,8 @@ bool ParticipantDriver::on_message(const v1::ClientMessage& message) {
   }
   if (!participant) return hello(message);
   // note: outside the lock: a refusal pushes to the outbox, whose wake pumps here
-  session->submit(participant, message);
+  const auto wait = session->submit(participant, message);
+  if (pause) *pause = std::chrono::ceil<std::chrono::milliseconds>(wait);
   return true;
 }
 

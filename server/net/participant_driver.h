@@ -28,6 +28,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <chrono>
 #include <cstddef>
 #include <deque>
 #include <memory>
@@ -82,8 +83,10 @@ class ParticipantDriver {
 
   // A Join's message from the client: the Hello first, then events and cursors. A message
   // above kMaxJoinMessageBytes ends the stream with RESOURCE_EXHAUSTED. Returns false once
-  // the stream is ending (nothing more need be read).
-  bool on_message(const v1::ClientMessage& message);
+  // the stream is ending (nothing more need be read). `*pause` (when given) gets how long
+  // the transport should wait before it reads the next message (Session::submit: the
+  // participant is over its work budget); a transport that cannot wait reads on.
+  bool on_message(const v1::ClientMessage& message, std::chrono::milliseconds* pause = nullptr);
   // A Join's client ended its side: the participant leaves (the stream ends once its outbox
   // drains); before a Hello the stream ends with INVALID_ARGUMENT.
   void on_read_end();

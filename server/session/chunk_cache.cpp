@@ -76,7 +76,13 @@ void ChunkCache::encode_range(EncodeJob* begin, EncodeJob* end,
 // up by the time this one is done, this thread does it too (ClaimableTask). When no thread
 // is idle the other cores are busy with other sessions: the split would only add a
 // hand-off, so it all runs here.
-void ChunkCache::encode(std::vector<EncodeJob>& jobs) {
+bool ChunkCache::is_heavy(const std::vector<EncodeJob>& jobs) {
+  std::size_t faces = 0;
+  for (const EncodeJob& job : jobs) faces += job.data.indices.size() / 3;
+  return faces > kHeavyEncodeFaces;
+}
+
+void ChunkCache::encode(std::vector<EncodeJob>& jobs, bool heavy) {
   const std::size_t n = jobs.size();
   if (n < 2 || !pool_.has_idle_thread()) {
     encode_range(jobs.data(), jobs.data() + n, *encoder_);
@@ -84,15 +90,20 @@ void ChunkCache::encode(std::vector<EncodeJob>& jobs) {
   }
   EncodeJob* const begin = jobs.data();
   EncodeJob* const mid = jobs.data() + n / 2;
-  const auto first_half = ClaimableTask::post_urgent(pool_, [this, begin, mid] {
-    codec::ChunkEncoder encoder(grid_, codec::EncodeOptions{encode_speed_});
-    encode_range(begin, mid, encoder);
-  });
+  const auto first_half = ClaimableTask::post_urgent(
+      pool_,
+      [this, begin, mid] {
+        codec::ChunkEncoder encoder(grid_, codec::EncodeOptions{encode_speed_});
+        encode_range(begin, mid, encoder);
+      },
+      heavy);
   encode_range(mid, jobs.data() + n, *encoder_);
   first_half->run_or_wait();
 }
 
 void ChunkCache::commit(const EncodeJob& job, std::uint64_t seq, ChunkState& state) {
+  if (state.draco) bytes_ -= state.draco->size();
+  bytes_ += job.bytes->size();
   state.version = ++version_counter_;
   state.draco = job.bytes;
   state.changed_seq = seq;
@@ -110,6 +121,8 @@ void ChunkCache::commit(const std::vector<EncodeJob>& jobs,
     updates->push_back({static_cast<std::uint32_t>(job.id), state.version, state.draco});
   }
   for (const engine::ChunkId id : removed) {
+    if (const auto it = chunks_.find(id); it != chunks_.end() && it->second.draco)
+      bytes_ -= it->second.draco->size();
     if (chunks_.erase(id)) {
       removed_ids->push_back(static_cast<std::uint32_t>(id));
       removals_.emplace_back(seq, id);
@@ -124,6 +137,7 @@ void ChunkCache::commit(const std::vector<EncodeJob>& jobs,
 void ChunkCache::reencode_all(engine::AdaptiveMesh& mesh, std::uint64_t seq) {
   encoder_.emplace(grid_, codec::EncodeOptions{encode_speed_});
   chunks_.clear();
+  bytes_ = 0;
   removals_.clear();
   const engine::ChunkIndex& index = mesh.chunks();
   std::vector<EncodeJob> jobs;

@@ -43,6 +43,9 @@ struct RegistryOptions {
   // would make the session's mesh depend on when it sat idle, which no replay of its events
   // could reproduce; the reload replays at most checkpoint_every events, as a restart does.
   Clock::duration idle_unload{0};
+  // The memory budget of every session together (session/memory_budget.h): new sessions
+  // and dabs that could refine past it are refused. 0: three quarters of the machine's memory.
+  std::uint64_t max_memory_bytes = 0;
   SessionOptions session;
 };
 
@@ -78,6 +81,7 @@ class SessionRegistry {
   std::vector<SessionSummary> list() const;
   std::size_t size() const;
   bool accepting() const { return !stopping_; }
+  const MemoryBudget& memory() const { return memory_; }
 
   // Flushes every session (no checkpoint: Session::shutdown) and closes every stream with
   // UNAVAILABLE; returns when every session has done so. Further calls do nothing.
@@ -90,7 +94,8 @@ class SessionRegistry {
   void unload_idle();
   engine::Status build_base(const v1::BaseMesh& base, engine::TriMesh& out) const;
 
-  RegistryOptions options_;  // session.tick_period filled from tick_hz
+  RegistryOptions options_;  // session.tick_period filled from tick_hz, session.memory set
+  MemoryBudget memory_;
   std::unique_ptr<SessionMetrics> metrics_;
   std::unique_ptr<store::SessionStore> store_;
   ThreadPool pool_;

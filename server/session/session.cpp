@@ -26,7 +26,9 @@ Session::Session(std::string id, std::string name, std::int64_t created_at_ms,
   summary_.created_at_ms = created_at_ms_;
 }
 
-Session::~Session() = default;
+Session::~Session() {
+  if (options_.memory) options_.memory->update(memory_bytes_, 0);
+}
 
 v1::SessionInfo to_session_info(const SessionSummary& summary) {
   v1::SessionInfo info;
@@ -124,8 +126,10 @@ void Session::end_deleted(std::function<void()> done) {
 }
 
 void Session::close(engine::Status reason, std::function<void()> done) {
-  closing_ = true;
-  strand_->post([self = shared_from_this(), reason = std::move(reason), done = std::move(done)] {
+  closing_ = true;  // the events still queued are dropped unapplied
+  // note: urgent, so it runs after the task in progress rather than behind the backlog
+  strand_->post_urgent([self = shared_from_this(), reason = std::move(reason),
+                        done = std::move(done)] {
     self->flush();
     // note: start_flush() does nothing from now on: no event, stroke end or checkpoint of
     // this session reaches the store again
