@@ -128,16 +128,16 @@ void Session::end_deleted(std::function<void()> done) {
 void Session::close(engine::Status reason, std::function<void()> done) {
   closing_ = true;  // the events still queued are dropped unapplied
   // note: urgent, so it runs after the task in progress rather than behind the backlog
-  strand_->post_urgent([self = shared_from_this(), reason = std::move(reason),
-                        done = std::move(done)] {
-    self->flush();
-    // note: start_flush() does nothing from now on: no event, stroke end or checkpoint of
-    // this session reaches the store again
-    self->shut_down_ = true;
-    self->shut_down_reason_ = reason;
-    for (const auto& p : self->recipients()) p->outbox().close(reason);
-    done();
-  });
+  strand_->post_urgent(
+      [self = shared_from_this(), reason = std::move(reason), done = std::move(done)] {
+        self->flush();
+        // note: start_flush() does nothing from now on: no event, stroke end or checkpoint of
+        // this session reaches the store again
+        self->shut_down_ = true;
+        self->shut_down_reason_ = reason;
+        for (const auto& p : self->recipients()) p->outbox().close(reason);
+        done();
+      });
 }
 
 }  // namespace sculpt::session

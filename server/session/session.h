@@ -250,7 +250,7 @@ class Session : public std::enable_shared_from_this<Session> {
   bool presence_dirty_ = false;
   bool shut_down_ = false;
   engine::Status shut_down_reason_;  // what events get once shut_down_
-  std::uint64_t memory_bytes_ = 0;  // this session's share of options_.memory, as reported
+  std::uint64_t memory_bytes_ = 0;   // this session's share of options_.memory, as reported
   Clock::time_point last_flush_ = Clock::now();
 
   // attached participants and viewers, and the last join, leave, GetSession or Export: what

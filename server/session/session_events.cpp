@@ -144,8 +144,9 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   if (p->left() || closing_ || shut_down_) {
     if (metrics_) metrics_->events_dropped.inc();
     if (!p->left())
-      p->outbox().push_error(shut_down_ ? shut_down_reason_ : engine::unavailable("server shutting down"),
-                             message.client_seq());
+      p->outbox().push_error(
+          shut_down_ ? shut_down_reason_ : engine::unavailable("server shutting down"),
+          message.client_seq());
     return;
   }
   const auto refuse = [&](const engine::Status& s) {
