@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <charconv>
 #include <chrono>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <string>
@@ -323,6 +324,13 @@ int serve_main(const std::vector<std::string_view>& args) {
   sculpt::telemetry::log(sculpt::telemetry::Level::kInfo, "signal",
                          {{"signal", sig == SIGTERM ? "SIGTERM" : "SIGINT"}});
   server->shutdown();
+  if (const std::size_t creating = server->creations_in_flight(); creating > 0) {
+    // note: the stop stays within 3 s: a creation's build is not waited for (its caller has
+    // had UNAVAILABLE, nothing of it was acknowledged, the store is crash-safe)
+    sculpt::telemetry::log(sculpt::telemetry::Level::kInfo, "exit without waiting",
+                           {{"creations_in_flight", creating}});
+    std::_Exit(0);
+  }
   return 0;
 }
 

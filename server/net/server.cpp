@@ -178,6 +178,9 @@ std::uint16_t SculptServer::grpc_port() const {
   return static_cast<std::uint16_t>(impl_->grpc_port);
 }
 std::uint16_t SculptServer::http_port() const { return impl_->http->port(); }
+std::size_t SculptServer::creations_in_flight() const {
+  return impl_->registry->creations_in_flight();
+}
 
 std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, std::string* error) {
   auto impl = std::make_unique<Impl>(options);

@@ -50,6 +50,10 @@ class SculptServer {
   // since the last one), end every stream with UNAVAILABLE, then stop both listeners.
   // Idempotent.
   void shutdown();
+  // Session creations still building (after shutdown() their callers have had UNAVAILABLE
+  // and they store nothing): destroying the server waits for them, for seconds on a big
+  // base; a stop bounded in time exits the process instead.
+  std::size_t creations_in_flight() const;
 
   struct Impl;
 

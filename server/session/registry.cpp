@@ -143,6 +143,8 @@ engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
                                       std::to_string(options_.max_sessions) + " sessions");
   engine::TriMesh base;
   if (engine::Status s = build_base(request.base(), base); !s) return s;
+  // note: a stop that came during the build was answered already (shutdown()): store nothing
+  if (stopping_) return engine::unavailable("server shutting down");
   if (const std::uint64_t need = MemoryBudget::session_bytes(base.n_faces(), 0, 0);
       !memory_.fits(need))
     return engine::resource_exhausted(
@@ -161,6 +163,10 @@ engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
     return s;
   {
     std::lock_guard lock(mutex_);
+    if (stopping_) {
+      store_->delete_session(id);
+      return engine::unavailable("server shutting down");
+    }
     if (sessions_.size() + unloaded_.size() >= options_.max_sessions) {
       store_->delete_session(id);
       return engine::resource_exhausted("the server holds its maximum of " +
@@ -197,11 +203,34 @@ void SessionRegistry::remove(const std::string& id, std::function<void(engine::S
 
 void SessionRegistry::create_async(v1::CreateSessionRequest request,
                                    std::function<void(engine::Status, v1::SessionInfo)> done) {
-  creator_.post([this, request = std::move(request), done = std::move(done)] {
+  auto pending = std::make_shared<PendingCreation>();
+  pending->done = std::move(done);
+  {
+    std::lock_guard lock(creations_mutex_);
+    creations_.push_back(pending);
+  }
+  creator_.post([this, request = std::move(request), pending] {
     v1::SessionInfo info;
     engine::Status s = create(request, &info);
-    done(std::move(s), std::move(info));
+    answer(*pending, std::move(s), std::move(info));
+    std::lock_guard lock(creations_mutex_);
+    std::erase(creations_, pending);
   });
+}
+
+void SessionRegistry::answer(PendingCreation& pending, engine::Status status,
+                             v1::SessionInfo info) {
+  {
+    std::lock_guard lock(creations_mutex_);
+    if (pending.answered) return;
+    pending.answered = true;
+  }
+  pending.done(std::move(status), std::move(info));
+}
+
+std::size_t SessionRegistry::creations_in_flight() const {
+  std::lock_guard lock(creations_mutex_);
+  return creations_.size();
 }
 
 std::shared_ptr<Session> SessionRegistry::find(const std::string& id) {
@@ -301,6 +330,15 @@ void SessionRegistry::shutdown() {
   if (stopping_.exchange(true)) return;
   { std::lock_guard lock(ticker_mutex_); }
   ticker_wake_.notify_all();
+  // note: a creation's build takes seconds (icosphere:8): its caller hears now, and the
+  // creation stores nothing once it sees the stop
+  std::vector<std::shared_ptr<PendingCreation>> creations;
+  {
+    std::lock_guard lock(creations_mutex_);
+    creations = creations_;
+  }
+  for (const auto& c : creations)
+    answer(*c, engine::unavailable("server shutting down; the session was not created"), {});
   std::vector<std::shared_ptr<Session>> all;
   {
     std::lock_guard lock(mutex_);

@@ -73,6 +73,10 @@ class SessionRegistry {
   // at a time, in order. `done` runs there with create()'s status and reply.
   void create_async(v1::CreateSessionRequest request,
                     std::function<void(engine::Status, v1::SessionInfo)> done);
+  // Creations posted and not yet finished. shutdown() answers them with UNAVAILABLE at once
+  // (they then store nothing, or remove what they stored), but their build runs on: a stop
+  // bounded in time exits without waiting for it (nothing of it was acknowledged).
+  std::size_t creations_in_flight() const;
   // The live session `id`, reloaded from the store first when it was unloaded (idle_unload):
   // that replays its log since the last checkpoint on the caller's thread, one reload at a
   // time. Null for an unknown id, while shutting down, or when the reload fails (logged).
@@ -110,6 +114,15 @@ class SessionRegistry {
   std::condition_variable ticker_wake_;
   std::thread ticker_;
   // note: last, so destroyed first: it finishes the creations queued while the rest is alive
+  // A creation posted to creator_ and its caller, answered once: by the creation, or by a
+  // shutdown() that came first.
+  struct PendingCreation {
+    std::function<void(engine::Status, v1::SessionInfo)> done;
+    bool answered = false;  // creations_mutex_
+  };
+  void answer(PendingCreation& pending, engine::Status status, v1::SessionInfo info);
+  mutable std::mutex creations_mutex_;
+  std::vector<std::shared_ptr<PendingCreation>> creations_;  // not yet finished
   ThreadPool creator_{1};
 };
 

@@ -1,11 +1,14 @@
 // Hostile clients against the budgets (docs/server.md, "Budgets"): a flood of the most
 // expensive legal dabs, a dab above the cost bound, a backlog beyond the queue bound that its
-// sender leaves behind, and SIGTERM in the middle of a flood. Each case checks the status and
-// message the hostile client gets, that the server still answers, and that another session
-// stroked by an honest participant keeps the fingerprint the offline replay gives.
+// sender leaves behind, SIGTERM in the middle of a flood and of a big creation. Each case
+// checks the status and message the hostile client gets, that the server still answers, and
+// that another session stroked by an honest participant keeps the fingerprint the offline
+// replay gives.
 //
 // The flood's latency bounds are the one timed assertion of the suite (the issue asks for
-// them); it prints its figures either way, and its failure message gives them too.
+// them); it prints its figures either way, and its failure message gives them too. Under the
+// sanitizers (every dab about 10x slower) the bounds say nothing about the server: there the
+// flood checks refusals, answers and fingerprints only.
 
 #include <atomic>
 #include <cmath>
@@ -20,6 +23,12 @@ namespace sculpt::integration {
 namespace {
 
 using std::chrono::seconds;
+
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
 
 class HostileBudget : public ServerTest {};
 
@@ -213,10 +222,12 @@ TEST_F(HostileBudget, FloodOfExpensiveDabsLeavesTheVictimItsLatency) {
 
   EXPECT_TRUE(victim.errors.empty()) << first_error(victim);
   EXPECT_EQ(victim.answered(), victim.sent_client_seqs.size()) << "the victim lost answers";
-  ASSERT_GE(during.size(), 200u) << report.str();
-  ASSERT_GE(after.size(), 40u) << report.str();
-  EXPECT_LT(quantile(during, 0.99), 50.0) << report.str();
-  EXPECT_LT(quantile(after, 0.99), 30.0) << report.str();
+  if (!kSanitized) {
+    ASSERT_GE(during.size(), 200u) << report.str();
+    ASSERT_GE(after.size(), 40u) << report.str();
+    EXPECT_LT(quantile(during, 0.99), 50.0) << report.str();
+    EXPECT_LT(quantile(after, 0.99), 30.0) << report.str();
+  }
   for (int i = 0; i < 2; ++i) {
     const Participant& a = *attackers[i];
     EXPECT_GT(count_errors(a, grpc::StatusCode::RESOURCE_EXHAUSTED, "engine budget"), 0u)
@@ -342,6 +353,33 @@ TEST_F(HostileBudget, SigtermDuringAFloodExitsWithinThreeSecondsAndKeepsEveryAck
                              server_->data_dir()));
   EXPECT_TRUE(matches_replay(*this, *client_, victim_id, "icosphere:3", acked_events(victim),
                              server_->data_dir()));
+}
+
+TEST_F(HostileBudget, SigtermDuringABigCreationExitsWithinThreeSecondsAndStoresNothing) {
+  ASSERT_NO_FATAL_FAILURE(start_server());
+  const std::string kept = create_session("icosphere:2", "kept").session_id();
+  // icosphere:8 (1.3 M faces) takes seconds to build and encode
+  grpc::Status created;
+  std::thread creating(
+      [&] { created = client_->create_session("big", "icosphere:8", milliseconds(60000)).status; });
+  std::this_thread::sleep_for(milliseconds(300));  // the build under way
+  const auto t0 = Clock::now();
+  const ExitStatus exit = server_->terminate(seconds(15));
+  const double exit_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  creating.join();
+  std::cerr << "[ info ] SIGTERM during an icosphere:8 creation to exit: " << exit_s << " s\n";
+  EXPECT_TRUE(exit.exited && exit.code == 0) << exit.describe();
+  EXPECT_LT(exit_s, 3.0) << "SIGTERM took " << exit_s << " s with a creation building";
+  EXPECT_EQ(created.error_code(), grpc::StatusCode::UNAVAILABLE) << describe(created);
+
+  // nothing of it was stored: the restarted server holds the one session it acknowledged
+  std::string error;
+  ASSERT_TRUE(server_->restart(&error)) << error;
+  ASSERT_NO_FATAL_FAILURE(connect());
+  const auto listed = operator_->list_sessions();
+  ASSERT_TRUE(listed.ok()) << describe(listed.status);
+  ASSERT_EQ(listed.value.sessions_size(), 1);
+  EXPECT_EQ(listed.value.sessions(0).session_id(), kept);
 }
 
 TEST_F(HostileBudget, BeyondTheMemoryBudgetNewSessionsAndGrowthAreRefused) {
