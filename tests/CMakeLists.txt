@@ -54,4 +54,9 @@ if(SCULPT_NODE)
     COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/browser_test.mjs
             --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist)
   set_tests_properties(e2e.browser PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+  # the same page over https and wss (a self-signed certificate the test makes)
+  add_test(NAME e2e.browser_tls
+    COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/browser_test.mjs
+            --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist --tls)
+  set_tests_properties(e2e.browser_tls PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
 endif()

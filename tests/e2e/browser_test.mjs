@@ -19,13 +19,15 @@
 //    nothing);
 // 6. the server stops: the pages say so, reconnect when it is back, and resume;
 // 7. with --screenshot PNG: a sculpted session for docs/ (PNG and PNG-wireframe.png).
+// With --tls all of it runs over https and wss: the server gets a self-signed certificate
+// for localhost (made with the openssl binary) and the browser is told to accept it.
 // Every wait is bounded; the server is stopped (SIGTERM, then SIGKILL) whatever happens.
 //
 // Exit status 0 on success, 1 on a failed check, 2 on bad usage, 77 (ctest's "skipped")
 // when chromium, the built page or web/node_modules is missing, unless
 // SCULPT_E2E_REQUIRED=1 (CI), which makes that 2.
 
-import { spawn } from 'node:child_process';
+import { execFileSync, spawn } from 'node:child_process';
 import { existsSync, mkdtempSync, rmSync } from 'node:fs';
 import { createRequire } from 'node:module';
 import { tmpdir } from 'node:os';
@@ -46,6 +48,7 @@ const webDir = resolve(arg('web-dir', join(repo, 'web/dist')));
 const chromiumPath = arg('chromium', '/usr/bin/chromium');
 const screenshot = arg('screenshot', '');
 const headed = process.argv.includes('--headed');
+const tls = process.argv.includes('--tls');
 // note: software GL renders every frame on the CPU: a small window keeps the test quick
 const viewport = screenshot ? { width: 1200, height: 800 } : { width: 960, height: 640 };
 
@@ -53,7 +56,7 @@ function log(msg) {
   console.log(`[e2e ${((Date.now() - t0) / 1000).toFixed(1)}s] ${msg}`);
 }
 function usage(why) {
-  console.error(`browser_test: ${why}\nusage: node tests/e2e/browser_test.mjs --server PATH [--web-dir DIR] [--chromium PATH] [--screenshot PNG]`);
+  console.error(`browser_test: ${why}\nusage: node tests/e2e/browser_test.mjs --server PATH [--web-dir DIR] [--chromium PATH] [--screenshot PNG] [--tls]`);
   process.exit(2);
 }
 function missing(why) {
@@ -79,12 +82,23 @@ function check(cond, what) {
 const dataDir = mkdtempSync(join(tmpdir(), 'sculpt-e2e-'));
 let server = null;
 let serverLog = '';
+const tlsArgs = [];
+if (tls) {
+  const cert = join(dataDir, 'server.crt');
+  const key = join(dataDir, 'server.key');
+  execFileSync('openssl', ['req', '-x509', '-newkey', 'rsa:2048', '-nodes', '-days', '1', '-subj', '/CN=localhost',
+    '-addext', 'subjectAltName=DNS:localhost,IP:127.0.0.1', '-keyout', key, '-out', cert], { stdio: 'ignore' });
+  tlsArgs.push('--tls-cert', cert, '--tls-key', key);
+}
+// note: the certificate names localhost, so that is the page's origin over TLS
+const origin = (port) => (tls ? `https://localhost:${port}` : `http://127.0.0.1:${port}`);
+const contextOptions = { viewport, ignoreHTTPSErrors: tls };
 
 function startServer(httpPort = 0) {
   serverLog = '';
   return new Promise((resolveStart, reject) => {
     server = spawn(serverBin, ['serve', '--bind', '127.0.0.1', '--grpc-port', '0', '--http-port', String(httpPort),
-      '--data-dir', join(dataDir, 'data'), '--web-dir', webDir], { stdio: ['ignore', 'ignore', 'pipe'] });
+      '--data-dir', join(dataDir, 'data'), '--web-dir', webDir, ...tlsArgs], { stdio: ['ignore', 'ignore', 'pipe'] });
     const timer = setTimeout(() => reject(new Error(`server did not listen within 20 s:\n${serverLog}`)), 20_000);
     server.stderr.setEncoding('utf8');
     server.stderr.on('data', (chunk) => {
@@ -197,7 +211,7 @@ const deadline = setTimeout(() => {
 
 async function main() {
   const port = await startServer();
-  const base = `http://127.0.0.1:${port}`;
+  const base = origin(port);
   log(`server up on ${base} (data ${dataDir})`);
 
   browser = await chromium.launch({
@@ -207,7 +221,7 @@ async function main() {
     args: [...(headed ? [] : ['--headless']), '--no-sandbox', '--disable-gpu', '--no-first-run', '--disable-background-networking',
       '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'],
   });
-  const contextA = await browser.newContext({ viewport });
+  const contextA = await browser.newContext(contextOptions);
   const pageA = await contextA.newPage();
   const errors = [];
   pageA.on('pageerror', (e) => errors.push(`A: ${e.message}`));
@@ -252,7 +266,7 @@ async function main() {
   check(changed > 0.002, `the canvas changed (${(changed * 100).toFixed(1)}% of cells)`);
 
   // a second participant on the same session, through the editor link
-  const contextB = await browser.newContext({ viewport });
+  const contextB = await browser.newContext(contextOptions);
   const pageB = await contextB.newPage();
   pageB.on('pageerror', (e) => errors.push(`B: ${e.message}`));
   await pageB.goto(`${editorLink}&name=bob`, { timeout: 20_000 });
@@ -287,7 +301,7 @@ async function main() {
   log('ok: undo and redo from the keyboard reach every participant');
 
   // the link without its key is refused, saying which key it needs; the viewer link is read-only
-  const contextV = await browser.newContext({ viewport });
+  const contextV = await browser.newContext(contextOptions);
   const pageV = await contextV.newPage();
   pageV.on('pageerror', (e) => errors.push(`V: ${e.message}`));
   await pageV.goto(`${base}/?session=${session.session_id}&name=eve`, { timeout: 20_000 });
@@ -324,7 +338,7 @@ async function main() {
 
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 
-  if (screenshot) await beautyShot(browser, `http://127.0.0.1:${port}`, resolve(screenshot));
+  if (screenshot) await beautyShot(browser, origin(port), resolve(screenshot));
   await browser.close();
   browser = null;
   const finalExit = await stopServer();
@@ -339,7 +353,7 @@ async function beautyShot(browser, base, path) {
     body: JSON.stringify({ name: 'clay study', base: { primitive: 'icosphere:4' } }),
   });
   const { session_id: id, editor_key: key } = await res.json();
-  const context = await browser.newContext({ viewport });
+  const context = await browser.newContext(contextOptions);
   const page = await context.newPage();
   await page.goto(`${base}/?session=${id}&key=${key}&name=alice`, { timeout: 20_000 });
   await waitFor(page, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'beauty page');
@@ -371,7 +385,7 @@ async function beautyShot(browser, base, path) {
   }
   await parkMouse(page);
   // bob hovers over the cheek: alice sees his cursor and name
-  const contextB = await browser.newContext({ viewport });
+  const contextB = await browser.newContext(contextOptions);
   const bob = await contextB.newPage();
   await bob.goto(`${base}/?session=${id}&key=${key}&name=bob`, { timeout: 20_000 });
   await waitFor(bob, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'bob joined');
