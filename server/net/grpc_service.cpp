@@ -61,7 +61,15 @@ class JoinReactor final
     : public DrivenReactor<grpc::ServerBidiReactor<v1::ClientMessage, v1::ServerMessage>> {
  public:
   using DrivenReactor::DrivenReactor;
-  void start() { StartRead(&in_); }
+  void start() {
+    hello_deadline_.Set(std::chrono::system_clock::now() + kHelloTimeout,
+                        [alive = alive_](bool fired) {
+                          std::lock_guard lock(alive->mutex);
+                          if (fired && alive->reactor)
+                            alive->reactor->driver_.on_hello_deadline("the stream's start");
+                        });
+    StartRead(&in_);
+  }
 
   void OnReadDone(bool ok) override {
     if (!ok) return driver_.on_read_end();  // the client closed its side, or the call ended
@@ -71,29 +79,32 @@ class JoinReactor final
     // note: a participant over its work budget is read again once the budget has refilled;
     // meanwhile its flood waits in its own connection (HTTP/2 flow control) instead of
     // costing the server a read and a refusal per message
-    paused_read_.Set(std::chrono::system_clock::now() + pause, [paused = paused_](bool fired) {
-      std::lock_guard lock(paused->mutex);
-      if (fired && paused->reactor && !paused->reactor->driver_.ending())
-        paused->reactor->StartRead(&paused->reactor->in_);
+    paused_read_.Set(std::chrono::system_clock::now() + pause, [alive = alive_](bool fired) {
+      std::lock_guard lock(alive->mutex);
+      if (fired && alive->reactor && !alive->reactor->driver_.ending())
+        alive->reactor->StartRead(&alive->reactor->in_);
     });
   }
   void OnDone() override {
     {
-      std::lock_guard lock(paused_->mutex);
-      paused_->reactor = nullptr;  // an alarm that fires later reads nothing
+      std::lock_guard lock(alive_->mutex);
+      alive_->reactor = nullptr;  // an alarm that fires later does nothing
     }
     DrivenReactor::OnDone();
   }
 
  private:
-  struct PausedRead {
-    explicit PausedRead(JoinReactor* r) : reactor(r) {}
+  // What the alarms' callbacks reach the reactor through: null once it is done.
+  struct Alive {
+    explicit Alive(JoinReactor* r) : reactor(r) {}
     std::mutex mutex;
-    JoinReactor* reactor;  // null once done
+    JoinReactor* reactor;
   };
   v1::ClientMessage in_;
-  const std::shared_ptr<PausedRead> paused_ = std::make_shared<PausedRead>(this);
-  grpc::Alarm paused_read_;  // its destructor cancels it; the callback then sees no reactor
+  const std::shared_ptr<Alive> alive_ = std::make_shared<Alive>(this);
+  // their destructors cancel them; a callback then sees no reactor
+  grpc::Alarm paused_read_;
+  grpc::Alarm hello_deadline_;
 };
 
 // A viewer's stream: the outbox of a participant with no events.

@@ -58,6 +58,7 @@ bool ParticipantDriver::on_message(const v1::ClientMessage& message,
   {
     std::lock_guard lock(mutex_);
     if (ending_locked()) return false;
+    first_message_ = true;
     session = session_;
     participant = participant_;
   }
@@ -66,6 +67,16 @@ bool ParticipantDriver::on_message(const v1::ClientMessage& message,
   const auto wait = session->submit(participant, message);
   if (pause) *pause = std::chrono::ceil<std::chrono::milliseconds>(wait);
   return true;
+}
+
+void ParticipantDriver::on_hello_deadline(const std::string& opened) {
+  {
+    std::lock_guard lock(mutex_);
+    if (first_message_ || ending_locked()) return;
+  }
+  fail(grpc::Status(
+      grpc::StatusCode::INVALID_ARGUMENT,
+      "no Hello within " + std::to_string(kHelloTimeout.count() / 1000) + " s of " + opened));
 }
 
 bool ParticipantDriver::hello(const v1::ClientMessage& message) {

@@ -43,6 +43,9 @@
 namespace sculpt::net {
 
 inline constexpr std::size_t kMaxDisplayNameBytes = 64;
+// How long a Join may go without its first message (the Hello), on every transport: a
+// stream that never says Hello would otherwise hold its connection for good.
+inline constexpr std::chrono::milliseconds kHelloTimeout{10'000};
 // The largest Join message (a serialized ClientMessage), as on /ws (WebSocketOptions): an
 // event or a cursor takes under 100 bytes. gRPC's own receive limit must stay at the upload
 // size for CreateSession (it is per server, not per method), so the driver checks this.
@@ -87,6 +90,10 @@ class ParticipantDriver {
   // the transport should wait before it reads the next message (Session::submit: the
   // participant is over its work budget); a transport that cannot wait reads on.
   bool on_message(const v1::ClientMessage& message, std::chrono::milliseconds* pause = nullptr);
+  // A Join's transport calls it kHelloTimeout after the stream opened: with no message
+  // received yet, the stream ends with INVALID_ARGUMENT ("no Hello within 10 s of `opened`",
+  // e.g. "the upgrade"); otherwise nothing happens.
+  void on_hello_deadline(const std::string& opened);
   // A Join's client ended its side: the participant leaves (the stream ends once its outbox
   // drains); before a Hello the stream ends with INVALID_ARGUMENT.
   void on_read_end();
@@ -129,6 +136,7 @@ class ParticipantDriver {
   bool finished_ = false;                       // transport->finish() called (or on_done)
   std::optional<grpc::Status> pending_finish_;  // an end waiting for the write in flight
   bool left_ = false;
+  bool first_message_ = false;  // a Join's first message arrived (a Hello or not)
 };
 
 }  // namespace sculpt::net

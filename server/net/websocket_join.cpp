@@ -27,18 +27,11 @@ class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantD
         {.on_message = [self](std::string&& m, bool binary) { self->on_message(m, binary); },
          .on_sent = [self] { self->driver_.on_write_done(true); },
          .on_closed = [self](std::uint16_t, const std::string&) { self->driver_.on_done(); }});
-    // note: an upgraded socket that never says Hello would hold a connection for good
-    ws_->after(kHelloTimeout, [self] {
-      if (self->first_message_) return;
-      self->driver_.fail(grpc::Status(
-          grpc::StatusCode::INVALID_ARGUMENT,
-          "no Hello within " + std::to_string(kHelloTimeout.count() / 1000) + " s of the upgrade"));
-    });
+    ws_->after(kHelloTimeout, [self] { self->driver_.on_hello_deadline("the upgrade"); });
   }
 
  private:
   void on_message(const std::string& bytes, bool binary) {
-    first_message_ = true;  // a Hello, or a first message the driver refuses
     if (driver_.ending()) return;
     if (!binary) {
       close_code_ = kCloseUnsupportedData;
@@ -77,7 +70,6 @@ class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantD
   const std::shared_ptr<WebSocket> ws_;
   ParticipantDriver driver_;
   v1::ClientMessage in_;
-  bool first_message_ = false;  // on the strand
   // a transport error's own close code (0: from the status); set on the strand, read by
   // finish() on whichever thread ends the stream
   std::atomic<std::uint16_t> close_code_{0};

@@ -32,15 +32,13 @@
 #include <string>
 
 #include "net/access.h"
+#include "net/participant_driver.h"  // kHelloTimeout
 #include "net/status.h"
 #include "net/websocket.h"
 #include "session/registry.h"
 #include "telemetry/metrics.h"
 
 namespace sculpt::net {
-
-// How long an upgraded /ws connection may go without its first message (the Hello).
-inline constexpr std::chrono::milliseconds kHelloTimeout{10'000};
 
 // The endpoint: one Join per accepted WebSocket. `metrics` may be null; with it the
 // connections count in sculpt_streams_total, sculpt_bytes_out_total and

@@ -149,6 +149,19 @@ TEST_F(HostileInput, TenKilobytesOfClientTextAreQuotedToAHundredBytes) {
   expect_server_unharmed();
 }
 
+TEST_F(HostileInput, AJoinThatNeverSaysHelloEndsAfterTenSeconds) {
+  // note: a stream that never says Hello would otherwise hold its connection for good
+  const auto opened = Clock::now();
+  auto silent = client_->open_join(test_stream_options());
+  ASSERT_TRUE(silent->wait_ended(milliseconds(15000)));
+  const double after_s = std::chrono::duration<double>(Clock::now() - opened).count();
+  EXPECT_EQ(silent->status()->error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+      << describe(*silent->status());
+  EXPECT_EQ(silent->status()->error_message(), "no Hello within 10 s of the stream's start");
+  EXPECT_GE(after_s, 9.5);
+  expect_server_unharmed();
+}
+
 TEST_F(HostileInput, AJoinMessageAboveOneMebibyteEndsTheStream) {
   const std::string id = create_session("icosphere:1", "target").session_id();
   Participant p(*client_, id, "stuffer", 1000);
