@@ -9,12 +9,12 @@ target_link_libraries(sculpt_client PUBLIC sculpt_proto sculpt_codec Threads::Th
 file(GLOB CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 if(CLI_SOURCES)
   add_executable(sculpt-client ${CLI_SOURCES})
-  target_link_libraries(sculpt-client PRIVATE sculpt_client sculpt_wire)  # wire: stroke files
+  target_link_libraries(sculpt-client PRIVATE sculpt_client sculpt_wire)  # wire: stroke and token files
 endif()
 
 # sculpt-load: the stroke-stream load generator.
 file(GLOB LOAD_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/load/*.cpp)
 if(LOAD_SOURCES)
   add_executable(sculpt-load ${LOAD_SOURCES})
-  target_link_libraries(sculpt-load PRIVATE sculpt_client)
+  target_link_libraries(sculpt-load PRIVATE sculpt_client sculpt_wire)  # wire: the token file
 endif()

@@ -37,10 +37,12 @@ add_library(sculpt_codec STATIC
 target_include_directories(sculpt_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_codec PRIVATE draco::draco)
 
-# wire: the stroke-file format (JSON Lines of sculpt.v1.StrokeEvent), its one parser and
-# writer; protobuf only, so the client CLI reads stroke files with it and no engine.
+# wire: the formats the server and its clients share: the stroke file (JSON Lines of
+# sculpt.v1.StrokeEvent, its one parser and writer) and the operator token's file; protobuf
+# only, so the client CLI reads stroke files with it and no engine.
 add_library(sculpt_wire STATIC
-  wire/stroke_file.cpp)
+  wire/stroke_file.cpp
+  wire/token_file.cpp)
 target_include_directories(sculpt_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_wire PUBLIC sculpt_proto)
 

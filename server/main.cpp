@@ -14,7 +14,6 @@
 #include <charconv>
 #include <chrono>
 #include <cstdlib>
-#include <fstream>
 #include <iostream>
 #include <string>
 #include <string_view>
@@ -23,6 +22,7 @@
 #include "net/server.h"
 #include "replay/replay.h"
 #include "telemetry/log.h"
+#include "wire/token_file.h"
 
 namespace {
 
@@ -190,23 +190,6 @@ struct FlagReader {
   }
 };
 
-// The operator token: the first line of `path` (a trailing CR dropped). False with *error
-// set when the file cannot be read or the line is empty.
-bool read_token_file(const std::string& path, std::string* token, std::string* error) {
-  std::ifstream in(path);
-  if (!in) {
-    *error = "cannot read --admin-token-file " + path;
-    return false;
-  }
-  std::getline(in, *token);
-  if (!token->empty() && token->back() == '\r') token->pop_back();
-  if (token->empty()) {
-    *error = "--admin-token-file " + path + ": the first line (the token) is empty";
-    return false;
-  }
-  return true;
-}
-
 int serve_main(const std::vector<std::string_view>& args) {
   sculpt::net::ServeOptions o;
   FlagReader r(args);
@@ -251,7 +234,8 @@ int serve_main(const std::vector<std::string_view>& args) {
     } else if (f == "--admin-token-file") {
       std::string error;
       ok = r.value(text) && !text.empty();
-      if (ok && !read_token_file(text, &o.access.operator_token, &error)) return usage_error(error);
+      if (ok && !sculpt::wire::read_token_file(text, &o.access.operator_token, &error))
+        return usage_error(error);
     } else if (f == "--open") {
       ok = !r.has_inline;
       o.access.open = true;

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <iostream>
 
 namespace sculpt::cli {
@@ -154,21 +153,6 @@ client::SessionClient connect(const GlobalOptions& g, const std::string& session
   if (!session_id.empty()) c.set_key(session_id, g.key);
   c.set_operator_token(g.operator_token);
   return c;
-}
-
-bool read_token_file(const std::string& path, std::string* token, std::string* error) {
-  std::ifstream in(path);
-  if (!in) {
-    *error = "cannot read --admin-token-file " + path;
-    return false;
-  }
-  std::getline(in, *token);
-  if (!token->empty() && token->back() == '\r') token->pop_back();
-  if (token->empty()) {
-    *error = "--admin-token-file " + path + ": the first line (the token) is empty";
-    return false;
-  }
-  return true;
 }
 
 }  // namespace sculpt::cli

@@ -36,9 +36,6 @@ struct GlobalOptions {
 
 // A client of g.server carrying g's credentials: g.key for `session_id`, the operator token.
 client::SessionClient connect(const GlobalOptions& g, const std::string& session_id = {});
-// The first line of `path` (a trailing CR dropped) as the operator token; false with
-// *error set when the file cannot be read or the line is empty.
-bool read_token_file(const std::string& path, std::string* token, std::string* error);
 
 // The arguments of one command: positionals and --flag VALUE / --flag=VALUE / --switch.
 class Args {

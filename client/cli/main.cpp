@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "cli/common.h"
+#include "wire/token_file.h"
 
 namespace {
 
@@ -97,7 +98,8 @@ int main(int argc, char** argv) {
       g.key = value;
     } else if (flag == "--admin-token-file") {
       std::string error;
-      if (!read_token_file(value, &g.operator_token, &error)) return usage_error(error, kUsage);
+      if (!sculpt::wire::read_token_file(value, &g.operator_token, &error))
+        return usage_error(error, kUsage);
     } else if (flag == "--ca") {
       if (value.empty()) return usage_error("--ca needs a FILE", kUsage);
       g.channel.ca_file = value;

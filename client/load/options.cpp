@@ -3,13 +3,13 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
-#include <fstream>
 #include <functional>
 #include <iostream>
 #include <map>
 #include <sstream>
 
 #include "lib/session_client.h"
+#include "wire/token_file.h"
 
 namespace sculpt::load {
 
@@ -248,11 +248,8 @@ std::optional<Options> parse_options(int argc, char** argv, bool* help, std::str
        }},
       {"--admin-token-file",
        [&](const std::string& v) {
-         std::ifstream in(v);
-         if (!in || !std::getline(in, o.operator_token)) return false;
-         if (!o.operator_token.empty() && o.operator_token.back() == '\r')
-           o.operator_token.pop_back();
-         return !o.operator_token.empty();
+         std::string why;  // note: the caller says "bad value for --admin-token-file"
+         return wire::read_token_file(v, &o.operator_token, &why);
        }},
       {"--connect-timeout", positive_double(&o.connect_timeout_s)},
       {"--rate", positive_double(&o.rate)},
