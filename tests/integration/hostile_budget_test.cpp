@@ -163,7 +163,10 @@ std::vector<double> window(const std::vector<Sample>& s, Clock::time_point from,
 }
 
 TEST_F(HostileBudget, FloodOfExpensiveDabsLeavesTheVictimItsLatency) {
-  ASSERT_NO_FATAL_FAILURE(start_server());
+  // note: the default budget, named because the harness raises it under the sanitizers
+  auto args = default_args();
+  args.insert(args.end(), {"--max-engine-ms-per-second", "250"});
+  ASSERT_NO_FATAL_FAILURE(start_server(args));
   const std::string victim_id = create_session("icosphere:3", "victim").session_id();
   const std::string attack_ids[2] = {create_session("icosphere:5", "attack-a").session_id(),
                                      create_session("icosphere:5", "attack-b").session_id()};

@@ -19,6 +19,14 @@
 
 namespace sculpt::integration {
 
+namespace {
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitizedBuild = true;
+#else
+constexpr bool kSanitizedBuild = false;
+#endif
+}  // namespace
+
 client::StreamOptions test_stream_options() {
   client::StreamOptions o;
   o.deadline = kStreamDeadline;
@@ -545,7 +553,11 @@ std::vector<std::string> ServerTest::default_args() {
 std::vector<std::string> ServerTest::access_args() const {
   const std::string token_file = secrets_.file("admin-token");
   if (!std::filesystem::exists(token_file)) std::ofstream(token_file) << kOperatorToken << "\n";
-  return {"--admin-token-file", token_file, "--max-creates-per-hour", "0"};
+  std::vector<std::string> args = {"--admin-token-file", token_file, "--max-creates-per-hour", "0"};
+  // note: under the sanitizers every dab takes about 10x its Release time, and the default
+  // engine budget (sized for Release) would refuse the tests' honest strokes
+  if (kSanitizedBuild) args.insert(args.end(), {"--max-engine-ms-per-second", "2500"});
+  return args;
 }
 
 void ServerTest::start_server(std::vector<std::string> extra_args) {

@@ -115,7 +115,9 @@ class Tls : public ServerTest {
 
   // The server with TLS on both ports, and a client that trusts its certificate.
   void start_tls_server() {
-    auto args = default_args();
+    auto args = access_args();
+    const auto defaults = default_args();
+    args.insert(args.end(), defaults.begin(), defaults.end());
     args.insert(args.end(), {"--tls-cert", cert_.cert, "--tls-key", cert_.key});
     server_ = std::make_unique<ServerProcess>(ServerOptions{args});
     std::string error;

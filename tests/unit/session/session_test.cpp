@@ -132,6 +132,10 @@ RegistryOptions registry_options(const fs::path& dir) {
   o.data_dir = dir.string();
   o.threads = 2;
   o.tick_hz = 200;
+  // note: these tests are not about budgets (work_budget_test, HostileBudget are): a budget
+  // no stroke here reaches, also under the sanitizers where every dab takes ~10x longer
+  o.session.work.engine_ms_per_second = 1e6;
+  o.session.work.burst_ms = 1e6;
   return o;
 }
 
