@@ -163,7 +163,7 @@ std::vector<double> window(const std::vector<Sample>& s, Clock::time_point from,
 }
 
 TEST_F(HostileBudget, FloodOfExpensiveDabsLeavesTheVictimItsLatency) {
-  // note: the default budget, named because the harness raises it under the sanitizers
+  // note: the default budget, named because the harness raises it for the other tests
   auto args = default_args();
   args.insert(args.end(), {"--max-engine-ms-per-second", "250"});
   ASSERT_NO_FATAL_FAILURE(start_server(args));

@@ -19,14 +19,6 @@
 
 namespace sculpt::integration {
 
-namespace {
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kSanitizedBuild = true;
-#else
-constexpr bool kSanitizedBuild = false;
-#endif
-}  // namespace
-
 client::StreamOptions test_stream_options() {
   client::StreamOptions o;
   o.deadline = kStreamDeadline;
@@ -554,9 +546,10 @@ std::vector<std::string> ServerTest::access_args() const {
   const std::string token_file = secrets_.file("admin-token");
   if (!std::filesystem::exists(token_file)) std::ofstream(token_file) << kOperatorToken << "\n";
   std::vector<std::string> args = {"--admin-token-file", token_file, "--max-creates-per-hour", "0"};
-  // note: under the sanitizers every dab takes about 10x its Release time, and the default
-  // engine budget (sized for Release) would refuse the tests' honest strokes
-  if (kSanitizedBuild) args.insert(args.end(), {"--max-engine-ms-per-second", "2500"});
+  // note: the tests stream strokes faster than a sculptor (a stroke file at 2000 dabs/s),
+  // on a shared machine, and under the sanitizers every dab takes ~10x longer: the default
+  // engine budget would refuse them. The budget's own tests (HostileBudget) name theirs.
+  args.insert(args.end(), {"--max-engine-ms-per-second", "100000"});
   return args;
 }
 
