@@ -98,7 +98,10 @@ function startServer(httpPort = 0) {
   serverLog = '';
   return new Promise((resolveStart, reject) => {
     server = spawn(serverBin, ['serve', '--bind', '127.0.0.1', '--grpc-port', '0', '--http-port', String(httpPort),
-      '--data-dir', join(dataDir, 'data'), '--web-dir', webDir, ...tlsArgs], { stdio: ['ignore', 'ignore', 'pipe'] });
+      '--data-dir', join(dataDir, 'data'), '--web-dir', webDir, ...tlsArgs,
+      // note: under the sanitizers every dab takes ~10x longer and the default engine budget
+      // would refuse the drags; the budgets have their own tests (HostileBudget)
+      '--max-engine-ms-per-second', '100000'], { stdio: ['ignore', 'ignore', 'pipe'] });
     const timer = setTimeout(() => reject(new Error(`server did not listen within 20 s:\n${serverLog}`)), 20_000);
     server.stderr.setEncoding('utf8');
     server.stderr.on('data', (chunk) => {
