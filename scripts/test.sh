@@ -18,6 +18,8 @@ if [ "${SCULPT_SKIP_SANITIZERS:-0}" != 1 ]; then
   cmake -S . -B build/asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSCULPT_SANITIZE=ON \
         -DSCULPT_BUILD_BENCH=OFF -DSCULPT_WERROR=ON
   cmake --build build/asan -j"$jobs"
-  # note: the randomized stroke tests run fewer dabs under the sanitizers (10x slower)
+  # note: the randomized stroke tests run fewer dabs under the sanitizers (10x slower);
+  # tests/lsan.supp names the third-party leaks LeakSanitizer is told to ignore
+  export LSAN_OPTIONS="suppressions=$PWD/tests/lsan.supp"
   SCULPT_RANDOM_DABS=250 ctest --test-dir build/asan --output-on-failure -j"$jobs"
 fi

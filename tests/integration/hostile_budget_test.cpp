@@ -163,9 +163,9 @@ std::vector<double> window(const std::vector<Sample>& s, Clock::time_point from,
 }
 
 TEST_F(HostileBudget, FloodOfExpensiveDabsLeavesTheVictimItsLatency) {
-  // note: the default budget, named because the harness raises it for the other tests
+  // note: the default budgets, named because the harness raises them for the other tests
   auto args = default_args();
-  args.insert(args.end(), {"--max-engine-ms-per-second", "250"});
+  args.insert(args.end(), {"--max-engine-ms-per-second", "250", "--max-queued-events", "128"});
   ASSERT_NO_FATAL_FAILURE(start_server(args));
   const std::string victim_id = create_session("icosphere:3", "victim").session_id();
   const std::string attack_ids[2] = {create_session("icosphere:5", "attack-a").session_id(),
@@ -345,7 +345,10 @@ TEST_F(HostileBudget, SigtermDuringAFloodExitsWithinThreeSecondsAndKeepsEveryAck
             << " acked of " << attacker.sent_client_seqs.size() << " sent; victim "
             << victim.acks.size() << " acked\n";
   EXPECT_TRUE(exit.exited && exit.code == 0) << exit.describe();
-  EXPECT_LT(exit_s, 3.0) << "SIGTERM took " << exit_s << " s with a backlog queued";
+  // note: the 3 s bound is the Release server's; under the sanitizers the last dab and flush
+  // before the stop take ~10x longer
+  EXPECT_LT(exit_s, kSanitized ? 8.0 : 3.0)
+      << "SIGTERM took " << exit_s << " s with a backlog queued";
   EXPECT_GT(attacker.sent_client_seqs.size(), attacker.answered())
       << "no backlog was queued at the signal";
 
@@ -372,7 +375,8 @@ TEST_F(HostileBudget, SigtermDuringABigCreationExitsWithinThreeSecondsAndStoresN
   creating.join();
   std::cerr << "[ info ] SIGTERM during an icosphere:8 creation to exit: " << exit_s << " s\n";
   EXPECT_TRUE(exit.exited && exit.code == 0) << exit.describe();
-  EXPECT_LT(exit_s, 3.0) << "SIGTERM took " << exit_s << " s with a creation building";
+  EXPECT_LT(exit_s, kSanitized ? 8.0 : 3.0)
+      << "SIGTERM took " << exit_s << " s with a creation building";
   EXPECT_EQ(created.error_code(), grpc::StatusCode::UNAVAILABLE) << describe(created);
 
   // nothing of it was stored: the restarted server holds the one session it acknowledged

@@ -548,8 +548,10 @@ std::vector<std::string> ServerTest::access_args() const {
   std::vector<std::string> args = {"--admin-token-file", token_file, "--max-creates-per-hour", "0"};
   // note: the tests stream strokes faster than a sculptor (a stroke file at 2000 dabs/s),
   // on a shared machine, and under the sanitizers every dab takes ~10x longer: the default
-  // engine budget would refuse them. The budget's own tests (HostileBudget) name theirs.
-  args.insert(args.end(), {"--max-engine-ms-per-second", "100000"});
+  // engine budget and queue bound would refuse them. The budget's own tests (HostileBudget) name
+  // theirs.
+  args.insert(args.end(),
+              {"--max-engine-ms-per-second", "100000", "--max-queued-events", "100000"});
   return args;
 }
 

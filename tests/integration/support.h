@@ -190,8 +190,8 @@ double quantile(std::vector<double> v, double q);
 // One real server per test. TearDown prints every server log when the test failed.
 //
 // Access: every server the fixture starts has an operator (--admin-token-file with
-// kOperatorToken), no creation limit (--max-creates-per-hour 0) and an engine budget no
-// test stroke reaches (--max-engine-ms-per-second 100000; HostileBudget names its own), all
+// kOperatorToken), no creation limit (--max-creates-per-hour 0) and an engine budget and a
+// queue bound no test stroke reaches (HostileBudget names its own), all
 // given before the test's own flags, which may override them. client_ carries no token: it reaches
 // a session with the key it remembered from creating it, as a real client does; operator_ is the
 // operator (for ListSessions, and for sessions whose key a test withholds).
