@@ -7,8 +7,8 @@
 //
 // The flood's latency bounds are the one timed assertion of the suite (the issue asks for
 // them); it prints its figures either way, and its failure message gives them too. Under the
-// sanitizers (every dab about 10x slower) the bounds say nothing about the server: there the
-// flood checks refusals, answers and fingerprints only.
+// sanitizers (every dab about 10x slower) it is skipped: its figures would say nothing about
+// the server, and the other cases check refusals and fingerprints there.
 
 #include <atomic>
 #include <cmath>
@@ -163,6 +163,10 @@ std::vector<double> window(const std::vector<Sample>& s, Clock::time_point from,
 }
 
 TEST_F(HostileBudget, FloodOfExpensiveDabsLeavesTheVictimItsLatency) {
+  // note: under the sanitizers every dab takes ~10x longer: the victim's 60 dabs/s alone
+  // then take most of a core, and the figures would say nothing about the server; the other
+  // cases of this suite check the refusals and the fingerprints there
+  if (kSanitized) GTEST_SKIP() << "the flood measures the Release server's latency";
   // note: the default budgets, named because the harness raises them for the other tests
   auto args = default_args();
   args.insert(args.end(), {"--max-engine-ms-per-second", "250", "--max-queued-events", "128"});
@@ -225,12 +229,10 @@ TEST_F(HostileBudget, FloodOfExpensiveDabsLeavesTheVictimItsLatency) {
 
   EXPECT_TRUE(victim.errors.empty()) << first_error(victim);
   EXPECT_EQ(victim.answered(), victim.sent_client_seqs.size()) << "the victim lost answers";
-  if (!kSanitized) {
-    ASSERT_GE(during.size(), 200u) << report.str();
-    ASSERT_GE(after.size(), 40u) << report.str();
-    EXPECT_LT(quantile(during, 0.99), 50.0) << report.str();
-    EXPECT_LT(quantile(after, 0.99), 30.0) << report.str();
-  }
+  ASSERT_GE(during.size(), 200u) << report.str();
+  ASSERT_GE(after.size(), 40u) << report.str();
+  EXPECT_LT(quantile(during, 0.99), 50.0) << report.str();
+  EXPECT_LT(quantile(after, 0.99), 30.0) << report.str();
   for (int i = 0; i < 2; ++i) {
     const Participant& a = *attackers[i];
     EXPECT_GT(count_errors(a, grpc::StatusCode::RESOURCE_EXHAUSTED, "engine budget"), 0u)
