@@ -82,7 +82,8 @@ Status SessionStore::delete_session(const std::string& session_id) {
 }
 
 void SessionStore::append_events_async(const std::string& session_id, std::int64_t first_seq,
-                                       std::vector<std::string> payloads, AppendDone done) {
+                                       std::vector<std::string> payloads, AppendDone done,
+                                       std::int64_t fence) {
   // a refused batch writes nothing and never reaches the implementation
   Status checked = check_id(session_id);
   for (std::size_t i = 0; checked && i < payloads.size(); ++i)
@@ -91,17 +92,18 @@ void SessionStore::append_events_async(const std::string& session_id, std::int64
     checked = invalid_argument("store: event seq " + std::to_string(first_seq) +
                                " is not positive (seqs are 1-based)");
   }
+  if (checked && fence < 0) checked = invalid_argument("store: a fence epoch is never negative");
   if (!checked) return done(std::move(checked));
-  do_append_events_async(session_id, first_seq, std::move(payloads), std::move(done));
+  do_append_events_async(session_id, first_seq, std::move(payloads), std::move(done), fence);
 }
 
 Status SessionStore::append_events(const std::string& session_id, std::int64_t first_seq,
-                                   std::span<const std::string> payloads) {
+                                   std::span<const std::string> payloads, std::int64_t fence) {
   std::promise<Status> promise;
   std::future<Status> result = promise.get_future();
   append_events_async(session_id, first_seq,
                       std::vector<std::string>(payloads.begin(), payloads.end()),
-                      [&promise](Status s) { promise.set_value(std::move(s)); });
+                      [&promise](Status s) { promise.set_value(std::move(s)); }, fence);
   return result.get();
 }
 
@@ -112,7 +114,7 @@ Status SessionStore::read_events(const std::string& session_id, std::int64_t aft
 }
 
 Status SessionStore::put_checkpoint(const std::string& session_id, std::int64_t seq,
-                                    std::string_view payload) {
+                                    std::string_view payload, std::int64_t fence) {
   if (auto s = check_id(session_id); !s) return s;
   if (auto s = check_payload("snapshot", payload.size()); !s) return s;
   if (seq < 0) {
@@ -122,7 +124,8 @@ Status SessionStore::put_checkpoint(const std::string& session_id, std::int64_t 
     m += "': snapshot at seq " + std::to_string(seq) + " refused: the seq is negative";
     return invalid_argument(std::move(m));
   }
-  return do_put_checkpoint(session_id, seq, payload);
+  if (fence < 0) return invalid_argument("store: a fence epoch is never negative");
+  return do_put_checkpoint(session_id, seq, payload, fence);
 }
 
 Status SessionStore::latest_checkpoint(const std::string& session_id,
@@ -130,6 +133,55 @@ Status SessionStore::latest_checkpoint(const std::string& session_id,
   out->reset();
   if (auto s = check_id(session_id); !s) return s;
   return do_latest_checkpoint(session_id, out, max_seq);
+}
+
+}  // namespace sculpt::store
+
+namespace sculpt::store {
+namespace {
+
+Status check_lease_args(std::string_view owner, std::int64_t ttl_ms) {
+  if (!is_valid_id(owner)) return invalid_argument("store: replica id must match [A-Za-z0-9_-]{1,64}");
+  if (ttl_ms < 1 || ttl_ms > 3'600'000)
+    return invalid_argument("store: a lease ttl must be 1..3600000 ms, got " +
+                            std::to_string(ttl_ms));
+  return Status::ok();
+}
+
+}  // namespace
+
+Status SessionStore::acquire_lease(const std::string& session_id, const std::string& owner,
+                                   const std::string& address, std::int64_t ttl_ms, Lease* out) {
+  *out = {};
+  if (auto s = check_id(session_id); !s) return s;
+  if (auto s = check_lease_args(owner, ttl_ms); !s) return s;
+  if (address.size() > kMaxAddressBytes)
+    return invalid_argument("store: an advertised address is above " +
+                            std::to_string(kMaxAddressBytes) + " bytes");
+  return do_acquire_lease(session_id, owner, address, ttl_ms, out);
+}
+
+Status SessionStore::renew_lease(const std::string& session_id, const std::string& owner,
+                                 std::int64_t epoch, std::int64_t ttl_ms, Lease* out) {
+  *out = {};
+  if (auto s = check_id(session_id); !s) return s;
+  if (auto s = check_lease_args(owner, ttl_ms); !s) return s;
+  if (epoch < 1) return invalid_argument("store: a lease epoch is at least 1");
+  return do_renew_lease(session_id, owner, epoch, ttl_ms, out);
+}
+
+Status SessionStore::release_lease(const std::string& session_id, const std::string& owner,
+                                   std::int64_t epoch) {
+  if (auto s = check_id(session_id); !s) return s;
+  if (auto s = check_lease_args(owner, 1); !s) return s;
+  if (epoch < 1) return invalid_argument("store: a lease epoch is at least 1");
+  return do_release_lease(session_id, owner, epoch);
+}
+
+Status SessionStore::read_lease(const std::string& session_id, Lease* out) {
+  *out = {};
+  if (auto s = check_id(session_id); !s) return s;
+  return do_read_lease(session_id, out);
 }
 
 }  // namespace sculpt::store

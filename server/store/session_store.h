@@ -30,8 +30,15 @@
 //   made here, before an implementation sees the call, so every implementation refuses a
 //   bad argument with the same code and message.
 //
-// One process per store: two servers on one store would each keep it consistent but
-// interleave session ids and seqs meaninglessly.
+// Many processes per store (docs/cluster.md): every session has a lease, held by at most one
+// replica at a time, with an epoch that grows at every new holding (the fencing token). A
+// write that passes `fence` (the holder's epoch) goes in only while the session's epoch is
+// still that one, checked by the store in the same statement as the write: a replica that
+// lost its lease (it paused past the expiry, another replica took over) writes nothing and
+// hears kNotOwner. fence 0 is no check: the embedded one-process server (SQLite) writes
+// unfenced. The lease clock is the store's (the expiry is stored as the store saw it), so
+// the replicas' clocks need not agree; a holder stops serving before its own measure of
+// the expiry (docs/cluster.md, "Leases").
 
 #include <cstddef>
 #include <cstdint>
@@ -61,6 +68,10 @@ enum class StoreCode {
   kFailedPrecondition,  // a gap in the seqs, an append to a closed session, a checkpoint seq
                         // beyond the log or behind the newest checkpoint
   kResourceExhausted,   // a payload above kMaxPayloadBytes; the disk is full
+  kNotOwner,            // the lease is held by another replica, or a fenced write's epoch is
+                        // no longer the session's (the lease was lost: stop serving it)
+  kUnavailable,         // the backend cannot be reached now (connection lost, server down):
+                        // nothing was written; the same call may succeed later
   kInternal,            // the backend failed (I/O error, corrupt file, newer schema, ...)
 };
 
@@ -92,6 +103,8 @@ inline Status resource_exhausted(std::string m) {
   return {StoreCode::kResourceExhausted, std::move(m)};
 }
 inline Status internal_error(std::string m) { return {StoreCode::kInternal, std::move(m)}; }
+inline Status not_owner(std::string m) { return {StoreCode::kNotOwner, std::move(m)}; }
+inline Status unavailable(std::string m) { return {StoreCode::kUnavailable, std::move(m)}; }
 
 // True when `id` matches [A-Za-z0-9_-]{1,64}: safe in file names, URLs and logs.
 bool is_valid_id(std::string_view id);
@@ -126,6 +139,19 @@ struct Checkpoint {
   std::int64_t created_at_ms = 0;  // Unix epoch, milliseconds, when it was stored
 };
 
+// A session's lease (docs/cluster.md, "Leases"). A session is created with epoch 0 and no
+// holder; every acquire_lease() that succeeds starts a new holding with epoch + 1.
+struct Lease {
+  std::string owner;    // the holder's replica id ([A-Za-z0-9_-]{1,64}); empty: never held
+  std::string address;  // the holder's advertised address (host:port, <= kMaxIdLength * 4
+                        // bytes), for a routing hint; may be empty
+  std::int64_t epoch = 0;          // the fencing token of the holding
+  std::int64_t expires_at_ms = 0;  // Unix epoch ms by the store's clock; <= now: free
+  std::int64_t now_ms = 0;         // the store's clock when it answered
+  bool held() const { return !owner.empty() && expires_at_ms > now_ms; }
+};
+inline constexpr std::size_t kMaxAddressBytes = 256;
+
 // Called once with an async append's outcome, on a thread of the store's (or, for a batch
 // refused by the argument checks, on the calling thread before append_events_async
 // returns); must be quick (post the continuation somewhere).
@@ -136,10 +162,14 @@ using EventVisitor = std::function<bool(std::int64_t seq, std::string_view paylo
 
 class SessionStore {
  public:
-  // The store of a data directory: today the SQLite database `<data_dir>/sculpt.db`
-  // (SqliteStore::open, which says what can fail). Null with *error (when non-null) set to
-  // a sentence naming the place on failure.
-  static std::unique_ptr<SessionStore> open(const std::string& data_dir, std::string* error);
+  // The store at `location`: "postgresql://..." or "postgres://..." (a libpq connection
+  // URI: PostgresStore, store/postgres_store.h), "sqlite:DIR", or a plain directory (the
+  // SQLite database `DIR/sculpt.db`, SqliteStore::open, which says what can fail). Null with
+  // *error (when non-null) set to one sentence naming the place (never a password) on
+  // failure.
+  static std::unique_ptr<SessionStore> open(const std::string& location, std::string* error);
+  // `location` fit for a log line or a metric: a URI's password replaced by "***".
+  static std::string redact(const std::string& location);
 
   // An implementation's destructor completes every append queued before it (each `done` is
   // called) before it releases the backend.
@@ -179,13 +209,16 @@ class SessionStore {
   // batch is durable, or with the refusal. Batches are committed in the order queued, so
   // one session's batches must be queued in seq order; a refused batch refuses nothing
   // queued beside it. Implementations may commit batches queued together (by any
-  // sessions) in one transaction: that is the point of this call.
+  // sessions) in one transaction: that is the point of this call. `fence` > 0: stored only
+  // while the session's lease epoch is `fence`, else refused with kNotOwner (checked before
+  // the seq rule); 0: no check.
   void append_events_async(const std::string& session_id, std::int64_t first_seq,
-                           std::vector<std::string> payloads, AppendDone done);
+                           std::vector<std::string> payloads, AppendDone done,
+                           std::int64_t fence = 0);
 
   // append_events_async(), waiting for the outcome: durable when it returns ok.
   Status append_events(const std::string& session_id, std::int64_t first_seq,
-                       std::span<const std::string> payloads);
+                       std::span<const std::string> payloads, std::int64_t fence = 0);
 
   // Visits the session's events with seq > after_seq, in seq order (after_seq = 0: all):
   // every event appended before the call, as one consistent view. The payload view is
@@ -197,14 +230,37 @@ class SessionStore {
   // but the newest kCheckpointsKept of the session's checkpoints, atomically. `seq` must be
   // <= last_seq and >= the newest stored checkpoint's seq (an equal seq replaces it);
   // kFailedPrecondition otherwise, kInvalidArgument for a negative seq. Allowed on closed
-  // sessions.
-  Status put_checkpoint(const std::string& session_id, std::int64_t seq, std::string_view payload);
+  // sessions. `fence` as for append_events_async().
+  Status put_checkpoint(const std::string& session_id, std::int64_t seq, std::string_view payload,
+                        std::int64_t fence = 0);
 
   // The newest checkpoint with seq <= max_seq, or nullopt when there is none. Passing the
   // newest checkpoint's seq - 1 reaches the older kept one, for when the newest fails to load.
   // kNotFound for an unknown id.
   Status latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                            std::int64_t max_seq = INT64_MAX);
+
+  // --- leases (docs/cluster.md). `owner` follows the id rule, `address` is at most
+  // kMaxAddressBytes, `ttl_ms` is 1..3'600'000 (kInvalidArgument otherwise). kNotFound for
+  // an unknown session in every one of them.
+
+  // Starts a new holding for `owner` when the lease is free (never held, expired, released)
+  // or already `owner`'s: epoch + 1, expiry = the store's now + ttl_ms, `address` stored.
+  // A lease held by another replica is refused with kNotOwner and *out set to that holding
+  // (so the caller can name the owner). *out is the lease as it is after the call.
+  Status acquire_lease(const std::string& session_id, const std::string& owner,
+                       const std::string& address, std::int64_t ttl_ms, Lease* out);
+  // Extends the holding (owner, epoch) to the store's now + ttl_ms. Allowed while it is
+  // still the session's holding, expired or not (nobody else can have written meanwhile);
+  // kNotOwner once another acquire_lease() has succeeded. *out as after the call.
+  Status renew_lease(const std::string& session_id, const std::string& owner, std::int64_t epoch,
+                     std::int64_t ttl_ms, Lease* out);
+  // Ends the holding (owner, epoch) now: the lease is free, its epoch stays. Ok when it was
+  // already taken over (nothing to release).
+  Status release_lease(const std::string& session_id, const std::string& owner,
+                       std::int64_t epoch);
+  // The session's lease as it is (never held: owner empty, epoch 0).
+  Status read_lease(const std::string& session_id, Lease* out);
 
  protected:
   SessionStore() = default;
@@ -222,13 +278,22 @@ class SessionStore {
   virtual Status do_close_session(const std::string& session_id) = 0;
   virtual Status do_delete_session(const std::string& session_id) = 0;
   virtual void do_append_events_async(const std::string& session_id, std::int64_t first_seq,
-                                      std::vector<std::string> payloads, AppendDone done) = 0;
+                                      std::vector<std::string> payloads, AppendDone done,
+                                      std::int64_t fence) = 0;
   virtual Status do_read_events(const std::string& session_id, std::int64_t after_seq,
                                 const EventVisitor& visit) = 0;
   virtual Status do_put_checkpoint(const std::string& session_id, std::int64_t seq,
-                                   std::string_view payload) = 0;
+                                   std::string_view payload, std::int64_t fence) = 0;
   virtual Status do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                                       std::int64_t max_seq) = 0;
+  virtual Status do_acquire_lease(const std::string& session_id, const std::string& owner,
+                                  const std::string& address, std::int64_t ttl_ms,
+                                  Lease* out) = 0;
+  virtual Status do_renew_lease(const std::string& session_id, const std::string& owner,
+                                std::int64_t epoch, std::int64_t ttl_ms, Lease* out) = 0;
+  virtual Status do_release_lease(const std::string& session_id, const std::string& owner,
+                                  std::int64_t epoch) = 0;
+  virtual Status do_read_lease(const std::string& session_id, Lease* out) = 0;
 };
 
 }  // namespace sculpt::store
