@@ -9,11 +9,14 @@
 
 #include <google/protobuf/stubs/common.h>
 #include <signal.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
 #include <iostream>
 #include <string>
 #include <string_view>
@@ -21,6 +24,7 @@
 
 #include "net/server.h"
 #include "replay/replay.h"
+#include "store/session_store.h"
 #include "telemetry/log.h"
 #include "wire/token_file.h"
 
@@ -70,6 +74,18 @@ constexpr std::string_view kUsage =
     "  --encode-speed N            Draco speed of chunk encodes, 0..10 (default 7; 10 is about\n"
     "                              2x faster to encode and 2.5x to 5x bigger)\n"
     "  --log-level LEVEL           debug, info, warn or error (default info)\n"
+    "a replica of a cluster (docs/cluster.md; on by --replica-id or a PostgreSQL --store):\n"
+    "  --replica-id ID             this replica's name, [A-Za-z0-9_-]{1,64} (default:\n"
+    "                              HOSTNAME-GRPCPORT); it serves a session only under its lease\n"
+    "  --advertise HOST:PORT       the gRPC address clients are pointed to when another\n"
+    "                              replica asks them (default: the bind address or the host\n"
+    "                              name, and --grpc-port)\n"
+    "  --lease-ttl SECONDS         a session's lease; a dead replica's sessions move after\n"
+    "                              at most this long (default 2; it renews every ttl/4 and\n"
+    "                              stops serving at 3/4 of it without a renewal)\n"
+    "  --idle-release SECONDS      release a session nobody used this long (default 60)\n"
+    "  --checkpoint-seconds S      also checkpoint a session after S seconds with events, so a\n"
+    "                              takeover replays a short log (default 10; 0: by count only)\n"
     "\n"
     "replay applies a stroke file (JSON Lines of sculpt.v1.StrokeEvent, see\n"
     "docs/stroke-files.md) to a base mesh and prints a JSON report on stdout.\n"
@@ -190,8 +206,20 @@ struct FlagReader {
   }
 };
 
+// A replica's name when --replica-id is not given: the host's name and the gRPC port, in
+// the id alphabet.
+std::string default_replica_id(std::uint16_t grpc_port) {
+  char host[256] = {};
+  if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::strcpy(host, "replica");
+  std::string id;
+  for (const char* c = host; *c && id.size() < 48; ++c)
+    id += std::isalnum(static_cast<unsigned char>(*c)) || *c == '-' ? *c : '_';
+  return id + "-" + std::to_string(grpc_port);
+}
+
 int serve_main(const std::vector<std::string_view>& args) {
   sculpt::net::ServeOptions o;
+  double lease_ttl_s = 2.0, idle_release_s = 60.0, checkpoint_s = 10.0;
   FlagReader r(args);
   for (; r.next(); ++r.i) {
     const std::string_view f = r.flag;
@@ -263,6 +291,18 @@ int serve_main(const std::vector<std::string_view>& args) {
       ok = r.number<int>(o.registry.session.position_bits, 14, 24);
     } else if (f == "--encode-speed") {
       ok = r.number<int>(o.registry.session.encode_speed, 0, 10);
+    } else if (f == "--replica-id") {
+      ok = r.value(o.registry.ownership.replica_id) &&
+           sculpt::store::is_valid_id(o.registry.ownership.replica_id);
+    } else if (f == "--advertise") {
+      ok = r.value(o.registry.ownership.advertise) && !o.registry.ownership.advertise.empty() &&
+           o.registry.ownership.advertise.size() <= sculpt::store::kMaxAddressBytes;
+    } else if (f == "--lease-ttl") {
+      ok = r.number<double>(lease_ttl_s, 0.05, 3600);
+    } else if (f == "--idle-release") {
+      ok = r.number<double>(idle_release_s, 0.001, 1e7);
+    } else if (f == "--checkpoint-seconds") {
+      ok = r.number<double>(checkpoint_s, 0, 1e7);
     } else if (f == "--log-level") {
       ok = r.value(text);
       if (ok) {
@@ -281,6 +321,30 @@ int serve_main(const std::vector<std::string_view>& args) {
       return usage_error("unknown serve option '" + std::string(args[r.i]) + "'");
     }
     if (!ok) return usage_error("bad or missing value for " + std::string(f));
+  }
+
+  // a replica of a cluster: a shared store, or named so
+  auto& own = o.registry.ownership;
+  if (own.replica_id.empty() && o.registry.data_dir.starts_with("postgres")) {
+    if (o.grpc_port == 0) return usage_error("a replica on --grpc-port 0 needs --replica-id");
+    own.replica_id = default_replica_id(o.grpc_port);
+  }
+  if (own.enabled()) {
+    using Duration = std::chrono::steady_clock::duration;
+    own.lease_ttl =
+        std::chrono::duration_cast<Duration>(std::chrono::duration<double>(lease_ttl_s));
+    if (own.advertise.empty() && o.grpc_port != 0) {
+      char host[256] = {};
+      const bool any = o.bind_address == "0.0.0.0" || o.bind_address == "::";
+      if (any && gethostname(host, sizeof host - 1) != 0) host[0] = '\0';
+      own.advertise =
+          (any ? std::string(host) : o.bind_address) + ":" + std::to_string(o.grpc_port);
+    }
+    if (o.registry.idle_unload == Duration::zero())
+      o.registry.idle_unload =
+          std::chrono::duration_cast<Duration>(std::chrono::duration<double>(idle_release_s));
+    o.registry.session.checkpoint_interval =
+        std::chrono::duration_cast<Duration>(std::chrono::duration<double>(checkpoint_s));
   }
 
   // note: the bucket holds two seconds of budget (a stroke file replayed at full speed

@@ -26,8 +26,10 @@ class DrivenReactor : public Reactor, private ParticipantDriver::Transport {
  public:
   DrivenReactor(session::SessionRegistry& registry, const Access& access, Credentials credentials,
                 std::shared_ptr<StreamMetrics> metrics,
-                std::shared_ptr<std::atomic<int>> open_streams, std::string peer)
-      : driver_(registry, access, std::move(credentials), *this, std::move(metrics)),
+                std::shared_ptr<std::atomic<int>> open_streams, std::string peer,
+                grpc::CallbackServerContext* context)
+      : context_(context),
+        driver_(registry, access, std::move(credentials), *this, std::move(metrics)),
         open_streams_(std::move(open_streams)),
         peer_(std::move(peer)) {
     ++*open_streams_;
@@ -42,6 +44,7 @@ class DrivenReactor : public Reactor, private ParticipantDriver::Transport {
   }
 
  protected:
+  grpc::CallbackServerContext* const context_;  // outlives the reactor
   ParticipantDriver driver_;
 
  private:
@@ -50,6 +53,9 @@ class DrivenReactor : public Reactor, private ParticipantDriver::Transport {
     this->Finish(status.ok() ? grpc::Status::OK : status);
   }
   std::string peer() const override { return peer_; }
+  void set_owner_hint(const std::string& address) override {
+    context_->AddTrailingMetadata(kOwnerMetadata, address);
+  }
 
   const std::shared_ptr<std::atomic<int>> open_streams_;
   const std::string peer_;
@@ -177,11 +183,14 @@ std::shared_ptr<Session> authorized(session::SessionRegistry& registry, const Ac
                                     grpc::CallbackServerContext* context,
                                     grpc::ServerUnaryReactor* reactor, const std::string& id,
                                     Need need) {
-  std::shared_ptr<Session> session = registry.find(id);
-  if (!session) {
-    reactor->Finish(unknown_session(id));
+  session::Lookup found = registry.lookup(id);
+  if (!found.session) {
+    if (!found.owner_address.empty())
+      context->AddTrailingMetadata(kOwnerMetadata, found.owner_address);
+    reactor->Finish(lookup_failure(id, found.status));
     return nullptr;
   }
+  std::shared_ptr<Session> session = std::move(found.session);
   if (grpc::Status s = access.check(*session, credentials_of(*context), need); !s.ok()) {
     reactor->Finish(s);
     return nullptr;
@@ -234,7 +243,7 @@ grpc::ServerUnaryReactor* SculptService::DeleteSession(grpc::CallbackServerConte
 grpc::ServerBidiReactor<v1::ClientMessage, v1::ServerMessage>* SculptService::Join(
     grpc::CallbackServerContext* context) {
   auto* reactor = new JoinReactor(registry_, access_, credentials_of(*context), metrics_,
-                                  open_streams_, context->peer());
+                                  open_streams_, context->peer(), context);
   reactor->start();
   return reactor;
 }
@@ -242,7 +251,7 @@ grpc::ServerBidiReactor<v1::ClientMessage, v1::ServerMessage>* SculptService::Jo
 grpc::ServerWriteReactor<v1::ServerMessage>* SculptService::Watch(
     grpc::CallbackServerContext* context, const v1::WatchRequest* request) {
   auto* reactor = new WatchReactor(registry_, access_, credentials_of(*context), metrics_,
-                                   open_streams_, context->peer());
+                                   open_streams_, context->peer(), context);
   reactor->start(*request);
   return reactor;
 }

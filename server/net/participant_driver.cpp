@@ -94,11 +94,8 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
     fail(shutting_down());
     return false;
   }
-  std::shared_ptr<Session> session = registry_.find(h.session_id());
-  if (!session) {
-    fail(unknown_session(h.session_id()));
-    return false;
-  }
+  std::shared_ptr<Session> session = find_session(h.session_id());
+  if (!session) return false;
   Credentials credentials = credentials_;
   if (credentials.key.empty()) credentials.key = h.key();
   bool read_only = false;
@@ -129,8 +126,8 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
 
 void ParticipantDriver::watch(const v1::WatchRequest& request) {
   if (!registry_.accepting()) return fail(shutting_down());
-  std::shared_ptr<Session> session = registry_.find(request.session_id());
-  if (!session) return fail(unknown_session(request.session_id()));
+  std::shared_ptr<Session> session = find_session(request.session_id());
+  if (!session) return;
   if (grpc::Status s = access_.check(*session, credentials_, Need::kView); !s.ok()) return fail(s);
   std::shared_ptr<Participant> participant =
       session->join("viewer", request.resume_after_seq(), /*viewer=*/true);
@@ -220,6 +217,17 @@ void ParticipantDriver::on_write_done(bool ok) {
 void ParticipantDriver::on_cancel() {
   leave();
   fail(grpc::Status::CANCELLED);
+}
+
+std::shared_ptr<Session> ParticipantDriver::find_session(const std::string& id) {
+  session::Lookup found = registry_.lookup(id);
+  if (found.session) return std::move(found.session);
+  if (!found.owner_address.empty()) {
+    std::lock_guard lock(mutex_);
+    if (transport_) transport_->set_owner_hint(found.owner_address);
+  }
+  fail(lookup_failure(id, found.status));
+  return nullptr;
 }
 
 void ParticipantDriver::fail(const grpc::Status& status) {

@@ -73,6 +73,10 @@ class ParticipantDriver {
     virtual void finish(const grpc::Status& status) = 0;
     // The peer's address, for log lines.
     virtual std::string peer() const = 0;
+    // Before a finish(): the advertised address of the replica that serves the session, for
+    // the client (gRPC trailing metadata x-sculpt-owner); a transport without trailers
+    // ignores it (the status message names the replica too).
+    virtual void set_owner_hint(const std::string& address) { (void)address; }
   };
 
   // `registry`, `access` and `transport` outlive the driver; `credentials` are what the
@@ -114,6 +118,8 @@ class ParticipantDriver {
 
  private:
   bool hello(const v1::ClientMessage& message);
+  // The session the Hello or Watch names, or null with the stream failed with the reason.
+  std::shared_ptr<session::Session> find_session(const std::string& id);
   // The participant joined: its outbox wakes the pump from now on.
   void attach(std::shared_ptr<session::Session> session,
               std::shared_ptr<session::Participant> participant);

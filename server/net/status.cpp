@@ -41,6 +41,11 @@ grpc::Status unknown_session(const std::string& id) {
   return grpc::Status(grpc::StatusCode::NOT_FOUND, "no session " + engine::quote_text(id));
 }
 
+grpc::Status lookup_failure(const std::string& id, const engine::Status& status) {
+  if (status.code() == engine::ErrorCode::kNotFound) return unknown_session(id);
+  return to_grpc(status);
+}
+
 const char* grpc_code_name(int grpc_code) {
   static constexpr const char* kNames[] = {"OK",
                                            "CANCELLED",

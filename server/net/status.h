@@ -38,6 +38,14 @@ grpc::Status to_grpc(const engine::Status& status);
 // echo of client text is: at most engine::kMaxQuotedBytes of it (engine/errors.h).
 grpc::Status unknown_session(const std::string& id);
 
+// Why a session-scoped call found no session (SessionRegistry::lookup): unknown_session()
+// for NOT_FOUND, else the lookup's status (UNAVAILABLE while another replica serves it).
+grpc::Status lookup_failure(const std::string& id, const engine::Status& status);
+
+// The trailing metadata key of an UNAVAILABLE because another replica serves the session:
+// that replica's advertised address (docs/cluster.md, "Routing").
+inline constexpr char kOwnerMetadata[] = "x-sculpt-owner";
+
 // "NOT_FOUND" for 5; "UNKNOWN" for a number that is not a gRPC code.
 const char* grpc_code_name(int grpc_code);
 

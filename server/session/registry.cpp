@@ -68,6 +68,12 @@ std::unique_ptr<SessionRegistry> SessionRegistry::open(const RegistryOptions& op
   std::unique_ptr<SessionRegistry> r(new SessionRegistry(options, metrics));
   r->store_ = store::SessionStore::open(options.data_dir, error);
   if (!r->store_) return nullptr;
+  if (options.ownership.enabled()) {
+    // note: a replica restores nothing; a session loads where the proxy sends its clients
+    r->keeper_ = std::make_unique<LeaseKeeper>(*r->store_, options.ownership, metrics);
+    r->ticker_ = std::thread([raw = r.get()] { raw->run_ticker(); });
+    return r;
+  }
   std::vector<store::SessionInfo> stored;
   if (store::Status s = r->store_->list_sessions(&stored); !s) {
     if (error) *error = s.message();
@@ -161,6 +167,19 @@ engine::Status SessionRegistry::create(const v1::CreateSessionRequest& request,
                           options_.session, metrics_.get(), &session);
       !s)
     return s;
+  if (replica()) {
+    // note: the creator does not keep it: its clients' proxy route picks the replica that
+    // takes its lease when they join (docs/cluster.md)
+    const SessionSummary summary = session->summary();
+    std::promise<void> closed;
+    session->shutdown([&closed] { closed.set_value(); });
+    closed.get_future().wait();
+    *out = to_session_info(summary);
+    out->set_editor_key(std::move(keys.editor));
+    out->set_viewer_key(std::move(keys.viewer));
+    log(Level::kInfo, "session created", {{"session", id}, {"faces", summary.faces}});
+    return engine::Status::ok();
+  }
   {
     std::lock_guard lock(mutex_);
     if (stopping_) {
@@ -193,8 +212,9 @@ void SessionRegistry::remove(const std::string& id, std::function<void(engine::S
   if (!session) return done(engine::not_found("no session '" + engine::quote_text(id) + "'"));
   // note: the store row goes only once the session's strand has flushed and stopped writing,
   // so no append of it can reach the store after the delete
-  session->end_deleted([this, id, done = std::move(done)] {
+  session->end_deleted([this, id, epoch = session->lease_epoch(), done = std::move(done)] {
     const store::Status s = store_->delete_session(id);
+    if (keeper_) keeper_->release(id, epoch, /*in_store=*/false);
     if (s) log(Level::kInfo, "session deleted", {{"session", id}});
     done(s ? engine::Status::ok()
            : engine::internal_error("deleting session " + id + ": " + s.message()));
@@ -233,34 +253,98 @@ std::size_t SessionRegistry::creations_in_flight() const {
   return creations_.size();
 }
 
-std::shared_ptr<Session> SessionRegistry::find(const std::string& id) {
+Lookup SessionRegistry::lookup(const std::string& id) {
+  const auto unknown = [&] {
+    return Lookup{nullptr, engine::not_found("no session '" + engine::quote_text(id) + "'"), {}};
+  };
+  // a replica may load any session of the store; one process only those it unloaded
   const auto loaded = [&]() -> std::pair<std::shared_ptr<Session>, bool> {
     std::lock_guard lock(mutex_);
     const auto it = sessions_.find(id);
-    if (it != sessions_.end()) return {it->second, false};
-    return {nullptr, unloaded_.count(id) > 0};
+    if (it != sessions_.end() && !it->second->lost()) return {it->second, false};
+    return {nullptr, replica() || unloaded_.count(id) > 0};
   };
-  if (auto [session, unloaded] = loaded(); session || !unloaded) return session;
+  if (auto [session, loadable] = loaded(); session || !loadable)
+    return session ? Lookup{session, {}, {}} : unknown();
+  if (replica() && !store::is_valid_id(id)) return unknown();
   std::lock_guard load(load_mutex_);
   // note: another caller may have reloaded it meanwhile
-  if (auto [session, unloaded] = loaded(); session || !unloaded) return session;
-  if (stopping_) return nullptr;
+  if (auto [session, loadable] = loaded(); session || !loadable)
+    return session ? Lookup{session, {}, {}} : unknown();
+  if (stopping_) return {nullptr, engine::unavailable("server shutting down"), {}};
   const auto t0 = Clock::now();
+  std::int64_t epoch = 0;
+  if (replica()) {
+    {
+      std::lock_guard lock(mutex_);
+      if (sessions_.size() >= options_.max_sessions)
+        return {nullptr,
+                engine::unavailable("this replica serves its maximum of " +
+                                    std::to_string(options_.max_sessions) + " sessions"),
+                {}};
+    }
+    std::string owner_address;
+    if (engine::Status s = keeper_->acquire(id, &epoch, &owner_address); !s)
+      return {nullptr, std::move(s), std::move(owner_address)};
+  }
   std::shared_ptr<Session> session;
   if (engine::Status s =
-          Session::restore(id, *store_, pool_, options_.session, metrics_.get(), &session);
+          Session::restore(id, *store_, pool_, options_.session, metrics_.get(), &session, epoch);
       !s) {
     log(Level::kError, "session reload failed", {{"session", id}, {"error", s.message()}});
-    return nullptr;
+    if (replica()) keeper_->release(id, epoch);
+    if (s.code() == engine::ErrorCode::kNotFound) return unknown();
+    return {
+        nullptr, engine::unavailable("session " + id + " could not be loaded: " + s.message()), {}};
   }
   {
     std::lock_guard lock(mutex_);
     unloaded_.erase(id);
     sessions_[id] = session;
   }
-  log(Level::kInfo, "session reloaded",
-      {{"session", id}, {"seq", session->summary().seq}, {"ms", seconds_since(t0) * 1e3}});
-  return session;
+  log(Level::kInfo, replica() ? "session loaded" : "session reloaded",
+      {{"session", id},
+       {"seq", session->summary().seq},
+       {"epoch", epoch},
+       {"ms", seconds_since(t0) * 1e3}});
+  if (metrics_ && replica()) metrics_->session_load_seconds.observe(seconds_since(t0));
+  return {session, {}, {}};
+}
+
+void SessionRegistry::end_holdings() {
+  std::vector<std::pair<std::shared_ptr<Session>, EndingLease>> ending;
+  {
+    std::lock_guard lock(mutex_);
+    for (EndingLease& e : keeper_->ending()) {
+      const auto it = sessions_.find(e.session_id);
+      if (it == sessions_.end() || it->second->lease_epoch() != e.epoch) {
+        keeper_->release(e.session_id, e.epoch, e.release);
+        continue;
+      }
+      ending.emplace_back(it->second, std::move(e));
+    }
+    for (const auto& [id, s] : sessions_)
+      if (s->lost())
+        ending.emplace_back(s, EndingLease{id, s->lease_epoch(), "store refused", true});
+  }
+  for (const auto& [session, e] : ending) end_holding(session, e.why, e.release);
+}
+
+void SessionRegistry::end_holding(const std::shared_ptr<Session>& session, const std::string& why,
+                                  bool release) {
+  {
+    std::lock_guard lock(mutex_);
+    const auto it = sessions_.find(session->id());
+    if (it == sessions_.end() || it->second != session) return;  // ended already
+    sessions_.erase(it);
+  }
+  log(Level::kInfo, "session leaves this replica", {{"session", session->id()}, {"why", why}});
+  // note: the lease goes once the flush is in the store, so the next owner reads it all
+  session->end_serving(engine::unavailable("session " + session->id() +
+                                           " moves to another replica (" + why + "); reconnect"),
+                       [this, id = session->id(), epoch = session->lease_epoch(), release] {
+                         keeper_->release(id, epoch, release);
+                       });
 }
 
 void SessionRegistry::unload_idle() {
@@ -276,19 +360,41 @@ void SessionRegistry::unload_idle() {
     {
       std::lock_guard lock(mutex_);
       sessions_.erase(s->id());
-      unloaded_[s->id()] = s->summary();
+      if (!replica()) unloaded_[s->id()] = s->summary();
     }
     // the log complete in the store before any reload reads it
     std::promise<void> flushed;
     s->shutdown([&flushed] { flushed.set_value(); });
     flushed.get_future().wait();
+    if (replica()) keeper_->release(s->id(), s->lease_epoch());
     log(Level::kInfo, "session unloaded", {{"session", s->id()}, {"seq", s->summary().seq}});
   }
 }
 
 std::vector<SessionSummary> SessionRegistry::list() const {
-  std::lock_guard lock(mutex_);
   std::vector<SessionSummary> all;
+  if (replica()) {
+    // note: the store's list: every session of the cluster, those served here live
+    std::vector<store::SessionInfo> stored;
+    if (store::Status s = store_->list_sessions(&stored); !s)
+      log(Level::kWarn, "listing the store's sessions failed", {{"error", s.message()}});
+    std::lock_guard lock(mutex_);
+    for (const store::SessionInfo& info : stored) {
+      if (info.closed) continue;
+      if (const auto it = sessions_.find(info.id); it != sessions_.end()) {
+        all.push_back(it->second->summary());
+        continue;
+      }
+      SessionSummary s;
+      s.id = info.id;
+      s.name = info.name;
+      s.created_at_ms = info.created_at_ms;
+      s.seq = static_cast<std::uint64_t>(info.last_seq);
+      all.push_back(std::move(s));
+    }
+    return all;
+  }
+  std::lock_guard lock(mutex_);
   for (const auto& [id, s] : sessions_) all.push_back(s->summary());
   for (const auto& [id, s] : unloaded_) all.push_back(s);
   std::sort(all.begin(), all.end(), [](const SessionSummary& a, const SessionSummary& b) {
@@ -318,6 +424,7 @@ void SessionRegistry::run_ticker() {
       for (const auto& [id, s] : sessions_) all.push_back(s);
     }
     for (const auto& s : all) s->tick();
+    if (replica()) end_holdings();
     if (options_.idle_unload > Clock::duration::zero()) {
       lock.unlock();  // note: shutdown() must not wait for an unload's flush behind this lock
       unload_idle();
@@ -351,6 +458,9 @@ void SessionRegistry::shutdown() {
     s->shutdown([promise] { promise->set_value(); });
   }
   for (auto& f : done) f.wait();
+  // note: released, so another replica takes them at once rather than after the ttl
+  if (replica())
+    for (const auto& s : all) keeper_->release(s->id(), s->lease_epoch());
   log(Level::kInfo, "sessions flushed", {{"sessions", all.size()}});
 }
 

@@ -17,6 +17,7 @@
 
 #include "engine/errors.h"
 #include "sculpt/v1/sculpt.pb.h"
+#include "session/lease_keeper.h"
 #include "session/session.h"
 #include "session/session_metrics.h"
 #include "session/thread_pool.h"
@@ -46,13 +47,25 @@ struct RegistryOptions {
   // The memory budget of every session together (session/memory_budget.h): new sessions
   // and dabs that could refine past it are refused. 0: three quarters of the machine's memory.
   std::uint64_t max_memory_bytes = 0;
+  // A replica of a cluster (docs/cluster.md) when ownership.replica_id is set: it serves a
+  // session only under its lease, loads sessions when asked for them (none at open()),
+  // hands them over on request, releases them after idle_unload, and lists the store's.
+  OwnershipOptions ownership;
   SessionOptions session;
+};
+
+// What lookup() found: the live session, or why there is none.
+struct Lookup {
+  std::shared_ptr<Session> session;
+  engine::Status status;      // NOT_FOUND, UNAVAILABLE (served elsewhere, store down, stopping)
+  std::string owner_address;  // UNAVAILABLE because another replica serves it: its address
 };
 
 class SessionRegistry {
  public:
-  // Opens the store in options.data_dir and restores every open session in it. Null with
-  // *error set when the store cannot be opened or a session cannot be restored.
+  // Opens the store in options.data_dir and restores every open session in it (a replica of
+  // a cluster restores none: it loads them on demand). Null with *error set when the store
+  // cannot be opened or a session cannot be restored.
   static std::unique_ptr<SessionRegistry> open(const RegistryOptions& options,
                                                telemetry::Registry* metrics, std::string* error);
   ~SessionRegistry();  // shutdown() if not done
@@ -80,7 +93,11 @@ class SessionRegistry {
   // The live session `id`, reloaded from the store first when it was unloaded (idle_unload):
   // that replays its log since the last checkpoint on the caller's thread, one reload at a
   // time. Null for an unknown id, while shutting down, or when the reload fails (logged).
-  std::shared_ptr<Session> find(const std::string& id);
+  std::shared_ptr<Session> find(const std::string& id) { return lookup(id).session; }
+  // find() with the reason when there is no session. A replica of a cluster takes the
+  // session's lease first (LeaseKeeper::acquire): UNAVAILABLE, with the owner's address,
+  // while another replica serves it.
+  Lookup lookup(const std::string& id);
   // Every session, loaded or not (an unloaded one by the summary it had when unloaded).
   std::vector<SessionSummary> list() const;
   std::size_t size() const;
@@ -88,7 +105,8 @@ class SessionRegistry {
   const MemoryBudget& memory() const { return memory_; }
 
   // Flushes every session (no checkpoint: Session::shutdown) and closes every stream with
-  // UNAVAILABLE; returns when every session has done so. Further calls do nothing.
+  // UNAVAILABLE; returns when every session has done so (a replica then releases their
+  // leases, so another replica takes them over at once). Further calls do nothing.
   void shutdown();
 
  private:
@@ -96,12 +114,18 @@ class SessionRegistry {
   void run_ticker();
   // The ticker's idle check: unloads every session idle for options_.idle_unload.
   void unload_idle();
+  // A replica's holdings that must end (LeaseKeeper::ending) and its sessions that stopped
+  // serving by themselves (Session::lost): out of the registry, streams ended, released.
+  void end_holdings();
+  void end_holding(const std::shared_ptr<Session>& session, const std::string& why, bool release);
+  bool replica() const { return keeper_ != nullptr; }
   engine::Status build_base(const v1::BaseMesh& base, engine::TriMesh& out) const;
 
   RegistryOptions options_;  // session.tick_period filled from tick_hz, session.memory set
   MemoryBudget memory_;
   std::unique_ptr<SessionMetrics> metrics_;
   std::unique_ptr<store::SessionStore> store_;
+  std::unique_ptr<LeaseKeeper> keeper_;  // a replica of a cluster only
   ThreadPool pool_;
   mutable std::mutex mutex_;
   std::map<std::string, std::shared_ptr<Session>> sessions_;

@@ -9,11 +9,12 @@ namespace sculpt::session {
 
 Session::Session(std::string id, std::string name, std::int64_t created_at_ms,
                  store::KeyHashes keys, store::SessionStore& store, ThreadPool& pool,
-                 const SessionOptions& options, SessionMetrics* metrics)
+                 const SessionOptions& options, SessionMetrics* metrics, std::int64_t lease_epoch)
     : id_(std::move(id)),
       name_(std::move(name)),
       created_at_ms_(created_at_ms),
       keys_(std::move(keys)),
+      lease_epoch_(lease_epoch),
       store_(store),
       options_(options),
       metrics_(metrics),
@@ -125,12 +126,16 @@ void Session::end_deleted(std::function<void()> done) {
   close(engine::not_found("session " + id_ + " was deleted"), std::move(done));
 }
 
+void Session::end_serving(engine::Status reason, std::function<void()> done) {
+  close(std::move(reason), std::move(done));
+}
+
 void Session::close(engine::Status reason, std::function<void()> done) {
   closing_ = true;  // the events still queued are dropped unapplied
   // note: urgent, so it runs after the task in progress rather than behind the backlog
   strand_->post_urgent(
       [self = shared_from_this(), reason = std::move(reason), done = std::move(done)] {
-        self->flush();
+        if (!self->shut_down_) self->flush();
         // note: start_flush() does nothing from now on: no event, stroke end or checkpoint of
         // this session reaches the store again
         self->shut_down_ = true;

@@ -76,7 +76,12 @@ struct SessionOptions {
   double heavy_dab_ms = 5.0;
   MemoryBudget* memory = nullptr;           // the server's (the registry owns it); null: no limit
   std::uint64_t checkpoint_every = 20'000;  // events between checkpoints
-  int position_bits = 14;                   // the session grid's quantization
+  // Also a checkpoint once this long has passed since the last one with events applied
+  // meanwhile (zero: never): a replica's sessions (docs/cluster.md) so that a takeover
+  // replays a bounded log. Marked in the log (LoggedEvent.rebase), so a replay rebases there
+  // too.
+  Clock::duration checkpoint_interval{0};
+  int position_bits = 14;  // the session grid's quantization
   int normal_bits = 10;
   int encode_speed = 7;  // Draco speed for live deltas
   // The ticker flushes a session with pending work every period; a strand busy with a
@@ -109,10 +114,14 @@ class Session : public std::enable_shared_from_this<Session> {
                                SessionMetrics* metrics, std::shared_ptr<Session>* out);
 
   // A stored session: newest loadable checkpoint (else the base) + the log after it; strokes
-  // left open are ended (and the ends logged).
+  // left open are ended (and the ends logged). `lease_epoch` > 0: the replica's holding of
+  // the session's lease (docs/cluster.md), the fence of every write it makes; 0: unfenced.
+  // `from_base`: ignore the checkpoints and replay the whole log (sculpt-server replay
+  // --store, the check that the log reproduces the mesh).
   static engine::Status restore(const std::string& id, store::SessionStore& store, ThreadPool& pool,
                                 const SessionOptions& options, SessionMetrics* metrics,
-                                std::shared_ptr<Session>* out);
+                                std::shared_ptr<Session>* out, std::int64_t lease_epoch = 0,
+                                bool from_base = false);
 
   ~Session();
 
@@ -164,11 +173,21 @@ class Session : public std::enable_shared_from_this<Session> {
   // from then on nothing reaches the store (the registry deletes the session there once
   // `done` ran) and every event is refused with that status.
   void end_deleted(std::function<void()> done);
+  // The replica stops serving the session (its lease is ending or was lost, docs/cluster.md):
+  // flushes what it can (a fenced append refused because the lease is gone refuses those
+  // events), then closes every outbox with UNAVAILABLE `reason` so that clients reconnect
+  // through the proxy to the new owner. `done` runs on the strand.
+  void end_serving(engine::Status reason, std::function<void()> done);
+  // True once the store refused a write because the lease is gone (kNotOwner) or the store
+  // could not be reached (kUnavailable): the session stopped serving by itself (its
+  // outboxes closed with UNAVAILABLE) and its owner drops it (docs/cluster.md, "Failures").
+  bool lost() const { return lost_; }
+  std::int64_t lease_epoch() const { return lease_epoch_; }
 
  private:
   Session(std::string id, std::string name, std::int64_t created_at_ms, store::KeyHashes keys,
           store::SessionStore& store, ThreadPool& pool, const SessionOptions& options,
-          SessionMetrics* metrics);
+          SessionMetrics* metrics, std::int64_t lease_epoch);
   // shutdown() and end_deleted(): flush, then every outbox closed with `reason`
   void close(engine::Status reason, std::function<void()> done);
 
@@ -209,8 +228,13 @@ class Session : public std::enable_shared_from_this<Session> {
   void reencode_all();  // new grid or rebuilt mesh: every chunk, then a snapshot to all
 
   // --- checkpoints, restore, reload (session_checkpoint.cpp), on the strand -------------
-  engine::Status load_from_store();  // restore()'s work; also after a store failure
+  engine::Status load_from_store(bool from_base = false);  // restore()'s work; also after a
+                                                           // store failure
   bool checkpoint_due() const;
+  bool timed_checkpoint_due() const;  // checkpoint_interval passed with events since the last
+  // A write the store refused because the lease is gone or the store is unreachable: every
+  // unacknowledged event refused with UNAVAILABLE, every outbox closed, lost() true.
+  void stop_serving_lost(const store::Status& why);
   void rebase();  // the engine's rebase, at seq_: the next checkpoint's bytes
   void maybe_checkpoint();
   void reload_after_store_failure(const engine::Status& why);
@@ -226,6 +250,7 @@ class Session : public std::enable_shared_from_this<Session> {
   const std::string name_;
   const std::int64_t created_at_ms_;
   const store::KeyHashes keys_;
+  const std::int64_t lease_epoch_;  // the fence of every write; 0: unfenced
   store::SessionStore& store_;
   const SessionOptions options_;
   SessionMetrics* const metrics_;  // may be null
@@ -238,6 +263,7 @@ class Session : public std::enable_shared_from_this<Session> {
   std::uint64_t seq_ = 0;            // newest applied event
   std::uint64_t published_seq_ = 0;  // newest event durable and sent
   std::uint64_t checkpoint_seq_ = 0;
+  Clock::time_point checkpoint_time_ = Clock::now();  // of the last checkpoint (or the load)
   std::string checkpoint_bytes_;          // of the rebase at checkpoint_seq_, until stored
   std::vector<std::string> pending_log_;  // LoggedEvent bytes of the seqs up to seq_ not yet
                                           // handed to the store
@@ -263,6 +289,7 @@ class Session : public std::enable_shared_from_this<Session> {
   std::atomic<bool> tick_posted_{false};
   std::atomic<bool> work_pending_{false};
   std::atomic<bool> closing_{false};
+  std::atomic<bool> lost_{false};
 
   mutable std::mutex summary_mutex_;
   SessionSummary summary_;

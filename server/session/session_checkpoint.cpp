@@ -1,5 +1,6 @@
 #include <algorithm>
 #include <cstdint>
+#include <span>
 #include <string_view>
 
 #include "engine/mesh/mesh_io.h"
@@ -50,6 +51,9 @@ engine::Status Session::from_store(const store::Status& s) {
       return engine::not_found(s.message());
     case store::StoreCode::kResourceExhausted:
       return engine::resource_exhausted(s.message());
+    case store::StoreCode::kNotOwner:
+    case store::StoreCode::kUnavailable:
+      return engine::unavailable(s.message());
     case store::StoreCode::kAlreadyExists:
     case store::StoreCode::kFailedPrecondition:
     case store::StoreCode::kInternal:
@@ -66,7 +70,7 @@ engine::Status Session::create(const std::string& id, const std::string& name, e
   if (store::Status s = store.create_session(id, name, kBaseKind, bytes, keys); !s)
     return from_store(s);
   std::shared_ptr<Session> session(
-      new Session(id, name, now_ms(), keys, store, pool, options, metrics));
+      new Session(id, name, now_ms(), keys, store, pool, options, metrics, /*lease_epoch=*/0));
   if (engine::Status s = session->load_from_store(); !s) {
     store.delete_session(id);
     return s;
@@ -77,19 +81,21 @@ engine::Status Session::create(const std::string& id, const std::string& name, e
 
 engine::Status Session::restore(const std::string& id, store::SessionStore& store, ThreadPool& pool,
                                 const SessionOptions& options, SessionMetrics* metrics,
-                                std::shared_ptr<Session>* out) {
+                                std::shared_ptr<Session>* out, std::int64_t lease_epoch,
+                                bool from_base) {
   store::StoredSession stored;
   if (store::Status s = store.load_session(id, &stored); !s) return from_store(s);
   std::shared_ptr<Session> session(new Session(id, stored.info.name, stored.info.created_at_ms,
-                                               stored.keys, store, pool, options, metrics));
-  if (engine::Status s = session->load_from_store(); !s) return s;
+                                               stored.keys, store, pool, options, metrics,
+                                               lease_epoch));
+  if (engine::Status s = session->load_from_store(from_base); !s) return s;
   *out = std::move(session);
   return engine::Status::ok();
 }
 
 // Newest loadable checkpoint (else the base), then the log after it, then the ends of the
 // strokes the log leaves open. Runs before the session is shared, or on its strand.
-engine::Status Session::load_from_store() {
+engine::Status Session::load_from_store(bool from_base) {
   const auto started = Clock::now();
   store::StoredSession stored;
   if (store::Status s = store_.load_session(id_, &stored); !s) return from_store(s);
@@ -99,7 +105,7 @@ engine::Status Session::load_from_store() {
   std::uint64_t from_seq = 0;
   std::optional<engine::Sculptor> sculptor;
   std::int64_t max_seq = INT64_MAX;
-  for (int attempt = 0; attempt < store::kCheckpointsKept && !sculptor; ++attempt) {
+  for (int attempt = 0; attempt < store::kCheckpointsKept && !sculptor && !from_base; ++attempt) {
     std::optional<store::Checkpoint> snap;
     if (store::Status s = store_.latest_checkpoint(id_, &snap, max_seq); !s) return from_store(s);
     if (!snap) break;
@@ -129,6 +135,11 @@ engine::Status Session::load_from_store() {
           failed = engine::internal_error("event " + std::to_string(seq) + " is unreadable");
           return false;
         }
+        if (logged.rebase()) {  // a checkpoint by time was taken here
+          seq_ = static_cast<std::uint64_t>(seq);
+          rebase();
+          return true;
+        }
         // note: every logged event was applied once; it applies again the same way
         if (engine::Status s = apply_event(logged.participant_id(), logged.event()); !s)
           log(Level::kWarn, "logged event no longer applies",
@@ -151,21 +162,23 @@ engine::Status Session::load_from_store() {
     end_stroke_of(static_cast<std::uint32_t>(key));
   }
   if (!pending_log_.empty()) {
-    if (store::Status s = store_.append_events(
-            id_, static_cast<std::int64_t>(seq_ - pending_log_.size() + 1), pending_log_);
+    if (store::Status s =
+            store_.append_events(id_, static_cast<std::int64_t>(seq_ - pending_log_.size() + 1),
+                                 pending_log_, lease_epoch_);
         !s)
       return from_store(s);
     pending_log_.clear();
   }
   if (checkpoint_due()) rebase();
   // the newest rebuild's bytes are the checkpoint a further restart starts from
-  if (checkpoint_seq_ > from_seq) {
+  if (checkpoint_seq_ > from_seq && !from_base) {
     if (store::Status s = store_.put_checkpoint(id_, static_cast<std::int64_t>(checkpoint_seq_),
-                                                checkpoint_bytes_);
+                                                checkpoint_bytes_, lease_epoch_);
         !s)
       log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
   }
   checkpoint_bytes_.clear();
+  checkpoint_time_ = Clock::now();
   pending_acks_.clear();
   pending_dab_arrivals_.clear();
   published_seq_ = seq_;
@@ -196,13 +209,40 @@ void Session::rebase() {
   checkpoint_seq_ = seq_;
 }
 
+bool Session::timed_checkpoint_due() const {
+  return options_.checkpoint_interval > Clock::duration::zero() && !sculptor_->in_stroke() &&
+         seq_ > checkpoint_seq_ && Clock::now() - checkpoint_time_ >= options_.checkpoint_interval;
+}
+
 void Session::maybe_checkpoint() {
-  if (!checkpoint_due() || !pending_log_.empty()) return;  // only what is durable
+  if (!pending_log_.empty() || shut_down_) return;  // only what is durable
+  const bool by_count = checkpoint_due();
+  if (!by_count && !timed_checkpoint_due()) return;
   const auto t0 = Clock::now();
+  if (!by_count) {
+    // note: the marker is logged (durable) before the rebase, so a replay of the log
+    // rebases exactly here; the strand waits for this one append, every interval
+    v1::LoggedEvent marker;
+    marker.set_rebase(true);
+    marker.set_lease_epoch(lease_epoch_);
+    const std::string bytes = marker.SerializeAsString();
+    if (store::Status s = store_.append_events(id_, static_cast<std::int64_t>(seq_) + 1,
+                                               std::span(&bytes, 1), lease_epoch_);
+        !s) {
+      if (s.code() == store::StoreCode::kNotOwner || s.code() == store::StoreCode::kUnavailable)
+        return stop_serving_lost(s);
+      log(Level::kWarn, "checkpoint marker not stored", {{"session", id_}, {"error", s.message()}});
+      checkpoint_time_ = Clock::now();  // not again at once
+      return;
+    }
+    ++seq_;
+    published_seq_ = seq_;
+  }
+  checkpoint_time_ = Clock::now();
   rebase();
   if (checkpoint_seq_ != seq_) return;
-  if (store::Status s =
-          store_.put_checkpoint(id_, static_cast<std::int64_t>(seq_), checkpoint_bytes_);
+  if (store::Status s = store_.put_checkpoint(id_, static_cast<std::int64_t>(seq_),
+                                              checkpoint_bytes_, lease_epoch_);
       !s) {
     // the session goes on from the rebuilt mesh anyway; a restart replays the log instead
     log(Level::kWarn, "checkpoint not stored", {{"session", id_}, {"error", s.message()}});
@@ -216,6 +256,26 @@ void Session::maybe_checkpoint() {
        {"ms", seconds_since(t0) * 1e3}});
   checkpoint_bytes_.clear();
   reencode_all();  // chunk ids were renumbered: everyone gets a snapshot
+}
+
+void Session::stop_serving_lost(const store::Status& why) {
+  const bool moved = why.code() == store::StoreCode::kNotOwner;
+  log(Level::kWarn,
+      moved ? "lease lost; the session stopped serving"
+            : "store unreachable; the session stopped serving",
+      {{"session", id_}, {"error", why.message()}});
+  const engine::Status reason =
+      engine::unavailable(moved ? "session " + id_ + " moved to another replica; reconnect"
+                                : "session " + id_ + ": the store is unreachable; reconnect later");
+  for (const PendingAck& a : pending_acks_)
+    a.participant->outbox().push_error(reason, a.client_seq);
+  pending_acks_.clear();
+  pending_log_.clear();
+  pending_dab_arrivals_.clear();
+  shut_down_ = true;
+  shut_down_reason_ = reason;
+  lost_ = true;
+  for (const auto& p : recipients()) p->outbox().close(reason);
 }
 
 void Session::reload_after_store_failure(const engine::Status& why) {

@@ -246,6 +246,7 @@ void Session::record(std::uint32_t key, const v1::StrokeEvent& event) {
   v1::LoggedEvent logged;
   logged.set_participant_id(key);
   *logged.mutable_event() = event;
+  logged.set_lease_epoch(lease_epoch_);
   pending_log_.push_back(logged.SerializeAsString());
   ++seq_;
   work_pending_ = true;

@@ -65,7 +65,7 @@ void Session::start_flush(bool wait) {
   pending_log_.clear();
   pub->handed_off = Clock::now();
   if (!in_background) {
-    pub->status = store_.append_events(id_, first_seq, log_batch);
+    pub->status = store_.append_events(id_, first_seq, log_batch, lease_epoch_);
     pub->durable_at = Clock::now();
     return land(*pub);
   }
@@ -83,15 +83,17 @@ void Session::start_flush(bool wait) {
         },
         heavy);
   }
-  store_.append_events_async(id_, first_seq, std::move(log_batch),
-                             [weak = weak_from_this(), pub](store::Status status) {
-                               {
-                                 std::lock_guard lock(pub->mutex);
-                                 pub->status = std::move(status);
-                                 pub->durable_at = Clock::now();
-                               }
-                               finish_part(weak, pub);
-                             });
+  store_.append_events_async(
+      id_, first_seq, std::move(log_batch),
+      [weak = weak_from_this(), pub](store::Status status) {
+        {
+          std::lock_guard lock(pub->mutex);
+          pub->status = std::move(status);
+          pub->durable_at = Clock::now();
+        }
+        finish_part(weak, pub);
+      },
+      lease_epoch_);
 }
 
 void Session::finish_part(const std::weak_ptr<Session>& weak,
@@ -141,6 +143,9 @@ void Session::land(Publication& pub) {
     // the flush's events and everything applied after them are refused
     pending_acks_.insert(pending_acks_.begin(), std::make_move_iterator(pub.acks.begin()),
                          std::make_move_iterator(pub.acks.end()));
+    if (pub.status.code() == store::StoreCode::kNotOwner ||
+        pub.status.code() == store::StoreCode::kUnavailable)
+      return stop_serving_lost(pub.status);
     return reload_after_store_failure(from_store(pub.status));
   }
   for (const PendingAck& a : pub.acks) a.participant->outbox().push_ack(a.seq, a.client_seq);

@@ -39,6 +39,10 @@ SessionMetrics::SessionMetrics(telemetry::Registry& r)
       dab_cost_ratio(r.histogram("sculpt_dab_cost_ratio",
                                  "A dab's engine time over the cost model's estimate",
                                  {0.25, 0.5, 0.67, 0.8, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0, 4.0})),
+      session_load_seconds(
+          r.histogram("sculpt_session_load_seconds",
+                      "A replica's load of a session it took the lease of: checkpoint + log replay",
+                      kSecondsBuckets)),
       participants(r.gauge("sculpt_clients", "Connected participants and viewers")),
       queued_events(r.gauge("sculpt_queued_events",
                             "Events admitted to the session strands and not yet handled")),

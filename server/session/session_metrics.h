@@ -31,6 +31,7 @@ struct SessionMetrics {
   telemetry::Histogram& store_append_seconds;    // one tick's log append (one fsync)
   telemetry::Histogram& chunk_encode_seconds;    // one chunk's Draco encode
   telemetry::Histogram& dab_cost_ratio;          // a dab's engine time / the model's estimate
+  telemetry::Histogram& session_load_seconds;    // a replica's load of a session (re-homing)
   telemetry::Gauge& participants;
   // the strands' backlog: events admitted and not yet handled, and their charged engine time
   telemetry::Gauge& queued_events;

@@ -101,9 +101,9 @@ Status SessionStore::append_events(const std::string& session_id, std::int64_t f
                                    std::span<const std::string> payloads, std::int64_t fence) {
   std::promise<Status> promise;
   std::future<Status> result = promise.get_future();
-  append_events_async(session_id, first_seq,
-                      std::vector<std::string>(payloads.begin(), payloads.end()),
-                      [&promise](Status s) { promise.set_value(std::move(s)); }, fence);
+  append_events_async(
+      session_id, first_seq, std::vector<std::string>(payloads.begin(), payloads.end()),
+      [&promise](Status s) { promise.set_value(std::move(s)); }, fence);
   return result.get();
 }
 
@@ -141,7 +141,8 @@ namespace sculpt::store {
 namespace {
 
 Status check_lease_args(std::string_view owner, std::int64_t ttl_ms) {
-  if (!is_valid_id(owner)) return invalid_argument("store: replica id must match [A-Za-z0-9_-]{1,64}");
+  if (!is_valid_id(owner))
+    return invalid_argument("store: replica id must match [A-Za-z0-9_-]{1,64}");
   if (ttl_ms < 1 || ttl_ms > 3'600'000)
     return invalid_argument("store: a lease ttl must be 1..3600000 ms, got " +
                             std::to_string(ttl_ms));

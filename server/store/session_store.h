@@ -142,12 +142,18 @@ struct Checkpoint {
 // A session's lease (docs/cluster.md, "Leases"). A session is created with epoch 0 and no
 // holder; every acquire_lease() that succeeds starts a new holding with epoch + 1.
 struct Lease {
-  std::string owner;    // the holder's replica id ([A-Za-z0-9_-]{1,64}); empty: never held
-  std::string address;  // the holder's advertised address (host:port, <= kMaxIdLength * 4
-                        // bytes), for a routing hint; may be empty
-  std::int64_t epoch = 0;          // the fencing token of the holding
+  std::string owner;       // the holder's replica id ([A-Za-z0-9_-]{1,64}); empty: never held
+  std::string address;     // the holder's advertised address (host:port, <= kMaxIdLength * 4
+                           // bytes), for a routing hint; may be empty
+  std::int64_t epoch = 0;  // the fencing token of the holding
   std::int64_t expires_at_ms = 0;  // Unix epoch ms by the store's clock; <= now: free
   std::int64_t now_ms = 0;         // the store's clock when it answered
+  // A replica that asked for the lease while it was held (acquire_lease() refused it), and
+  // when by the store's clock; cleared by the next holding. The holder hands the session
+  // over when it sees a recent request at a renewal: the proxy sends that session's
+  // clients to the requester now (docs/cluster.md, "Leases").
+  std::string wanted_by;
+  std::int64_t wanted_at_ms = 0;
   bool held() const { return !owner.empty() && expires_at_ms > now_ms; }
 };
 inline constexpr std::size_t kMaxAddressBytes = 256;
@@ -247,7 +253,8 @@ class SessionStore {
   // Starts a new holding for `owner` when the lease is free (never held, expired, released)
   // or already `owner`'s: epoch + 1, expiry = the store's now + ttl_ms, `address` stored.
   // A lease held by another replica is refused with kNotOwner and *out set to that holding
-  // (so the caller can name the owner). *out is the lease as it is after the call.
+  // (so the caller can name the owner), and the request recorded (wanted_by = owner,
+  // wanted_at_ms = now). *out is the lease as it is after the call.
   Status acquire_lease(const std::string& session_id, const std::string& owner,
                        const std::string& address, std::int64_t ttl_ms, Lease* out);
   // Extends the holding (owner, epoch) to the store's now + ttl_ms. Allowed while it is
@@ -257,8 +264,7 @@ class SessionStore {
                      std::int64_t ttl_ms, Lease* out);
   // Ends the holding (owner, epoch) now: the lease is free, its epoch stays. Ok when it was
   // already taken over (nothing to release).
-  Status release_lease(const std::string& session_id, const std::string& owner,
-                       std::int64_t epoch);
+  Status release_lease(const std::string& session_id, const std::string& owner, std::int64_t epoch);
   // The session's lease as it is (never held: owner empty, epoch 0).
   Status read_lease(const std::string& session_id, Lease* out);
 
@@ -287,8 +293,7 @@ class SessionStore {
   virtual Status do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                                       std::int64_t max_seq) = 0;
   virtual Status do_acquire_lease(const std::string& session_id, const std::string& owner,
-                                  const std::string& address, std::int64_t ttl_ms,
-                                  Lease* out) = 0;
+                                  const std::string& address, std::int64_t ttl_ms, Lease* out) = 0;
   virtual Status do_renew_lease(const std::string& session_id, const std::string& owner,
                                 std::int64_t epoch, std::int64_t ttl_ms, Lease* out) = 0;
   virtual Status do_release_lease(const std::string& session_id, const std::string& owner,
