@@ -54,12 +54,14 @@ add_library(sculpt_adapter STATIC
 target_include_directories(sculpt_adapter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_adapter PUBLIC sculpt_engine sculpt_wire sculpt_proto)
 
-# replay: the offline runner (sculpt-server replay); replay -> adapter.
+# replay: the offline runners (sculpt-server replay: a stroke file, or a stored session's
+# log); replay -> adapter, store.
 add_library(sculpt_replay STATIC
   replay/draw_profile.cpp
+  replay/log_replay.cpp
   replay/replay.cpp)
 target_include_directories(sculpt_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(sculpt_replay PUBLIC sculpt_adapter)
+target_link_libraries(sculpt_replay PUBLIC sculpt_adapter sculpt_store)
 
 # store: sessions, stroke log and snapshots behind one interface (session_store.h), bytes
 # in, bytes out (no protobuf, no engine); SQLite is its implementation (sqlite_store.h).

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "net/server.h"
+#include "replay/log_replay.h"
 #include "replay/replay.h"
 #include "store/session_store.h"
 #include "telemetry/log.h"
@@ -35,6 +36,7 @@ constexpr std::string_view kUsage =
     "  sculpt-server [serve] [OPTIONS]\n"
     "  sculpt-server replay --base SPEC [--base SPEC ...] --strokes FILE [--out FILE] [--stats]\n"
     "                       [--checkpoint-every N]\n"
+    "  sculpt-server replay --store LOCATION --session ID [--checkpoint-every N]\n"
     "  sculpt-server --help\n"
     "\n"
     "serve runs the sculpting service (docs/server.md) until SIGTERM or SIGINT:\n"
@@ -97,6 +99,10 @@ constexpr std::string_view kUsage =
     "  --stats         add per-operator times, operator counts and stroked-region quality\n"
     "  --checkpoint-every N  rebase the mesh where serve --checkpoint-every N checkpoints a\n"
     "                  session, to reproduce that session's mesh bit for bit\n"
+    "replay --store replays a stored session's whole log on its base (its checkpoints\n"
+    "ignored) and prints its fingerprint and the log's lease epochs (docs/cluster.md).\n"
+    "  --store LOCATION  a --data-dir, sqlite:DIR or postgresql://... (serve --store)\n"
+    "  --session ID      the session\n"
     "\n"
     "exit status: 0 ok, 1 the result could not be written, 2 bad usage or bad input\n";
 
@@ -108,6 +114,7 @@ int usage_error(const std::string& why) {
 // Parses the flags after "replay". Accepts "--flag VALUE" and "--flag=VALUE".
 int replay_main(const std::vector<std::string_view>& args) {
   sculpt::replay::ReplayOptions options;
+  sculpt::replay::LogReplayOptions log_options;
   bool have_strokes = false;
   for (std::size_t i = 0; i < args.size(); ++i) {
     std::string_view flag = args[i];
@@ -152,9 +159,23 @@ int replay_main(const std::vector<std::string_view>& args) {
     } else if (flag == "--stats") {
       if (has_inline) return usage_error("--stats takes no value");
       options.stats = true;
+    } else if (flag == "--store") {
+      if (!take_value(log_options.store) || log_options.store.empty())
+        return usage_error("--store needs a LOCATION");
+    } else if (flag == "--session") {
+      if (!take_value(log_options.session_id) || log_options.session_id.empty())
+        return usage_error("--session needs an ID");
     } else {
       return usage_error("unknown replay option '" + std::string(args[i]) + "'");
     }
+  }
+  if (!log_options.store.empty() || !log_options.session_id.empty()) {
+    if (log_options.store.empty() || log_options.session_id.empty())
+      return usage_error("replay of a stored log needs --store LOCATION and --session ID");
+    if (!options.bases.empty() || have_strokes || options.stats || !options.out_path.empty())
+      return usage_error("replay --store takes only --session and --checkpoint-every");
+    if (options.checkpoint_every > 0) log_options.checkpoint_every = options.checkpoint_every;
+    return sculpt::replay::run_log_replay(log_options, std::cout, std::cerr);
   }
   if (options.bases.empty()) return usage_error("replay needs at least one --base SPEC");
   if (!have_strokes || options.strokes_path.empty()) {

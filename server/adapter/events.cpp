@@ -160,4 +160,29 @@ engine::Status at_line(std::string_view path, int line, const engine::Status& st
   return {status.code(), wire::at_line(path, line, status.message())};
 }
 
+engine::Status apply_event(engine::Sculptor& sculptor, engine::StrokeKey key,
+                           const v1::StrokeEvent& event) {
+  switch (event.event_case()) {
+    case v1::StrokeEvent::kBegin: {
+      engine::BrushSettings brush;
+      if (engine::Status st = to_engine(event.begin(), brush); !st) return st;
+      return sculptor.begin_stroke(brush, key);
+    }
+    case v1::StrokeEvent::kDab: {
+      engine::Dab dab;
+      if (engine::Status st = to_engine(event.dab(), dab); !st) return st;
+      return sculptor.dab(dab, nullptr, key);
+    }
+    case v1::StrokeEvent::kEnd:
+      return sculptor.end_stroke(key);
+    case v1::StrokeEvent::kUndo:
+      return sculptor.undo();
+    case v1::StrokeEvent::kRedo:
+      return sculptor.redo();
+    case v1::StrokeEvent::EVENT_NOT_SET:
+      break;
+  }
+  return check_event(event);  // the one message for an empty event
+}
+
 }  // namespace sculpt::adapter

@@ -14,6 +14,7 @@
 
 #include "engine/brush.h"
 #include "engine/errors.h"
+#include "engine/sculptor.h"
 #include "sculpt/v1/sculpt.pb.h"
 #include "wire/stroke_file.h"
 
@@ -38,6 +39,12 @@ engine::Status to_engine(const v1::Dab& in, engine::Dab& out);
 // kInvalidArgument "stroke event has none of begin, dab, end, undo, redo". Order (a dab
 // outside a stroke, undo inside one) is the engine's to judge when it is applied.
 engine::Status check_event(const v1::StrokeEvent& event);
+
+// Applies `event` to `sculptor` as stroke `key` (a begin, dab or end; undo and redo are the
+// sculptor's): converted as above, then the engine's own checks. The live session and the
+// replay of a session's log (replay/log_replay.h) apply events here alike.
+engine::Status apply_event(engine::Sculptor& sculptor, engine::StrokeKey key,
+                           const v1::StrokeEvent& event);
 
 // A stroke file read with the one parser (wire/stroke_file.h) and every event checked with
 // check_event: not_found when the file cannot be read, invalid_argument "path:line: ..." for

@@ -218,28 +218,7 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
 }
 
 engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& event) {
-  engine::Sculptor& s = *sculptor_;
-  switch (event.event_case()) {
-    case v1::StrokeEvent::kBegin: {
-      engine::BrushSettings brush;
-      if (engine::Status st = adapter::to_engine(event.begin(), brush); !st) return st;
-      return s.begin_stroke(brush, key);
-    }
-    case v1::StrokeEvent::kDab: {
-      engine::Dab dab;
-      if (engine::Status st = adapter::to_engine(event.dab(), dab); !st) return st;
-      return s.dab(dab, nullptr, key);
-    }
-    case v1::StrokeEvent::kEnd:
-      return s.end_stroke(key);
-    case v1::StrokeEvent::kUndo:
-      return s.undo();
-    case v1::StrokeEvent::kRedo:
-      return s.redo();
-    case v1::StrokeEvent::EVENT_NOT_SET:
-      break;
-  }
-  return adapter::check_event(event);  // the adapter's one message for an empty event
+  return adapter::apply_event(*sculptor_, key, event);
 }
 
 void Session::record(std::uint32_t key, const v1::StrokeEvent& event) {
