@@ -19,6 +19,7 @@
 #include "engine/mesh/primitives.h"
 #include "net/status.h"
 #include "session/registry.h"
+#include "store/session_store.h"
 #include "support/temp_dir.h"
 
 namespace sculpt::session {
@@ -551,6 +552,201 @@ TEST(Session, CreateRefusesBadBasesAndCreatesNothing) {
   const engine::Status s = registry->create(r, &info);
   EXPECT_TRUE(s.is_ok()) << s.message();
   EXPECT_EQ(info.faces(), 4u);
+}
+
+// --- replicas of a cluster (docs/cluster.md): two registries on one store ----------------
+
+RegistryOptions replica_options(const fs::path& dir, const std::string& id,
+                                std::chrono::milliseconds ttl = std::chrono::milliseconds(2000)) {
+  RegistryOptions o = registry_options(dir);
+  o.ownership.replica_id = id;
+  o.ownership.advertise = "127.0.0.1:" + std::to_string(id == "a" ? 1111 : 2222);
+  o.ownership.lease_ttl = ttl;
+  return o;
+}
+
+std::string create_id(SessionRegistry& r, const std::string& primitive) {
+  v1::CreateSessionRequest req;
+  req.set_name("test");
+  req.mutable_base()->set_primitive(primitive);
+  v1::SessionInfo info;
+  const engine::Status s = r.create(req, &info);
+  EXPECT_TRUE(s.is_ok()) << s.message();
+  return info.session_id();
+}
+
+// Polls `done` every 10 ms for at most `limit`.
+template <class F>
+bool eventually(F done, std::chrono::milliseconds limit = std::chrono::milliseconds(5000)) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (!done()) {
+    if (std::chrono::steady_clock::now() > end) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return true;
+}
+
+TEST(Replicas, OneServesASessionAtATimeAndTheOtherNamesIt) {
+  TempDir dir;
+  auto a = SessionRegistry::open(replica_options(dir.path(), "a"), nullptr, nullptr);
+  auto b = SessionRegistry::open(replica_options(dir.path(), "b"), nullptr, nullptr);
+  ASSERT_TRUE(a && b);
+  const std::string id = create_id(*a, "icosphere:3");
+  ASSERT_EQ(a->size(), 0u) << "the creator does not keep it: the proxy picks its replica";
+  ASSERT_EQ(b->list().size(), 1u) << "every replica lists the store's sessions";
+
+  const Lookup on_a = a->lookup(id);
+  ASSERT_TRUE(on_a.session) << on_a.status.message();
+  EXPECT_EQ(on_a.session->lease_epoch(), 1);
+  const Lookup on_b = b->lookup(id);
+  EXPECT_FALSE(on_b.session);
+  EXPECT_EQ(on_b.status.code(), engine::ErrorCode::kUnavailable);
+  EXPECT_NE(on_b.status.message().find("served by replica a"), std::string::npos)
+      << on_b.status.message();
+  EXPECT_EQ(on_b.owner_address, "127.0.0.1:1111");
+  EXPECT_EQ(b->lookup("nope").status.code(), engine::ErrorCode::kNotFound);
+
+  auto p = on_a.session->join("ana", 0, false);
+  const auto events = stroke_events(20);
+  for (std::size_t i = 0; i < events.size(); ++i)
+    on_a.session->submit(p, event_message(events[i], 100 + i));
+  const v1::SessionInfo served = describe(*on_a.session);
+  EXPECT_EQ(served.seq(), events.size());
+
+  // a stopping replica releases what it served: the other takes it over at once
+  a->shutdown();
+  const Lookup moved = b->lookup(id);
+  ASSERT_TRUE(moved.session) << moved.status.message();
+  EXPECT_EQ(moved.session->lease_epoch(), 2);
+  const v1::SessionInfo after = describe(*moved.session);
+  EXPECT_EQ(after.seq(), served.seq());
+  EXPECT_EQ(after.mesh_fingerprint(), served.mesh_fingerprint());
+}
+
+TEST(Replicas, AReplicaHandsASessionOverWhenAnotherAsksForIt) {
+  TempDir dir;
+  const auto ttl = std::chrono::milliseconds(400);
+  auto a = SessionRegistry::open(replica_options(dir.path(), "a", ttl), nullptr, nullptr);
+  auto b = SessionRegistry::open(replica_options(dir.path(), "b", ttl), nullptr, nullptr);
+  const std::string id = create_id(*a, "icosphere:2");
+  const Lookup on_a = a->lookup(id);
+  ASSERT_TRUE(on_a.session);
+  auto p = on_a.session->join("ana", 0, false);
+  on_a.session->submit(p, event_message(begin_json(), 1));
+  on_a.session->submit(p, event_message(dab_json(0), 2));
+  on_a.session->submit(p, event_message(R"({"end":{}})", 3));
+  const v1::SessionInfo served = describe(*on_a.session);
+  // b asks (the proxy sends the session's clients to b now); a sees it at a renewal
+  EXPECT_FALSE(b->lookup(id).session);
+  std::shared_ptr<Session> on_b;
+  ASSERT_TRUE(eventually([&] { return (on_b = b->lookup(id).session) != nullptr; }));
+  EXPECT_EQ(on_b->lease_epoch(), 2);
+  EXPECT_EQ(describe(*on_b).mesh_fingerprint(), served.mesh_fingerprint());
+  // a's participant was told to reconnect
+  TestReplica replica;
+  ASSERT_TRUE(eventually([&] { return p->outbox().closed(); }));
+  replica.drain(*p);
+  EXPECT_EQ(replica.acks.size(), 3u);
+  EXPECT_EQ(a->size(), 0u);
+}
+
+// A replica that lost its lease without knowing (it paused past the expiry, another took
+// over): its next append is fenced, nothing of it is stored, its clients hear UNAVAILABLE.
+TEST(Replicas, AStaleOwnersAppendIsFencedAndItStopsServing) {
+  TempDir dir;
+  std::string error;
+  auto store = store::SessionStore::open(dir.str(), &error);
+  ASSERT_TRUE(store) << error;
+  RegistryOptions o = registry_options(dir.path());
+  auto creator = SessionRegistry::open(replica_options(dir.path(), "a"), nullptr, nullptr);
+  const std::string id = create_id(*creator, "icosphere:2");
+  store::Lease lease;
+  ASSERT_TRUE(store->acquire_lease(id, "stale", "", 50, &lease));
+  ThreadPool pool(1);
+  std::shared_ptr<Session> stale;
+  ASSERT_TRUE(Session::restore(id, *store, pool, o.session, nullptr, &stale, lease.epoch));
+  auto p = stale->join("ana", 0, false);
+  stale->submit(p, event_message(begin_json(), 1));
+  ASSERT_EQ(describe(*stale).seq(), 1u);
+  // the lease expires; another replica takes it
+  std::this_thread::sleep_for(std::chrono::milliseconds(80));
+  store::Lease taken;
+  ASSERT_TRUE(store->acquire_lease(id, "fresh", "", 5000, &taken));
+  EXPECT_EQ(taken.epoch, lease.epoch + 1);
+  stale->submit(p, event_message(dab_json(0), 2));
+  stale->submit(p, event_message(R"({"end":{}})", 3));
+  ASSERT_TRUE(eventually([&] { return stale->lost(); }));
+  TestReplica replica;
+  ASSERT_TRUE(eventually([&] { return p->outbox().closed(); }));
+  replica.drain(*p);
+  EXPECT_EQ(replica.acks.size(), 1u) << "only the begin was durable under the old epoch";
+  ASSERT_FALSE(replica.errors.empty());
+  EXPECT_EQ(replica.errors.back().code(), 14);  // UNAVAILABLE
+  std::int64_t last = -1;
+  ASSERT_TRUE(store->read_events(id, 0, [&](std::int64_t seq, std::string_view) {
+    last = seq;
+    return true;
+  }));
+  EXPECT_EQ(last, 1) << "the fenced append stored nothing";
+}
+
+TEST(Replicas, TimedCheckpointsAreMarkedInTheLogAndTheLogReplaysToTheLiveMesh) {
+  TempDir dir;
+  RegistryOptions o = replica_options(dir.path(), "a");
+  o.session.checkpoint_interval = std::chrono::milliseconds(1);
+  auto a = SessionRegistry::open(o, nullptr, nullptr);
+  const std::string id = create_id(*a, "icosphere:3");
+  auto session = a->lookup(id).session;
+  ASSERT_TRUE(session);
+  auto p = session->join("ana", 0, false);
+  std::uint64_t client_seq = 1;
+  for (int stroke = 0; stroke < 3; ++stroke) {
+    for (const std::string& e : stroke_events(6, 0.2f * static_cast<float>(stroke)))
+      session->submit(p, event_message(e, client_seq++));
+    describe(*session);  // lands the flush; the stroke is closed: a checkpoint is due
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  const v1::SessionInfo live = describe(*session);
+  a->shutdown();
+  std::string error;
+  auto store = store::SessionStore::open(dir.str(), &error);
+  int markers = 0;
+  std::int64_t events = 0;
+  ASSERT_TRUE(store->read_events(id, 0, [&](std::int64_t, std::string_view payload) {
+    v1::LoggedEvent logged;
+    EXPECT_TRUE(logged.ParseFromArray(payload.data(), static_cast<int>(payload.size())));
+    EXPECT_EQ(logged.lease_epoch(), 1);
+    markers += logged.rebase() ? 1 : 0;
+    ++events;
+    return true;
+  }));
+  EXPECT_GE(markers, 2);
+  EXPECT_EQ(static_cast<std::uint64_t>(events), live.seq());
+  std::optional<store::Checkpoint> checkpoint;
+  ASSERT_TRUE(store->latest_checkpoint(id, &checkpoint));
+  ASSERT_TRUE(checkpoint.has_value());
+  EXPECT_GT(checkpoint->seq, 0);
+  // from the newest checkpoint, and from the base through every marker: the live mesh
+  ThreadPool pool(1);
+  std::shared_ptr<Session> restored, replayed;
+  ASSERT_TRUE(Session::restore(id, *store, pool, o.session, nullptr, &restored, 0));
+  ASSERT_TRUE(Session::restore(id, *store, pool, o.session, nullptr, &replayed, 0, true));
+  EXPECT_EQ(describe(*restored).mesh_fingerprint(), live.mesh_fingerprint());
+  EXPECT_EQ(describe(*replayed).mesh_fingerprint(), live.mesh_fingerprint());
+}
+
+TEST(Replicas, AnIdleSessionIsReleased) {
+  TempDir dir;
+  RegistryOptions o = replica_options(dir.path(), "a");
+  o.idle_unload = std::chrono::milliseconds(50);
+  auto a = SessionRegistry::open(o, nullptr, nullptr);
+  auto b = SessionRegistry::open(replica_options(dir.path(), "b"), nullptr, nullptr);
+  const std::string id = create_id(*a, "icosphere:1");
+  ASSERT_TRUE(a->lookup(id).session);
+  ASSERT_TRUE(eventually([&] { return a->size() == 0; }));
+  const Lookup on_b = b->lookup(id);
+  ASSERT_TRUE(on_b.session) << on_b.status.message();
+  EXPECT_EQ(on_b.session->lease_epoch(), 2);
 }
 
 }  // namespace
