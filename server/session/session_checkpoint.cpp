@@ -50,6 +50,9 @@ engine::Status Session::from_store(const store::Status& s) {
       return engine::not_found(s.message());
     case store::StoreCode::kResourceExhausted:
       return engine::resource_exhausted(s.message());
+    case store::StoreCode::kNotOwner:  // another replica serves it: the client retries
+    case store::StoreCode::kUnavailable:
+      return engine::unavailable(s.message());
     case store::StoreCode::kAlreadyExists:
     case store::StoreCode::kFailedPrecondition:
     case store::StoreCode::kInternal:

@@ -35,9 +35,44 @@ bool is_valid_id(std::string_view id) {
   return true;
 }
 
-// note: the one place that picks the backend; a store URL would be parsed here
-std::unique_ptr<SessionStore> SessionStore::open(const std::string& data_dir, std::string* error) {
-  return SqliteStore::open(data_dir, error);
+namespace {
+
+bool is_postgres_uri(std::string_view location) {
+  return location.starts_with("postgresql://") || location.starts_with("postgres://");
+}
+
+}  // namespace
+
+// note: the one place that picks the backend
+std::unique_ptr<SessionStore> SessionStore::open(const std::string& location, std::string* error) {
+  if (is_postgres_uri(location)) {
+    if (error) *error = "store: this build has no PostgreSQL store yet (" + redact(location) + ")";
+    return nullptr;
+  }
+  std::string_view dir = location;
+  if (dir.starts_with("sqlite:")) dir.remove_prefix(7);
+  return SqliteStore::open(std::string(dir), error);
+}
+
+// note: libpq takes a password in the URI's user info (user:password@) and as the query
+// parameter password=; both are masked, and anything that is not a URI passes unchanged
+std::string SessionStore::redact(const std::string& location) {
+  if (!is_postgres_uri(location)) return location;
+  std::string out = location;
+  const std::size_t authority = out.find("://") + 3;
+  const std::size_t query = out.find('?', authority);
+  const std::size_t at = out.rfind('@', query == std::string::npos ? std::string::npos : query);
+  if (at != std::string::npos && at >= authority) {
+    const std::size_t colon = out.find(':', authority);
+    if (colon < at) out.replace(colon + 1, at - colon - 1, "***");
+  }
+  for (std::size_t p = out.find('?'); p != std::string::npos; p = out.find('&', p + 1)) {
+    if (out.compare(p + 1, 9, "password=") != 0) continue;
+    const std::size_t value = p + 10;
+    const std::size_t end = out.find('&', value);
+    out.replace(value, (end == std::string::npos ? out.size() : end) - value, "***");
+  }
+  return out;
 }
 
 SessionStore::~SessionStore() = default;
@@ -101,9 +136,9 @@ Status SessionStore::append_events(const std::string& session_id, std::int64_t f
                                    std::span<const std::string> payloads, std::int64_t fence) {
   std::promise<Status> promise;
   std::future<Status> result = promise.get_future();
-  append_events_async(session_id, first_seq,
-                      std::vector<std::string>(payloads.begin(), payloads.end()),
-                      [&promise](Status s) { promise.set_value(std::move(s)); }, fence);
+  append_events_async(
+      session_id, first_seq, std::vector<std::string>(payloads.begin(), payloads.end()),
+      [&promise](Status s) { promise.set_value(std::move(s)); }, fence);
   return result.get();
 }
 
@@ -141,7 +176,8 @@ namespace sculpt::store {
 namespace {
 
 Status check_lease_args(std::string_view owner, std::int64_t ttl_ms) {
-  if (!is_valid_id(owner)) return invalid_argument("store: replica id must match [A-Za-z0-9_-]{1,64}");
+  if (!is_valid_id(owner))
+    return invalid_argument("store: replica id must match [A-Za-z0-9_-]{1,64}");
   if (ttl_ms < 1 || ttl_ms > 3'600'000)
     return invalid_argument("store: a lease ttl must be 1..3600000 ms, got " +
                             std::to_string(ttl_ms));

@@ -142,10 +142,10 @@ struct Checkpoint {
 // A session's lease (docs/cluster.md, "Leases"). A session is created with epoch 0 and no
 // holder; every acquire_lease() that succeeds starts a new holding with epoch + 1.
 struct Lease {
-  std::string owner;    // the holder's replica id ([A-Za-z0-9_-]{1,64}); empty: never held
-  std::string address;  // the holder's advertised address (host:port, <= kMaxIdLength * 4
-                        // bytes), for a routing hint; may be empty
-  std::int64_t epoch = 0;          // the fencing token of the holding
+  std::string owner;       // the holder's replica id ([A-Za-z0-9_-]{1,64}); empty: never held
+  std::string address;     // the holder's advertised address (host:port, <= kMaxIdLength * 4
+                           // bytes), for a routing hint; may be empty
+  std::int64_t epoch = 0;  // the fencing token of the holding
   std::int64_t expires_at_ms = 0;  // Unix epoch ms by the store's clock; <= now: free
   std::int64_t now_ms = 0;         // the store's clock when it answered
   bool held() const { return !owner.empty() && expires_at_ms > now_ms; }
@@ -255,10 +255,10 @@ class SessionStore {
   // kNotOwner once another acquire_lease() has succeeded. *out as after the call.
   Status renew_lease(const std::string& session_id, const std::string& owner, std::int64_t epoch,
                      std::int64_t ttl_ms, Lease* out);
-  // Ends the holding (owner, epoch) now: the lease is free, its epoch stays. Ok when it was
-  // already taken over (nothing to release).
-  Status release_lease(const std::string& session_id, const std::string& owner,
-                       std::int64_t epoch);
+  // Ends the holding (owner, epoch) now: the lease is free (owner and address empty), its
+  // epoch stays, and renewing it is kNotOwner. Ok when it was already taken over (nothing to
+  // release).
+  Status release_lease(const std::string& session_id, const std::string& owner, std::int64_t epoch);
   // The session's lease as it is (never held: owner empty, epoch 0).
   Status read_lease(const std::string& session_id, Lease* out);
 
@@ -287,8 +287,7 @@ class SessionStore {
   virtual Status do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                                       std::int64_t max_seq) = 0;
   virtual Status do_acquire_lease(const std::string& session_id, const std::string& owner,
-                                  const std::string& address, std::int64_t ttl_ms,
-                                  Lease* out) = 0;
+                                  const std::string& address, std::int64_t ttl_ms, Lease* out) = 0;
   virtual Status do_renew_lease(const std::string& session_id, const std::string& owner,
                                 std::int64_t epoch, std::int64_t ttl_ms, Lease* out) = 0;
   virtual Status do_release_lease(const std::string& session_id, const std::string& owner,

@@ -78,6 +78,12 @@ CREATE TABLE snapshots(
   payload       BLOB NOT NULL,
   created_at_ms INTEGER NOT NULL,
   PRIMARY KEY(session_id, seq));
+CREATE TABLE leases(
+  session_id    TEXT PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
+  owner         TEXT NOT NULL,
+  address       TEXT NOT NULL,
+  epoch         INTEGER NOT NULL,
+  expires_at_ms INTEGER NOT NULL) WITHOUT ROWID;
 )sql";
 
 // note: one step per version, applied in order; a step only adds, so the sessions a file
@@ -87,6 +93,13 @@ constexpr const char* kMigrationSql[] = {
     // 1 -> 2: access keys (sessions stored before them have none)
     "ALTER TABLE sessions ADD COLUMN editor_key_hash BLOB;"
     "ALTER TABLE sessions ADD COLUMN viewer_key_hash BLOB;",
+    // 2 -> 3: leases (no session has one yet: never held, epoch 0)
+    "CREATE TABLE leases(\n"
+    "  session_id    TEXT PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,\n"
+    "  owner         TEXT NOT NULL,\n"
+    "  address       TEXT NOT NULL,\n"
+    "  epoch         INTEGER NOT NULL,\n"
+    "  expires_at_ms INTEGER NOT NULL) WITHOUT ROWID;",
 };
 static_assert(std::size(kMigrationSql) == kSchemaVersion - 1, "one migration per version step");
 
@@ -115,6 +128,8 @@ enum SqliteStore::Stmt : int {
   kLatestCheckpoint,
   kCloseSession,
   kDeleteSession,
+  kReadLease,
+  kWriteLease,
   kStmtCount,
 };
 
@@ -125,7 +140,8 @@ constexpr const char* kStatementSql[] = {
     "BEGIN IMMEDIATE",
     "COMMIT",
     "ROLLBACK",
-    "SELECT closed, (SELECT COALESCE(MAX(seq), 0) FROM events WHERE session_id = ?1) "
+    "SELECT closed, (SELECT COALESCE(MAX(seq), 0) FROM events WHERE session_id = ?1), "
+    "(SELECT COALESCE(MAX(epoch), 0) FROM leases WHERE session_id = ?1) "
     "FROM sessions WHERE id = ?1",
     "INSERT INTO sessions(id, name, created_at_ms, base, base_kind, closed, editor_key_hash, "
     "viewer_key_hash) VALUES(?1, ?2, ?3, ?4, ?5, 0, ?6, ?7)",
@@ -146,6 +162,11 @@ constexpr const char* kStatementSql[] = {
     "WHERE session_id = ?1 AND seq <= ?2 ORDER BY seq DESC LIMIT 1",
     "UPDATE sessions SET closed = 1 WHERE id = ?1",
     "DELETE FROM sessions WHERE id = ?1",
+    "SELECT COALESCE(l.owner, ''), COALESCE(l.address, ''), COALESCE(l.epoch, 0), "
+    "COALESCE(l.expires_at_ms, 0) FROM sessions s LEFT JOIN leases l ON l.session_id = s.id "
+    "WHERE s.id = ?1",
+    "INSERT OR REPLACE INTO leases(session_id, owner, address, epoch, expires_at_ms) "
+    "VALUES(?1, ?2, ?3, ?4, ?5)",
 };
 
 }  // namespace
@@ -413,7 +434,8 @@ Status SqliteStore::query_value(const char* sql, const char* what, std::int64_t*
   return sqlite_error(what);
 }
 
-Status SqliteStore::lookup(const std::string& session_id, bool* closed, std::int64_t* last_seq) {
+Status SqliteStore::lookup(const std::string& session_id, bool* closed, std::int64_t* last_seq,
+                           std::int64_t* epoch) {
   Statement s(stmt(kLookup));
   bind_text(s, 1, session_id);
   const int rc = sqlite3_step(s);
@@ -421,8 +443,20 @@ Status SqliteStore::lookup(const std::string& session_id, bool* closed, std::int
   if (rc != SQLITE_ROW) return sqlite_error("look up session");
   if (closed) *closed = sqlite3_column_int(s, 0) != 0;
   if (last_seq) *last_seq = sqlite3_column_int64(s, 1);
+  if (epoch) *epoch = sqlite3_column_int64(s, 2);
   return Status::ok();
 }
+
+namespace {
+
+// A fenced write's check: `fence` 0 passes, else it must be the session's lease epoch.
+Status check_fence(std::int64_t fence, std::int64_t epoch, const std::string& what) {
+  if (fence == 0 || fence == epoch) return Status::ok();
+  return not_owner(what + "the lease epoch is " + std::to_string(epoch) + ", not the fence " +
+                   std::to_string(fence) + " (the lease was lost)");
+}
+
+}  // namespace
 
 Status SqliteStore::do_create_session(const std::string& id, const std::string& name,
                                       const std::string& base_kind, std::string_view base,
@@ -489,11 +523,12 @@ Status SqliteStore::do_load_session(const std::string& id, StoredSession* out) {
 }
 
 void SqliteStore::do_append_events_async(const std::string& session_id, std::int64_t first_seq,
-                                         std::vector<std::string> payloads, AppendDone done) {
+                                         std::vector<std::string> payloads, AppendDone done,
+                                         std::int64_t fence) {
   {
     std::lock_guard lock(queue_mutex_);
-    queue_.push_back(
-        PendingAppend{session_id, first_seq, std::move(payloads), std::move(done), Status::ok()});
+    queue_.push_back(PendingAppend{session_id, first_seq, std::move(payloads), std::move(done),
+                                   fence, Status::ok()});
   }
   queue_ready_.notify_one();
 }
@@ -553,9 +588,11 @@ Status SqliteStore::insert_batch(const PendingAppend& batch) {
   const std::int64_t first_seq = batch.first_seq;
   bool closed = false;
   std::int64_t last = 0;
-  if (auto s = lookup(session_id, &closed, &last); !s) return s;
+  std::int64_t epoch = 0;
+  if (auto s = lookup(session_id, &closed, &last, &epoch); !s) return s;
   const std::string what = "store: session " + in_quotes(session_id) + ": event seq " +
                            std::to_string(first_seq) + " refused: ";
+  if (auto s = check_fence(batch.fence, epoch, what); !s) return s;
   if (closed) return failed_precondition(what + "the session is closed");
   if (first_seq <= last) {
     return already_exists(what + "already stored (last stored seq " + std::to_string(last) + ")");
@@ -596,14 +633,16 @@ Status SqliteStore::do_read_events(const std::string& session_id, std::int64_t a
 }
 
 Status SqliteStore::do_put_checkpoint(const std::string& session_id, std::int64_t seq,
-                                      std::string_view payload) {
+                                      std::string_view payload, std::int64_t fence) {
   const std::string what = "store: session " + in_quotes(session_id) + ": snapshot at seq " +
                            std::to_string(seq) + " refused: ";
   std::lock_guard lock(mutex_);
   Transaction tx(*this);
   if (auto s = tx.begin(); !s) return s;
   std::int64_t last = 0;
-  if (auto s = lookup(session_id, nullptr, &last); !s) return s;
+  std::int64_t epoch = 0;
+  if (auto s = lookup(session_id, nullptr, &last, &epoch); !s) return s;
+  if (auto s = check_fence(fence, epoch, what); !s) return s;
   if (seq > last) {
     return failed_precondition(what + "beyond the last stored event " + std::to_string(last));
   }
@@ -680,6 +719,111 @@ Status SqliteStore::do_delete_session(const std::string& session_id) {
     if (sqlite3_step(s) != SQLITE_DONE) return sqlite_error("delete session");
   }
   return tx.commit();
+}
+
+Status SqliteStore::read_lease_row(const std::string& session_id, Lease* out) {
+  Statement s(stmt(kReadLease));
+  bind_text(s, 1, session_id);
+  const int rc = sqlite3_step(s);
+  if (rc == SQLITE_DONE) return not_found("store: no session " + in_quotes(session_id));
+  if (rc != SQLITE_ROW) return sqlite_error("read lease");
+  *out = {};
+  out->owner = column_text(s, 0);
+  out->address = column_text(s, 1);
+  out->epoch = sqlite3_column_int64(s, 2);
+  out->expires_at_ms = sqlite3_column_int64(s, 3);
+  out->now_ms = now_ms();
+  return Status::ok();
+}
+
+Status SqliteStore::write_lease_row(const std::string& session_id, const Lease& lease) {
+  Statement s(stmt(kWriteLease));
+  bind_text(s, 1, session_id);
+  bind_text(s, 2, lease.owner);
+  bind_text(s, 3, lease.address);
+  sqlite3_bind_int64(s, 4, lease.epoch);
+  sqlite3_bind_int64(s, 5, lease.expires_at_ms);
+  if (sqlite3_step(s) != SQLITE_DONE) return sqlite_error("write lease");
+  return Status::ok();
+}
+
+namespace {
+
+// "session 'S' is leased to 'R' at ADDRESS (epoch E)", for kNotOwner messages
+std::string holding(const std::string& session_id, const Lease& l) {
+  std::string m = "session " + in_quotes(session_id) + " is leased to " + in_quotes(l.owner);
+  if (!l.address.empty()) m += " at " + l.address;
+  m += " (epoch " + std::to_string(l.epoch) + ")";
+  return m;
+}
+
+}  // namespace
+
+// note: every lease change is a read-modify-write inside BEGIN IMMEDIATE: the write lock is
+// the database file's, so two processes on one file see one order of holdings; the clock is
+// read once the lock is held
+Status SqliteStore::do_acquire_lease(const std::string& session_id, const std::string& owner,
+                                     const std::string& address, std::int64_t ttl_ms, Lease* out) {
+  std::lock_guard lock(mutex_);
+  Transaction tx(*this);
+  if (auto s = tx.begin(); !s) return s;
+  Lease lease;
+  if (auto s = read_lease_row(session_id, &lease); !s) return s;
+  if (lease.held() && lease.owner != owner) {
+    *out = lease;
+    return not_owner("store: " + holding(session_id, lease));
+  }
+  lease.owner = owner;
+  lease.address = address;
+  lease.epoch += 1;
+  lease.expires_at_ms = lease.now_ms + ttl_ms;
+  if (auto s = write_lease_row(session_id, lease); !s) return s;
+  if (auto s = tx.commit(); !s) return s;
+  *out = lease;
+  return Status::ok();
+}
+
+Status SqliteStore::do_renew_lease(const std::string& session_id, const std::string& owner,
+                                   std::int64_t epoch, std::int64_t ttl_ms, Lease* out) {
+  std::lock_guard lock(mutex_);
+  Transaction tx(*this);
+  if (auto s = tx.begin(); !s) return s;
+  Lease lease;
+  if (auto s = read_lease_row(session_id, &lease); !s) return s;
+  if (lease.owner != owner || lease.epoch != epoch) {
+    *out = lease;
+    std::string m = "store: session " + in_quotes(session_id) + ": the holding of " +
+                    in_quotes(owner) + " at epoch " + std::to_string(epoch) + " has ended";
+    if (lease.held()) m += "; " + holding(session_id, lease);
+    return not_owner(std::move(m));
+  }
+  lease.expires_at_ms = lease.now_ms + ttl_ms;
+  if (auto s = write_lease_row(session_id, lease); !s) return s;
+  if (auto s = tx.commit(); !s) return s;
+  *out = lease;
+  return Status::ok();
+}
+
+// note: a released lease keeps its epoch (the next holding is epoch + 1) and loses its
+// owner, so the releaser cannot renew it back
+Status SqliteStore::do_release_lease(const std::string& session_id, const std::string& owner,
+                                     std::int64_t epoch) {
+  std::lock_guard lock(mutex_);
+  Transaction tx(*this);
+  if (auto s = tx.begin(); !s) return s;
+  Lease lease;
+  if (auto s = read_lease_row(session_id, &lease); !s) return s;
+  if (lease.owner != owner || lease.epoch != epoch) return Status::ok();  // taken over
+  lease.owner.clear();
+  lease.address.clear();
+  lease.expires_at_ms = 0;
+  if (auto s = write_lease_row(session_id, lease); !s) return s;
+  return tx.commit();
+}
+
+Status SqliteStore::do_read_lease(const std::string& session_id, Lease* out) {
+  std::lock_guard lock(mutex_);
+  return read_lease_row(session_id, out);
 }
 
 Status SqliteStore::settings(StoreSettings* out) {

@@ -3,9 +3,9 @@
 //
 // `--data-dir` holds one SQLite database, `<data_dir>/sculpt.db`, in WAL mode.
 //
-// Schema (version 2, `kSchemaVersion`; created when absent):
+// Schema (version 3, `kSchemaVersion`; created when absent):
 //
-//   schema_version(version INTEGER NOT NULL)              -- one row: 2
+//   schema_version(version INTEGER NOT NULL)              -- one row: 3
 //   sessions(id            TEXT PRIMARY KEY,              -- [A-Za-z0-9_-]{1,64}
 //            name          TEXT NOT NULL,                 -- display name, <= kMaxNameBytes
 //            created_at_ms INTEGER NOT NULL,              -- Unix epoch, milliseconds
@@ -23,15 +23,27 @@
 //             payload       BLOB NOT NULL,                -- opaque engine checkpoint
 //             created_at_ms INTEGER NOT NULL,
 //             PRIMARY KEY(session_id, seq))
+//   leases(session_id    TEXT PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
+//          owner         TEXT NOT NULL,                   -- replica id; '' once released
+//          address       TEXT NOT NULL,                   -- its advertised host:port, or ''
+//          epoch         INTEGER NOT NULL,                -- the fencing token, +1 per holding
+//          expires_at_ms INTEGER NOT NULL) WITHOUT ROWID  -- by this machine's clock
+//   A session never leased has no row (Lease: owner empty, epoch 0).
 //
 // The database also carries `PRAGMA application_id = kApplicationId`, so a foreign SQLite
 // file in the data directory is refused instead of being written into. A file written by
 // an earlier build restores unchanged: tests/data/store/ keeps one, and
 // tests/unit/store/sqlite_store_test.cpp opens it.
 //
-// Migrations, in open()'s schema transaction: version 1 (before access keys) gets the two
-// key hash columns, NULL for its sessions (a session without keys: KeyHashes empty), and
-// becomes version 2. Nothing else changes, so its sessions restore bit for bit.
+// Migrations, in open()'s schema transaction, one step per version: version 1 (before access
+// keys) gets the two key hash columns, NULL for its sessions (a session without keys:
+// KeyHashes empty); version 2 (before leases) gets the empty leases table. Nothing else
+// changes, so their sessions restore bit for bit.
+//
+// Leases and fences: each lease call is one BEGIN IMMEDIATE transaction (read, decide,
+// write), and a fenced append or checkpoint compares the epoch inside the transaction that
+// writes. The write lock is the file's, so two SqliteStore objects on one directory (two
+// processes on one machine) see one order of holdings; the clock is the machine's.
 //
 // Durability: `PRAGMA synchronous=FULL`. Every write method commits its own transaction and
 // SQLite fsyncs the WAL before the commit returns, so an event is durable (survives a
@@ -74,7 +86,7 @@ struct sqlite3_stmt;
 
 namespace sculpt::store {
 
-inline constexpr int kSchemaVersion = 2;
+inline constexpr int kSchemaVersion = 3;
 inline constexpr std::int32_t kApplicationId = 0x53434C50;  // "SCLP"
 
 // What the connection actually runs with, as SQLite reports it (for the startup log line
@@ -124,13 +136,21 @@ class SqliteStore final : public SessionStore {
   Status do_close_session(const std::string& session_id) override;
   Status do_delete_session(const std::string& session_id) override;
   void do_append_events_async(const std::string& session_id, std::int64_t first_seq,
-                              std::vector<std::string> payloads, AppendDone done) override;
+                              std::vector<std::string> payloads, AppendDone done,
+                              std::int64_t fence) override;
   Status do_read_events(const std::string& session_id, std::int64_t after_seq,
                         const EventVisitor& visit) override;
   Status do_put_checkpoint(const std::string& session_id, std::int64_t seq,
-                           std::string_view payload) override;
+                           std::string_view payload, std::int64_t fence) override;
   Status do_latest_checkpoint(const std::string& session_id, std::optional<Checkpoint>* out,
                               std::int64_t max_seq) override;
+  Status do_acquire_lease(const std::string& session_id, const std::string& owner,
+                          const std::string& address, std::int64_t ttl_ms, Lease* out) override;
+  Status do_renew_lease(const std::string& session_id, const std::string& owner, std::int64_t epoch,
+                        std::int64_t ttl_ms, Lease* out) override;
+  Status do_release_lease(const std::string& session_id, const std::string& owner,
+                          std::int64_t epoch) override;
+  Status do_read_lease(const std::string& session_id, Lease* out) override;
 
   // The steps of open() after the connection is made, in order; each failure is a sentence
   // naming the file.
@@ -152,14 +172,21 @@ class SqliteStore final : public SessionStore {
                      bool* found = nullptr);
   Status in_file(const Status& s) const;  // s with the file's path in front of its message
 
-  // Requires mutex_ held. The session's closed flag and last seq; kNotFound if unknown.
-  Status lookup(const std::string& session_id, bool* closed, std::int64_t* last_seq);
+  // Requires mutex_ held. The session's closed flag, last seq and lease epoch; kNotFound if
+  // unknown.
+  Status lookup(const std::string& session_id, bool* closed, std::int64_t* last_seq,
+                std::int64_t* epoch = nullptr);
+  // Require mutex_ held. The session's lease (never held: no row, owner empty, epoch 0) with
+  // now_ms = the clock when read; kNotFound if unknown. And its replacement.
+  Status read_lease_row(const std::string& session_id, Lease* out);
+  Status write_lease_row(const std::string& session_id, const Lease& lease);
   // One batch queued for the writer thread.
   struct PendingAppend {
     std::string session_id;
     std::int64_t first_seq = 0;
     std::vector<std::string> payloads;
     AppendDone done;
+    std::int64_t fence = 0;
     Status result;
   };
   void run_writer();

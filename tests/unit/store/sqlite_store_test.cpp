@@ -114,6 +114,16 @@ TEST(SqliteStore, TheServersStoreOfADataDirectoryIsItsSqliteFile) {
   EXPECT_EQ(sqlite->path(), db_path(tmp));
 }
 
+TEST(SqliteStore, ASqliteLocationIsItsDirectory) {
+  TempDir tmp;
+  std::string error;
+  auto store = SessionStore::open("sqlite:" + tmp.str(), &error);
+  ASSERT_NE(store, nullptr) << error;
+  const auto* sqlite = dynamic_cast<const SqliteStore*>(store.get());
+  ASSERT_NE(sqlite, nullptr);
+  EXPECT_EQ(sqlite->path(), db_path(tmp));
+}
+
 TEST(SqliteStore, RunsInWalModeWithFullSync) {
   TempDir tmp;
   auto store = open_or_die(tmp.str());
@@ -287,6 +297,63 @@ TEST(SqliteStore, ReadsAStoreWrittenByAnEarlierBuild) {
   ASSERT_EQ(events.size(), 18u);
   for (std::size_t i = 0; i < events.size(); ++i)
     EXPECT_EQ(events[i].seq, static_cast<std::int64_t>(i + 1));
+}
+
+// tests/data/store/v2.db was written by sculpt-server at 94c8e06 (schema version 2: access
+// keys, before leases; how: tests/data/store/README.md). It opens migrated to the schema a
+// new file gets, its key hashes byte for byte, its session never leased.
+TEST(SqliteStore, ReadsAVersion2StoreWithItsKeys) {
+  TempDir tmp;
+  fs::copy_file(fs::path(SCULPT_TEST_DATA_DIR) / "store" / "v2.db", db_path(tmp));
+  ASSERT_EQ(raw_int(db_path(tmp), "SELECT version FROM schema_version"), 2);
+  TempDir fresh;
+  { ASSERT_NE(open_or_die(fresh.str()), nullptr); }
+
+  auto store = open_or_die(tmp.str());
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(raw_schema(db_path(tmp)), raw_schema(db_path(fresh)))
+      << "a migrated file has the schema of a new one";
+  EXPECT_EQ(raw_int(db_path(tmp), "SELECT version FROM schema_version"), kSchemaVersion);
+  const std::string id = "3IOjewqibvEleZgU";
+  StoredSession loaded;
+  ASSERT_TRUE(store->load_session(id, &loaded).is_ok());
+  EXPECT_EQ(loaded.info.name, "golden2");
+  EXPECT_EQ(loaded.info.created_at_ms, 1797574987886);
+  EXPECT_EQ(loaded.info.last_seq, 18);
+  EXPECT_EQ(loaded.base_kind, "mesh");
+  EXPECT_EQ(loaded.base.size(), 5808u);
+  auto hex = [](const std::string& bytes) {
+    static const char* digits = "0123456789ABCDEF";
+    std::string out;
+    for (const unsigned char c : bytes) {
+      out.push_back(digits[c >> 4]);
+      out.push_back(digits[c & 15]);
+    }
+    return out;
+  };
+  EXPECT_EQ(hex(loaded.keys.editor),
+            "0564636F954841EBDA4985A0BB4E1FD03D2BA2F4F9BABE2762F84A98C7C300D8");
+  EXPECT_EQ(hex(loaded.keys.viewer),
+            "BC002F85B0C6F948775B8F3FDDD0D2693ADD27767E017AD3D18F4C1D5AFE29D7");
+  std::optional<Checkpoint> snap;
+  ASSERT_TRUE(store->latest_checkpoint(id, &snap).is_ok());
+  ASSERT_TRUE(snap.has_value());
+  EXPECT_EQ(snap->seq, 10);
+  EXPECT_EQ(snap->payload.size(), 44184u);
+  std::vector<Event> events;
+  ASSERT_TRUE(read_all(*store, id, 0, &events).is_ok());
+  ASSERT_EQ(events.size(), 18u);
+  EXPECT_EQ(events[0].payload.size(), 29u);
+  EXPECT_EQ(events[17].payload.size(), 6u);
+  Lease lease;
+  ASSERT_TRUE(store->read_lease(id, &lease).is_ok());
+  EXPECT_EQ(lease.epoch, 0);
+  EXPECT_TRUE(lease.owner.empty());
+  // the migrated file takes leases and fenced appends like a new one
+  ASSERT_TRUE(store->acquire_lease(id, "r1", "", 10'000, &lease).is_ok());
+  EXPECT_EQ(lease.epoch, 1);
+  const std::vector<std::string> one = {"e19"};
+  EXPECT_TRUE(store->append_events(id, 19, one, lease.epoch).is_ok());
 }
 
 // Not a test: the cost of a durable append on this machine. Run with
