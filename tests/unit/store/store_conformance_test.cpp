@@ -1,7 +1,9 @@
 // The SessionStore contract (store/session_store.h), run against every implementation that
 // instantiates it (store_conformance.h): sessions, the log byte-exact, gaps and duplicates
 // refused, reopen, snapshot pruning, limits, concurrent and async appends, and a SIGKILL in
-// the middle of an append stream that must lose nothing the child reported as appended.
+// the middle of an append stream that must lose nothing the child reported as appended;
+// leases (one holder, an epoch per holding, expiry, renew, release, two store objects
+// racing) and fenced writes that store nothing under a stale epoch.
 
 #include "unit/store/store_conformance.h"
 
@@ -14,9 +16,13 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <cstdlib>
+#include <functional>
+#include <future>
 #include <iostream>
+#include <mutex>
 #include <optional>
 #include <random>
 #include <string>
@@ -674,6 +680,332 @@ TEST_P(StoreConformance, SigkillMidStreamLosesNothingAcknowledged) {
     acked_total += acked;
   }
   EXPECT_GT(acked_total, 0);
+}
+
+// --- leases and fences (store/session_store.h, "Many processes per store")
+
+// Polls read_lease() until the lease is free by the store's clock; false after `limit`.
+bool wait_until_free(SessionStore& store, const std::string& id, std::chrono::milliseconds limit) {
+  const auto deadline = std::chrono::steady_clock::now() + limit;
+  for (;;) {
+    Lease l;
+    if (!store.read_lease(id, &l).is_ok()) return false;
+    if (!l.held()) return true;
+    if (std::chrono::steady_clock::now() > deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+}
+
+TEST_P(StoreConformance, ALeaseIsHeldByOneOwnerAndEveryHoldingHasANewEpoch) {
+  auto store = open_store();
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  Lease l;
+  ASSERT_TRUE(store->read_lease("s", &l).is_ok());
+  EXPECT_TRUE(l.owner.empty());
+  EXPECT_EQ(l.epoch, 0);
+  EXPECT_FALSE(l.held());
+
+  // free: taken with epoch 1, expiring a ttl after the store's now
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "10.0.0.1:50051", 60'000, &l).is_ok());
+  EXPECT_EQ(l.owner, "r1");
+  EXPECT_EQ(l.address, "10.0.0.1:50051");
+  EXPECT_EQ(l.epoch, 1);
+  EXPECT_TRUE(l.held());
+  EXPECT_GE(l.expires_at_ms, l.now_ms + 59'000);
+  EXPECT_LE(l.expires_at_ms, l.now_ms + 60'000);
+  // the holder again: a new holding
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "10.0.0.1:50051", 60'000, &l).is_ok());
+  EXPECT_EQ(l.epoch, 2);
+  // another replica while it is held: refused, told who holds it and where
+  const Status refused = store->acquire_lease("s", "r2", "10.0.0.2:50051", 60'000, &l);
+  EXPECT_EQ(refused.code(), StoreCode::kNotOwner) << refused.message();
+  EXPECT_NE(refused.message().find("r1"), std::string::npos) << refused.message();
+  EXPECT_EQ(l.owner, "r1");
+  EXPECT_EQ(l.address, "10.0.0.1:50051");
+  EXPECT_EQ(l.epoch, 2);
+  Lease now;
+  ASSERT_TRUE(store->read_lease("s", &now).is_ok());
+  EXPECT_EQ(now.owner, "r1");
+  EXPECT_EQ(now.epoch, 2);
+}
+
+TEST_P(StoreConformance, RenewExtendsTheHoldingAndKeepsItsEpoch) {
+  auto store = open_store();
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  Lease taken;
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "a:1", 1'000, &taken).is_ok());
+  Lease renewed;
+  ASSERT_TRUE(store->renew_lease("s", "r1", taken.epoch, 60'000, &renewed).is_ok());
+  EXPECT_EQ(renewed.epoch, taken.epoch);
+  EXPECT_EQ(renewed.owner, "r1");
+  EXPECT_EQ(renewed.address, "a:1");
+  EXPECT_GE(renewed.expires_at_ms, taken.expires_at_ms + 58'000);
+  Lease l;
+  // the wrong epoch or the wrong owner is not the holding
+  EXPECT_EQ(store->renew_lease("s", "r1", taken.epoch + 1, 60'000, &l).code(),
+            StoreCode::kNotOwner);
+  EXPECT_EQ(store->renew_lease("s", "r2", taken.epoch, 60'000, &l).code(), StoreCode::kNotOwner);
+  EXPECT_EQ(l.owner, "r1");  // *out: the lease as it is
+}
+
+TEST_P(StoreConformance, AnExpiredLeaseIsTakenOverAndTheOldHolderCannotRenewIt) {
+  auto store = open_store();
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  Lease r1;
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "a:1", 150, &r1).is_ok());
+  ASSERT_EQ(r1.epoch, 1);
+  ASSERT_TRUE(wait_until_free(*store, "s", std::chrono::seconds(5)));
+  // expired but not taken over: still r1's holding, renewable
+  Lease l;
+  ASSERT_TRUE(store->renew_lease("s", "r1", 1, 150, &l).is_ok());
+  EXPECT_EQ(l.epoch, 1);
+  EXPECT_TRUE(l.held());
+  ASSERT_TRUE(wait_until_free(*store, "s", std::chrono::seconds(5)));
+  Lease r2;
+  ASSERT_TRUE(store->acquire_lease("s", "r2", "b:2", 60'000, &r2).is_ok());
+  EXPECT_EQ(r2.owner, "r2");
+  EXPECT_EQ(r2.epoch, 2);
+  const Status late = store->renew_lease("s", "r1", 1, 60'000, &l);
+  EXPECT_EQ(late.code(), StoreCode::kNotOwner) << late.message();
+  EXPECT_EQ(l.owner, "r2");
+  EXPECT_EQ(l.epoch, 2);
+}
+
+TEST_P(StoreConformance, AReleasedLeaseIsFreeAtOnceAndKeepsItsEpoch) {
+  auto store = open_store();
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  Lease l;
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "a:1", 60'000, &l).is_ok());
+  // releasing a holding that is not the current one changes nothing
+  ASSERT_TRUE(store->release_lease("s", "r2", 1).is_ok());
+  ASSERT_TRUE(store->release_lease("s", "r1", 7).is_ok());
+  ASSERT_TRUE(store->read_lease("s", &l).is_ok());
+  EXPECT_TRUE(l.held());
+  ASSERT_TRUE(store->release_lease("s", "r1", 1).is_ok());
+  ASSERT_TRUE(store->read_lease("s", &l).is_ok());
+  EXPECT_FALSE(l.held());
+  EXPECT_EQ(l.epoch, 1);
+  EXPECT_EQ(store->renew_lease("s", "r1", 1, 60'000, &l).code(), StoreCode::kNotOwner);
+  ASSERT_TRUE(store->acquire_lease("s", "r2", "b:2", 60'000, &l).is_ok());
+  EXPECT_EQ(l.owner, "r2");
+  EXPECT_EQ(l.epoch, 2);
+  ASSERT_TRUE(store->release_lease("s", "r1", 1).is_ok());  // taken over: ok, nothing done
+  ASSERT_TRUE(store->read_lease("s", &l).is_ok());
+  EXPECT_EQ(l.owner, "r2");
+}
+
+TEST_P(StoreConformance, AFencedAppendWithAStaleEpochStoresNothing) {
+  auto store = open_store();
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  Lease l;
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "", 60'000, &l).is_ok());
+  const std::vector<std::string> two = {payload_for(1), payload_for(2)};
+  ASSERT_TRUE(store->append_events("s", 1, two, 1).is_ok());
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "", 60'000, &l).is_ok());  // epoch 2
+  const std::vector<std::string> next = {payload_for(3)};
+  const Status stale = store->append_events("s", 3, next, 1);
+  EXPECT_EQ(stale.code(), StoreCode::kNotOwner) << stale.message();
+  // the fence is checked before the seq rule
+  EXPECT_EQ(store->append_events("s", 9, next, 1).code(), StoreCode::kNotOwner);
+  EXPECT_EQ(store->append_events("s", 3, next, 3).code(), StoreCode::kNotOwner);
+  EXPECT_EQ(last_seq_of(*store, "s"), 2);
+  std::optional<StoreCode> async_code;
+  std::promise<void> called;
+  store->append_events_async(
+      "s", 3, {payload_for(3)},
+      [&](Status s) {
+        async_code = s.code();
+        called.set_value();
+      },
+      1);
+  called.get_future().wait();
+  EXPECT_EQ(async_code, StoreCode::kNotOwner);
+  EXPECT_EQ(last_seq_of(*store, "s"), 2);
+  // the current epoch writes, and so does an unfenced writer
+  ASSERT_TRUE(store->append_events("s", 3, next, 2).is_ok());
+  ASSERT_TRUE(append_one(*store, "s", 4, payload_for(4)).is_ok());
+  std::vector<Event> events;
+  ASSERT_TRUE(read_all(*store, "s", 0, &events).is_ok());
+  ASSERT_EQ(events.size(), 4u);
+  for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq));
+  // a session never leased has epoch 0: any fence is stale
+  ASSERT_TRUE(store->create_session("free", "n", "primitive", "x").is_ok());
+  EXPECT_EQ(store->append_events("free", 1, next, 1).code(), StoreCode::kNotOwner);
+}
+
+TEST_P(StoreConformance, AFencedCheckpointWithAStaleEpochStoresNothing) {
+  auto store = open_store();
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  Lease l;
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "", 60'000, &l).is_ok());
+  ASSERT_TRUE(append_one(*store, "s", 1, "e1").is_ok());
+  ASSERT_TRUE(append_one(*store, "s", 2, "e2").is_ok());
+  ASSERT_TRUE(store->put_checkpoint("s", 1, "at1", 1).is_ok());
+  ASSERT_TRUE(store->release_lease("s", "r1", 1).is_ok());
+  ASSERT_TRUE(store->acquire_lease("s", "r2", "", 60'000, &l).is_ok());  // epoch 2
+  const Status stale = store->put_checkpoint("s", 2, "stale", 1);
+  EXPECT_EQ(stale.code(), StoreCode::kNotOwner) << stale.message();
+  std::optional<Checkpoint> cp;
+  ASSERT_TRUE(store->latest_checkpoint("s", &cp).is_ok());
+  ASSERT_TRUE(cp.has_value());
+  EXPECT_EQ(cp->seq, 1);
+  EXPECT_EQ(cp->payload, "at1");
+  ASSERT_TRUE(store->put_checkpoint("s", 2, "at2", 2).is_ok());
+  ASSERT_TRUE(store->latest_checkpoint("s", &cp).is_ok());
+  ASSERT_TRUE(cp.has_value());
+  EXPECT_EQ(cp->payload, "at2");
+}
+
+TEST_P(StoreConformance, ATakeoverRacingFencedAppendsLosesNoAcknowledgedEvent) {
+  // r1's lease has expired (ttl 1 ms) but nobody took it, so its fenced appends still go in;
+  // r2 takes it over while r1 keeps up to kInFlight async appends queued. Every append is
+  // either acknowledged and in the log, or refused and absent: the acknowledged ones are a
+  // prefix of the seqs, and all after it are refused for the fence
+  auto store = open_store();
+  auto other = open_store();  // r2 is another replica: its own store object
+  ASSERT_NE(store, nullptr);
+  ASSERT_NE(other, nullptr);
+  constexpr int kRounds = 3;
+  constexpr std::int64_t kInFlight = 16;
+  constexpr std::int64_t kMaxEvents = 200'000;
+  for (int round = 0; round < kRounds; ++round) {
+    const std::string id = "race" + std::to_string(round);
+    ASSERT_TRUE(store->create_session(id, "n", "primitive", "x").is_ok());
+    Lease r1;
+    ASSERT_TRUE(store->acquire_lease(id, "r1", "", 1, &r1).is_ok());
+    std::mutex mu;
+    std::condition_variable changed;
+    std::vector<StoreCode> codes;  // by seq - 1, guarded by mu
+    std::int64_t answered = 0;
+    bool refused = false;
+    std::thread takeover([&] {
+      {
+        std::unique_lock lock(mu);
+        changed.wait(lock, [&] { return answered >= 50; });
+      }
+      Lease r2;
+      EXPECT_TRUE(other->acquire_lease(id, "r2", "", 60'000, &r2).is_ok());
+      EXPECT_EQ(r2.epoch, 2);
+    });
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    std::int64_t queued = 0;
+    for (;;) {
+      {
+        std::unique_lock lock(mu);
+        changed.wait(lock, [&] { return queued - answered < kInFlight; });
+        if (refused || queued == kMaxEvents || std::chrono::steady_clock::now() > deadline) break;
+        codes.push_back(StoreCode::kInternal);
+      }
+      const std::int64_t seq = ++queued;
+      store->append_events_async(
+          id, seq, {payload_for(seq)},
+          [&, seq](Status s) {
+            std::lock_guard lock(mu);
+            codes[static_cast<std::size_t>(seq - 1)] = s.code();
+            refused = refused || !s.is_ok();
+            ++answered;
+            changed.notify_all();
+          },
+          r1.epoch);
+    }
+    {
+      std::unique_lock lock(mu);
+      ASSERT_TRUE(
+          changed.wait_for(lock, std::chrono::seconds(30), [&] { return answered == queued; }));
+    }
+    takeover.join();
+    ASSERT_TRUE(refused) << "no append was refused after the takeover";
+    std::int64_t acked = 0;
+    while (acked < queued && codes[static_cast<std::size_t>(acked)] == StoreCode::kOk) ++acked;
+    for (std::int64_t i = acked; i < queued; ++i)
+      EXPECT_EQ(codes[static_cast<std::size_t>(i)], StoreCode::kNotOwner) << "seq " << i + 1;
+    std::vector<Event> events;
+    ASSERT_TRUE(read_all(*other, id, 0, &events).is_ok());
+    ASSERT_EQ(static_cast<std::int64_t>(events.size()), acked) << "round " << round;
+    for (const auto& e : events) EXPECT_EQ(e.payload, payload_for(e.seq));
+  }
+}
+
+TEST_P(StoreConformance, TwoStoreObjectsRacingForALeaseHaveOneWinner) {
+  // two replicas on one location, each with its own store object, acquire at once
+  auto a = open_store();
+  auto b = open_store();
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  constexpr int kRounds = 20;
+  for (int round = 0; round < kRounds; ++round) {
+    const std::string id = "lease" + std::to_string(round);
+    ASSERT_TRUE(a->create_session(id, "n", "primitive", "x").is_ok());
+    std::atomic<int> ready{0};
+    Status sa, sb;
+    Lease la, lb;
+    const auto contend = [&](SessionStore& store, const char* owner, Status* st, Lease* l) {
+      ++ready;
+      while (ready.load() < 2) std::this_thread::yield();
+      *st = store.acquire_lease(id, owner, owner, 60'000, l);
+    };
+    std::thread ta(contend, std::ref(*a), "ra", &sa, &la);
+    std::thread tb(contend, std::ref(*b), "rb", &sb, &lb);
+    ta.join();
+    tb.join();
+    ASSERT_NE(sa.is_ok(), sb.is_ok())
+        << "round " << round << ": " << sa.message() << " / " << sb.message();
+    const Lease& winner = sa.is_ok() ? la : lb;
+    const Lease& loser = sa.is_ok() ? lb : la;
+    EXPECT_EQ((sa.is_ok() ? sb : sa).code(), StoreCode::kNotOwner);
+    EXPECT_EQ(winner.epoch, 1);
+    EXPECT_EQ(loser.owner, winner.owner);  // the refusal names the winner
+    EXPECT_EQ(loser.epoch, 1);
+    Lease seen;
+    ASSERT_TRUE(b->read_lease(id, &seen).is_ok());
+    EXPECT_EQ(seen.owner, winner.owner);
+  }
+}
+
+TEST_P(StoreConformance, LeasesAreDeletedWithTheirSession) {
+  auto store = open_store();
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  Lease l;
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "a:1", 60'000, &l).is_ok());
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "a:1", 60'000, &l).is_ok());
+  ASSERT_TRUE(store->delete_session("s").is_ok());
+  EXPECT_EQ(store->read_lease("s", &l).code(), StoreCode::kNotFound);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  ASSERT_TRUE(store->read_lease("s", &l).is_ok());
+  EXPECT_EQ(l.epoch, 0);
+  EXPECT_TRUE(l.owner.empty());
+  ASSERT_TRUE(store->acquire_lease("s", "r2", "", 60'000, &l).is_ok());
+  EXPECT_EQ(l.epoch, 1);
+}
+
+TEST_P(StoreConformance, LeasesOfAnUnknownSessionAreNotFound) {
+  auto store = open_store();
+  ASSERT_NE(store, nullptr);
+  Lease l;
+  EXPECT_EQ(store->acquire_lease("nope", "r1", "", 1'000, &l).code(), StoreCode::kNotFound);
+  EXPECT_EQ(store->renew_lease("nope", "r1", 1, 1'000, &l).code(), StoreCode::kNotFound);
+  EXPECT_EQ(store->release_lease("nope", "r1", 1).code(), StoreCode::kNotFound);
+  EXPECT_EQ(store->read_lease("nope", &l).code(), StoreCode::kNotFound);
+  EXPECT_EQ(append_one(*store, "nope", 1, "x").code(), StoreCode::kNotFound);
+  const std::vector<std::string> one = {"x"};
+  EXPECT_EQ(store->append_events("nope", 1, one, 1).code(), StoreCode::kNotFound);
+  EXPECT_EQ(store->put_checkpoint("nope", 0, "x", 1).code(), StoreCode::kNotFound);
+  // and bad arguments are refused before any lookup
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  EXPECT_EQ(store->acquire_lease("s", "bad owner", "", 1'000, &l).code(),
+            StoreCode::kInvalidArgument);
+  EXPECT_EQ(store->acquire_lease("s", "r1", "", 0, &l).code(), StoreCode::kInvalidArgument);
+  EXPECT_EQ(
+      store->acquire_lease("s", "r1", std::string(kMaxAddressBytes + 1, 'a'), 1'000, &l).code(),
+      StoreCode::kInvalidArgument);
+  EXPECT_EQ(store->renew_lease("s", "r1", 0, 1'000, &l).code(), StoreCode::kInvalidArgument);
 }
 
 }  // namespace
