@@ -51,7 +51,7 @@ engine::Status Session::from_store(const store::Status& s) {
       return engine::not_found(s.message());
     case store::StoreCode::kResourceExhausted:
       return engine::resource_exhausted(s.message());
-    case store::StoreCode::kNotOwner:
+    case store::StoreCode::kNotOwner:  // another replica serves it: the client retries
     case store::StoreCode::kUnavailable:
       return engine::unavailable(s.message());
     case store::StoreCode::kAlreadyExists:

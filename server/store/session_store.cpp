@@ -35,9 +35,44 @@ bool is_valid_id(std::string_view id) {
   return true;
 }
 
-// note: the one place that picks the backend; a store URL would be parsed here
-std::unique_ptr<SessionStore> SessionStore::open(const std::string& data_dir, std::string* error) {
-  return SqliteStore::open(data_dir, error);
+namespace {
+
+bool is_postgres_uri(std::string_view location) {
+  return location.starts_with("postgresql://") || location.starts_with("postgres://");
+}
+
+}  // namespace
+
+// note: the one place that picks the backend
+std::unique_ptr<SessionStore> SessionStore::open(const std::string& location, std::string* error) {
+  if (is_postgres_uri(location)) {
+    if (error) *error = "store: this build has no PostgreSQL store yet (" + redact(location) + ")";
+    return nullptr;
+  }
+  std::string_view dir = location;
+  if (dir.starts_with("sqlite:")) dir.remove_prefix(7);
+  return SqliteStore::open(std::string(dir), error);
+}
+
+// note: libpq takes a password in the URI's user info (user:password@) and as the query
+// parameter password=; both are masked, and anything that is not a URI passes unchanged
+std::string SessionStore::redact(const std::string& location) {
+  if (!is_postgres_uri(location)) return location;
+  std::string out = location;
+  const std::size_t authority = out.find("://") + 3;
+  const std::size_t query = out.find('?', authority);
+  const std::size_t at = out.rfind('@', query == std::string::npos ? std::string::npos : query);
+  if (at != std::string::npos && at >= authority) {
+    const std::size_t colon = out.find(':', authority);
+    if (colon < at) out.replace(colon + 1, at - colon - 1, "***");
+  }
+  for (std::size_t p = out.find('?'); p != std::string::npos; p = out.find('&', p + 1)) {
+    if (out.compare(p + 1, 9, "password=") != 0) continue;
+    const std::size_t value = p + 10;
+    const std::size_t end = out.find('&', value);
+    out.replace(value, (end == std::string::npos ? out.size() : end) - value, "***");
+  }
+  return out;
 }
 
 SessionStore::~SessionStore() = default;

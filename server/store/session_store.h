@@ -262,8 +262,9 @@ class SessionStore {
   // kNotOwner once another acquire_lease() has succeeded. *out as after the call.
   Status renew_lease(const std::string& session_id, const std::string& owner, std::int64_t epoch,
                      std::int64_t ttl_ms, Lease* out);
-  // Ends the holding (owner, epoch) now: the lease is free, its epoch stays. Ok when it was
-  // already taken over (nothing to release).
+  // Ends the holding (owner, epoch) now: the lease is free (owner and address empty), its
+  // epoch stays, and renewing it is kNotOwner. Ok when it was already taken over (nothing to
+  // release).
   Status release_lease(const std::string& session_id, const std::string& owner, std::int64_t epoch);
   // The session's lease as it is (never held: owner empty, epoch 0).
   Status read_lease(const std::string& session_id, Lease* out);
