@@ -72,7 +72,8 @@ void WsParticipant::read_loop() {
       closed_ = true;
       if (ec == websocket::error::closed) {
         close_code_ = socket_->ws.reason().code;
-        close_reason_ = std::string(socket_->ws.reason().reason);
+        close_reason_ =
+            std::string(socket_->ws.reason().reason.data(), socket_->ws.reason().reason.size());
       } else {
         error_ = ec.message();
       }

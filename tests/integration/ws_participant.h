@@ -54,7 +54,7 @@ class WsParticipant {
   std::string close_reason() const;
 
   client::Replica& replica() { return replica_; }
-  std::map<std::uint64_t, std::uint64_t> acks;    // client_seq -> seq
+  std::map<std::uint64_t, std::uint64_t> acks;     // client_seq -> seq
   std::map<std::uint64_t, v1::EventError> errors;  // client_seq -> error
   std::optional<v1::Joined> joined;
   std::uint64_t max_ack_seq = 0;

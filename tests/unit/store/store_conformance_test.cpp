@@ -730,6 +730,29 @@ TEST_P(StoreConformance, ALeaseIsHeldByOneOwnerAndEveryHoldingHasANewEpoch) {
   EXPECT_EQ(now.epoch, 2);
 }
 
+// A refused acquire is a request the holder hears of at its next renewal (it hands the
+// session over: the proxy routes its clients to the asker now); the next holding clears it.
+TEST_P(StoreConformance, ARefusedAcquireIsRecordedForTheHolderUntilTheNextHolding) {
+  auto store = open_store();
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->create_session("s", "n", "primitive", "x").is_ok());
+  Lease l;
+  ASSERT_TRUE(store->acquire_lease("s", "r1", "", 60'000, &l).is_ok());
+  EXPECT_TRUE(l.wanted_by.empty());
+  ASSERT_TRUE(store->renew_lease("s", "r1", l.epoch, 60'000, &l).is_ok());
+  EXPECT_TRUE(l.wanted_by.empty()) << "nobody asked yet";
+  EXPECT_EQ(store->acquire_lease("s", "r2", "", 60'000, &l).code(), StoreCode::kNotOwner);
+  EXPECT_EQ(l.wanted_by, "r2");
+  ASSERT_TRUE(store->renew_lease("s", "r1", 1, 60'000, &l).is_ok());
+  EXPECT_EQ(l.wanted_by, "r2");
+  EXPECT_LE(l.wanted_at_ms, l.now_ms);
+  EXPECT_GE(l.wanted_at_ms, l.now_ms - 60'000);
+  ASSERT_TRUE(store->release_lease("s", "r1", 1).is_ok());
+  ASSERT_TRUE(store->acquire_lease("s", "r2", "", 60'000, &l).is_ok());
+  EXPECT_TRUE(l.wanted_by.empty());
+  EXPECT_EQ(l.wanted_at_ms, 0);
+}
+
 TEST_P(StoreConformance, RenewExtendsTheHoldingAndKeepsItsEpoch) {
   auto store = open_store();
   ASSERT_NE(store, nullptr);
