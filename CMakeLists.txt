@@ -34,6 +34,8 @@ find_package(gRPC CONFIG REQUIRED)       # gRPC::grpc++, gRPC::grpc_cpp_plugin
 find_package(Threads REQUIRED)
 find_package(SQLite3 REQUIRED)           # CMake's FindSQLite3: SQLite::SQLite3 (Debian libsqlite3-dev)
 find_package(OpenSSL REQUIRED)           # OpenSSL::SSL, OpenSSL::Crypto (Debian libssl-dev): HTTPS/WSS, session keys
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)  # PkgConfig::LIBPQ (Debian libpq-dev 15): the PostgreSQL store
 
 add_subdirectory(proto)
 add_subdirectory(server)

@@ -62,13 +62,15 @@ target_include_directories(sculpt_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_replay PUBLIC sculpt_adapter)
 
 # store: sessions, stroke log and snapshots behind one interface (session_store.h), bytes
-# in, bytes out (no protobuf, no engine); SQLite is its implementation (sqlite_store.h).
-# Links SQLite publicly: the tests inspect the database file.
+# in, bytes out (no protobuf, no engine); SQLite (sqlite_store.h, the embedded default) and
+# PostgreSQL (postgres_store.h, for many replicas) implement it. Links SQLite and libpq
+# publicly: the tests inspect the database file and set up PostgreSQL databases.
 add_library(sculpt_store STATIC
   store/session_store.cpp
-  store/sqlite_store.cpp)
+  store/sqlite_store.cpp
+  store/postgres_store.cpp)
 target_include_directories(sculpt_store PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(sculpt_store PUBLIC SQLite::SQLite3)
+target_link_libraries(sculpt_store PUBLIC SQLite::SQLite3 PkgConfig::LIBPQ Threads::Threads)
 
 
 # telemetry: structured log lines and Prometheus metrics; used by session and net.

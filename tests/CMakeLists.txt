@@ -8,7 +8,12 @@ target_link_libraries(sculpt_unit_tests PRIVATE sculpt_replay sculpt_adapter scu
 target_link_libraries(sculpt_unit_tests PRIVATE sculpt_store sculpt_session sculpt_net sculpt_client)
 target_compile_definitions(sculpt_unit_tests PRIVATE
   SCULPT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
-gtest_discover_tests(sculpt_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+# note: the PostgreSQL tests share one server per process (support/postgres_fixture.h):
+# one ctest entry runs them all, not one process (and one initdb) per test
+gtest_discover_tests(sculpt_unit_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "-*Postgres*"
+                     PROPERTIES TIMEOUT 600)
+add_test(NAME unit.postgres_store COMMAND sculpt_unit_tests --gtest_filter=*Postgres*)
+set_tests_properties(unit.postgres_store PROPERTIES TIMEOUT 600)
 
 # The offline runner as a user runs it: real process, real files.
 add_test(NAME cli.replay_standard

@@ -3,6 +3,7 @@
 #include <future>
 #include <utility>
 
+#include "store/postgres_store.h"
 #include "store/sqlite_store.h"
 
 namespace sculpt::store {
@@ -45,10 +46,7 @@ bool is_postgres_uri(std::string_view location) {
 
 // note: the one place that picks the backend
 std::unique_ptr<SessionStore> SessionStore::open(const std::string& location, std::string* error) {
-  if (is_postgres_uri(location)) {
-    if (error) *error = "store: this build has no PostgreSQL store yet (" + redact(location) + ")";
-    return nullptr;
-  }
+  if (is_postgres_uri(location)) return PostgresStore::open(location, error);
   std::string_view dir = location;
   if (dir.starts_with("sqlite:")) dir.remove_prefix(7);
   return SqliteStore::open(std::string(dir), error);

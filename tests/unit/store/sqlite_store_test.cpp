@@ -32,7 +32,7 @@ std::unique_ptr<SessionStore> open_sqlite(const std::string& dir, std::string* e
 }
 
 INSTANTIATE_TEST_SUITE_P(Sqlite, StoreConformance,
-                         ::testing::Values(StoreFactory{"Sqlite", &open_sqlite, {}}));
+                         ::testing::Values(StoreFactory{"Sqlite", &open_sqlite, {}, {}}));
 
 // The database file of a store opened on `dir`.
 std::string db_path(const TempDir& dir) { return dir.file("sculpt.db"); }

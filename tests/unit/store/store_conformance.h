@@ -5,7 +5,7 @@
 // does:
 //
 //   INSTANTIATE_TEST_SUITE_P(Sqlite, StoreConformance,
-//                            ::testing::Values(StoreFactory{"Sqlite", &open_sqlite, {}}));
+//                            ::testing::Values(StoreFactory{"Sqlite", &open_sqlite, {}, {}}));
 //
 // The suite itself is in store_conformance_test.cpp.
 
@@ -34,12 +34,19 @@ struct StoreFactory {
   // Optional: removes what the store of `location` keeps outside that directory (a
   // database on a server); called once at the end of every test.
   std::function<void(const std::string& location)> drop;
+  // Optional: a reason to skip the suite (its backend is absent and the environment says
+  // to skip); empty: run.
+  std::function<std::string()> skip;
 };
 
 inline void PrintTo(const StoreFactory& f, std::ostream* os) { *os << f.name; }
 
 class StoreConformance : public ::testing::TestWithParam<StoreFactory> {
  protected:
+  void SetUp() override {
+    if (!GetParam().skip) return;
+    if (const std::string why = GetParam().skip(); !why.empty()) GTEST_SKIP() << why;
+  }
   ~StoreConformance() override {
     if (GetParam().drop) GetParam().drop(location());
   }
