@@ -1,11 +1,12 @@
 // sculpt-server: the sculpting service, and its offline runner.
 //
-//   sculpt-server [serve] [--bind ADDR] [--grpc-port N] [--http-port N] [--data-dir DIR] ...
+//   sculpt-server [serve] [--bind ADDR] [--grpc-port N] [--http-port N] [--store LOCATION] ...
 //   sculpt-server replay --base SPEC [--base SPEC ...] --strokes FILE [--out FILE] [--stats]
 //   sculpt-server --help
 //
 // Exit codes: 0 success (serve: stopped by SIGTERM or SIGINT), 1 the result could not be
-// written / the server could not start, 2 bad usage or bad input.
+// written / the server could not start, 2 bad usage or bad input (serve: a store that cannot
+// be opened).
 
 #include <google/protobuf/stubs/common.h>
 #include <signal.h>
@@ -21,6 +22,7 @@
 
 #include "net/server.h"
 #include "replay/replay.h"
+#include "store/session_store.h"
 #include "telemetry/log.h"
 #include "wire/token_file.h"
 
@@ -42,7 +44,11 @@ constexpr std::string_view kUsage =
     "  --tls-key FILE              its PEM private key (unencrypted); both or neither\n"
     "  --allow-origin ORIGIN       another origin whose pages may open /ws (repeatable; e.g.\n"
     "                              https://sculpt.example.org); default: the server's own\n"
-    "  --data-dir DIR              the SQLite database of sessions (default ./sculpt-data)\n"
+    "  --store LOCATION            where sessions are kept: sqlite:DIR (one SQLite file,\n"
+    "                              DIR/sculpt.db) or postgresql://USER:PASSWORD@HOST:PORT/DB\n"
+    "                              (a libpq URI: replicas sharing one database; docs/cluster.md)\n"
+    "                              (default sqlite:./sculpt-data)\n"
+    "  --data-dir DIR              the same as --store sqlite:DIR (not with --store)\n"
     "  --tick-hz N                 delta flushes per second per session (default 60)\n"
     "  --threads N                 session worker threads (default: one per core)\n"
     "  --max-sessions N            (default 64)\n"
@@ -82,7 +88,8 @@ constexpr std::string_view kUsage =
     "  --checkpoint-every N  rebase the mesh where serve --checkpoint-every N checkpoints a\n"
     "                  session, to reproduce that session's mesh bit for bit\n"
     "\n"
-    "exit status: 0 ok, 1 the result could not be written, 2 bad usage or bad input\n";
+    "exit status: 0 ok, 1 the result could not be written or the server could not start,\n"
+    "2 bad usage or bad input (serve: also a store that cannot be opened)\n";
 
 int usage_error(const std::string& why) {
   std::cerr << "sculpt-server: " << why << "\n\n" << kUsage;
@@ -192,6 +199,7 @@ struct FlagReader {
 
 int serve_main(const std::vector<std::string_view>& args) {
   sculpt::net::ServeOptions o;
+  std::string store_flag;  // --store or --data-dir, whichever came
   FlagReader r(args);
   for (; r.next(); ++r.i) {
     const std::string_view f = r.flag;
@@ -215,8 +223,12 @@ int serve_main(const std::vector<std::string_view>& args) {
     } else if (f == "--allow-origin") {
       ok = r.value(text) && !text.empty();
       if (ok) o.allowed_origins.push_back(text);
-    } else if (f == "--data-dir") {
-      ok = r.value(o.registry.data_dir) && !o.registry.data_dir.empty();
+    } else if (f == "--store" || f == "--data-dir") {
+      if (!store_flag.empty())
+        return usage_error(std::string(f) + " after " + store_flag + ": give one");
+      store_flag = f;
+      ok = r.value(text) && !text.empty();
+      o.registry.store = f == "--data-dir" ? "sqlite:" + text : text;
     } else if (f == "--tick-hz") {
       ok = r.number<double>(o.registry.tick_hz, 1.0, 1000.0);
     } else if (f == "--threads") {
@@ -298,6 +310,14 @@ int serve_main(const std::vector<std::string_view>& args) {
   signal(SIGPIPE, SIG_IGN);
 
   std::string error;
+  // note: the store is opened once on its own first, so that a bad --store (a malformed URI,
+  // a refused password, a missing database, a newer schema) is one line and exit status 2,
+  // apart from a server that cannot start (1); the registry then opens it again
+  if (!sculpt::store::SessionStore::open(o.registry.store, &error)) {
+    sculpt::telemetry::log(sculpt::telemetry::Level::kError, "cannot open the store",
+                           {{"error", error}});
+    return 2;
+  }
   auto server = sculpt::net::SculptServer::start(o, &error);
   if (!server) {
     sculpt::telemetry::log(sculpt::telemetry::Level::kError, "cannot start", {{"error", error}});

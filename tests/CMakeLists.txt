@@ -34,9 +34,12 @@ set_tests_properties(cli.replay_examples PROPERTIES TIMEOUT 300)
 # C++ gRPC stubs and the client library.
 file(GLOB INTEGRATION_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/integration/*.cpp)
 if(INTEGRATION_TEST_SOURCES)
-  add_executable(sculpt_integration_tests ${INTEGRATION_TEST_SOURCES})
+  # support/postgres_fixture: the PostgreSQL server of the tests that need one (libpq)
+  add_executable(sculpt_integration_tests ${INTEGRATION_TEST_SOURCES}
+                 ${CMAKE_CURRENT_SOURCE_DIR}/support/postgres_fixture.cpp)
   target_include_directories(sculpt_integration_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(sculpt_integration_tests PRIVATE sculpt_client sculpt_replay GTest::gtest_main)
+  target_link_libraries(sculpt_integration_tests PRIVATE sculpt_client sculpt_replay GTest::gtest_main
+                        PkgConfig::LIBPQ)
   # tls_test.cpp speaks HTTPS and WSS with OpenSSL directly
   target_link_libraries(sculpt_integration_tests PRIVATE OpenSSL::SSL OpenSSL::Crypto)
   target_compile_definitions(sculpt_integration_tests PRIVATE

@@ -198,7 +198,7 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
   impl->registry = session::SessionRegistry::open(options.registry, &impl->metrics, error);
   if (!impl->registry) return nullptr;
   log(Level::kInfo, "store open",
-      {{"data_dir", options.registry.data_dir},
+      {{"store", store::SessionStore::redact(options.registry.store)},
        {"sessions", impl->registry->size()},
        {"ms",
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()}});

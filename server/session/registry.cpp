@@ -66,7 +66,7 @@ std::unique_ptr<SessionRegistry> SessionRegistry::open(const RegistryOptions& op
                                                        telemetry::Registry* metrics,
                                                        std::string* error) {
   std::unique_ptr<SessionRegistry> r(new SessionRegistry(options, metrics));
-  r->store_ = store::SessionStore::open(options.data_dir, error);
+  r->store_ = store::SessionStore::open(options.store, error);
   if (!r->store_) return nullptr;
   std::vector<store::SessionInfo> stored;
   if (store::Status s = r->store_->list_sessions(&stored); !s) {

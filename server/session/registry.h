@@ -26,7 +26,9 @@
 namespace sculpt::session {
 
 struct RegistryOptions {
-  std::string data_dir = "sculpt-data";
+  // Where the sessions are kept (store::SessionStore::open): a directory or sqlite:DIR (the
+  // embedded SQLite store), or a postgresql:// URI (many replicas on one database).
+  std::string store = "sculpt-data";
   // 0: one per core. The flushes of the event path never wait for the disk (the store's
   // writer thread does the fsyncs), so more threads than cores only add switches: 16
   // sculptors over 8 sessions on 2 cores had p99 67 ms with 2 threads against 109 ms with 8
@@ -51,7 +53,7 @@ struct RegistryOptions {
 
 class SessionRegistry {
  public:
-  // Opens the store in options.data_dir and restores every open session in it. Null with
+  // Opens the store at options.store and restores every open session in it. Null with
   // *error set when the store cannot be opened or a session cannot be restored.
   static std::unique_ptr<SessionRegistry> open(const RegistryOptions& options,
                                                telemetry::Registry* metrics, std::string* error);

@@ -225,7 +225,7 @@ class WebSocketServerTest : public ::testing::Test {
     o.grpc_port = 0;
     o.http_port = 0;
     o.web_dir = web_.str();
-    o.registry.data_dir = (data_.path() / "data").string();
+    o.registry.store = (data_.path() / "data").string();
     o.registry.threads = 2;
     o.registry.max_sessions = 4;
     o.access.operator_token = kToken;

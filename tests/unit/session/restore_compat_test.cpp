@@ -93,7 +93,7 @@ TEST(RestoreCompat, AStoreWrittenByAnEarlierBuildRestoresToTheSameMesh) {
   const std::uint64_t expected = checkpoint_plus_tail(dir.str());
 
   RegistryOptions o;
-  o.data_dir = dir.str();
+  o.store = dir.str();
   o.threads = 1;
   o.session.checkpoint_every = 10;  // as it was written: the checkpoints fall where they fell
   std::string error;

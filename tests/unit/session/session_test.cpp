@@ -129,7 +129,7 @@ std::string dab_json(int i, float lat = 0.3f, std::uint64_t client_seq = 0) {
 
 RegistryOptions registry_options(const fs::path& dir) {
   RegistryOptions o;
-  o.data_dir = dir.string();
+  o.store = dir.string();
   o.threads = 2;
   o.tick_hz = 200;
   // note: these tests are not about budgets (work_budget_test, HostileBudget are): a budget
