@@ -14,3 +14,9 @@ add_executable(sculpt_dab_cost_bench dab_cost_bench.cpp)
 target_link_libraries(sculpt_dab_cost_bench PRIVATE sculpt_session)
 target_compile_definitions(sculpt_dab_cost_bench PRIVATE
   SCULPT_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
+
+# SqliteStore against PostgresStore: append latency and events/s (docs/cluster.md, "Store");
+# PostgreSQL is a server of its own (tests/support/postgres_fixture).
+add_executable(sculpt_store_bench store_bench.cpp ${CMAKE_SOURCE_DIR}/tests/support/postgres_fixture.cpp)
+target_include_directories(sculpt_store_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+target_link_libraries(sculpt_store_bench PRIVATE sculpt_store benchmark::benchmark)  # own main
