@@ -62,9 +62,10 @@
 // Secrets: the URI's password is never in a message, log line or metric: messages name the
 // store by SessionStore::redact(), and libpq's own text has any password scrubbed.
 //
-// Figures (bench/store_bench.cpp; docs/cluster.md, "Store"): on the development VM a waited
-// one-event append takes about as long as SQLite's (a WAL flush plus a loopback round
-// trip), and 8 sessions appending 4 events per tick share one commit.
+// Figures (bench/store_bench.cpp; docs/cluster.md, "Store"; the 2-core development VM,
+// busy, a server on loopback): a waited one-event append 4.2 ms median against SQLite's
+// 3.9 ms on the same disk (one WAL flush each, plus a round trip); 8 sessions appending 4
+// events per tick, async, 6.4k events/s in 0.6 commits per tick (SQLite 11.1k).
 
 #include <atomic>
 #include <condition_variable>
