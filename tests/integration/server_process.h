@@ -43,6 +43,8 @@ struct ServerOptions {
   // Flags appended after the harness's own
   // (`serve --bind 127.0.0.1 --grpc-port 0 --http-port 0 --data-dir DIR --tick-hz N`).
   std::vector<std::string> extra_args;
+  // Non-empty: `--store STORE` instead of `--data-dir DIR` (a database replicas share).
+  std::string store;
   int tick_hz = 60;
   // How long to wait for `msg=listening`.
   std::chrono::milliseconds startup_timeout{30000};
