@@ -1,7 +1,8 @@
 #pragma once
 // SessionStore: the contract of sculpt-server's persistence (docs/server.md, "Persistence").
-// The session depends on this interface only; `SqliteStore` (store/sqlite_store.h) is the
-// implementation the server runs, and every implementation passes the conformance suite in
+// The session depends on this interface only; `SqliteStore` (store/sqlite_store.h, the
+// embedded default) and `PostgresStore` (store/postgres_store.h, for many replicas) implement
+// it, and every implementation passes the conformance suite in
 // tests/unit/store/store_conformance.h unchanged.
 //
 // What is stored, per session: its row (id, display name, creation time, closed flag, the
@@ -71,7 +72,10 @@ enum class StoreCode {
   kNotOwner,            // the lease is held by another replica, or a fenced write's epoch is
                         // no longer the session's (the lease was lost: stop serving it)
   kUnavailable,         // the backend cannot be reached now (connection lost, server down):
-                        // nothing was written; the same call may succeed later
+                        // the same call may succeed later. Nothing was written, except after
+                        // an append whose COMMIT's answer was lost and could not be read
+                        // back: that batch may be in the log, so reload the session from the
+                        // store before appending to it again (never acknowledge it)
   kInternal,            // the backend failed (I/O error, corrupt file, newer schema, ...)
 };
 
