@@ -224,7 +224,11 @@ class Cluster : public ::testing::Test {
                     "--max-queued-events", "100000"};
     return o;
   }
-  static std::string replica_id(int k) { return "r" + std::to_string(k + 1); }
+  static std::string replica_id(int k) {
+    std::string id = "r";  // note: appended, not `+`: GCC 12 reports a bogus -Wrestrict on it
+    id += std::to_string(k + 1);
+    return id;
+  }
 
   // Creates the sessions through the proxy and starts two sculptors on each (one gRPC,
   // one WebSocket).

@@ -119,7 +119,9 @@ class Tls : public ServerTest {
     const auto defaults = default_args();
     args.insert(args.end(), defaults.begin(), defaults.end());
     args.insert(args.end(), {"--tls-cert", cert_.cert, "--tls-key", cert_.key});
-    server_ = std::make_unique<ServerProcess>(ServerOptions{args});
+    ServerOptions options;
+    options.extra_args = args;
+    server_ = std::make_unique<ServerProcess>(options);
     std::string error;
     ASSERT_TRUE(server_->start(&error)) << error;
     client::ChannelOptions tls;
