@@ -44,6 +44,8 @@ constexpr std::string_view kUsage =
     "  --tls-key FILE              its PEM private key (unencrypted); both or neither\n"
     "  --allow-origin ORIGIN       another origin whose pages may open /ws (repeatable; e.g.\n"
     "                              https://sculpt.example.org); default: the server's own\n"
+    "  --keepalive-seconds N       gRPC pings and KeepAlive messages on idle streams, WebSocket\n"
+    "                              pings, after N s of silence, for proxies (default 20; 0: off)\n"
     "  --store LOCATION            where sessions are kept: sqlite:DIR (one SQLite file,\n"
     "                              DIR/sculpt.db) or postgresql://USER:PASSWORD@HOST:PORT/DB\n"
     "                              (a libpq URI: replicas sharing one database; docs/cluster.md)\n"
@@ -223,6 +225,10 @@ int serve_main(const std::vector<std::string_view>& args) {
     } else if (f == "--allow-origin") {
       ok = r.value(text) && !text.empty();
       if (ok) o.allowed_origins.push_back(text);
+    } else if (f == "--keepalive-seconds") {
+      int seconds = 0;
+      ok = r.number<int>(seconds, 0, 3600);
+      if (ok) o.keepalive = std::chrono::seconds(seconds);
     } else if (f == "--store" || f == "--data-dir") {
       if (!store_flag.empty())
         return usage_error(std::string(f) + " after " + store_flag + ": give one");

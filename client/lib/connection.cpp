@@ -1,8 +1,8 @@
 #include "lib/connection.h"
 
 #include <algorithm>
-#include <cmath>
 #include <cstdio>
+#include <thread>
 #include <utility>
 
 namespace sculpt::client {
@@ -55,17 +55,6 @@ bool dab_settled(const EventOutcome& o) {
 
 }  // namespace
 
-milliseconds backoff_delay(const ReconnectPolicy& policy, int failed) {
-  const double base =
-      static_cast<double>(std::max<milliseconds::rep>(0, policy.initial_backoff.count()));
-  const double cap =
-      static_cast<double>(std::max<milliseconds::rep>(0, policy.max_backoff.count()));
-  const double m = std::max(1.0, policy.multiplier);
-  double d = base * std::pow(m, std::max(0, failed));
-  if (!std::isfinite(d) || d > cap) d = cap;
-  return milliseconds(static_cast<milliseconds::rep>(d));
-}
-
 const char* connection_state_name(ConnectionState state) {
   switch (state) {
     case ConnectionState::kLive:
@@ -104,10 +93,23 @@ Connection::Connection(ConnectionOptions options)
 std::unique_ptr<Connection> Connection::open(const ConnectionOptions& options,
                                              grpc::Status* status) {
   std::unique_ptr<Connection> c(new Connection(options));
-  grpc::Status st;
-  if (!c->attach(0, options.open_timeout, &st)) {
-    if (status) *status = st;
-    return nullptr;
+  const auto give_up_at = Clock::now() + options.open_timeout;
+  for (int failed = 0;; ++failed) {
+    grpc::Status st;
+    bool reached = false;
+    const milliseconds left = std::max(milliseconds(100), ms_until(give_up_at));
+    if (c->attach(0, left, &st, &reached)) break;
+    // note: only a target that answered "not here, not now" is worth asking again
+    const milliseconds delay = backoff_delay(options.reconnect, failed);
+    if (st.error_code() != grpc::StatusCode::UNAVAILABLE || !reached ||
+        Clock::now() + delay >= give_up_at) {
+      if (status) *status = st;
+      return nullptr;
+    }
+    write_log(options.log, "sculpt: session " + options.session_id +
+                               ": open: " + describe_status(st) + "; retrying in " +
+                               std::to_string(delay.count()) + " ms");
+    std::this_thread::sleep_for(delay);
   }
   c->thread_ = std::thread([raw = c.get()] { raw->run(); });
   if (status) *status = grpc::Status::OK;
@@ -119,7 +121,8 @@ Connection::~Connection() { close(); }
 // --- the thread ------------------------------------------------------------------------------
 
 std::shared_ptr<Connection::Stream> Connection::attach(std::uint64_t resume_after_seq,
-                                                       milliseconds timeout, grpc::Status* status) {
+                                                       milliseconds timeout, grpc::Status* status,
+                                                       bool* reached) {
   // note: a fresh channel per attempt, so gRPC's own reconnect backoff (up to minutes) never
   // delays ours
   auto s = std::make_shared<Stream>(SessionClient::connect(options_.target, options_.channel));
@@ -174,10 +177,15 @@ std::shared_ptr<Connection::Stream> Connection::attach(std::uint64_t resume_afte
     } else if (s->base().ended() && s->base().queued() == 0) {
       *status = s->base().status().value_or(
           grpc::Status(grpc::StatusCode::UNKNOWN, "stream ended without a status"));
+      if (reached)
+        *reached = s->client.channel()->GetState(false) != GRPC_CHANNEL_TRANSIENT_FAILURE;
+      if (status->error_code() == grpc::StatusCode::UNAVAILABLE && !s->base().owner().empty())
+        log_end(*s, *status, "");
       return nullptr;
     }
   }
   std::lock_guard<std::mutex> lock(mutex_);
+  served_by_ = s->base().served_by();
   stream_ = s;
   state_ = ConnectionState::kLive;
   cv_.notify_all();
@@ -294,6 +302,7 @@ void Connection::run() {
       ++stats_.drops;
       cv_.notify_all();
     }
+    if (!s->cancelled_by_us) log_end(*s, st, "reconnecting");
     s.reset();  // cancels the old stream if it is still open, joins its reader
 
     // reconnect with backoff, bounded by attempts and total time
@@ -601,6 +610,20 @@ grpc::Status Connection::last_drop_status() const {
 ConnectionStats Connection::stats() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return stats_;
+}
+
+std::string Connection::served_by() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return served_by_;
+}
+
+void Connection::log_end(Stream& stream, const grpc::Status& status, const std::string& next) {
+  const std::string replica = stream.base().served_by();
+  const std::string owner = stream.base().owner();
+  write_log(options_.log,
+            "sculpt: session " + options_.session_id + ": stream ended (" +
+                describe_status(status) + ")" + (replica.empty() ? "" : " at replica " + replica) +
+                (owner.empty() ? "" : ", owner " + owner) + (next.empty() ? "" : "; " + next));
 }
 
 std::uint32_t Connection::participant_id() const {

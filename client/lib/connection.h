@@ -19,10 +19,15 @@
 //   c->close();
 //
 // Reconnection. When the stream ends with UNAVAILABLE, CANCELLED, UNKNOWN, INTERNAL or
-// ABORTED (a network drop, a server killed or restarted, "server shutting down") and the
-// connection was not closed, the thread reconnects on a fresh channel with exponential
-// backoff, bounded by ReconnectPolicy (attempts and total time), sending
-// Hello.resume_after_seq (WatchRequest.resume_after_seq) = replica.seq(). The server answers
+// ABORTED (a network drop, a server killed or restarted, "server shutting down", a replica
+// that stopped serving the session: docs/cluster.md) and the connection was not closed, the
+// thread reconnects on a fresh channel with exponential backoff, bounded by ReconnectPolicy
+// (attempts and total time), sending Hello.resume_after_seq (WatchRequest.resume_after_seq)
+// = replica.seq(). Every drop is logged (ConnectionOptions::log) with the replica that ended
+// it and the `x-sculpt-owner` it named, if any; the new stream goes through the same target
+// (a proxy routes it to the session's replica now). A first open that ends with UNAVAILABLE
+// after reaching the target (a proxy without a replica for the session, a replica that does
+// not serve it now) is retried the same way within open_timeout. The server answers
 // with a Delta of what changed since (counted in ConnectionStats::resumed_with_delta) or a
 // Snapshot (resumed_with_snapshot). Any other end (NOT_FOUND, INVALID_ARGUMENT, OK after
 // close(), exhausted reconnect bounds) is final: state() becomes kFailed or kClosed and
@@ -73,25 +78,17 @@
 
 namespace sculpt::client {
 
-// How a dropped stream is retried.
-struct ReconnectPolicy {
+// How a dropped stream is retried: the backoff of RetryPolicy (session_client.h), bounded by
+// attempts and by max_total after the drop (30 s here: a restarted server replays its log
+// first). The first attempt after a drop is made at once; after failed attempt `failed`
+// (0-based) the thread waits backoff_delay(policy, failed).
+struct ReconnectPolicy : RetryPolicy {
+  ReconnectPolicy() { max_total = std::chrono::milliseconds(30000); }
   // Attempts per drop before giving up; 0: never reconnect (a drop is final).
   int max_attempts = 20;
-  // The wait after the first failed attempt, multiplied by `multiplier` after each further
-  // one, at most max_backoff.
-  std::chrono::milliseconds initial_backoff{100};
-  std::chrono::milliseconds max_backoff{2000};
-  double multiplier = 2.0;
-  // Give up when this much time passed since the drop, whatever the attempts.
-  std::chrono::milliseconds max_total{30000};
   // One attempt: channel connected, then Joined and the first Snapshot or Delta received.
   std::chrono::milliseconds attempt_timeout{5000};
 };
-
-// The first attempt after a drop is made at once; after failed attempt `failed` (0-based)
-// the thread waits backoff_delay(policy, failed) = initial_backoff * multiplier^failed, at most
-// max_backoff (no jitter: tests and logs stay reproducible).
-std::chrono::milliseconds backoff_delay(const ReconnectPolicy& policy, int attempt);
 
 struct ConnectionOptions {
   std::string target = "127.0.0.1:50051";  // host:port
@@ -106,9 +103,12 @@ struct ConnectionOptions {
   bool viewer = false;
   ChannelOptions channel;
   // The first open: channel connect + Joined + the first Snapshot/Delta must come within it.
-  // A first open that fails is not retried (open() returns its status).
+  // Only UNAVAILABLE from a target that was reached is retried (see above); any other failure
+  // is open()'s status at once.
   std::chrono::milliseconds open_timeout{10000};
   ReconnectPolicy reconnect;
+  // Where drops and retries are logged; empty: stderr.
+  LogSink log;
   // After a resume answered by a Delta, check the replica against GetSession (see above).
   bool verify_resume = true;
   // Overall deadline of each stream; zero = none. Tests set one as a backstop.
@@ -222,6 +222,9 @@ class Connection {
   ConnectionStats stats() const;
   // The participant id of the current stream (0 for a viewer).
   std::uint32_t participant_id() const;
+  // The server replica of the current stream, its x-sculpt-replica (the last one while
+  // reconnecting).
+  std::string served_by() const;
   // The newest Presence received.
   v1::Presence presence() const;
 
@@ -251,9 +254,12 @@ class Connection {
   // The thread: pump the live stream, reconnect after drops.
   void run();
   // Opens a stream (fresh channel) with this resume point; waits up to `timeout` for the first
-  // Snapshot/Delta (applying what comes). Returns the stream, or null with *status.
+  // Snapshot/Delta (applying what comes). Returns the stream, or null with *status and
+  // *reached (whether the channel got to anyone: false for a target that is down).
   std::shared_ptr<Stream> attach(std::uint64_t resume_after_seq, std::chrono::milliseconds timeout,
-                                 grpc::Status* status);
+                                 grpc::Status* status, bool* reached = nullptr);
+  // One line about a stream that ended with `status` (its replica and owner, if known).
+  void log_end(Stream& stream, const grpc::Status& status, const std::string& next);
   // After a resume Delta: the replica against GetSession (verify_resume). False with *status
   // (and need_resync_ set) on a mismatch.
   bool verify_resume(Stream& stream, std::chrono::milliseconds timeout, grpc::Status* status);
@@ -271,6 +277,7 @@ class Connection {
   grpc::Status last_drop_status_;
   ConnectionStats stats_;
   std::uint32_t participant_id_ = 0;
+  std::string served_by_;
   v1::Presence presence_;
   std::map<std::uint64_t, EventOutcome> outcomes_;
   std::uint64_t next_client_seq_;

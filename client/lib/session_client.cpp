@@ -1,9 +1,13 @@
 #include "lib/session_client.h"
 
+#include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <fstream>
+#include <iostream>
 #include <sstream>
+#include <thread>
 #include <utility>
 
 namespace sculpt::client {
@@ -24,6 +28,14 @@ bool read_file(const std::string& path, std::string* out, std::string* why) {
   text << in.rdbuf();
   *out = text.str();
   return true;
+}
+
+// Whether `id` goes into x-sculpt-session: one no session could have (longer than any id the
+// server makes, or bytes a header cannot carry) would only make gRPC refuse the call before
+// the server could say NOT_FOUND.
+bool is_routable(const std::string& id) {
+  if (id.empty() || id.size() > kMaxRoutedSessionIdBytes) return false;
+  return std::all_of(id.begin(), id.end(), [](char c) { return c >= 0x21 && c <= 0x7e; });
 }
 
 }  // namespace
@@ -48,11 +60,40 @@ std::shared_ptr<grpc::Channel> make_channel(const std::string& target,
     args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, options.stream_window_bytes);
   }
   if (!options.bdp_probe) args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  if (options.keepalive.count() > 0) {
+    args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, static_cast<int>(options.keepalive.count()));
+    args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, static_cast<int>(options.keepalive_timeout.count()));
+    args.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+    // note: gRPC stops pinging after 2 pings without data by default; an idle stream has none
+    args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+  }
   if (!options.tls)
     return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
   grpc::SslCredentialsOptions ssl;
   if (!options.ca_file.empty()) read_file(options.ca_file, &ssl.pem_root_certs, nullptr);
   return grpc::CreateCustomChannel(target, grpc::SslCredentials(ssl), args);
+}
+
+milliseconds backoff_delay(const RetryPolicy& policy, int failed) {
+  const double base =
+      static_cast<double>(std::max<milliseconds::rep>(0, policy.initial_backoff.count()));
+  const double cap =
+      static_cast<double>(std::max<milliseconds::rep>(0, policy.max_backoff.count()));
+  const double m = std::max(1.0, policy.multiplier);
+  double d = base * std::pow(m, std::max(0, failed));
+  if (!std::isfinite(d) || d > cap) d = cap;
+  return milliseconds(static_cast<milliseconds::rep>(d));
+}
+
+void write_log(const LogSink& sink, const std::string& line) {
+  if (sink) return sink(line);
+  std::cerr << line << '\n';
+}
+
+std::string metadata_value(const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
+                           const char* name) {
+  const auto it = metadata.find(name);
+  return it == metadata.end() ? std::string() : std::string(it->second.data(), it->second.size());
 }
 
 const char* status_code_name(grpc::StatusCode code) {
@@ -207,17 +248,45 @@ void StreamBase::wait_while_paused() {
   pause_cv_.wait(lock, [&] { return !paused_ || stopping_; });
 }
 
+std::string StreamBase::served_by() const {
+  std::lock_guard<std::mutex> lock(metadata_mutex_);
+  return served_by_;
+}
+
+std::string StreamBase::owner() const {
+  std::lock_guard<std::mutex> lock(metadata_mutex_);
+  return owner_;
+}
+
+void StreamBase::note_initial_metadata() {
+  std::string replica = metadata_value(context_.GetServerInitialMetadata(), kReplicaMetadata);
+  std::lock_guard<std::mutex> lock(metadata_mutex_);
+  served_by_ = std::move(replica);
+}
+
+void StreamBase::note_trailing_metadata() {
+  const auto& trailing = context_.GetServerTrailingMetadata();
+  std::string initial = metadata_value(context_.GetServerInitialMetadata(), kReplicaMetadata);
+  std::lock_guard<std::mutex> lock(metadata_mutex_);
+  // note: a stream that ends before any message sends its metadata with the status alone
+  served_by_ = !initial.empty() ? std::move(initial) : metadata_value(trailing, kReplicaMetadata);
+  owner_ = metadata_value(trailing, kOwnerMetadata);
+}
+
 template <class ReadFn, class FinishFn>
 void StreamBase::start_reader(ReadFn read, FinishFn finish) {
   reader_ = std::thread([this, read = std::move(read), finish = std::move(finish)]() mutable {
-    for (;;) {
+    for (bool first = true;; first = false) {
       wait_while_paused();
       v1::ServerMessage message;
       if (!read(message)) break;
+      if (first) note_initial_metadata();
       queue_.push(std::move(message));
     }
     // note: Finish only after Read returned false (gRPC sync API contract)
-    queue_.close(finish());
+    grpc::Status status = finish();
+    note_trailing_metadata();
+    queue_.close(std::move(status));
   });
 }
 
@@ -351,6 +420,7 @@ void SessionClient::set_operator_token(std::string token) {
 
 Metadata SessionClient::metadata(const std::string& session_id) const {
   Metadata m;
+  if (is_routable(session_id)) m.emplace_back(kSessionMetadata, session_id);
   std::lock_guard<std::mutex> lock(credentials_->mutex);
   if (!session_id.empty()) {
     const auto it = credentials_->keys.find(session_id);
@@ -398,38 +468,69 @@ CallResult<v1::ListSessionsResponse> SessionClient::list_sessions(milliseconds d
   return r;
 }
 
+template <class Response, class Invoke>
+CallResult<Response> SessionClient::call_session(const char* what, const std::string& session_id,
+                                                 milliseconds deadline, Invoke invoke) {
+  const auto started = Clock::now();
+  for (int failed = 0;; ++failed) {
+    grpc::ClientContext context;
+    prepare(context, session_id, deadline);
+    CallResult<Response> r;
+    r.status = invoke(context, &r.value);
+    r.served_by = metadata_value(context.GetServerInitialMetadata(), kReplicaMetadata);
+    if (r.served_by.empty())
+      r.served_by = metadata_value(context.GetServerTrailingMetadata(), kReplicaMetadata);
+    r.owner = metadata_value(context.GetServerTrailingMetadata(), kOwnerMetadata);
+    r.attempts = failed + 1;
+    // note: a channel in TRANSIENT_FAILURE never reached anyone (a wrong address, a server
+    // that is down with no proxy in front): nobody else to ask, fail at once
+    if (r.status.error_code() != grpc::StatusCode::UNAVAILABLE ||
+        channel_->GetState(false) == GRPC_CHANNEL_TRANSIENT_FAILURE)
+      return r;
+    const milliseconds delay = backoff_delay(retry_, failed);
+    if (Clock::now() + delay - started > retry_.max_total) return r;
+    write_log(log_, std::string("sculpt: ") + what + " " + session_id + ": UNAVAILABLE \"" +
+                        r.status.error_message() + "\"" +
+                        (r.served_by.empty() ? "" : " from replica " + r.served_by) +
+                        (r.owner.empty() ? "" : ", owner " + r.owner) + "; retrying in " +
+                        std::to_string(delay.count()) + " ms");
+    std::this_thread::sleep_for(delay);
+  }
+}
+
 CallResult<v1::SessionInfo> SessionClient::get_session(const std::string& session_id,
                                                        milliseconds deadline) {
-  grpc::ClientContext context;
-  prepare(context, session_id, deadline);
   v1::GetSessionRequest request;
   request.set_session_id(session_id);
-  CallResult<v1::SessionInfo> r;
-  r.status = stub_->GetSession(&context, request, &r.value);
-  return r;
+  return call_session<v1::SessionInfo>(
+      "GetSession", session_id, deadline,
+      [&](grpc::ClientContext& context, v1::SessionInfo* response) {
+        return stub_->GetSession(&context, request, response);
+      });
 }
 
 CallResult<v1::ExportResponse> SessionClient::export_mesh(const std::string& session_id,
                                                           v1::UploadedMesh::Format format,
                                                           milliseconds deadline) {
-  grpc::ClientContext context;
-  prepare(context, session_id, deadline);
   v1::ExportRequest request;
   request.set_session_id(session_id);
   request.set_format(format);
-  CallResult<v1::ExportResponse> r;
-  r.status = stub_->Export(&context, request, &r.value);
-  return r;
+  return call_session<v1::ExportResponse>(
+      "Export", session_id, deadline,
+      [&](grpc::ClientContext& context, v1::ExportResponse* response) {
+        return stub_->Export(&context, request, response);
+      });
 }
 
 CallResult<v1::DeleteSessionResponse> SessionClient::delete_session(const std::string& session_id,
                                                                     milliseconds deadline) {
-  grpc::ClientContext context;
-  prepare(context, session_id, deadline);
   v1::DeleteSessionRequest request;
   request.set_session_id(session_id);
-  CallResult<v1::DeleteSessionResponse> r;
-  r.status = stub_->DeleteSession(&context, request, &r.value);
+  CallResult<v1::DeleteSessionResponse> r = call_session<v1::DeleteSessionResponse>(
+      "DeleteSession", session_id, deadline,
+      [&](grpc::ClientContext& context, v1::DeleteSessionResponse* response) {
+        return stub_->DeleteSession(&context, request, response);
+      });
   if (r.ok()) set_key(session_id, {});
   return r;
 }

@@ -22,6 +22,16 @@
 // knows for it as gRPC metadata `x-sculpt-key` (the editor key of each session this client
 // created, or one given with set_key()), and every call sends the operator token as
 // `authorization: Bearer <token>` once set_operator_token() gave one.
+//
+// Routing (docs/cluster.md, "Routing"): every call about a session (GetSession, Export,
+// DeleteSession, Join, Watch) carries its id as the metadata `x-sculpt-session`, the key a
+// proxy hashes to pick the session's replica. GetSession, Export and DeleteSession that end
+// with UNAVAILABLE are retried with backoff (RetryPolicy) while the channel is connected:
+// the replica stopped serving the session (it moved, the replica is stopping) or the proxy had
+// no replica for it; a target that cannot be reached at all fails at once. Each retry is
+// logged (LogSink) with the `x-sculpt-owner` the refusal named, if any. Replies say which
+// server replica answered (`x-sculpt-replica`: CallResult::served_by, StreamBase::served_by();
+// not to be confused with Replica, the client's copy of a session's chunks).
 
 #include <grpcpp/grpcpp.h>
 
@@ -63,6 +73,12 @@ struct ChannelOptions {
   // system's roots when it is empty; its name must match the target's host.
   bool tls = false;
   std::string ca_file;
+  // HTTP/2 keepalive: a PING after this long without activity, the connection dropped when
+  // no answer comes within keepalive_timeout; also while no call is open. Proxies cut idle
+  // streams (HAProxy at its client/server timeouts, nginx at 60 s): the pings keep them busy
+  // and find a dead peer. Zero: no pings. The server's policy accepts them (docs/cluster.md).
+  std::chrono::milliseconds keepalive{20000};
+  std::chrono::milliseconds keepalive_timeout{10000};
 };
 
 // Empty when `options` can make a channel; else why not, naming the file ("cannot read
@@ -74,11 +90,38 @@ std::string check_channel_options(const ChannelOptions& options);
 std::shared_ptr<grpc::Channel> make_channel(const std::string& target,
                                             const ChannelOptions& options = {});
 
+inline constexpr char kSessionMetadata[] = "x-sculpt-session";
+inline constexpr char kReplicaMetadata[] = "x-sculpt-replica";
+inline constexpr char kOwnerMetadata[] = "x-sculpt-owner";
+// Session ids longer than this, or with bytes outside printable ASCII, are not sent as
+// x-sculpt-session (no session has one; the server answers NOT_FOUND without a routing key).
+inline constexpr std::size_t kMaxRoutedSessionIdBytes = 128;
+
+// Where the library writes its few lines (a retry, a reconnect); empty: stderr.
+using LogSink = std::function<void(const std::string& line)>;
+
+// How a session-scoped call that ended with UNAVAILABLE is tried again: after failed attempt
+// `failed` (0-based) the client waits backoff_delay(policy, failed) = initial_backoff x
+// multiplier^failed, at most max_backoff (no jitter: tests and logs stay reproducible), and
+// gives up once another wait would end more than max_total after the first attempt began.
+struct RetryPolicy {
+  std::chrono::milliseconds initial_backoff{100};
+  std::chrono::milliseconds max_backoff{2000};
+  double multiplier = 2.0;
+  std::chrono::milliseconds max_total{15000};  // zero: no retry
+};
+std::chrono::milliseconds backoff_delay(const RetryPolicy& policy, int failed);
+
 // The status and response of one unary call; `value` is default-constructed unless ok().
 template <class Response>
 struct CallResult {
   grpc::Status status;
   Response value;
+  // The reply's x-sculpt-replica (the server replica that answered) and x-sculpt-owner (the
+  // one that owns the session, when this one refused to serve it); empty when absent.
+  std::string served_by;
+  std::string owner;
+  int attempts = 1;  // 1 + the retries (RetryPolicy)
   bool ok() const { return status.ok(); }
 };
 
@@ -175,6 +218,12 @@ class StreamBase {
   void pause_reading();
   void resume_reading();
 
+  // The server's x-sculpt-replica (initial metadata once the first message arrived, or the
+  // trailing metadata) and x-sculpt-owner (trailing metadata, once ended()); empty when
+  // absent or not yet known.
+  std::string served_by() const;
+  std::string owner() const;
+
   // Messages in the queue, and received so far (count and serialized bytes).
   std::size_t queued() const { return queue_.size(); }
   std::uint64_t received_count() const { return queue_.received_count(); }
@@ -195,7 +244,13 @@ class StreamBase {
 
  private:
   void wait_while_paused();
+  // Takes what the reader needs of the server's metadata (reader thread).
+  void note_initial_metadata();
+  void note_trailing_metadata();
 
+  mutable std::mutex metadata_mutex_;
+  std::string served_by_;
+  std::string owner_;
   std::mutex pause_mutex_;
   std::condition_variable pause_cv_;
   bool paused_ = false;
@@ -279,6 +334,10 @@ class SessionClient {
   // either learns later, both send (e.g. a second channel to the same server, or a new one
   // after a server restart).
   void share_credentials(const SessionClient& other) { credentials_ = other.credentials_; }
+  // How GetSession, Export and DeleteSession retry UNAVAILABLE (see above); where the
+  // retries are logged.
+  void set_retry(const RetryPolicy& policy) { retry_ = policy; }
+  void set_log(LogSink sink) { log_ = std::move(sink); }
 
   // Waits up to `timeout` for the channel to be connected; true when it is.
   bool wait_connected(std::chrono::milliseconds timeout);
@@ -328,11 +387,23 @@ class SessionClient {
   // sets the deadline and the metadata of a unary call
   void prepare(grpc::ClientContext& context, const std::string& session_id,
                std::chrono::milliseconds deadline) const;
+  // One session-scoped unary call, `invoke(context, &response)`, retried by retry_.
+  template <class Response, class Invoke>
+  CallResult<Response> call_session(const char* what, const std::string& session_id,
+                                    std::chrono::milliseconds deadline, Invoke invoke);
 
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<sculpt::v1::Sculpt::Stub> stub_;
   std::shared_ptr<Credentials> credentials_ = std::make_shared<Credentials>();
+  RetryPolicy retry_;
+  LogSink log_;
 };
+
+// Writes `line` to `sink`, or to stderr when it is empty.
+void write_log(const LogSink& sink, const std::string& line);
+// The value of `name` in gRPC metadata (the first); empty when absent.
+std::string metadata_value(const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
+                           const char* name);
 
 // A name for a gRPC status code ("INVALID_ARGUMENT"), for messages.
 const char* status_code_name(grpc::StatusCode code);

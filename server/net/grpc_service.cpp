@@ -8,7 +8,9 @@
 #include <utility>
 
 #include "net/participant_driver.h"
+#include "net/routing.h"
 #include "net/status.h"
+#include "net/stream_keepalive.h"
 #include "telemetry/log.h"
 
 namespace sculpt::net {
@@ -20,22 +22,29 @@ using telemetry::log;
 namespace {
 
 // A Join or Watch stream: a ServerBidiReactor or ServerWriteReactor (`Reactor`) as the
-// transport of a ParticipantDriver, which does the rest. Deletes itself when done.
+// transport of a ParticipantDriver, which does the rest; the stream's routing key is the
+// call's x-sculpt-session metadata, and it writes KeepAlive messages when idle. Deletes
+// itself when done.
 template <class Reactor>
 class DrivenReactor : public Reactor, private ParticipantDriver::Transport {
  public:
-  DrivenReactor(session::SessionRegistry& registry, const Access& access, Credentials credentials,
-                std::shared_ptr<StreamMetrics> metrics,
-                std::shared_ptr<std::atomic<int>> open_streams, std::string peer)
-      : driver_(registry, access, std::move(credentials), *this, std::move(metrics)),
+  DrivenReactor(session::SessionRegistry& registry, const Access& access,
+                grpc::CallbackServerContext& context, std::shared_ptr<StreamMetrics> metrics,
+                std::shared_ptr<std::atomic<int>> open_streams, StreamKeepAlive& keepalive)
+      : driver_(registry, access, credentials_of(context), *this, std::move(metrics)),
         open_streams_(std::move(open_streams)),
-        peer_(std::move(peer)) {
+        peer_(context.peer()),
+        keepalive_(keepalive) {
     ++*open_streams_;
+    driver_.expect_session(routing_key(context), std::string("metadata ") + kSessionMetadata);
+    keepalive_entry_ =
+        keepalive_.add([this, idle = keepalive_.idle()] { driver_.keep_alive(idle); });
   }
 
   void OnWriteDone(bool ok) override { driver_.on_write_done(ok); }
   void OnCancel() override { driver_.on_cancel(); }
   void OnDone() override {
+    keepalive_.remove(keepalive_entry_);  // no tick reaches the driver after this
     driver_.on_done();
     --*open_streams_;
     delete this;
@@ -53,6 +62,8 @@ class DrivenReactor : public Reactor, private ParticipantDriver::Transport {
 
   const std::shared_ptr<std::atomic<int>> open_streams_;
   const std::string peer_;
+  StreamKeepAlive& keepalive_;
+  std::shared_ptr<StreamKeepAlive::Entry> keepalive_entry_;
 };
 
 // One participant's bidirectional stream: Hello first, then events and cursors in; the
@@ -117,11 +128,13 @@ class WatchReactor final : public DrivenReactor<grpc::ServerWriteReactor<v1::Ser
 }  // namespace
 
 SculptService::SculptService(session::SessionRegistry& registry, const Access& access,
-                             CreationLimit& creation_limit, telemetry::Registry* metrics)
+                             CreationLimit& creation_limit, telemetry::Registry* metrics,
+                             std::chrono::milliseconds keepalive)
     : registry_(registry),
       access_(access),
       creation_limit_(creation_limit),
-      metrics_(StreamMetrics::create(metrics)) {
+      metrics_(StreamMetrics::create(metrics)),
+      keepalive_(keepalive) {
   if (metrics)
     metrics->gauge_fn("sculpt_streams_open", "Join and Watch streams in progress",
                       [open = open_streams_] { return static_cast<double>(open->load()); });
@@ -172,11 +185,18 @@ grpc::ServerUnaryReactor* SculptService::ListSessions(grpc::CallbackServerContex
 namespace {
 
 // The session a unary call names, when `need` of it is allowed; else null, with the call
-// finished with the refusal (NOT_FOUND, UNAUTHENTICATED, PERMISSION_DENIED).
+// finished with the refusal (INVALID_ARGUMENT for an id other than the routing key,
+// NOT_FOUND, UNAUTHENTICATED, PERMISSION_DENIED).
 std::shared_ptr<Session> authorized(session::SessionRegistry& registry, const Access& access,
                                     grpc::CallbackServerContext* context,
                                     grpc::ServerUnaryReactor* reactor, const std::string& id,
                                     Need need) {
+  if (grpc::Status s =
+          check_routing_key(routing_key(*context), id, std::string("metadata ") + kSessionMetadata);
+      !s.ok()) {
+    reactor->Finish(s);
+    return nullptr;
+  }
   std::shared_ptr<Session> session = registry.find(id);
   if (!session) {
     reactor->Finish(unknown_session(id));
@@ -233,16 +253,16 @@ grpc::ServerUnaryReactor* SculptService::DeleteSession(grpc::CallbackServerConte
 
 grpc::ServerBidiReactor<v1::ClientMessage, v1::ServerMessage>* SculptService::Join(
     grpc::CallbackServerContext* context) {
-  auto* reactor = new JoinReactor(registry_, access_, credentials_of(*context), metrics_,
-                                  open_streams_, context->peer());
+  auto* reactor =
+      new JoinReactor(registry_, access_, *context, metrics_, open_streams_, keepalive_);
   reactor->start();
   return reactor;
 }
 
 grpc::ServerWriteReactor<v1::ServerMessage>* SculptService::Watch(
     grpc::CallbackServerContext* context, const v1::WatchRequest* request) {
-  auto* reactor = new WatchReactor(registry_, access_, credentials_of(*context), metrics_,
-                                   open_streams_, context->peer());
+  auto* reactor =
+      new WatchReactor(registry_, access_, *context, metrics_, open_streams_, keepalive_);
   reactor->start(*request);
   return reactor;
 }

@@ -7,16 +7,21 @@
 // driver or in the session; errors are statuses with a message (net/status.h:
 // INVALID_ARGUMENT, NOT_FOUND, RESOURCE_EXHAUSTED, FAILED_PRECONDITION, UNAVAILABLE).
 // Every call is authorized by net/access.h from its metadata (UNAUTHENTICATED,
-// PERMISSION_DENIED); CreateSession counts against the caller's CreationLimit.
+// PERMISSION_DENIED); CreateSession counts against the caller's CreationLimit. A
+// session-scoped call whose x-sculpt-session metadata names another session than its
+// request is refused (INVALID_ARGUMENT, net/routing.h). A stream that wrote nothing for the
+// keepalive period writes a KeepAlive message (net/stream_keepalive.h).
 
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
+#include <chrono>
 #include <memory>
 
 #include "net/access.h"
 #include "net/creation_limit.h"
 #include "net/participant_driver.h"
+#include "net/stream_keepalive.h"
 #include "sculpt/v1/sculpt.grpc.pb.h"
 #include "session/registry.h"
 #include "telemetry/metrics.h"
@@ -25,9 +30,11 @@ namespace sculpt::net {
 
 class SculptService final : public v1::Sculpt::CallbackService {
  public:
-  // Every argument outlives the service; `metrics` may be null.
+  // Every argument outlives the service; `metrics` may be null; `keepalive` zero: streams
+  // write no KeepAlive messages.
   SculptService(session::SessionRegistry& registry, const Access& access,
-                CreationLimit& creation_limit, telemetry::Registry* metrics);
+                CreationLimit& creation_limit, telemetry::Registry* metrics,
+                std::chrono::milliseconds keepalive);
 
   grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* context,
                                           const v1::CreateSessionRequest* request,
@@ -58,6 +65,7 @@ class SculptService final : public v1::Sculpt::CallbackService {
   CreationLimit& creation_limit_;
   std::shared_ptr<StreamMetrics> metrics_;  // null without a telemetry registry
   std::shared_ptr<std::atomic<int>> open_streams_ = std::make_shared<std::atomic<int>>(0);
+  StreamKeepAlive keepalive_;
 };
 
 }  // namespace sculpt::net

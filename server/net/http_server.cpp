@@ -242,6 +242,7 @@ class Connection final : public ConnectionBase,
     res_.set(http::field::server, beast_view(kServerName));
     res_.set(http::field::content_type,
              beast_view(answer.content_type.empty() ? kDefaultContentType : answer.content_type));
+    for (const auto& [name, value] : shared_->options.headers) res_.set(name, value);
     for (auto& [name, value] : answer.headers) {
       // note: a CR or LF from a handler would split the header block (response splitting)
       if (!is_header_safe(name, value)) {
@@ -652,8 +653,11 @@ std::unique_ptr<HttpServer> HttpServer::start_async(const std::string& bind_addr
       return fail("the TLS private key does not match the certificate");
   }
   Impl* raw_impl = impl.get();
+  HttpServerOptions shared_options = options;
+  shared_options.websocket.response_headers.insert(shared_options.websocket.response_headers.end(),
+                                                   options.headers.begin(), options.headers.end());
   impl->shared = std::make_shared<const Shared>(Shared{
-      std::move(handler), options, impl->tls.has_value(), std::move(websockets),
+      std::move(handler), std::move(shared_options), impl->tls.has_value(), std::move(websockets),
       [raw_impl](const std::shared_ptr<WebSocketConnection>& ws) { return raw_impl->adopt(ws); }});
 
   // note: numeric addresses only (and "localhost"): no DNS lookup at startup

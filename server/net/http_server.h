@@ -163,6 +163,10 @@ struct HttpServerOptions {
   std::chrono::milliseconds read_timeout{30'000};   // a whole request, idle time included
   std::chrono::milliseconds write_timeout{30'000};  // a whole response
   WebSocketOptions websocket;                       // every WebSocket route
+  // Headers of every response the server sends, its own refusals and WebSocket upgrades
+  // included (e.g. x-sculpt-replica, net/routing.h); a handler's header of the same name
+  // replaces one.
+  std::vector<std::pair<std::string, std::string>> headers;
   // Both set: HTTPS and WSS with this certificate chain and private key (PEM text). A chain
   // or key that does not parse, or a key that is not the certificate's, fails start().
   std::string tls_cert_pem;

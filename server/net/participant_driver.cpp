@@ -3,6 +3,7 @@
 #include <utility>
 #include <vector>
 
+#include "net/routing.h"
 #include "net/status.h"
 #include "telemetry/log.h"
 
@@ -85,6 +86,10 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
     return false;
   }
   const v1::Hello& h = message.hello();
+  if (grpc::Status s = check_routing_key(routing_key_, h.session_id(), routing_carrier_); !s.ok()) {
+    fail(s);
+    return false;
+  }
   if (h.display_name().empty() || h.display_name().size() > kMaxDisplayNameBytes) {
     fail(invalid("display name must be 1.." + std::to_string(kMaxDisplayNameBytes) +
                  " bytes, got " + std::to_string(h.display_name().size())));
@@ -128,6 +133,9 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
 }
 
 void ParticipantDriver::watch(const v1::WatchRequest& request) {
+  if (grpc::Status s = check_routing_key(routing_key_, request.session_id(), routing_carrier_);
+      !s.ok())
+    return fail(s);
   if (!registry_.accepting()) return fail(shutting_down());
   std::shared_ptr<Session> session = registry_.find(request.session_id());
   if (!session) return fail(unknown_session(request.session_id()));
@@ -141,6 +149,25 @@ void ParticipantDriver::watch(const v1::WatchRequest& request) {
   }
   if (!participant) return fail(shutting_down());
   attach(std::move(session), std::move(participant));
+}
+
+void ParticipantDriver::expect_session(std::string routing_key, std::string carrier) {
+  std::lock_guard lock(mutex_);
+  routing_key_ = std::move(routing_key);
+  routing_carrier_ = std::move(carrier);
+}
+
+void ParticipantDriver::keep_alive(std::chrono::milliseconds idle) {
+  std::unique_lock lock(mutex_);
+  if (writing_ || ending_locked() || !transport_ || !participant_) return;
+  if (std::chrono::steady_clock::now() - last_write_ < idle) return;
+  current_.Clear();
+  current_.mutable_keepalive();
+  writing_ = true;
+  last_write_ = std::chrono::steady_clock::now();
+  Transport* const transport = transport_;
+  lock.unlock();
+  transport->start_write(current_);
 }
 
 void ParticipantDriver::on_read_end() {
@@ -187,6 +214,7 @@ void ParticipantDriver::pump() {
   current_ = std::move(queue_.front());
   queue_.pop_front();
   writing_ = true;
+  last_write_ = std::chrono::steady_clock::now();
   if (metrics_) {
     metrics_->bytes_out.add(static_cast<std::uint64_t>(current_.ByteSizeLong()));
     metrics_->messages_out.inc();

@@ -6,7 +6,8 @@
 //
 // In (a Join): the first message must be a Hello (display name 1..kMaxDisplayNameBytes
 // bytes, an existing session, a server that accepts, credentials that open it: net/access.h,
-// the transport's own or else Hello.key); it joins the session, as a sculptor with the
+// the transport's own or else Hello.key; the session the transport was routed by, when it
+// carried a routing key: net/routing.h); it joins the session, as a sculptor with the
 // editor key, read-only (a viewer: every event refused) with the viewer key, and every later
 // message goes to it (Session::submit, which validates events). A Watch joins a viewer
 // (either key) and reads nothing.
@@ -99,6 +100,13 @@ class ParticipantDriver {
   void on_read_end();
   // A Watch: joins a viewer of the request's session.
   void watch(const v1::WatchRequest& request);
+  // The routing key the transport carried (gRPC metadata x-sculpt-session, /ws?session=;
+  // net/routing.h), said in `carrier`: a Hello or Watch naming another session then ends
+  // the stream with INVALID_ARGUMENT. Before the Hello (or watch()); empty: no check.
+  void expect_session(std::string routing_key, std::string carrier);
+  // Writes a KeepAlive message when the participant has joined, nothing was written for
+  // `idle` and no write is in flight (net/stream_keepalive.h calls it).
+  void keep_alive(std::chrono::milliseconds idle);
 
   // The write in flight finished; `ok` false: the stream is broken, it ends (CANCELLED).
   void on_write_done(bool ok);
@@ -137,6 +145,9 @@ class ParticipantDriver {
   std::optional<grpc::Status> pending_finish_;  // an end waiting for the write in flight
   bool left_ = false;
   bool first_message_ = false;  // a Join's first message arrived (a Hello or not)
+  std::string routing_key_;     // expect_session()
+  std::string routing_carrier_;
+  std::chrono::steady_clock::time_point last_write_ = std::chrono::steady_clock::now();
 };
 
 }  // namespace sculpt::net

@@ -11,6 +11,7 @@
 #include "net/creation_limit.h"
 #include "net/grpc_service.h"
 #include "net/http_server.h"
+#include "net/routing.h"
 #include "net/status.h"
 #include "net/tls.h"
 #include "net/websocket_join.h"
@@ -162,6 +163,8 @@ struct SculptServer::Impl {
   std::unique_ptr<grpc::Server> grpc_server;
   int grpc_port = 0;
   std::unique_ptr<HttpServer> http;
+  std::string replica_id;
+  std::shared_ptr<ReplicaName> replica_name = std::make_shared<ReplicaName>();
   bool shut_down = false;
 };
 
@@ -178,6 +181,7 @@ std::uint16_t SculptServer::grpc_port() const {
   return static_cast<std::uint16_t>(impl_->grpc_port);
 }
 std::uint16_t SculptServer::http_port() const { return impl_->http->port(); }
+const std::string& SculptServer::replica_id() const { return impl_->replica_id; }
 std::size_t SculptServer::creations_in_flight() const {
   return impl_->registry->creations_in_flight();
 }
@@ -194,6 +198,13 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
     if (!load_tls_material(options.tls_cert_file, options.tls_key_file, &tls_material, error))
       return nullptr;
   }
+  if (!options.replica_id.empty() && !is_valid_replica_id(options.replica_id)) {
+    if (error)
+      *error = "the replica id " + engine::quote_text(options.replica_id) + " must be 1.." +
+               std::to_string(kMaxReplicaIdBytes) +
+               " of A-Z a-z 0-9 _ - (it travels in the x-sculpt-replica header)";
+    return nullptr;
+  }
   const auto t0 = std::chrono::steady_clock::now();
   impl->registry = session::SessionRegistry::open(options.registry, &impl->metrics, error);
   if (!impl->registry) return nullptr;
@@ -203,8 +214,9 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
        {"ms",
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()}});
 
+  const auto keepalive = std::chrono::duration_cast<std::chrono::milliseconds>(options.keepalive);
   impl->service = std::make_unique<SculptService>(*impl->registry, impl->access,
-                                                  impl->creation_limit, &impl->metrics);
+                                                  impl->creation_limit, &impl->metrics, keepalive);
   grpc::ServerBuilder builder;
   const std::string address = options.bind_address + ":" + std::to_string(options.grpc_port);
   std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
@@ -219,12 +231,31 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
   const std::size_t max_message = options.registry.max_upload_bytes + (std::size_t{1} << 20);
   builder.SetMaxReceiveMessageSize(static_cast<int>(std::min<std::size_t>(max_message, INT32_MAX)));
   builder.SetMaxSendMessageSize(INT32_MAX);
+  if (keepalive.count() > 0) {
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, static_cast<int>(keepalive.count()));
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10'000);
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+  }
+  // note: clients ping idle connections (the library every 20 s; docs/client.md): accept a
+  // ping a second and never answer one with GOAWAY (gRPC's default policy would, for pings
+  // more often than every 5 minutes without data)
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 1000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(replica_interceptor(impl->replica_name));
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   impl->grpc_server = builder.BuildAndStart();
   if (!impl->grpc_server || impl->grpc_port == 0) {
     if (error) *error = "cannot listen for gRPC on " + address + " (address in use or invalid)";
     impl->registry->shutdown();
     return nullptr;
   }
+
+  impl->replica_id = options.replica_id.empty()
+                         ? default_replica_id(static_cast<std::uint16_t>(impl->grpc_port))
+                         : options.replica_id;
+  impl->replica_name->set(impl->replica_id);
 
   // the web page: --web-dir, else ./web/dist when it is there
   std::string web_dir = options.web_dir;
@@ -276,6 +307,9 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
   http_options.tls_cert_pem = tls_material.cert_chain_pem;
   http_options.tls_key_pem = tls_material.private_key_pem;
   http_options.websocket.allowed_origins = options.allowed_origins;
+  http_options.headers.emplace_back(kReplicaMetadata, impl->replica_id);
+  // note: Beast pings after half the idle timeout of silence
+  if (keepalive.count() > 0) http_options.websocket.idle_timeout = 2 * keepalive;
   // an uploaded base travels base64 in the JSON body: 4/3 of the upload limit, plus slack
   http_options.max_request_bytes = options.registry.max_upload_bytes / 3 * 4 + (64 << 10);
   WebSocketRoutes websockets;
@@ -292,6 +326,8 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
        {"http", options.bind_address + ":" + std::to_string(impl->http->port())},
        {"web_dir", web_dir.empty() ? std::string("(none)") : web_dir},
        {"tls", tls ? "on" : "off"},
+       {"replica", impl->replica_id},
+       {"keepalive_s", static_cast<long long>(options.keepalive.count())},
        {"tick_hz", options.registry.tick_hz},
        {"access", impl->access.mode()},
        {"operator", impl->access.has_operator() ? "yes" : "no"},

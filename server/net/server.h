@@ -4,8 +4,10 @@
 // on another: /metrics (Prometheus text format), /healthz, the browser client's JSON API
 // (GET and POST /api/sessions), its WebSocket (GET /ws, net/websocket_join.h) and its
 // static files (docs/web.md). Both ports authorize by net/access.h and count creations by
-// one net/creation_limit.h.
+// one net/creation_limit.h. Every reply of either port carries x-sculpt-replica (the replica
+// id), and session-scoped calls are checked against their routing key (net/routing.h).
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -34,6 +36,15 @@ struct ServeOptions {
   std::string tls_key_file;
   // Origins besides the server's own whose pages may open /ws (WebSocketOptions).
   std::vector<std::string> allowed_origins;
+  // The name of this replica in every reply's x-sculpt-replica: [A-Za-z0-9_-]{1,64}
+  // (anything else fails start()). Empty: "<host name>-<gRPC port>" (net/routing.h).
+  std::string replica_id;
+  // Liveness through proxies (docs/cluster.md, "Routing"): gRPC keepalive PINGs after this
+  // long without activity on a connection (unanswered for 10 s: the connection is dropped),
+  // and clients' PINGs accepted as often as every second; a gRPC stream that wrote nothing
+  // for this long writes a KeepAlive message; a WebSocket silent for this long is pinged
+  // (and dropped after twice this long without an answer). Zero: none of these.
+  std::chrono::seconds keepalive{20};
   session::RegistryOptions registry;
 };
 
@@ -45,6 +56,8 @@ class SculptServer {
 
   std::uint16_t grpc_port() const;
   std::uint16_t http_port() const;
+  // ServeOptions::replica_id, or its default.
+  const std::string& replica_id() const;
 
   // SIGTERM: refuse new work, flush every session (no checkpoint: a restart replays the log
   // since the last one), end every stream with UNAVAILABLE, then stop both listeners.

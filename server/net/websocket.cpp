@@ -42,6 +42,7 @@ class Connection final : public WebSocketConnection,
              const WebSocketOptions& options, WebSocketHandler handler)
       : ws_(std::move(stream)),
         timer_(ws_.get_executor()),
+        target_(request.target().data(), request.target().size()),
         request_(std::move(request)),
         handler_(std::move(handler)),
         max_message_bytes_(options.max_message_bytes) {
@@ -56,7 +57,10 @@ class Connection final : public WebSocketConnection,
     timeouts.keep_alive_pings = true;  // a ping at half the idle timeout; browsers answer
     ws_.set_option(timeouts);
     ws_.set_option(websocket::stream_base::decorator(
-        [](websocket::response_type& res) { res.set(http::field::server, "sculpt-server"); }));
+        [headers = options.response_headers](websocket::response_type& res) {
+          res.set(http::field::server, "sculpt-server");
+          for (const auto& [name, value] : headers) res.set(name, value);
+        }));
     // note: no limit in Beast, whose 1009 carries no reason; read_some() enforces ours
     ws_.read_message_max(0);
     // note: chunk deltas are Draco (already compressed): no permessage-deflate
@@ -115,6 +119,7 @@ class Connection final : public WebSocketConnection,
   }
 
   const std::string& remote() const override { return remote_; }
+  const std::string& target() const override { return target_; }
 
   void abort() override {
     asio::dispatch(ws_.get_executor(), [self = this->shared_from_this()] {
@@ -206,7 +211,8 @@ class Connection final : public WebSocketConnection,
   static constexpr std::size_t kReadChunkBytes = 64 * 1024;
 
   websocket::stream<Stream> ws_;
-  asio::steady_timer timer_;                  // after()
+  asio::steady_timer timer_;  // after()
+  const std::string target_;
   http::request<http::string_body> request_;  // until the handshake is done
   WebSocketHandler handler_;
   const std::size_t max_message_bytes_;

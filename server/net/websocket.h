@@ -32,6 +32,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace sculpt::net {
@@ -55,6 +56,8 @@ struct WebSocketOptions {
   // send them ("https://sculpt.example.org"; compared case-insensitively). The upgrade
   // request's Origin is checked by HttpServer before the handshake (http_server.h).
   std::vector<std::string> allowed_origins;
+  // Headers of the upgrade response (HttpServer puts HttpServerOptions::headers here).
+  std::vector<std::pair<std::string, std::string>> response_headers;
 };
 
 class WebSocket {
@@ -88,6 +91,8 @@ class WebSocket {
   virtual void after(std::chrono::milliseconds delay, std::function<void()> fn) = 0;
   // The peer's address, "127.0.0.1:53412", for log lines.
   virtual const std::string& remote() const = 0;
+  // The upgrade request's target, path and query as sent: "/ws?session=abc".
+  virtual const std::string& target() const = 0;
 };
 
 // Gets each accepted WebSocket (on its strand). It should call start(); a connection that

@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "net/participant_driver.h"
+#include "net/routing.h"
 #include "net/status.h"
 
 namespace sculpt::net {
@@ -21,6 +22,11 @@ class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantD
       : ws_(std::move(ws)), driver_(registry, access, Credentials{}, *this, std::move(metrics)) {}
 
   void open() {
+    const std::string_view target = ws_->target();
+    const std::size_t q = target.find('?');
+    if (q != std::string_view::npos)
+      driver_.expect_session(query_param(target.substr(q + 1), kSessionQueryParam),
+                             std::string("/ws?") + kSessionQueryParam + "=");
     // note: the callbacks hold this object; the WebSocket drops them after on_closed
     auto self = shared_from_this();
     ws_->start(

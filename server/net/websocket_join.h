@@ -13,6 +13,10 @@
 // the participant's Outbox holds by then, so a slow browser gets coalesced updates and never holds
 // up the session.
 //
+// Routing: `GET /ws?session=ID` names the session for a proxy (net/routing.h); a Hello
+// naming another one is refused (1008, 3 INVALID_ARGUMENT). Without the parameter any
+// session may be joined. Liveness: the WebSocket's own pings (WebSocketOptions::idle_timeout).
+//
 // The end is a close frame whose reason is "<gRPC code number> <CODE_NAME>: <message>"
 // (cut to 123 bytes), with the code ws_close_code() gives (net/status.h):
 //   1000  the outbox finished with OK (the participant left)
