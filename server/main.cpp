@@ -13,16 +13,15 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <cctype>
 #include <charconv>
 #include <chrono>
 #include <cstdlib>
-#include <cstring>
 #include <iostream>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "net/routing.h"
 #include "net/server.h"
 #include "replay/log_replay.h"
 #include "replay/replay.h"
@@ -49,6 +48,8 @@ constexpr std::string_view kUsage =
     "  --tls-key FILE              its PEM private key (unencrypted); both or neither\n"
     "  --allow-origin ORIGIN       another origin whose pages may open /ws (repeatable; e.g.\n"
     "                              https://sculpt.example.org); default: the server's own\n"
+    "  --keepalive-seconds N       gRPC pings and KeepAlive messages on idle streams, WebSocket\n"
+    "                              pings, after N s of silence, for proxies (default 20; 0: off)\n"
     "  --store LOCATION            where sessions are kept: sqlite:DIR (one SQLite file,\n"
     "                              DIR/sculpt.db) or postgresql://USER:PASSWORD@HOST:PORT/DB\n"
     "                              (a libpq URI: replicas sharing one database; docs/cluster.md)\n"
@@ -233,17 +234,6 @@ struct FlagReader {
   }
 };
 
-// A replica's name when --replica-id is not given: the host's name and the gRPC port, in
-// the id alphabet.
-std::string default_replica_id(std::uint16_t grpc_port) {
-  char host[256] = {};
-  if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::strcpy(host, "replica");
-  std::string id;
-  for (const char* c = host; *c && id.size() < 48; ++c)
-    id += std::isalnum(static_cast<unsigned char>(*c)) || *c == '-' ? *c : '_';
-  return id + "-" + std::to_string(grpc_port);
-}
-
 int serve_main(const std::vector<std::string_view>& args) {
   sculpt::net::ServeOptions o;
   double lease_ttl_s = 2.0, idle_release_s = 60.0, checkpoint_s = 10.0;
@@ -271,6 +261,10 @@ int serve_main(const std::vector<std::string_view>& args) {
     } else if (f == "--allow-origin") {
       ok = r.value(text) && !text.empty();
       if (ok) o.allowed_origins.push_back(text);
+    } else if (f == "--keepalive-seconds") {
+      int seconds = 0;
+      ok = r.number<int>(seconds, 0, 3600);
+      if (ok) o.keepalive = std::chrono::seconds(seconds);
     } else if (f == "--store" || f == "--data-dir") {
       if (!store_flag.empty())
         return usage_error(std::string(f) + " after " + store_flag + ": give one");
@@ -359,8 +353,10 @@ int serve_main(const std::vector<std::string_view>& args) {
   auto& own = o.registry.ownership;
   if (own.replica_id.empty() && o.registry.store.starts_with("postgres")) {
     if (o.grpc_port == 0) return usage_error("a replica on --grpc-port 0 needs --replica-id");
-    own.replica_id = default_replica_id(o.grpc_port);
+    own.replica_id = sculpt::net::default_replica_id(o.grpc_port);
   }
+  // note: one name for both: the leases' owner and the x-sculpt-replica of every reply
+  if (own.enabled()) o.replica_id = own.replica_id;
   if (own.enabled()) {
     using Duration = std::chrono::steady_clock::duration;
     own.lease_ttl =

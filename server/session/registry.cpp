@@ -267,7 +267,7 @@ Lookup SessionRegistry::lookup(const std::string& id) {
   if (auto [session, loadable] = loaded(); session || !loadable)
     return session ? Lookup{session, {}, {}} : unknown();
   if (replica() && !store::is_valid_id(id)) return unknown();
-  std::lock_guard load(load_mutex_);
+  std::lock_guard load(load_lock(id));
   // note: another caller may have reloaded it meanwhile
   if (auto [session, loadable] = loaded(); session || !loadable)
     return session ? Lookup{session, {}, {}} : unknown();
@@ -354,8 +354,9 @@ void SessionRegistry::unload_idle() {
     for (const auto& [id, s] : sessions_) candidates.push_back(s);
   }
   for (const auto& s : candidates) {
-    std::unique_lock load(load_mutex_, std::try_to_lock);
-    if (!load || stopping_) return;  // a reload is running: next tick
+    if (stopping_) return;
+    std::unique_lock load(load_lock(s->id()), std::try_to_lock);
+    if (!load) continue;  // a reload is running: next tick
     if (!s->begin_unload(options_.idle_unload)) continue;
     {
       std::lock_guard lock(mutex_);

@@ -3,6 +3,7 @@
 // thread pool their strands run on, and the ticker that flushes them (docs/server.md, "Module map":
 // session/). net/ calls it; it never calls net/.
 
+#include <array>
 #include <atomic>
 #include <condition_variable>
 #include <cstddef>
@@ -132,9 +133,15 @@ class SessionRegistry {
   mutable std::mutex mutex_;
   std::map<std::string, std::shared_ptr<Session>> sessions_;
   std::map<std::string, SessionSummary> unloaded_;  // in the store only (idle_unload)
-  // note: held across an unload and a reload, so a reload never reads the store before
-  // the unloaded session's last flush is in it; taken before mutex_, never inside it
-  std::mutex load_mutex_;
+  // A session's load lock: held across its unload and its reload, so a reload never reads
+  // the store before the unloaded session's last flush is in it. Striped by the id's hash,
+  // so that sessions load side by side (a replica taking over a dead one's sessions loads
+  // them at once) and asking for any number of ids costs no memory; taken before mutex_,
+  // never inside it.
+  std::mutex& load_lock(const std::string& id) {
+    return load_locks_[std::hash<std::string>{}(id) % load_locks_.size()];
+  }
+  std::array<std::mutex, 64> load_locks_;
   std::atomic<bool> stopping_{false};
   std::mutex ticker_mutex_;
   std::condition_variable ticker_wake_;

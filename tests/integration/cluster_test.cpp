@@ -264,6 +264,9 @@ class Cluster : public ::testing::Test {
   std::optional<double> wait_all_served(milliseconds bound) {
     const auto t0 = Clock::now();
     auto client = client::SessionClient::connect(proxy_->grpc_target());
+    client::RetryPolicy once;
+    once.max_total = milliseconds(0);  // the poll below is the retry, every 20 ms
+    client.set_retry(once);
     std::set<std::string> left(sessions_.begin(), sessions_.end());
     while (!left.empty()) {
       if (Clock::now() - t0 > bound) return std::nullopt;
@@ -289,20 +292,32 @@ class Cluster : public ::testing::Test {
   }
 
   // Stops the sculptors and checks everything a user relies on (see the top of the file).
-  void stop_and_check_convergence() {
-    for (auto& s : sculptors_) s->stop();
+  // Every session's GetSession through the proxy, once two rounds 300 ms apart agree (the
+  // strokes of the sculptors that left end by themselves, as new events).
+  std::map<std::string, v1::SessionInfo> settled_infos() {
     auto client = client::SessionClient::connect(proxy_->grpc_target());
     std::map<std::string, v1::SessionInfo> infos;
-    for (const std::string& id : sessions_) {
-      for (int attempt = 0; attempt < 200 && !infos.count(id); ++attempt) {
+    for (int round = 0; round < 20; ++round) {
+      std::map<std::string, v1::SessionInfo> now;
+      for (const std::string& id : sessions_) {
         const auto r = client.get_session(id);
-        if (r.status.ok())
-          infos[id] = r.value;
-        else
-          std::this_thread::sleep_for(milliseconds(50));
+        if (r.status.ok()) now[id] = r.value;
       }
-      ASSERT_TRUE(infos.count(id)) << "session " << id << " is not served";
+      bool same = now.size() == sessions_.size();
+      for (const auto& [id, info] : now)
+        same = same && infos.count(id) && infos[id].seq() == info.seq();
+      if (same) return now;
+      infos = std::move(now);
+      std::this_thread::sleep_for(milliseconds(300));
     }
+    return infos;
+  }
+
+  void stop_and_check_convergence() {
+    for (auto& s : sculptors_) s->stop();
+    std::map<std::string, v1::SessionInfo> infos = settled_infos();
+    for (const std::string& id : sessions_)
+      ASSERT_TRUE(infos.count(id)) << "session " << id << " is not served";
     for (const std::string& id : sessions_) {
       SCOPED_TRACE("session " + id);
       const v1::SessionInfo& info = infos[id];
@@ -343,7 +358,9 @@ class Cluster : public ::testing::Test {
         const std::optional<std::uint64_t> mirror = s->mirror_at(info.seq());
         ASSERT_TRUE(mirror.has_value()) << (s->websocket() ? "websocket" : "grpc")
                                         << " sculptor never caught up";
-        EXPECT_EQ(*mirror, info.mirror_checksum()) << (s->websocket() ? "websocket" : "grpc");
+        EXPECT_EQ(*mirror, info.mirror_checksum())
+            << (s->websocket() ? "websocket" : "grpc") << " sculptor's mirror at seq "
+            << info.seq() << " (" << s->reconnects() << " reconnects)";
       }
     }
   }
@@ -375,6 +392,12 @@ TEST_F(Cluster, AKilledReplicasSessionsMoveAndComeBackLosingNothing) {
   ASSERT_GT(owned[victim], 0);
   const auto killed_at = Clock::now();
   replicas_[victim]->kill9();
+  std::cout << "[ killed ] " << replica_id(victim) << " at "
+            << std::chrono::duration_cast<milliseconds>(
+                   std::chrono::system_clock::now().time_since_epoch())
+                       .count() %
+                   100000
+            << " ms (Unix ms mod 100000)\n";
   const std::optional<double> rehome = wait_all_served(scaled(10000));
   ASSERT_TRUE(rehome.has_value()) << "the killed replica's sessions were not served again";
   std::cout << "[ figure ] re-homing after kill -9 of " << replica_id(victim) << " ("
