@@ -13,6 +13,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libboost-dev libsqlite3-dev
   libpq-dev postgresql     # the PostgreSQL store (libpq); its tests run initdb + pg_ctl of their own
+  haproxy                  # routing to replicas (docker/haproxy.cfg); the routing tests start their own
   libssl-dev openssl       # HTTPS/WSS, session keys (random bytes, SHA-256); tests make certificates
   libgoogle-perftools-dev  # tcmalloc for sculpt-server
   clang-format             # scripts/check-format.sh: CI fails on a difference from .clang-format

@@ -44,7 +44,8 @@ if(INTEGRATION_TEST_SOURCES)
   target_link_libraries(sculpt_integration_tests PRIVATE OpenSSL::SSL OpenSSL::Crypto)
   target_compile_definitions(sculpt_integration_tests PRIVATE
     SCULPT_SERVER_BINARY="$<TARGET_FILE:sculpt-server>"
-    SCULPT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+    SCULPT_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+    SCULPT_HAPROXY_CONFIG="${CMAKE_SOURCE_DIR}/docker/haproxy.cfg")
   add_dependencies(sculpt_integration_tests sculpt-server)
   gtest_discover_tests(sculpt_integration_tests TEST_PREFIX "integration." DISCOVERY_TIMEOUT 60
                        TEST_FILTER "-HostileBudget.Flood*" PROPERTIES TIMEOUT 300)
