@@ -1,6 +1,9 @@
-// The WebSocket to sculpt-server (`/ws`, docs/web.md): the messages of the gRPC Join stream,
-// one serialized protobuf per binary message. Reconnects with backoff, resuming from the
-// newest seq the page applied (Hello.resume_after_seq).
+// The WebSocket to sculpt-server (`/ws?session=ID`, docs/web.md): the messages of the gRPC
+// Join stream, one serialized protobuf per binary message. The session id in the URL is the
+// key a proxy routes by (docs/cluster.md, "Routing"). Reconnects with backoff (100 ms doubling
+// to 2 s, +-20 % jitter, for as long as the page is open), resuming from the newest seq the
+// page applied (Hello.resume_after_seq): after a replica stops or dies the proxy sends the
+// retry to the session's replica now. Browsers answer the server's pings themselves.
 //
 //   const net = new Connection({ sessionId, key, displayName, resumeSeq: () => replica.seq,
 //                                onMessage: (m) => ..., onState: (state, detail) => ... });
@@ -21,7 +24,15 @@ export const pb = sculpt.v1;
 
 // WebSocket close codes after which trying again cannot help (docs/web.md)
 const FINAL_CODES = new Set([1003, 1008, 1009]);
-const BACKOFF_MS = [250, 500, 1000, 2000, 4000, 8000];
+const FIRST_BACKOFF_MS = 100;
+const MAX_BACKOFF_MS = 2000;
+
+// The wait before retry number `attempt` (0-based); the jitter keeps the pages of a replica
+// that went away from all coming back in the same millisecond.
+function backoffMs(attempt) {
+  const base = Math.min(MAX_BACKOFF_MS, FIRST_BACKOFF_MS * 2 ** Math.min(attempt, 16));
+  return Math.round(base * (0.8 + 0.4 * Math.random()));
+}
 
 // uint64 fields decode as numbers or, when long.js is present, as Long objects
 export function num(v) {
@@ -52,7 +63,7 @@ export class Connection {
 
   url() {
     const scheme = location.protocol === 'https:' ? 'wss:' : 'ws:';
-    return `${scheme}//${location.host}/ws`;
+    return `${scheme}//${location.host}/ws?session=${encodeURIComponent(this.sessionId)}`;
   }
 
   connect() {
@@ -99,7 +110,7 @@ export class Connection {
         this.setState('closed', `${reason} (WebSocket ${e.code})`);
         return;
       }
-      const delay = BACKOFF_MS[Math.min(this.attempt, BACKOFF_MS.length - 1)];
+      const delay = backoffMs(this.attempt);
       this.attempt += 1;
       this.setState('reconnecting', `${reason} (WebSocket ${e.code}); retrying in ${(delay / 1000).toFixed(1)} s`);
       this.timer = setTimeout(() => this.connect(), delay);
