@@ -417,5 +417,43 @@ TEST_F(Routing, ACallWhoseSessionDiffersFromItsRoutingKeyIsRefused) {
   EXPECT_EQ(reason.rfind("3 INVALID_ARGUMENT", 0), 0u) << reason;
 }
 
+// A session-scoped call that gets UNAVAILABLE from a reached target (here HAProxy with no
+// replica up: HTTP 503) is retried with backoff within RetryPolicy::max_total and logged; one
+// whose target cannot be reached at all fails at once.
+TEST_F(Routing, UnavailableFromTheProxyIsRetriedAnUnreachableTargetIsNot) {
+  ASSERT_NO_FATAL_FAILURE(start_replicas(1, {}));
+  ASSERT_NO_FATAL_FAILURE(start_proxy());
+  ASSERT_TRUE(proxied_->get_session("AnySessionId0001").status.error_code() ==
+              grpc::StatusCode::NOT_FOUND);
+  const int grpc_port = replicas_[0]->grpc_port();
+  replicas_[0]->kill9();
+  // note: until its health check marks the replica down, HAProxy retries the refused connects
+  // for seconds; after, it answers 503 at once
+  const auto deadline = Clock::now() + seconds(15);
+  while (http_get(proxy_->http_port(), "/healthz").status != 503 && Clock::now() < deadline)
+    std::this_thread::sleep_for(milliseconds(100));
+
+  client::RetryPolicy retry;
+  retry.max_total = milliseconds(1500);
+  std::vector<std::string> logged;
+  proxied_->set_retry(retry);
+  proxied_->set_log([&logged](const std::string& line) { logged.push_back(line); });
+  const auto through_proxy = proxied_->get_session("AnySessionId0001", milliseconds(5000));
+  EXPECT_EQ(through_proxy.status.error_code(), grpc::StatusCode::UNAVAILABLE)
+      << describe(through_proxy.status);
+  // 100 + 200 + 400 + 800 ms of waits fit in 1.5 s: the first attempt and at least three more
+  EXPECT_GE(through_proxy.attempts, 4);
+  EXPECT_EQ(logged.size(), static_cast<std::size_t>(through_proxy.attempts - 1));
+  ASSERT_FALSE(logged.empty());
+  EXPECT_NE(logged[0].find("GetSession AnySessionId0001: UNAVAILABLE"), std::string::npos)
+      << logged[0];
+
+  auto direct = client::SessionClient::connect("127.0.0.1:" + std::to_string(grpc_port));
+  direct.set_retry(retry);
+  const auto unreachable = direct.get_session("AnySessionId0001", milliseconds(2000));
+  EXPECT_EQ(unreachable.status.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(unreachable.attempts, 1) << "nobody to ask again";
+}
+
 }  // namespace
 }  // namespace sculpt::integration
