@@ -194,7 +194,9 @@ class Cluster : public ::testing::Test {
       replicas_.push_back(std::make_unique<ServerProcess>(replica_options(k)));
       ASSERT_TRUE(replicas_.back()->start(&error)) << error;
     }
-    proxy_ = std::make_unique<HaproxyProcess>(ports_);
+    HaproxyOptions proxy_options;
+    proxy_options.replicas = ports_;
+    proxy_ = std::make_unique<HaproxyProcess>(proxy_options);
     ASSERT_TRUE(proxy_->start(&error)) << error;
     store_ = store::SessionStore::open(uri_, &error);
     ASSERT_NE(store_, nullptr) << error;
@@ -205,7 +207,7 @@ class Cluster : public ::testing::Test {
     if (HasFailure()) {
       for (int k = 0; k < static_cast<int>(replicas_.size()); ++k)
         std::cerr << "--- replica " << k + 1 << " ---\n" << replicas_[k]->log_text() << "\n";
-      if (proxy_) std::cerr << "--- haproxy ---\n" << proxy_->output() << "\n";
+      if (proxy_) std::cerr << "--- haproxy ---\n" << proxy_->log_text() << "\n";
     }
     replicas_.clear();
     store_.reset();
@@ -368,7 +370,7 @@ class Cluster : public ::testing::Test {
   test::TempDir dir_{"sculpt-cluster"};
   test::PostgresServer* pg_ = nullptr;
   std::string db_, uri_;
-  std::vector<ReplicaPorts> ports_;
+  std::vector<HaproxyReplica> ports_;
   std::vector<std::unique_ptr<ServerProcess>> replicas_;
   std::unique_ptr<HaproxyProcess> proxy_;
   std::unique_ptr<store::SessionStore> store_;
