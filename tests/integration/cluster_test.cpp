@@ -75,17 +75,18 @@ class Sculptor {
   const std::string& session_id() const { return session_id_; }
   bool websocket() const { return websocket_; }
 
-  // After stop(): connects once more and waits until its mirror is at `seq`; its checksum.
-  std::optional<std::uint64_t> mirror_at(std::uint64_t seq) {
+  // After stop(): connects once more and waits until its mirror is at `seq` or beyond; its
+  // (seq, checksum).
+  std::optional<std::pair<std::uint64_t, std::uint64_t>> mirror_at(std::uint64_t seq) {
     for (int attempt = 0; attempt < 50; ++attempt) {
       if (websocket_) {
         WsParticipant p(http_port_, session_id_, name(), replica_.seq(), replica_);
-        if (p.connected() &&
-            p.pump_until([&] { return p.replica().seq() >= seq; }, scaled(5000)))
-          return p.replica().checksum();
+        if (p.connected() && p.pump_until([&] { return p.replica().seq() >= seq; }, scaled(5000)))
+          return std::pair(p.replica().seq(), p.replica().checksum());
       } else {
         Participant p(client_, session_id_, name(), 1'000'000, replica_.seq(), replica_);
-        if (p.wait_replica_seq(seq, scaled(5000))) return p.replica().checksum();
+        if (p.wait_replica_seq(seq, scaled(5000)))
+          return std::pair(p.replica().seq(), p.replica().checksum());
       }
       std::this_thread::sleep_for(milliseconds(100));
     }
@@ -219,11 +220,25 @@ class Cluster : public ::testing::Test {
     ServerOptions o;
     o.store = uri_;
     const std::string grpc = std::to_string(ports_[k].grpc_port);
-    o.extra_args = {"--grpc-port", grpc, "--http-port", std::to_string(ports_[k].http_port),
-                    "--replica-id", replica_id(k), "--advertise", "127.0.0.1:" + grpc,
-                    "--lease-ttl", "2", "--checkpoint-seconds", "3", "--open",
-                    "--max-creates-per-hour", "0", "--max-engine-ms-per-second", "100000",
-                    "--max-queued-events", "100000"};
+    o.extra_args = {"--grpc-port",
+                    grpc,
+                    "--http-port",
+                    std::to_string(ports_[k].http_port),
+                    "--replica-id",
+                    replica_id(k),
+                    "--advertise",
+                    "127.0.0.1:" + grpc,
+                    "--lease-ttl",
+                    "2",
+                    "--checkpoint-seconds",
+                    "3",
+                    "--open",
+                    "--max-creates-per-hour",
+                    "0",
+                    "--max-engine-ms-per-second",
+                    "100000",
+                    "--max-queued-events",
+                    "100000"};
     return o;
   }
   static std::string replica_id(int k) {
@@ -243,8 +258,8 @@ class Cluster : public ::testing::Test {
     }
     for (int i = 0; i < kSessions; ++i)
       for (const bool ws : {false, true})
-        sculptors_.push_back(std::make_unique<Sculptor>(ws, proxy_->grpc_port(), proxy_->http_port(),
-                                                        sessions_[i],
+        sculptors_.push_back(std::make_unique<Sculptor>(ws, proxy_->grpc_port(),
+                                                        proxy_->http_port(), sessions_[i],
                                                         static_cast<int>(sculptors_.size())));
     for (auto& s : sculptors_) s->start();
   }
@@ -318,6 +333,7 @@ class Cluster : public ::testing::Test {
   void stop_and_check_convergence() {
     for (auto& s : sculptors_) s->stop();
     std::map<std::string, v1::SessionInfo> infos = settled_infos();
+    auto client = client::SessionClient::connect(proxy_->grpc_target());
     for (const std::string& id : sessions_)
       ASSERT_TRUE(infos.count(id)) << "session " << id << " is not served";
     for (const std::string& id : sessions_) {
@@ -354,15 +370,25 @@ class Cluster : public ::testing::Test {
                 std::string::npos)
           << replay.out;
       EXPECT_NE(replay.out.find("\"owners_ordered\":true"), std::string::npos) << replay.out;
-      // every sculptor's mirror is the session's
+      // every sculptor's mirror is the session's, compared at one seq (joining may take a
+      // checkpoint by time, one more seq)
       for (const auto& s : sculptors_) {
         if (s->session_id() != id) continue;
-        const std::optional<std::uint64_t> mirror = s->mirror_at(info.seq());
-        ASSERT_TRUE(mirror.has_value()) << (s->websocket() ? "websocket" : "grpc")
-                                        << " sculptor never caught up";
-        EXPECT_EQ(*mirror, info.mirror_checksum())
-            << (s->websocket() ? "websocket" : "grpc") << " sculptor's mirror at seq "
-            << info.seq() << " (" << s->reconnects() << " reconnects)";
+        v1::SessionInfo now = info;
+        std::optional<std::pair<std::uint64_t, std::uint64_t>> mirror;
+        for (int attempt = 0; attempt < 5; ++attempt) {
+          mirror = s->mirror_at(now.seq());
+          ASSERT_TRUE(mirror.has_value())
+              << (s->websocket() ? "websocket" : "grpc") << " sculptor never caught up";
+          if (mirror->first == now.seq()) break;
+          const auto again = client.get_session(id);
+          ASSERT_TRUE(again.status.ok()) << again.status.error_message();
+          now = again.value;
+        }
+        EXPECT_EQ(mirror->first, now.seq());
+        EXPECT_EQ(mirror->second, now.mirror_checksum())
+            << (s->websocket() ? "websocket" : "grpc") << " sculptor's mirror at seq " << now.seq()
+            << " (" << s->reconnects() << " reconnects)";
       }
     }
   }

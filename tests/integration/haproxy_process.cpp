@@ -114,7 +114,6 @@ int free_loopback_port() {
   return port;
 }
 
-
 std::string haproxy_binary() {
   for (const char* dir : {"/usr/sbin", "/usr/local/sbin", "/usr/bin", "/usr/local/bin"}) {
     const std::string path = std::string(dir) + "/haproxy";

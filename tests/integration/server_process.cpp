@@ -205,12 +205,18 @@ bool ServerProcess::start(std::string* error) {
   if (running()) return fail("already running");
   if (data_dir_.empty()) return fail("could not make a temporary data directory");
   stop_readers();
-  std::vector<std::string> args = {
-      server_binary(), "serve",   "--bind",      "127.0.0.1",
-      "--grpc-port",   "0",       "--http-port", "0",
-      options_.store.empty() ? "--data-dir" : "--store",
-      options_.store.empty() ? data_dir_ : options_.store,
-      "--tick-hz",     std::to_string(options_.tick_hz)};
+  std::vector<std::string> args = {server_binary(),
+                                   "serve",
+                                   "--bind",
+                                   "127.0.0.1",
+                                   "--grpc-port",
+                                   "0",
+                                   "--http-port",
+                                   "0",
+                                   options_.store.empty() ? "--data-dir" : "--store",
+                                   options_.store.empty() ? data_dir_ : options_.store,
+                                   "--tick-hz",
+                                   std::to_string(options_.tick_hz)};
   args.insert(args.end(), options_.extra_args.begin(), options_.extra_args.end());
   std::size_t first_line;
   {
