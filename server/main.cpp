@@ -84,7 +84,8 @@ constexpr std::string_view kUsage =
     "  --log-level LEVEL           debug, info, warn or error (default info)\n"
     "a replica of a cluster (docs/cluster.md; on by --replica-id or a PostgreSQL --store):\n"
     "  --replica-id ID             this replica's name, [A-Za-z0-9_-]{1,64} (default:\n"
-    "                              HOSTNAME-GRPCPORT); it serves a session only under its lease\n"
+    "                              HOSTNAME-GRPCPORT, or -PID on --grpc-port 0); it serves a\n"
+    "                              session only under its lease\n"
     "  --advertise HOST:PORT       the gRPC address clients are pointed to when another\n"
     "                              replica asks them (default: the bind address or the host\n"
     "                              name, and --grpc-port)\n"
@@ -352,8 +353,9 @@ int serve_main(const std::vector<std::string_view>& args) {
   // a replica of a cluster: a shared store, or named so
   auto& own = o.registry.ownership;
   if (own.replica_id.empty() && o.registry.store.starts_with("postgres")) {
-    if (o.grpc_port == 0) return usage_error("a replica on --grpc-port 0 needs --replica-id");
-    own.replica_id = sculpt::net::default_replica_id(o.grpc_port);
+    // note: on --grpc-port 0 the port is not known yet: the process id tells replicas apart
+    own.replica_id = sculpt::net::default_replica_id(
+        o.grpc_port != 0 ? o.grpc_port : static_cast<std::uint16_t>(getpid() % 65536));
   }
   // note: one name for both: the leases' owner and the x-sculpt-replica of every reply
   if (own.enabled()) o.replica_id = own.replica_id;

@@ -263,10 +263,16 @@ TEST_F(Routing, BothProtocolsOfASessionReachTheSameReplicaAlsoWithOneDown) {
   replicas_[static_cast<std::size_t>(victim - ids_.begin())]->kill9();
   const auto deadline = Clock::now() + seconds(20);
   std::string moved_to;
+  // note: each backend checks on its own, so both must have moved (the proxy does not retry
+  // a request that reached the dead one: docker/haproxy.cfg)
   while (Clock::now() < deadline) {
     const auto r = proxied_->get_session(sessions[0], milliseconds(2000));
     moved_to = r.served_by;
-    if (!moved_to.empty() && moved_to != dead) break;
+    WsClient ws;
+    std::string error;
+    const bool ws_moved = ws.open(proxy_->http_port(), "/ws?session=" + sessions[0], &error) &&
+                          ws.header("x-sculpt-replica") != dead;
+    if (!moved_to.empty() && moved_to != dead && ws_moved) break;
     std::this_thread::sleep_for(milliseconds(100));
   }
   ASSERT_FALSE(moved_to.empty()) << "no live replica answered for the dead one's session";
