@@ -44,8 +44,12 @@ if [ ! -f "$pg_data/PG_VERSION" ]; then
 fi
 
 pids=()
+stopping=0
 stop_all() {
-  trap - INT TERM EXIT
+  stopping=1
+  # note: a second Ctrl+C (or the TERM a wrapper forwards) must not cut the stop short
+  trap '' INT TERM
+  trap - EXIT
   echo "cluster.sh: stopping" >&2
   for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
@@ -94,4 +98,4 @@ pids+=($!)
 echo "cluster.sh: $replicas replicas on $store (logs in $data)" >&2
 echo "cluster.sh: gRPC 127.0.0.1:$grpc_port, the page http://127.0.0.1:$http_port/; Ctrl+C stops" >&2
 wait -n "${pids[@]}" || true
-echo "cluster.sh: a process ended; see the logs in $data" >&2
+[ "$stopping" = 1 ] || echo "cluster.sh: a process ended; see the logs in $data" >&2
