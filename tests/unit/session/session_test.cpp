@@ -140,14 +140,19 @@ RegistryOptions registry_options(const fs::path& dir) {
   return o;
 }
 
-std::shared_ptr<Session> create_session(SessionRegistry& r, const std::string& primitive) {
+// A new session's id (CreateSession), EXPECTing success.
+std::string create_id(SessionRegistry& r, const std::string& primitive) {
   v1::CreateSessionRequest req;
   req.set_name("test");
   req.mutable_base()->set_primitive(primitive);
   v1::SessionInfo info;
   const engine::Status s = r.create(req, &info);
   EXPECT_TRUE(s.is_ok()) << s.message();
-  return r.find(info.session_id());
+  return info.session_id();
+}
+
+std::shared_ptr<Session> create_session(SessionRegistry& r, const std::string& primitive) {
+  return r.find(create_id(r, primitive));
 }
 
 // The engine alone, fed the same events with the same stroke key.
@@ -563,16 +568,6 @@ RegistryOptions replica_options(const fs::path& dir, const std::string& id,
   o.ownership.advertise = "127.0.0.1:" + std::to_string(id == "a" ? 1111 : 2222);
   o.ownership.lease_ttl = ttl;
   return o;
-}
-
-std::string create_id(SessionRegistry& r, const std::string& primitive) {
-  v1::CreateSessionRequest req;
-  req.set_name("test");
-  req.mutable_base()->set_primitive(primitive);
-  v1::SessionInfo info;
-  const engine::Status s = r.create(req, &info);
-  EXPECT_TRUE(s.is_ok()) << s.message();
-  return info.session_id();
 }
 
 // Polls `done` every 10 ms for at most `limit`.
