@@ -20,10 +20,11 @@ packages=(
 )
 if [ "${SCULPT_NO_WEB:-0}" != 1 ]; then
   packages+=(chromium)  # the browser test drives Debian's Chromium (tests/e2e)
-  # the page (web/) builds with npm; playwright-core needs Node.js >= 20 (Debian 12 ships 18)
+  # the page (web/) builds with npm on Node.js >= 18 (Debian 12's); only the browser test's
+  # playwright-core needs >= 20, and the test says so when it cannot run
   if ! command -v npm >/dev/null ||
-     ! node -e 'process.exit(Number(process.versions.node.split(".")[0]) >= 20 ? 0 : 1)' 2>/dev/null; then
-    echo "install-deps: web/ needs Node.js >= 20 with npm (or set SCULPT_NO_WEB=1)" >&2
+     ! node -e 'process.exit(Number(process.versions.node.split(".")[0]) >= 18 ? 0 : 1)' 2>/dev/null; then
+    echo "install-deps: web/ needs Node.js >= 18 with npm (Debian 12: apt-get install nodejs npm; or set SCULPT_NO_WEB=1)" >&2
     exit 1
   fi
 fi

@@ -68,6 +68,7 @@ if (!serverBin || !existsSync(serverBin)) usage(`no server binary at '${serverBi
 if (!existsSync(join(webDir, 'index.html'))) missing(`no built page in ${webDir}: run \`cd web && npm ci && npm run build\``);
 if (!existsSync(chromiumPath)) missing(`no chromium at ${chromiumPath}: apt-get install chromium`);
 if (!existsSync(join(repo, 'web/node_modules/playwright-core'))) missing('no web/node_modules: run `cd web && npm ci`');
+if (Number(process.versions.node.split('.')[0]) < 20) missing(`playwright-core needs Node.js >= 20, this is ${process.versions.node}`);
 
 const requireWeb = createRequire(join(repo, 'web/package.json'));
 const { chromium } = requireWeb('playwright-core');
