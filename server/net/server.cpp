@@ -287,8 +287,12 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
   session::SessionRegistry* registry = impl->registry.get();
   router.add("GET", "/healthz", [registry](const HttpRequest&) {
     HttpResponse r;
-    r.status = registry->accepting() ? 200 : 503;
-    r.body = registry->accepting() ? "ok\n" : "shutting down\n";
+    // note: a failing store is not "ok": a proxy's health check takes the server out
+    const bool failing = registry->store_failing();
+    r.status = registry->accepting() && !failing ? 200 : 503;
+    r.body = !registry->accepting() ? "shutting down\n"
+             : failing              ? "store failing: sessions refuse events until it works\n"
+                                    : "ok\n";
     return r;
   });
   const Access* access = &impl->access;

@@ -65,9 +65,17 @@ SessionRegistry::SessionRegistry(const RegistryOptions& options, telemetry::Regi
 std::unique_ptr<SessionRegistry> SessionRegistry::open(const RegistryOptions& options,
                                                        telemetry::Registry* metrics,
                                                        std::string* error) {
+  std::unique_ptr<store::SessionStore> store = store::SessionStore::open(options.store, error);
+  if (!store) return nullptr;
+  return open(options, std::move(store), metrics, error);
+}
+
+std::unique_ptr<SessionRegistry> SessionRegistry::open(const RegistryOptions& options,
+                                                       std::unique_ptr<store::SessionStore> store,
+                                                       telemetry::Registry* metrics,
+                                                       std::string* error) {
   std::unique_ptr<SessionRegistry> r(new SessionRegistry(options, metrics));
-  r->store_ = store::SessionStore::open(options.store, error);
-  if (!r->store_) return nullptr;
+  r->store_ = std::move(store);
   if (options.ownership.enabled()) {
     // note: a replica restores nothing; a session loads where the proxy sends its clients
     r->keeper_ = std::make_unique<LeaseKeeper>(*r->store_, options.ownership, metrics);
@@ -402,6 +410,13 @@ std::vector<SessionSummary> SessionRegistry::list() const {
     return a.created_at_ms != b.created_at_ms ? a.created_at_ms < b.created_at_ms : a.id < b.id;
   });
   return all;
+}
+
+bool SessionRegistry::store_failing() const {
+  std::lock_guard lock(mutex_);
+  for (const auto& [id, s] : sessions_)
+    if (s->store_failing()) return true;
+  return false;
 }
 
 std::size_t SessionRegistry::size() const {

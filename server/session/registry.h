@@ -71,6 +71,10 @@ class SessionRegistry {
   // cannot be opened or a session cannot be restored.
   static std::unique_ptr<SessionRegistry> open(const RegistryOptions& options,
                                                telemetry::Registry* metrics, std::string* error);
+  // The same on a store already open (options.store is not used): the tests' fault injection.
+  static std::unique_ptr<SessionRegistry> open(const RegistryOptions& options,
+                                               std::unique_ptr<store::SessionStore> store,
+                                               telemetry::Registry* metrics, std::string* error);
   ~SessionRegistry();  // shutdown() if not done
 
   // CreateSession: validates the name and base (a primitive spec, or an upload within the
@@ -105,6 +109,8 @@ class SessionRegistry {
   std::vector<SessionSummary> list() const;
   std::size_t size() const;
   bool accepting() const { return !stopping_; }
+  // Some session's store writes fail now (Session::store_failing): /healthz says so.
+  bool store_failing() const;
   const MemoryBudget& memory() const { return memory_; }
 
   // Flushes every session (no checkpoint: Session::shutdown) and closes every stream with

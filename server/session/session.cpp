@@ -48,6 +48,12 @@ SessionSummary Session::summary() const {
 }
 
 void Session::tick() {
+  if (store_failing_ && !retry_posted_.exchange(true)) {
+    strand_->post([self = shared_from_this()] {
+      self->retry_posted_ = false;
+      self->retry_store();
+    });
+  }
   if (!work_pending_ || tick_posted_.exchange(true)) return;
   strand_->post([self = shared_from_this()] {
     self->tick_posted_ = false;

@@ -182,6 +182,12 @@ class Session : public std::enable_shared_from_this<Session> {
   // could not be reached (kUnavailable): the session stopped serving by itself (its
   // outboxes closed with UNAVAILABLE) and its owner drops it (docs/cluster.md, "Failures").
   bool lost() const { return lost_; }
+  // True from a write the store refused (a failing or full disk) until an append lands again:
+  // events are refused with UNAVAILABLE ("not persisted: ...", never left unanswered) for a
+  // backoff of 100 ms doubling to 0.5 s, the durable state is reloaded (a snapshot to
+  // everyone), then events are taken again and the next append tells whether the store
+  // works. The participants stay connected throughout.
+  bool store_failing() const { return store_failing_ || store_recovering_; }
   std::int64_t lease_epoch() const { return lease_epoch_; }
 
  private:
@@ -238,6 +244,11 @@ class Session : public std::enable_shared_from_this<Session> {
   void rebase();  // the engine's rebase, at seq_: the next checkpoint's bytes
   void maybe_checkpoint();
   void reload_after_store_failure(const engine::Status& why);
+  void retry_store();           // the failing state's retry, on the strand (the ticker)
+  void reload_durable_state();  // load_from_store() for reload_after_store_failure()
+  void store_wrote();           // an append landed: a failing store works again
+  // "not persisted: the disk is full (...)" or "not persisted: <message>"
+  static engine::Status not_persisted(const engine::Status& why);
   static engine::Status from_store(const store::Status& s);
 
   // --- participants and presence (session_participants.cpp), on the strand --------------
@@ -290,6 +301,13 @@ class Session : public std::enable_shared_from_this<Session> {
   std::atomic<bool> work_pending_{false};
   std::atomic<bool> closing_{false};
   std::atomic<bool> lost_{false};
+  std::atomic<bool> store_failing_{false};     // events refused (a backoff after a failure)
+  std::atomic<bool> store_recovering_{false};  // events taken again, no append landed yet
+  bool store_reloaded_ = false;                // strand: the durable state is in memory
+  engine::Status store_failure_;               // strand: why, for the refusals
+  Clock::time_point store_retry_at_;           // strand: the next reload attempt
+  Clock::duration store_backoff_{};            // strand
+  std::atomic<bool> retry_posted_{false};
 
   mutable std::mutex summary_mutex_;
   SessionSummary summary_;

@@ -278,23 +278,75 @@ void Session::stop_serving_lost(const store::Status& why) {
   for (const auto& p : recipients()) p->outbox().close(reason);
 }
 
+engine::Status Session::not_persisted(const engine::Status& why) {
+  // note: ENOSPC in words: the store says kResourceExhausted for a full disk
+  if (why.code() == engine::ErrorCode::kResourceExhausted)
+    return engine::unavailable("not persisted: the disk is full (" + why.message() + ")");
+  return engine::unavailable("not persisted: " + why.message());
+}
+
+// A write the store refused (a failing disk, a full one): what was applied since the last
+// durable event is refused and undone by a reload of the durable state, and the session
+// refuses events for a backoff (100 ms doubling to 0.5 s while the failures go on, so a healed
+// store takes events again within half a second), then takes them again: the next append tells
+// whether the store works. A reload that cannot read or write either is tried again at the next
+// retry. The participants stay connected; each reload sends them a snapshot.
 void Session::reload_after_store_failure(const engine::Status& why) {
-  log(Level::kError, "stroke log append failed; reloading the session from the store",
-      {{"session", id_}, {"error", why.message()}});
+  const engine::Status refusal = not_persisted(why);
   for (const PendingAck& a : pending_acks_)
-    a.participant->outbox().push_error(engine::unavailable("not persisted: " + why.message()),
-                                       a.client_seq);
+    a.participant->outbox().push_error(refusal, a.client_seq);
+  if (!store_failing_ && !store_recovering_) {
+    log(Level::kError, "store failing: the session refuses events until its log can be written",
+        {{"session", id_}, {"error", why.message()}});
+    if (metrics_) metrics_->store_failures.inc();
+  }
+  store_backoff_ =
+      store_recovering_ || store_failing_
+          ? std::min<Clock::duration>(store_backoff_ * 2, std::chrono::milliseconds(500))
+          : std::chrono::milliseconds(100);
+  store_recovering_ = false;
+  store_failure_ = refusal;
+  store_failing_ = true;
+  reload_durable_state();
+}
+
+void Session::reload_durable_state() {
   pending_acks_.clear();
   pending_log_.clear();
   pending_dab_arrivals_.clear();
   for (const auto& p : recipients()) p->tick_dabs_.clear();
-  if (engine::Status s = load_from_store(); !s) {
-    log(Level::kError, "session reload failed; closing it",
-        {{"session", id_}, {"error", s.message()}});
-    shut_down_ = true;
-    shut_down_reason_ = engine::internal_error("session storage failed");
-    for (const auto& p : recipients()) p->outbox().close(shut_down_reason_);
+  store_retry_at_ = Clock::now() + store_backoff_;
+  engine::Status s = load_from_store();
+  store_reloaded_ = s.is_ok();
+  if (!s) {
+    log(Level::kWarn, "reload of the durable state failed; retrying",
+        {{"session", id_}, {"error", s.message()}, {"retry_ms", store_backoff_.count() / 1e6}});
+    store_failure_ = not_persisted(s);
+    // note: whatever the failed reload left in memory is not durable: never flushed
+    pending_log_.clear();
+    pending_acks_.clear();
   }
+}
+
+void Session::retry_store() {
+  if (!store_failing_ || shut_down_ || Clock::now() < store_retry_at_) return;
+  if (!store_reloaded_) {
+    store_backoff_ = std::min<Clock::duration>(store_backoff_ * 2, std::chrono::milliseconds(500));
+    reload_durable_state();
+    if (!store_reloaded_) return;
+  }
+  // note: the events are taken again; the next append says whether the store works
+  store_failing_ = false;
+  store_recovering_ = true;
+}
+
+void Session::store_wrote() {
+  if (!store_recovering_) return;
+  store_recovering_ = false;
+  store_backoff_ = Clock::duration::zero();
+  log(Level::kInfo, "store works again: the session's log is written",
+      {{"session", id_}, {"seq", seq_}});
+  if (metrics_) metrics_->store_recoveries.inc();
 }
 
 }  // namespace sculpt::session

@@ -156,6 +156,8 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
     }
     p->outbox().push_error(s, message.client_seq());
   };
+  // note: while the store fails nothing could be made durable: every event hears why
+  if (store_failing_ && message.has_event()) return refuse(store_failure_);
   // note: a viewer (a Watch, or a Join with the viewer key) has no stroke identity (id 0)
   if (p->viewer())
     return refuse(engine::permission_denied(

@@ -41,7 +41,7 @@ bool Session::land_if_done() {
 void Session::start_flush(bool wait) {
   work_pending_ = false;
   last_flush_ = Clock::now();
-  if (shut_down_) return;
+  if (shut_down_ || store_failing_) return;
   auto pub = std::make_shared<Publication>();
   pub->seq = seq_;
   pub->acks = std::move(pending_acks_);
@@ -148,6 +148,7 @@ void Session::land(Publication& pub) {
       return stop_serving_lost(pub.status);
     return reload_after_store_failure(from_store(pub.status));
   }
+  if (pub.handed_off != Clock::time_point{}) store_wrote();
   for (const PendingAck& a : pub.acks) a.participant->outbox().push_ack(a.seq, a.client_seq);
   if (pub.regrid) {
     regrid_and_publish(pub);

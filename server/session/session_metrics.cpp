@@ -24,6 +24,12 @@ SessionMetrics::SessionMetrics(telemetry::Registry& r)
       events_over_budget(r.counter(
           "sculpt_events_over_budget_total",
           "Events refused by a work budget, the queue bound, the dab cost bound or --max-memory")),
+      store_failures(r.counter("sculpt_store_failures_total",
+                               "Sessions whose store writes failed (a failing or full disk): "
+                               "they refuse events and retry until the store works again")),
+      store_recoveries(r.counter("sculpt_store_recoveries_total",
+                                 "Sessions that reloaded their durable state once the store "
+                                 "worked again")),
       dab_apply_seconds(
           r.histogram("sculpt_dab_apply_seconds", "Engine time of one dab", kSecondsBuckets)),
       dab_to_publish_seconds(

@@ -26,6 +26,8 @@ struct SessionMetrics {
   telemetry::Counter& regrids;
   telemetry::Counter& events_dropped;            // never applied: the sender left, or shutdown
   telemetry::Counter& events_over_budget;        // refused by a work or memory budget, the dab cap
+  telemetry::Counter& store_failures;            // sessions that entered the failing state
+  telemetry::Counter& store_recoveries;          // and left it
   telemetry::Histogram& dab_apply_seconds;       // engine time of one dab
   telemetry::Histogram& dab_to_publish_seconds;  // arrival -> durable, encoded, in outboxes
   telemetry::Histogram& store_append_seconds;    // one tick's log append (one fsync)

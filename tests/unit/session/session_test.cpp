@@ -20,6 +20,7 @@
 #include "net/status.h"
 #include "session/registry.h"
 #include "store/session_store.h"
+#include "support/failing_store.h"
 #include "support/temp_dir.h"
 
 namespace sculpt::session {
@@ -559,17 +560,6 @@ TEST(Session, CreateRefusesBadBasesAndCreatesNothing) {
   EXPECT_EQ(info.faces(), 4u);
 }
 
-// --- replicas of a cluster (docs/cluster.md): two registries on one store ----------------
-
-RegistryOptions replica_options(const fs::path& dir, const std::string& id,
-                                std::chrono::milliseconds ttl = std::chrono::milliseconds(2000)) {
-  RegistryOptions o = registry_options(dir);
-  o.ownership.replica_id = id;
-  o.ownership.advertise = "127.0.0.1:" + std::to_string(id == "a" ? 1111 : 2222);
-  o.ownership.lease_ttl = ttl;
-  return o;
-}
-
 // Polls `done` every 10 ms for at most `limit`.
 template <class F>
 bool eventually(F done, std::chrono::milliseconds limit = std::chrono::milliseconds(5000)) {
@@ -579,6 +569,144 @@ bool eventually(F done, std::chrono::milliseconds limit = std::chrono::milliseco
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   return true;
+}
+
+// --- a disk that fails for a moment (a store whose writes fail on command) ----------------
+
+struct DiskFault {
+  const char* name;
+  store::Status status;  // what SqliteStore says for it
+  const char* words;     // what the refusals must say
+};
+
+class StoreFaults : public ::testing::TestWithParam<DiskFault> {};
+
+TEST_P(StoreFaults, EveryEventIsAnsweredMeanwhileAndTheSessionGoesOnOnceTheDiskWorks) {
+  TempDir dir;
+  std::string error;
+  auto inner = store::SessionStore::open(dir.str(), &error);
+  ASSERT_TRUE(inner) << error;
+  auto* disk = new test::FailingStore(std::move(inner));
+  auto registry = SessionRegistry::open(
+      registry_options(dir.path()), std::unique_ptr<store::SessionStore>(disk), nullptr, &error);
+  ASSERT_TRUE(registry) << error;
+  auto session = create_session(*registry, "icosphere:3");
+  auto p = session->join("ana", 0, false);
+  std::map<std::uint64_t, v1::StrokeEvent> sent;  // client_seq -> event
+  std::uint64_t client_seq = 1;
+  const auto submit = [&](const std::vector<std::string>& events) {
+    for (const std::string& json : events) {
+      const v1::ClientMessage m = event_message(json, client_seq++);
+      sent[m.client_seq()] = m.event();
+      session->submit(p, m);
+    }
+  };
+  TestReplica replica;
+  submit(stroke_events(8));
+  describe(*session);
+  replica.drain(*p);
+  ASSERT_EQ(replica.acks.size(), sent.size());
+
+  // the disk fails under a live stroke: every event is answered, none acknowledged
+  disk->fail_writes(GetParam().status);
+  const std::uint64_t first_during = client_seq;
+  submit(stroke_events(12, -0.3f));
+  const std::uint64_t last_during = client_seq - 1;
+  describe(*session);
+  EXPECT_TRUE(registry->store_failing());
+  const auto answered = [&](std::uint64_t cs) {
+    for (const auto& a : replica.acks)
+      if (a.client_seq() == cs) return true;
+    for (const auto& e : replica.errors)
+      if (e.client_seq() == cs) return true;
+    return false;
+  };
+  ASSERT_TRUE(eventually([&] {
+    replica.drain(*p);
+    for (std::uint64_t cs = first_during; cs <= last_during; ++cs)
+      if (!answered(cs)) return false;
+    return true;
+  })) << "an event sent while the disk failed got no answer";
+  for (const auto& a : replica.acks)
+    EXPECT_LT(a.client_seq(), first_during) << "acknowledged while failing";
+  ASSERT_FALSE(replica.errors.empty());
+  EXPECT_EQ(replica.errors.front().code(), 14);
+  EXPECT_NE(replica.errors.front().message().find(GetParam().words), std::string::npos)
+      << replica.errors.front().message();
+  for (const auto& e : replica.errors) EXPECT_TRUE(e.code() == 14 || e.code() == 9) << e.message();
+
+  // the disk works again: a new stroke is acknowledged within a second, the mirror converges
+  disk->heal();
+  const auto healed = std::chrono::steady_clock::now();
+  std::uint64_t acked_after = 0;
+  ASSERT_TRUE(eventually(
+      [&] {
+        const std::uint64_t probe = client_seq;
+        submit({begin_json(), dab_json(3, 0.6f), R"({"end":{}})"});
+        describe(*session);
+        replica.drain(*p);
+        for (const auto& a : replica.acks)
+          if (a.client_seq() >= probe) acked_after = a.client_seq();
+        return acked_after != 0;
+      },
+      std::chrono::milliseconds(3000)));
+  const double recovery_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - healed).count();
+  EXPECT_LT(recovery_s, 1.0) << "new events acknowledged " << recovery_s
+                             << " s after the disk healed";
+  EXPECT_FALSE(registry->store_failing());
+  const v1::SessionInfo live = describe(*session);
+  replica.drain(*p);
+  EXPECT_EQ(replica.seq, live.seq());
+  EXPECT_EQ(replica.checksum(), live.mirror_checksum());
+
+  // a restart keeps every acknowledged event, and the log alone gives the restored mesh
+  std::map<std::uint64_t, std::uint64_t> acked;  // seq -> client_seq
+  for (const auto& a : replica.acks) acked[a.seq()] = a.client_seq();
+  const std::string id = session->id();
+  session.reset();
+  p.reset();
+  registry.reset();
+  auto store = store::SessionStore::open(dir.str(), &error);
+  ASSERT_TRUE(store) << error;
+  std::map<std::uint64_t, std::string> log;
+  ASSERT_TRUE(store->read_events(id, 0, [&](std::int64_t seq, std::string_view payload) {
+    log[static_cast<std::uint64_t>(seq)] = std::string(payload);
+    return true;
+  }));
+  for (const auto& [seq, cs] : acked) {
+    ASSERT_TRUE(log.count(seq)) << "acknowledged seq " << seq << " lost";
+    v1::LoggedEvent logged;
+    ASSERT_TRUE(logged.ParseFromString(log[seq]));
+    EXPECT_EQ(logged.event().SerializeAsString(), sent[cs].SerializeAsString()) << "seq " << seq;
+  }
+  ThreadPool pool(1);
+  std::shared_ptr<Session> restored, replayed;
+  RegistryOptions o = registry_options(dir.path());
+  ASSERT_TRUE(Session::restore(id, *store, pool, o.session, nullptr, &restored));
+  ASSERT_TRUE(Session::restore(id, *store, pool, o.session, nullptr, &replayed, 0, true));
+  EXPECT_EQ(describe(*restored).mesh_fingerprint(), live.mesh_fingerprint());
+  EXPECT_EQ(describe(*replayed).mesh_fingerprint(), live.mesh_fingerprint());
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Disk, StoreFaults,
+    ::testing::Values(
+        DiskFault{"EIO", store::internal_error("store: commit failed: disk I/O error"),
+                  "not persisted: store: commit failed: disk I/O error"},
+        DiskFault{"ENOSPC", store::resource_exhausted("store: disk full: database or disk is full"),
+                  "the disk is full"}),
+    [](const ::testing::TestParamInfo<DiskFault>& fault) { return std::string(fault.param.name); });
+
+// --- replicas of a cluster (docs/cluster.md): two registries on one store ----------------
+
+RegistryOptions replica_options(const fs::path& dir, const std::string& id,
+                                std::chrono::milliseconds ttl = std::chrono::milliseconds(2000)) {
+  RegistryOptions o = registry_options(dir);
+  o.ownership.replica_id = id;
+  o.ownership.advertise = "127.0.0.1:" + std::to_string(id == "a" ? 1111 : 2222);
+  o.ownership.lease_ttl = ttl;
+  return o;
 }
 
 TEST(Replicas, OneServesASessionAtATimeAndTheOtherNamesIt) {
