@@ -297,7 +297,7 @@ void Session::reload_after_store_failure(const engine::Status& why) {
     a.participant->outbox().push_error(refusal, a.client_seq);
   if (!store_failing_ && !store_recovering_) {
     log(Level::kError, "store failing: the session refuses events until its log can be written",
-        {{"session", id_}, {"error", why.message()}});
+        {{"session", id_}, {"error", refusal.message()}});
     if (metrics_) metrics_->store_failures.inc();
   }
   store_backoff_ =
