@@ -721,6 +721,15 @@ TEST(Replicas, OneServesASessionAtATimeAndTheOtherNamesIt) {
   const Lookup on_a = a->lookup(id);
   ASSERT_TRUE(on_a.session) << on_a.status.message();
   EXPECT_EQ(on_a.session->lease_epoch(), 1);
+  auto p = on_a.session->join("ana", 0, false);
+  const auto events = stroke_events(20);
+  for (std::size_t i = 0; i < events.size(); ++i)
+    on_a.session->submit(p, event_message(events[i], 100 + i));
+  const v1::SessionInfo served = describe(*on_a.session);
+  EXPECT_EQ(served.seq(), events.size());
+
+  // note: b's asking makes a hand the session over at its next renewal (the next test):
+  // asked only once the stroke is in
   const Lookup on_b = b->lookup(id);
   EXPECT_FALSE(on_b.session);
   EXPECT_EQ(on_b.status.code(), engine::ErrorCode::kUnavailable);
@@ -729,14 +738,7 @@ TEST(Replicas, OneServesASessionAtATimeAndTheOtherNamesIt) {
   EXPECT_EQ(on_b.owner_address, "127.0.0.1:1111");
   EXPECT_EQ(b->lookup("nope").status.code(), engine::ErrorCode::kNotFound);
 
-  auto p = on_a.session->join("ana", 0, false);
-  const auto events = stroke_events(20);
-  for (std::size_t i = 0; i < events.size(); ++i)
-    on_a.session->submit(p, event_message(events[i], 100 + i));
-  const v1::SessionInfo served = describe(*on_a.session);
-  EXPECT_EQ(served.seq(), events.size());
-
-  // a stopping replica releases what it served: the other takes it over at once
+  // a stopping replica (or one handing over) releases what it served: the other takes it
   a->shutdown();
   const Lookup moved = b->lookup(id);
   ASSERT_TRUE(moved.session) << moved.status.message();
