@@ -16,6 +16,7 @@
 
 #include "integration/support.h"
 #include "lib/connection.h"
+#include "support/ports.h"
 #include "support/temp_dir.h"
 
 namespace sculpt::integration {
@@ -34,24 +35,6 @@ std::string client_binary() {
 
 std::string test_data(const std::string& relative) {
   return std::string(SCULPT_TEST_DATA_DIR) + "/" + relative;
-}
-
-// A loopback TCP port nobody listens on at the moment of the call.
-int free_port() {
-  const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  if (fd < 0) return 0;
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  int port = 0;
-  socklen_t len = sizeof a;
-  if (bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
-      getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0) {
-    port = ntohs(a.sin_port);
-  }
-  close(fd);
-  return port;
 }
 
 std::vector<std::string> lines_of(const std::string& text) {
@@ -200,7 +183,7 @@ TEST_F(Connection, OpenReportsAnUnknownSessionAndAServerThatIsDown) {
   EXPECT_FALSE(c);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::NOT_FOUND) << describe(st);
 
-  const std::string nowhere = "127.0.0.1:" + std::to_string(free_port());
+  const std::string nowhere = "127.0.0.1:" + std::to_string(test::free_loopback_port());
   const auto started = Clock::now();
   auto d = client::Connection::open(connection_options(nowhere, "x", "ada"), &st);
   EXPECT_FALSE(d);
@@ -263,7 +246,7 @@ TEST_F(Connection, ClientSideDropResumesWithADeltaNotASnapshot) {
 // SIGKILL, then the server comes back on the same port and data directory: the connection
 // reconnects by itself and its replica converges to the restored session.
 TEST_F(Connection, ServerKilledAndRestartedReconnectsAndConverges) {
-  const int port = free_port();
+  const int port = test::free_loopback_port();
   ASSERT_GT(port, 0);
   auto args = default_args();
   args.insert(args.end(), {"--grpc-port", std::to_string(port)});  // the last --grpc-port wins
@@ -321,7 +304,7 @@ TEST_F(Connection, ServerKilledAndRestartedReconnectsAndConverges) {
 // SIGKILL in the middle of a stroke: the events without an answer are marked lost, every
 // acked one survives, the open stroke is interrupted, and the replica converges.
 TEST_F(Connection, KillDuringAStrokeMarksUnansweredEventsLostAndConverges) {
-  const int port = free_port();
+  const int port = test::free_loopback_port();
   ASSERT_GT(port, 0);
   auto args = default_args();
   args.insert(args.end(), {"--grpc-port", std::to_string(port)});
@@ -381,7 +364,7 @@ TEST_F(Connection, KillDuringAStrokeMarksUnansweredEventsLostAndConverges) {
 // SIGTERM: the server ends every stream with UNAVAILABLE ("server shutting down"); a
 // restart later, the connection is back and converged.
 TEST_F(Connection, GracefulRestartReconnectsAndConverges) {
-  const int port = free_port();
+  const int port = test::free_loopback_port();
   ASSERT_GT(port, 0);
   auto args = default_args();
   args.insert(args.end(), {"--grpc-port", std::to_string(port)});
@@ -585,7 +568,7 @@ TEST_F(ClientCli, ReplayWithARefusedEventExitsOneNamingTheLine) {
 }
 
 TEST_F(ClientCli, ServerDownExitsThreeNamingTheAddress) {
-  const std::string nowhere = "127.0.0.1:" + std::to_string(free_port());
+  const std::string nowhere = "127.0.0.1:" + std::to_string(test::free_loopback_port());
   for (const std::vector<std::string>& args :
        {std::vector<std::string>{"list"},
         {"info", "abc"},

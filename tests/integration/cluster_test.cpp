@@ -24,6 +24,7 @@
 #include "integration/support.h"
 #include "integration/ws_participant.h"
 #include "store/session_store.h"
+#include "support/ports.h"
 #include "support/postgres_fixture.h"
 
 namespace sculpt::integration {
@@ -197,7 +198,7 @@ class Cluster : public ::testing::Test {
     ASSERT_TRUE(pg_->create_database(db_, &error)) << error;
     uri_ = pg_->uri(db_);
     for (int k = 0; k < kReplicas; ++k) {
-      ports_.push_back({free_loopback_port(), free_loopback_port()});
+      ports_.push_back({test::free_loopback_port(), test::free_loopback_port()});
       replicas_.push_back(std::make_unique<ServerProcess>(replica_options(k)));
       ASSERT_TRUE(replicas_.back()->start(&error)) << error;
     }

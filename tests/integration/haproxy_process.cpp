@@ -17,6 +17,8 @@
 #include <sstream>
 #include <thread>
 
+#include "support/ports.h"
+
 #ifndef SCULPT_HAPROXY_CONFIG
 #error "SCULPT_HAPROXY_CONFIG must name docker/haproxy.cfg"
 #endif
@@ -99,20 +101,6 @@ pid_t spawn_logged(const std::vector<std::string>& args, const std::string& log_
 }
 
 }  // namespace
-
-int free_loopback_port() {
-  const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof a;
-  int port = 0;
-  if (fd >= 0 && bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
-      getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0)
-    port = ntohs(a.sin_port);
-  if (fd >= 0) close(fd);
-  return port;
-}
 
 std::string haproxy_binary() {
   for (const char* dir : {"/usr/sbin", "/usr/local/sbin", "/usr/bin", "/usr/local/bin"}) {
@@ -207,8 +195,8 @@ bool HaproxyProcess::start(std::string* error) {
   if (binary.empty()) return fail("haproxy is not installed (scripts/install-deps.sh)");
   const std::string template_text = read_file(haproxy_template_path());
   if (template_text.empty()) return fail("cannot read " + haproxy_template_path());
-  grpc_port_ = free_loopback_port();
-  http_port_ = free_loopback_port();
+  grpc_port_ = test::free_loopback_port();
+  http_port_ = test::free_loopback_port();
   std::string why;
   config_ = haproxy_config(template_text, options_, grpc_port_, http_port_, &why);
   if (config_.empty()) return fail(why);

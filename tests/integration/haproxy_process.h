@@ -44,10 +44,6 @@ struct HaproxyOptions {
   std::chrono::milliseconds startup_timeout{10000};
 };
 
-// A free loopback port (bound, read back, released: another process may take it first, which
-// its user's start() then reports).
-int free_loopback_port();
-
 // The haproxy binary (PATH lookup, /usr/sbin included); empty when it is not installed.
 std::string haproxy_binary();
 // docker/haproxy.cfg of the source tree.

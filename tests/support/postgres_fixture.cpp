@@ -21,6 +21,8 @@
 #include <thread>
 #include <vector>
 
+#include "support/ports.h"
+
 namespace sculpt::test {
 
 namespace {
@@ -87,21 +89,6 @@ bool run(const std::vector<std::string>& argv, const std::string& cwd, const std
   std::string cmd;
   for (const std::string& a : argv) cmd += (cmd.empty() ? "" : " ") + a;
   return fail(error, cmd + " failed (status " + std::to_string(status) + "): " + read_file(log));
-}
-
-int free_loopback_port() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof a;
-  int port = 0;
-  if (::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
-      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0) {
-    port = ntohs(a.sin_port);
-  }
-  ::close(fd);
-  return port;
 }
 
 // Hands `path` to the postgres OS user (when we are root).

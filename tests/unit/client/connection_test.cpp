@@ -10,6 +10,8 @@
 #include <string>
 #include <utility>
 
+#include "support/ports.h"
+
 namespace sculpt::client {
 namespace {
 
@@ -39,27 +41,12 @@ TEST(ConnectionBackoff, DegenerateSettingsStayBounded) {
   EXPECT_EQ(backoff_delay(p, 3), milliseconds(0));
 }
 
-// A port nobody listens on (bound, read back, closed).
-int unused_port() {
-  const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof a;
-  int port = 0;
-  if (fd >= 0 && bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
-      getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0)
-    port = ntohs(a.sin_port);
-  if (fd >= 0) close(fd);
-  return port;
-}
-
 // No server: open() fails at once with gRPC's UNAVAILABLE and is not retried.
 TEST(Connection, OpenWithoutAServerFailsFastWithUnavailable) {
   ConnectionOptions o;
   // note: strings are move-assigned; assigning a literal here trips a g++ 12 -Wrestrict false
   // positive (GCC PR 105329)
-  o.target = std::string("127.0.0.1:") + std::to_string(unused_port());
+  o.target = std::string("127.0.0.1:") + std::to_string(test::free_loopback_port());
   o.session_id = std::string("s");
   o.open_timeout = milliseconds(5000);
   grpc::Status st;
