@@ -215,6 +215,7 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
   if (options_.flip_enabled) {
     result.flip.edges_flipped +=
         flip_edges(mesh, domain, detail, options_.flip, scratch_.flip).edges_flipped;
+    split_poles_in(mesh, domain, result);
     result.times.flip_ms += ms_since(t);
   }
   if (!options_.relax_enabled) return;
@@ -241,7 +242,14 @@ void Pipeline::refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sp
   changed_.clear();
   result.flip.edges_flipped +=
       flip_edges(mesh, domain, detail, options_.flip, scratch_.flip).edges_flipped;
+  split_poles_in(mesh, domain, result);
   result.times.flip_ms += ms_since(t);
+}
+
+void Pipeline::split_poles_in(AdaptiveMesh& mesh, FaceSet& domain, DabResult& result) {
+  const FlipStats poles = split_poles(mesh, domain, options_.domain.pole_valence, scratch_.flip);
+  result.flip.edges_flipped += poles.edges_flipped;
+  result.flip.poles_split += poles.poles_split;
 }
 
 // Grab's displacement is delta * w with fixed weights w <= 1 whose slope is at most 1.5 / r:
@@ -294,6 +302,16 @@ SculptStats Pipeline::drag_grab(AdaptiveMesh& mesh, const SculptInput& input, bo
     const BrushSphere ball = select_grab_domain(mesh, region, input.radius_world, domain_);
     result.domain_faces += domain_.faces.size();
     refine(mesh, domain_, ball, detail, result);
+    extend_grab_region(mesh, region, first_new);
+  }
+  if (topology && total.vertices_moved > 0) {
+    // and the ball where the brush ends, as every other tool does: the faces the region was
+    // dragged onto are under the brush too
+    const int first_new = static_cast<int>(mesh.mesh().n_vertices());
+    select_sculpt_domain(mesh, input.center, input.radius_world, sculpt_domain_);
+    select_subdivision_domain(mesh, sculpt_domain_, options_.domain, domain_);
+    result.domain_faces += domain_.faces.size();
+    refine(mesh, domain_, BrushSphere{input.center, input.radius_world}, detail, result);
     extend_grab_region(mesh, region, first_new);
   }
   return total;

@@ -92,6 +92,7 @@ class Pipeline {
   void refine(AdaptiveMesh& mesh, FaceSet& domain, const BrushSphere& sphere, float detail,
               DabResult& result);
   void absorb_closure(AdaptiveMesh& mesh, FaceSet& domain);
+  void split_poles_in(AdaptiveMesh& mesh, FaceSet& domain, DabResult& result);
   bool coarse_core(const AdaptiveMesh& mesh, const Vec3& center, float radius, float detail);
   // Grab's sculpt step (sub-stepped, recaptured) and, with `topology`, its refinement.
   SculptStats drag_grab(AdaptiveMesh& mesh, const SculptInput& input, bool topology, float detail,

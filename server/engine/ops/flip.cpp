@@ -13,28 +13,35 @@ namespace {
 
 int target_valence(const TriMesh& m, VertexHandle v) { return m.is_boundary(v) ? 4 : 6; }
 
-// The two triangles an edge flip would create must face the way the old pair does and
-// must not be worse shaped than the old pair or than kMinAngle (no slivers, no collinear
-// triangles, which an absolute area test misses in float).
 const float kMinAngleCosine = std::cos(25.0f * static_cast<float>(M_PI) / 180.0f);
 
-bool flip_keeps_shape(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot) {
+// The two triangles an edge flip would create are not degenerate, each agrees with each
+// old face and they fold against none of the faces around the quad.
+bool flip_keeps_shape_loosely(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot) {
   const TriMesh& m = mesh.mesh();
   const HalfedgeHandle o = m.opposite_halfedge_handle(h);
   const Vec3 a = m.point(m.to_vertex_handle(h)), b = m.point(m.to_vertex_handle(o));
   const Vec3 c = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
   const Vec3 d = m.point(m.to_vertex_handle(m.next_halfedge_handle(o)));
-  // old faces (b, a, c) and (a, b, d); OpenMesh's flip makes (c, d, a) and (d, c, b)
   const Vec3 o1 = area_vector(b, a, c), o2 = area_vector(a, b, d);
   const Vec3 n1 = area_vector(c, d, a), n2 = area_vector(d, c, b);
   const float lo1 = o1.norm(), lo2 = o2.norm(), l1 = n1.norm(), l2 = n2.norm();
   if (lo1 <= 0.0f || lo2 <= 0.0f || l1 <= 0.0f || l2 <= 0.0f) return false;
-  // each new face agrees with each old face
   for (const auto& [n, l] : {std::pair{n1, l1}, std::pair{n2, l2}})
     for (const auto& [old_n, old_l] : {std::pair{o1, lo1}, std::pair{o2, lo2}})
       if (OpenMesh::dot(n, old_n) < min_dot * l * old_l) return false;
-  // nor fold against the faces around the quad
-  if (!mesh.flip_keeps_surface(m.edge_handle(h))) return false;
+  return mesh.flip_keeps_surface(m.edge_handle(h));
+}
+
+// ... and are not worse shaped than the old pair or than kMinAngle (no slivers, no collinear
+// triangles, which an absolute area test misses in float).
+bool flip_keeps_shape(const AdaptiveMesh& mesh, HalfedgeHandle h, float min_dot) {
+  if (!flip_keeps_shape_loosely(mesh, h, min_dot)) return false;
+  const TriMesh& m = mesh.mesh();
+  const HalfedgeHandle o = m.opposite_halfedge_handle(h);
+  const Vec3 a = m.point(m.to_vertex_handle(h)), b = m.point(m.to_vertex_handle(o));
+  const Vec3 c = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
+  const Vec3 d = m.point(m.to_vertex_handle(m.next_halfedge_handle(o)));
   // (cosines of smallest angles: larger means sharper)
   const float old_cos = std::max(min_angle_cosine(b, a, c), min_angle_cosine(a, b, d));
   const float new_cos = std::max(min_angle_cosine(c, d, a), min_angle_cosine(d, c, b));
@@ -163,8 +170,13 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
         if (!opens_sliver(m, h, shapes)) continue;
       }
       if (!flip_keeps_shape(mesh, h, options.min_normal_dot)) continue;
-      if (incircle_radius(m.point(c), m.point(d), m.point(a)) > threshold ||
-          incircle_radius(m.point(d), m.point(c), m.point(b)) > threshold)
+      // the level of detail stays met: no new face exceeds the detail, or where the pair
+      // already does (coarse faces the closure fanned around a pole), the larger of the two
+      const float limit =
+          std::max(threshold, std::max(incircle_radius(m.point(b), m.point(a), m.point(c)),
+                                       incircle_radius(m.point(a), m.point(b), m.point(d))));
+      if (incircle_radius(m.point(c), m.point(d), m.point(a)) > limit ||
+          incircle_radius(m.point(d), m.point(c), m.point(b)) > limit)
         continue;
       if (!mesh.flip_edge(e)) continue;
       ++flipped;
@@ -177,6 +189,83 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
     }
     stats.edges_flipped += flipped;
     if (flipped == 0) break;
+  }
+  return stats;
+}
+
+namespace {
+
+// Flips `e` if the two new faces are not degenerate, agree with the old pair and fold
+// against none of the faces around the quad.
+bool flip_if_surface_kept(AdaptiveMesh& mesh, EdgeHandle e) {
+  const TriMesh& m = mesh.mesh();
+  if (m.is_boundary(e)) return false;
+  constexpr float kAgree = 0.94f;  // 20 degrees: the hand-over must not bend the surface
+  if (!flip_keeps_shape_loosely(mesh, m.halfedge_handle(e, 0), kAgree)) return false;
+  return mesh.flip_edge(e);
+}
+
+// The halfedge p -> q, or an invalid handle.
+HalfedgeHandle halfedge_between(const TriMesh& m, VertexHandle p, VertexHandle q) {
+  for (const HalfedgeHandle h : outgoing(m, p))
+    if (m.to_vertex_handle(h) == q) return h;
+  return HalfedgeHandle();
+}
+
+}  // namespace
+
+FlipStats split_poles(AdaptiveMesh& mesh, FaceSet& domain, int max_valence, FlipScratch& scratch) {
+  const TriMesh& m = mesh.mesh();
+  FlipStats stats;
+  std::vector<VertexHandle>& poles = scratch.poles;
+  poles.clear();
+  const std::uint32_t seen = mesh.new_mark();
+  for (FaceHandle f : domain.faces) {
+    if (m.status(f).deleted()) continue;
+    for (VertexHandle v : face_vertices(m, f)) {
+      if (mesh.vertex_marked(v, seen)) continue;
+      mesh.set_vertex_mark(v, seen);
+      if (!m.is_boundary(v) && valence(m, v) > max_valence) poles.push_back(v);
+    }
+  }
+  // note: domain order, so replay is deterministic
+  for (const VertexHandle p : poles) {
+    if (m.status(p).deleted() || m.is_boundary(p)) continue;
+    int val = valence(m, p);
+    if (val <= max_valence) continue;
+    HalfedgeHandle longest;
+    float longest_len = -1.0f;
+    for (const HalfedgeHandle h : outgoing(m, p)) {
+      const float len = (m.point(m.to_vertex_handle(h)) - m.point(p)).sqrnorm();
+      if (len > longest_len && !m.is_boundary(m.edge_handle(h))) {
+        longest_len = len;
+        longest = h;
+      }
+    }
+    if (!longest.is_valid()) continue;
+    const Vec3 mid = (m.point(p) + m.point(m.to_vertex_handle(longest))) * 0.5f;
+    const VertexHandle q = mesh.split_edge(m.edge_handle(longest), mid).vertex;
+    ++stats.poles_split;
+    // q starts with 4 edges; each flip of an edge of p next to q hands one of p's to q
+    // (quad p, q, y, z: diagonal p-y becomes q-z), alternately on either side of p-q
+    int q_val = 4;
+    for (int side = 0; val - q_val > 1; side ^= 1) {
+      const HalfedgeHandle pq = halfedge_between(m, p, q);
+      if (!pq.is_valid()) break;
+      // side 0: the face left of p -> q is (p, q, y), flip y -> p; side 1: the face left of
+      // q -> p is (q, p, w), flip p -> w
+      const HalfedgeHandle h = side == 0 ? m.prev_halfedge_handle(pq)
+                                         : m.next_halfedge_handle(m.opposite_halfedge_handle(pq));
+      if (!flip_if_surface_kept(mesh, m.edge_handle(h))) {
+        // the other side may still take one
+        const HalfedgeHandle g = side == 1 ? m.prev_halfedge_handle(pq)
+                                           : m.next_halfedge_handle(m.opposite_halfedge_handle(pq));
+        if (!flip_if_surface_kept(mesh, m.edge_handle(g))) break;
+      }
+      ++stats.edges_flipped;
+      --val;
+      ++q_val;
+    }
   }
   return stats;
 }

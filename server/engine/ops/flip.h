@@ -19,6 +19,7 @@ struct FlipOptions {
 
 struct FlipStats {
   std::size_t edges_flipped = 0;
+  std::size_t poles_split = 0;
 };
 
 // Buffers flip_edges reuses across calls (scratch.h): the candidate edges and, per round, the
@@ -30,6 +31,7 @@ struct FlipScratch {
   std::vector<int> valences;  // by vertex handle index
   PassStamps shape_known;
   std::vector<float> min_angle_cosines;  // by face handle index
+  std::vector<VertexHandle> poles;       // split_poles' candidates
 };
 
 // Flips edges with both faces in `domain`. No flip makes a face whose incircle radius
@@ -37,6 +39,13 @@ struct FlipScratch {
 // allocate once `scratch` is warm.
 FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
                      const FlipOptions& options, FlipScratch& scratch);
+
+// Splits every interior vertex of `domain` with more than `max_valence` edges (a pole flips
+// cannot open: each flip of its edges would make a sliver): its longest edge is halved and
+// half of its edges are handed to the new vertex by flips around it, so both end near
+// valence 7; relaxation then spreads the two. A flip that would fold the surface stops the
+// hand-over. The new faces stay in `domain` (they inherit its mark).
+FlipStats split_poles(AdaptiveMesh& mesh, FaceSet& domain, int max_valence, FlipScratch& scratch);
 
 // The same with buffers of its own for the one call (tests, one-off calls).
 FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,

@@ -19,7 +19,7 @@ constexpr float kGradingRatio = 2.0f;
 
 // A neighbour is halved only if both halves keep a smallest angle above 12 degrees;
 // otherwise it is split 1:4 (which keeps its angles).
-const float kGreenMinAngleCosine = std::cos(12.0f * 3.14159265f / 180.0f);
+const float kGreenMinAngleCosine = std::cos(15.0f * 3.14159265f / 180.0f);
 
 class Subdivider {
  public:
