@@ -125,6 +125,17 @@ bool opens_sliver(const TriMesh& m, HalfedgeHandle h, ShapeCache& shapes) {
   return new_cos < old_cos - 0.01f;
 }
 
+// Whether either face of edge `e` intersects the surface around it.
+bool crosses_surface(const AdaptiveMesh& mesh, EdgeHandle e, FlipScratch& scratch) {
+  const TriMesh& m = mesh.mesh();
+  scratch.pair_faces.clear();
+  scratch.pair_faces.push_back(m.face_handle(m.halfedge_handle(e, 0)));
+  scratch.pair_faces.push_back(m.face_handle(m.halfedge_handle(e, 1)));
+  std::sort(scratch.pair_faces.begin(), scratch.pair_faces.end());
+  crossing_pairs(mesh, scratch.pair_faces, scratch.crossing, scratch.crossed);
+  return !scratch.crossed.empty();
+}
+
 }  // namespace
 
 FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
@@ -172,13 +183,19 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
       if (!flip_keeps_shape(mesh, h, options.min_normal_dot)) continue;
       // the level of detail stays met: no new face exceeds the detail, or where the pair
       // already does (coarse faces the closure fanned around a pole), the larger of the two
-      const float limit =
-          std::max(threshold, std::max(incircle_radius(m.point(b), m.point(a), m.point(c)),
-                                       incircle_radius(m.point(a), m.point(b), m.point(d))));
-      if (incircle_radius(m.point(c), m.point(d), m.point(a)) > limit ||
-          incircle_radius(m.point(d), m.point(c), m.point(b)) > limit)
+      const float new_size = std::max(incircle_radius(m.point(c), m.point(d), m.point(a)),
+                                      incircle_radius(m.point(d), m.point(c), m.point(b)));
+      const bool coarse = new_size > threshold;
+      if (coarse && new_size > std::max(incircle_radius(m.point(b), m.point(a), m.point(c)),
+                                        incircle_radius(m.point(a), m.point(b), m.point(d))))
         continue;
       if (!mesh.flip_edge(e)) continue;
+      if (crosses_surface(mesh, e, scratch)) {
+        // the new diagonal reaches another sheet of the surface (a deep groove's far wall,
+        // a pinched fold): put it back
+        mesh.flip_edge(e);
+        continue;
+      }
       ++flipped;
       valences.add(a, -1);
       valences.add(b, -1);
@@ -195,14 +212,17 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
 
 namespace {
 
-// Flips `e` if the two new faces are not degenerate, agree with the old pair and fold
-// against none of the faces around the quad.
-bool flip_if_surface_kept(AdaptiveMesh& mesh, EdgeHandle e) {
+// Flips `e` if the two new faces are not degenerate, agree with the old pair and cross
+// neither the faces around the quad nor the surface near it.
+bool flip_if_surface_kept(AdaptiveMesh& mesh, EdgeHandle e, FlipScratch& scratch) {
   const TriMesh& m = mesh.mesh();
   if (m.is_boundary(e)) return false;
   constexpr float kAgree = 0.94f;  // 20 degrees: the hand-over must not bend the surface
   if (!flip_keeps_shape_loosely(mesh, m.halfedge_handle(e, 0), kAgree)) return false;
-  return mesh.flip_edge(e);
+  if (!mesh.flip_edge(e)) return false;
+  if (!crosses_surface(mesh, e, scratch)) return true;
+  mesh.flip_edge(e);
+  return false;
 }
 
 // The halfedge p -> q, or an invalid handle.
@@ -256,11 +276,11 @@ FlipStats split_poles(AdaptiveMesh& mesh, FaceSet& domain, int max_valence, Flip
       // q -> p is (q, p, w), flip p -> w
       const HalfedgeHandle h = side == 0 ? m.prev_halfedge_handle(pq)
                                          : m.next_halfedge_handle(m.opposite_halfedge_handle(pq));
-      if (!flip_if_surface_kept(mesh, m.edge_handle(h))) {
+      if (!flip_if_surface_kept(mesh, m.edge_handle(h), scratch)) {
         // the other side may still take one
         const HalfedgeHandle g = side == 1 ? m.prev_halfedge_handle(pq)
                                            : m.next_halfedge_handle(m.opposite_halfedge_handle(pq));
-        if (!flip_if_surface_kept(mesh, m.edge_handle(g))) break;
+        if (!flip_if_surface_kept(mesh, m.edge_handle(g), scratch)) break;
       }
       ++stats.edges_flipped;
       --val;

@@ -32,6 +32,10 @@ struct FlipScratch {
   PassStamps shape_known;
   std::vector<float> min_angle_cosines;  // by face handle index
   std::vector<VertexHandle> poles;       // split_poles' candidates
+  // the crossing check of a flip of coarse faces
+  std::vector<FaceHandle> pair_faces;
+  std::vector<std::pair<FaceHandle, FaceHandle>> crossed;
+  CrossingScratch crossing;
 };
 
 // Flips edges with both faces in `domain`. No flip makes a face whose incircle radius

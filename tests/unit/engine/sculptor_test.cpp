@@ -533,6 +533,29 @@ struct Shape {
 
 class RandomStrokes : public ::testing::TestWithParam<Shape> {};
 
+int max_valence(const TriMesh& m) {
+  int most = 0;
+  for (auto v : m.vertices())
+    if (!m.status(v).deleted()) most = std::max(most, static_cast<int>(m.valence(v)));
+  return most;
+}
+
+// Like a scan: icosphere:4 with every vertex moved by up to a fifth of an edge along the
+// surface and 2% of the radius across it (seeded), so no two triangles are alike.
+TriMesh make_scanned_like() {
+  TriMesh m = make_icosphere(4);
+  std::mt19937 rng(99);
+  std::uniform_real_distribution<float> jitter(-1.0f, 1.0f);
+  const float edge = 0.08f;  // icosphere:4's edge is about 0.077
+  for (auto v : m.vertices()) {
+    Vec3 p = m.point(v);
+    p += Vec3(jitter(rng), jitter(rng), jitter(rng)) * (edge / 5.0f);
+    p.normalize();
+    m.set_point(v, p * (1.0f + 0.02f * jitter(rng)));
+  }
+  return m;
+}
+
 std::string shape_name(const ::testing::TestParamInfo<Shape>& p) { return p.param.name; }
 
 TEST_P(RandomStrokes, InvariantsHoldAfterEveryDab) {
@@ -576,6 +599,7 @@ TEST_P(RandomStrokes, InvariantsHoldAfterEveryDab) {
     ASSERT_TRUE(s.end_stroke().is_ok());
     ASSERT_TRUE(mesh_is_valid(s.mesh(), shape.euler, shape.closed)) << "after stroke";
     ASSERT_EQ(surface_of(s.mesh()).intersecting_pairs, 0u) << "tool " << int(b.tool);
+    ASSERT_LE(max_valence(s.mesh().mesh()), 9) << "tool " << int(b.tool);
     if (unit(rng) < 0.1f) {
       ASSERT_TRUE(s.undo().is_ok());
       ASSERT_TRUE(mesh_is_valid(s.mesh(), shape.euler, shape.closed)) << "after undo";
@@ -588,7 +612,8 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(Shape{"icosphere", [] { return make_icosphere(3); }, 2, true},
                       Shape{"torus", [] { return make_torus(48, 16, 1.0f, 0.35f); }, 0, true},
                       Shape{"plane", [] { return make_plane(24, 24, 2.0f, 2.0f); }, 1, false},
-                      Shape{"cube", [] { return make_cube(1.0f); }, 2, true}),
+                      Shape{"cube", [] { return make_cube(1.0f); }, 2, true},
+                      Shape{"scanned", make_scanned_like, 2, true}),
     shape_name);
 
 }  // namespace
