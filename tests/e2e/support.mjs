@@ -153,9 +153,10 @@ export class Server {
     rmSync(this.dataDir, { recursive: true, force: true });
   }
 
-  // POST /api/sessions: the new SessionInfo (with its editor_key).
-  async create(name, primitive) {
-    const res = await fetch(`${this.origin()}/api/sessions`, {
+  // POST /api/sessions (at `base`: this server, or a proxy in front of it): the new
+  // SessionInfo (with its editor_key).
+  async create(name, primitive, base = this.origin()) {
+    const res = await fetch(`${base}/api/sessions`, {
       method: 'POST', headers: { 'Content-Type': 'application/json' },
       body: JSON.stringify({ name, base: { primitive } }),
     });

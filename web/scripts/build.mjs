@@ -2,6 +2,8 @@
 //
 //   dist/index.html               the page (references the hashed bundle below)
 //   dist/assets/app-<hash>.js     src/main.js + three + protobufjs + the generated messages
+//   dist/assets/decode-<hash>.js  src/decode_worker.js (the Draco decode worker; its name is
+//                                 built into app-<hash>.js)
 //   dist/assets/app-<hash>.css    src/style.css
 //   dist/draco/draco_decoder.js   the official draco3d decoder (its wrapper and wasm), copied
 //   dist/draco/draco_decoder.wasm
@@ -28,12 +30,11 @@ execFileSync(process.execPath, [
   join(web, '../proto/sculpt/v1/sculpt.proto'),
 ], { stdio: 'inherit' });
 
-// 2. the bundle
+// 2. the decode worker (a classic script: it loads the draco3d wrapper with importScripts),
+// then the bundle, which names the worker's hashed file
 rmSync(dist, { recursive: true, force: true });
-const result = await build({
-  entryPoints: { app: join(web, 'src/main.js') },
+const common = {
   bundle: true,
-  format: 'esm',
   target: ['chrome110', 'firefox115', 'safari16'],
   minify: true,
   sourcemap: true,
@@ -42,6 +43,14 @@ const result = await build({
   metafile: true,
   logLevel: 'warning',
   legalComments: 'linked',
+};
+const worker = await build({ ...common, entryPoints: { decode: join(web, 'src/decode_worker.js') }, format: 'iife' });
+const workerJs = Object.keys(worker.metafile.outputs).map((p) => relative(join(dist, 'assets'), join(process.cwd(), p))).find((p) => p.endsWith('.js'));
+const result = await build({
+  ...common,
+  entryPoints: { app: join(web, 'src/main.js') },
+  format: 'esm',
+  define: { DECODE_WORKER: JSON.stringify(workerJs) },
 });
 const outputs = Object.keys(result.metafile.outputs).map((p) => relative(dist, join(process.cwd(), p)));
 const js = outputs.find((p) => p.endsWith('.js'));
@@ -59,4 +68,4 @@ html = html.replace('<!-- app.css -->', css ? `<link rel="stylesheet" href="${cs
 html = html.replace('<!-- app.js -->', `<script type="module" src="${js}"></script>`);
 writeFileSync(join(dist, 'index.html'), html);
 
-console.log(`web build: ${outputs.filter((p) => !p.endsWith('.map')).join(', ')}, draco/ in ${Date.now() - t0} ms`);
+console.log(`web build: assets/${workerJs}, ${outputs.filter((p) => !p.endsWith('.map')).join(', ')}, draco/ in ${Date.now() - t0} ms`);

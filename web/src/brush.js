@@ -119,11 +119,13 @@ export class BrushPanel {
 // Turns pointer drags on the canvas into StrokeBegin, Dab... StrokeEnd, and pointer moves
 // into (rate-limited) cursor messages; nothing while the page is read-only (a viewer link).
 export class Stroker {
-  constructor({ viewer, panel, net, onDab }) {
+  constructor({ viewer, panel, net, onBegin, onDab, onEnd }) {
     this.viewer = viewer;
     this.panel = panel;
     this.net = net;        // () => Connection or null (null also while read-only)
-    this.onDab = onDab;    // (clientSeq): a dab was sent (latency bookkeeping)
+    this.onBegin = onBegin;  // (brush): a stroke began with these BrushSettings
+    this.onDab = onDab;    // (clientSeq, hit, pressure): a dab was sent (prediction, latency)
+    this.onEnd = onEnd;    // (): the stroke ended
     this.stroking = null;  // { pointerId, last: Vector3, lastX, lastY, anchor, normal }
     this.nextStrokeId = 1;
     this.lastCursorMs = 0;
@@ -160,6 +162,7 @@ export class Stroker {
     this.viewer.renderer.domElement.setPointerCapture(e.pointerId);
     const brush = this.panel.settings();
     net.send({ event: { begin: { strokeId: this.nextStrokeId++, brush } } });
+    this.onBegin(brush);
     this.stroking = {
       pointerId: e.pointerId, radius: brush.radius, tool: brush.tool,
       anchor: hit.point.clone(), normal: hit.normal.clone(), last: null, lastX: e.clientX, lastY: e.clientY,
@@ -230,13 +233,14 @@ export class Stroker {
     net.send({ clientSeq: seq, event: { dab } });
     s.last = hit.point.clone();
     this.dabs += 1;
-    this.onDab(seq);
+    this.onDab(seq, hit, dab.pressure);
   }
 
   up(e) {
     const s = this.stroking;
     if (!s || (e && e.pointerId !== undefined && e.pointerId !== s.pointerId)) return;
     this.stroking = null;
+    this.onEnd();
     this.viewer.controls.enabled = true;
     const el = this.viewer.renderer.domElement;
     if (el.hasPointerCapture(s.pointerId)) el.releasePointerCapture(s.pointerId);

@@ -1,42 +1,22 @@
 // The official Draco decoder (npm draco3d, WASM), served by sculpt-server from ./draco/.
+// It runs in the decode worker (decode_worker.js), never on the page's main thread.
 //
-//   const decoder = await loadDecoder();
+//   const decoder = await loadDecoder(new URL('../draco/', self.location.href));
 //   const { positions, normals, indices } = decoder.decode(bytes);   // typed arrays
 //
 // decode() throws on bytes that are not a Draco triangle mesh with positions and normals.
 
-const DECODER_URL = new URL('../draco/draco_decoder.js', import.meta.url);
-const WASM_URL = new URL('../draco/draco_decoder.wasm', import.meta.url);
-
-let loading = null;
-
-function loadScript(url) {
-  return new Promise((resolve, reject) => {
-    const s = document.createElement('script');
-    s.src = url;
-    s.async = true;
-    s.onload = () => resolve();
-    s.onerror = () => reject(new Error(`cannot load ${url}`));
-    document.head.appendChild(s);
+// In a worker: the draco3d wrapper (a classic script defining DracoDecoderModule) and its
+// wasm from `base`.
+export async function loadDecoder(base) {
+  const wasmUrl = new URL('draco_decoder.wasm', base);
+  const wasm = await fetch(wasmUrl).then((r) => {
+    if (!r.ok) throw new Error(`cannot load ${wasmUrl}: HTTP ${r.status}`);
+    return r.arrayBuffer();
   });
-}
-
-export function loadDecoder() {
-  if (!loading) {
-    loading = (async () => {
-      const [wasm] = await Promise.all([
-        fetch(WASM_URL).then((r) => {
-          if (!r.ok) throw new Error(`cannot load ${WASM_URL}: HTTP ${r.status}`);
-          return r.arrayBuffer();
-        }),
-        loadScript(DECODER_URL),
-      ]);
-      // note: the draco3d wrapper defines the global DracoDecoderModule in a browser
-      const M = await globalThis.DracoDecoderModule({ wasmBinary: wasm });
-      return new Decoder(M);
-    })();
-  }
-  return loading;
+  importScripts(new URL('draco_decoder.js', base).href);
+  const M = await globalThis.DracoDecoderModule({ wasmBinary: wasm });
+  return new Decoder(M);
 }
 
 class Decoder {

@@ -4,10 +4,15 @@
 
 import './style.css';
 import { BrushPanel, Stroker } from './brush.js';
-import { loadDecoder } from './draco.js';
+import { Predictor } from './predict.js';
+import { Progress } from './progress.js';
 import { Replica } from './replica.js';
 import { Connection, num } from './net.js';
 import { Viewer } from './viewer.js';
+
+/* global DECODE_WORKER */
+// the decode worker's file beside this bundle (assets/decode-<hash>.js, scripts/build.mjs)
+const DECODE_WORKER_URL = new URL(`./${DECODE_WORKER}`, import.meta.url);
 
 const $ = (sel) => document.querySelector(sel);
 const params = new URLSearchParams(location.search);
@@ -142,9 +147,12 @@ function toast(text) {
 
 // --- the live session -----------------------------------------------------------------
 const viewer = new Viewer($('#stage'));
+const progress = new Progress($('#stage'));
 const panel = new BrushPanel($('#brush'), () => {});
 let net = null;
 let replica = null;
+let predictor = null;  // ?predict=0 turns local prediction off (the tests' reference page)
+const predicting = params.get('predict') !== '0';
 let ownId = 0;
 let readOnly = false;  // joined with the viewer key (Joined.participant_id 0)
 let framed = false;
@@ -154,13 +162,18 @@ let latencyMs = NaN;
 
 const stroker = new Stroker({
   viewer, panel, net: () => (readOnly ? null : net),
-  onDab: (seq) => {
+  onBegin: (brush) => { if (predictor) predictor.begin(brush); },
+  onDab: (seq, hit, pressure) => {
     dabSent.set(seq, performance.now());
     if (dabSent.size > 4096) dabSent.delete(dabSent.keys().next().value);
+    if (predictor) predictor.dab(seq, { point: hit.point, normal: hit.normal, pressure });
   },
+  onEnd: () => { if (predictor) predictor.end(); },
 });
 
 function setState(state, detail) {
+  // note: a stroke does not survive a reconnect: its dabs will never be echoed
+  if (predictor && state !== 'connected') predictor.reset();
   const el = $('#state');
   el.textContent = state;
   el.dataset.state = state;
@@ -187,28 +200,20 @@ function onMessage(m) {
       $('#read-only').hidden = !readOnly;
       $('#session-name').textContent = m.joined.session ? m.joined.session.name : sessionId;
       document.title = `${$('#session-name').textContent} · sculpt`;
+      // note: the first join always gets a snapshot; a resume may get a delta instead
+      if (!framed && m.joined.session) progress.receiving(m.joined.session.faces);
       break;
     case 'snapshot':
-      replica.applySnapshot(m.snapshot);
       if (!framed) {
         viewer.frame(m.snapshot.grid || {});
         panel.setScale(viewer.scale);
         framed = true;
       }
+      replica.applySnapshot(m.snapshot);
       break;
-    case 'delta': {
+    case 'delta':
       replica.applyDelta(m.delta);
-      const now = performance.now();
-      for (const d of m.delta.dabs) {
-        const seq = num(d);
-        const t = dabSent.get(seq);
-        if (t === undefined) continue;
-        dabSent.delete(seq);
-        const ms = now - t;
-        latencyMs = Number.isNaN(latencyMs) ? ms : latencyMs * 0.8 + ms * 0.2;
-      }
       break;
-    }
     case 'presence':
       viewer.setPresence(m.presence.participants, ownId);
       $('#participants').textContent = String(m.presence.participants.length);
@@ -222,21 +227,43 @@ function onMessage(m) {
   }
 }
 
-async function join() {
-  $('#session-name').textContent = sessionId;
-  setState('loading', '');
-  let decoder;
-  try {
-    decoder = await loadDecoder();
-  } catch (err) {
-    setState('closed', `cannot load the Draco decoder: ${err.message}`);
+// a whole snapshot or delta is in the replica (and on the way to the canvas)
+function onApplied(kind, message) {
+  if (kind === 'snapshot') {
+    progress.done();
+    if (predictor) predictor.reset();
     return;
   }
-  replica = new Replica(decoder, {
-    onAdd: (id, geometry) => viewer.setChunk(id, geometry),
+  if (predictor) predictor.serverApplied(message);
+  const now = performance.now();
+  for (const d of message.dabs) {
+    const seq = num(d);
+    const t = dabSent.get(seq);
+    if (t === undefined) continue;
+    dabSent.delete(seq);
+    const ms = now - t;
+    latencyMs = Number.isNaN(latencyMs) ? ms : latencyMs * 0.8 + ms * 0.2;
+  }
+}
+
+function join() {
+  $('#session-name').textContent = sessionId;
+  setState('loading', '');
+  replica = new Replica(DECODE_WORKER_URL, {
+    onChunk: (id, chunk, old) => {
+      viewer.setChunk(id, chunk);
+      if (predictor) predictor.serverChunk(id, chunk, old);
+    },
     onRemove: (id) => viewer.removeChunk(id),
-    onReset: () => {},
+    onApplied,
+    onProgress: (decoded, total) => progress.decoding(decoded, total),
+    onError: (text) => {
+      progress.done();
+      if (net) net.dispose();
+      setState('closed', text);
+    },
   });
+  if (predicting) predictor = new Predictor({ packed: viewer.packed, replica, onChange: () => { viewer.dirty = true; } });
   net = new Connection({
     sessionId,
     key: linkKey,
@@ -314,6 +341,19 @@ window.addEventListener('pagehide', () => {
 window.addEventListener('pageshow', (e) => { if (e.persisted) location.reload(); });
 
 // --- the hook the end-to-end test reads (tests/e2e) -----------------------------------
+// FNV-1a over the float bits of every chunk's positions, in chunk id order
+function positionHash(positionsOf) {
+  let h = 0x811c9dc5;
+  for (const id of [...replica.chunks.keys()].sort((a, b) => a - b)) {
+    const words = new Uint32Array(Float32Array.from(positionsOf(id)).buffer);
+    for (const w of words) {
+      h ^= w;
+      h = Math.imul(h, 0x01000193) >>> 0;
+    }
+  }
+  return h.toString(16).padStart(8, '0');
+}
+
 window.sculptTest = {
   faces: () => (replica ? replica.faces : 0),
   seq: () => (replica ? replica.seq : 0),
@@ -332,7 +372,17 @@ window.sculptTest = {
   latencyMs: () => latencyMs,
   lastError: () => lastError,
   frames: () => viewer.frames,
-  drawn: () => viewer.frames > 0 && !viewer.dirty,  // the newest change is on the canvas
+  // the newest change is on the canvas (nothing received is still decoding)
+  drawn: () => viewer.frames > 0 && !viewer.dirty && !(replica && replica.busy),
+  drawCalls: () => viewer.renderer.info.render.calls,  // of the newest frame
+  frameTimes: (n) => viewer.frameTimes(n),              // JavaScript ms per rendered frame
+  loading: () => progress.shown,
+  // prediction: the figures since measurePrediction() (Predictor.report()), the dabs not
+  // yet in the server's geometry, and hashes of what is drawn and of the server's geometry
+  measurePrediction: () => { if (predictor) predictor.startMeasuring(); },
+  prediction: () => (predictor ? { ...(predictor.measured ? predictor.report() : {}), pending: predictor.pending.length, predictMs: predictor.predictMs } : null),
+  drawnHash: () => positionHash((id) => viewer.packed.chunks.get(id).positions()),
+  serverHash: () => positionHash((id) => replica.chunks.get(id).positions),
   // screen position of a world point (for aiming a drag)
   project: (x, y, z) => {
     const v = viewer.camera.position.clone().set(x, y, z).project(viewer.camera);
@@ -341,4 +391,5 @@ window.sculptTest = {
   },
   target: () => viewer.controls.target.toArray(),
   scale: () => viewer.scale,
+  brushRadius: () => panel.radius,  // world units
 };

@@ -1,76 +1,129 @@
-// The page's replica of the session mesh: chunk id -> one THREE.BufferGeometry (positions and
-// normals from the decoded Draco, indices), replaced when its update arrives and removed
-// with its chunk. Normals come from the server, so a vertex on a chunk seam has the same
-// position and normal in both chunks (one session grid): no seam shows.
+// The page's replica of the session mesh: chunk id -> the server's geometry of that chunk
+// (positions, normals, chunk-local indices, decoded from Draco in the decode worker), and
+// its Draco bytes for the hash. Snapshots and deltas are decoded off the main thread and
+// applied in the order they arrived; a snapshot's chunks are applied batch by batch, so a
+// big one draws (and shows its progress) while it decodes. Normals come from the server, so
+// a vertex on a chunk seam has the same position and normal in both chunks (one session
+// grid): no seam shows.
 //
-//   const replica = new Replica(decoder, { onAdd, onReplace, onRemove, onReset });
-//   replica.applySnapshot(snapshot); replica.applyDelta(delta);
-//   replica.faces; replica.seq; replica.hash();
+//   const replica = new Replica(workerUrl, { onChunk, onRemove, onApplied, onProgress, onError });
+//   replica.applySnapshot(snapshot); replica.applyDelta(delta);   // queued, applied in order
+//   replica.faces; replica.seq; replica.hash(); replica.chunks.get(id).positions ...
 //   replica.dispose();
+//
+// Callbacks: onChunk(id, chunk, old) a new version of chunk id (or a new chunk) is in
+// `replica.chunks` (`old`: the version it replaced, or undefined); onRemove(id); onApplied(kind, message, changedIds) after a whole
+// snapshot ('snapshot') or delta ('delta') is in, with the ids of the chunks it set or
+// removed; onProgress(decoded, total) while a snapshot decodes; onError(text) when the
+// decoder fails (bytes that are not Draco: the replica stops applying).
 
-import * as THREE from 'three';
 import { num } from './net.js';
 
+// faces per answer of the worker while a snapshot decodes (progress and partial drawing)
+const SNAPSHOT_BATCH_FACES = 32768;
+
 export class Replica {
-  constructor(decoder, { onAdd, onRemove, onReset }) {
-    this.decoder = decoder;
-    this.onAdd = onAdd;        // (id, geometry): a new geometry for chunk id (replacing any)
-    this.onRemove = onRemove;  // (id)
-    this.onReset = onReset;    // (grid): every chunk is about to be replaced (snapshot)
-    this.chunks = new Map();   // id -> { version, geometry, faces }
+  constructor(workerUrl, { onChunk, onRemove, onApplied, onProgress, onError }) {
+    this.onChunk = onChunk;
+    this.onRemove = onRemove;
+    this.onApplied = onApplied;
+    this.onProgress = onProgress;
+    this.onError = onError;
+    this.chunks = new Map();  // id -> { version, faces, draco, positions, normals, indices }
     this.faces = 0;
     this.seq = 0;
     this.grid = null;
-    this.decodeMs = 0;         // of the last message
+    this.decodeMs = 0;        // of the last message: posted to the worker -> applied
+    this.failed = false;
+    this.queue = [];          // jobs posted, not applied yet: { job, kind, message, ... }
+    this.nextJob = 1;
+    this.worker = new Worker(workerUrl);
+    this.worker.onmessage = (e) => this.answer(e.data);
+    this.worker.onerror = (e) => this.fail(`the decode worker failed: ${e.message || 'cannot load it'}`);
   }
 
+  // whether messages are still being decoded
+  get busy() { return this.queue.length > 0; }
+
   applySnapshot(snapshot) {
-    const t0 = performance.now();
-    this.grid = snapshot.grid;
-    this.onReset(snapshot.grid);
-    for (const id of [...this.chunks.keys()]) this.remove(id);
-    for (const c of snapshot.chunks) this.update(c);
-    this.seq = num(snapshot.seq);
-    this.decodeMs = performance.now() - t0;
+    this.post('snapshot', snapshot, snapshot.chunks, SNAPSHOT_BATCH_FACES);
   }
 
   applyDelta(delta) {
-    const t0 = performance.now();
-    for (const id of delta.removedChunks) this.remove(id);
-    for (const c of delta.updates) this.update(c);
-    this.seq = Math.max(this.seq, num(delta.seq));
-    this.decodeMs = performance.now() - t0;
+    // note: a delta is applied in one piece (one answer), so no frame shows half of it
+    this.post('delta', delta, delta.updates, Infinity);
   }
 
-  update(chunk) {
-    const version = num(chunk.version);
-    const old = this.chunks.get(chunk.chunkId);
-    if (old && old.version >= version) return;  // note: versions only grow
-    const { positions, normals, indices } = this.decoder.decode(chunk.draco);
-    const geometry = new THREE.BufferGeometry();
-    geometry.setAttribute('position', new THREE.BufferAttribute(positions, 3));
-    geometry.setAttribute('normal', new THREE.BufferAttribute(normals, 3));
-    geometry.setIndex(new THREE.BufferAttribute(indices, 1));
-    geometry.computeBoundingSphere();
-    geometry.computeBoundingBox();
-    if (old) {
-      this.faces -= old.faces;
-      old.geometry.dispose();
+  post(kind, message, updates, batchFaces) {
+    if (this.failed) return;
+    const job = this.nextJob++;
+    // note: copies, so the bytes kept for the hash do not pin the whole received message
+    const chunks = updates.map((c) => ({ id: c.chunkId, version: num(c.version), bytes: c.draco.slice() }));
+    const bytes = new Map(chunks.map((c) => [c.id, c.bytes]));
+    this.queue.push({ job, kind, message, bytes, started: false, changed: [], t0: performance.now() });
+    this.worker.postMessage({ job, chunks, batchFaces });
+  }
+
+  answer(data) {
+    if (data.loadError) return this.fail(`cannot load the Draco decoder: ${data.loadError}`);
+    const head = this.queue[0];
+    if (!head || head.job !== data.job) return;  // note: after a failure, or disposed
+    if (data.error) return this.fail(data.error);
+    if (!head.started) this.begin(head);
+    for (const r of data.results) this.set(r, head);
+    if (head.kind === 'snapshot') this.onProgress(data.decoded, data.total);
+    if (!data.done) return;
+    this.queue.shift();
+    const m = head.message;
+    this.seq = head.kind === 'snapshot' ? num(m.seq) : Math.max(this.seq, num(m.seq));
+    this.decodeMs = performance.now() - head.t0;
+    this.onApplied(head.kind, m, head.changed);
+  }
+
+  // before a message's first chunk: a snapshot drops the chunks it does not hold, a delta
+  // its removed chunks
+  begin(head) {
+    head.started = true;
+    const m = head.message;
+    if (head.kind === 'snapshot') {
+      this.grid = m.grid;
+      const keep = new Set(m.chunks.map((c) => c.chunkId));
+      for (const id of [...this.chunks.keys()]) if (!keep.has(id)) this.remove(id, head);
+      // note: a snapshot replaces every chunk, whatever its version
+      for (const c of this.chunks.values()) c.version = -1;
+    } else {
+      for (const id of m.removedChunks) this.remove(id, head);
     }
-    const faces = indices.length / 3;
-    // note: a copy, so the bytes do not pin the whole received message buffer
-    this.chunks.set(chunk.chunkId, { version, geometry, faces, draco: chunk.draco.slice() });
-    this.faces += faces;
-    this.onAdd(chunk.chunkId, geometry);
   }
 
-  remove(id) {
+  set(r, head) {
+    const old = this.chunks.get(r.id);
+    if (old && old.version >= r.version) return;  // note: versions only grow
+    const faces = r.indices.length / 3;
+    if (old) this.faces -= old.faces;
+    this.chunks.set(r.id, {
+      version: r.version, faces, draco: head.bytes.get(r.id),
+      positions: r.positions, normals: r.normals, indices: r.indices,
+    });
+    this.faces += faces;
+    head.changed.push(r.id);
+    this.onChunk(r.id, this.chunks.get(r.id), old);
+  }
+
+  remove(id, head) {
     const old = this.chunks.get(id);
     if (!old) return;
     this.chunks.delete(id);
     this.faces -= old.faces;
+    if (head) head.changed.push(id);
     this.onRemove(id);
-    old.geometry.dispose();
+  }
+
+  fail(text) {
+    if (this.failed) return;
+    this.failed = true;
+    this.queue = [];
+    this.onError(text);
   }
 
   // FNV-1a (32-bit) over every chunk's id and Draco bytes in chunk id order: two pages
@@ -89,6 +142,8 @@ export class Replica {
   }
 
   dispose() {
-    for (const id of [...this.chunks.keys()]) this.remove(id);
+    this.worker.terminate();
+    this.queue = [];
+    for (const id of [...this.chunks.keys()]) this.remove(id, null);
   }
 }

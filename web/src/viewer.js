@@ -1,6 +1,7 @@
-// The three.js scene: one mesh per chunk (sharing one clay material), a wireframe overlay
-// per chunk (the toggle that shows the adaptive detail), the orbit camera, the brush ring
-// under the pointer and the other participants' cursors with their names.
+// The three.js scene: every chunk packed into a few large buffers (packed.js: one draw call
+// per slab, one clay material), the wireframe overlay drawn from the same buffers (the
+// toggle that shows the adaptive detail), the orbit camera, the brush ring under the
+// pointer and the other participants' cursors with their names.
 //
 // Camera (OrbitControls): right drag or a left drag that starts off the model rotates,
 // middle drag or Shift + left drag off the model pans, the wheel zooms. A left drag that
@@ -9,6 +10,9 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import { CSS2DObject, CSS2DRenderer } from 'three/examples/jsm/renderers/CSS2DRenderer.js';
+import { PackedMesh } from './packed.js';
+
+const FRAME_SAMPLES = 256;  // JavaScript time of the newest rendered frames (frameTimes())
 
 export class Viewer {
   constructor(container) {
@@ -41,14 +45,14 @@ export class Viewer {
       color: 0xc9ad8f, roughness: 0.62, metalness: 0.0,
       polygonOffset: true, polygonOffsetFactor: 1, polygonOffsetUnits: 1,
     });
-    this.wireMaterial = new THREE.MeshBasicMaterial({
-      color: 0x101820, wireframe: true, transparent: true, opacity: 0.45,
-    });
+    this.wireMaterial = new THREE.LineBasicMaterial({ color: 0x101820, transparent: true, opacity: 0.45 });
     this.chunkGroup = new THREE.Group();
     this.wireGroup = new THREE.Group();
     this.wireGroup.visible = false;
     this.scene.add(this.chunkGroup, this.wireGroup);
-    this.chunks = new Map();  // id -> { mesh, wire }
+    this.packed = new PackedMesh({
+      group: this.chunkGroup, wireGroup: this.wireGroup, material: this.material, wireMaterial: this.wireMaterial,
+    });
 
     this.controls = new OrbitControls(this.camera, this.renderer.domElement);
     this.controls.enableDamping = true;
@@ -73,15 +77,18 @@ export class Viewer {
     // note: render on demand (a change, the camera moving): a still page costs nothing,
     // and with software GL the main thread stays free for input
     this.frames = 0;
+    this.frameMs = new Float64Array(FRAME_SAMPLES);  // ring buffer, the newest at frames - 1
     this.dirty = true;
     this.controls.addEventListener('change', () => { this.dirty = true; });
     const loop = () => {
       this.raf = requestAnimationFrame(loop);
+      const t0 = performance.now();
       this.controls.update();
       if (!this.dirty) return;
       this.dirty = false;
       this.renderer.render(this.scene, this.camera);
       this.labels.render(this.scene, this.camera);
+      this.frameMs[this.frames % FRAME_SAMPLES] = performance.now() - t0;
       this.frames += 1;
     };
     loop();
@@ -117,48 +124,39 @@ export class Viewer {
     this.dirty = true;
   }
 
+  // Chunk `id`'s geometry ({ positions, normals, indices }: copied into the packed buffers).
   setChunk(id, geometry) {
     this.dirty = true;
-    const old = this.chunks.get(id);
-    if (old) {
-      old.mesh.geometry = geometry;
-      old.wire.geometry = geometry;
-      return;
-    }
-    const mesh = new THREE.Mesh(geometry, this.material);
-    mesh.userData.chunkId = id;
-    const wire = new THREE.Mesh(geometry, this.wireMaterial);
-    this.chunkGroup.add(mesh);
-    this.wireGroup.add(wire);
-    this.chunks.set(id, { mesh, wire });
+    this.packed.set(id, geometry);
   }
 
   removeChunk(id) {
-    const c = this.chunks.get(id);
-    if (!c) return;
     this.dirty = true;
-    this.chunkGroup.remove(c.mesh);
-    this.wireGroup.remove(c.wire);
-    this.chunks.delete(id);
+    this.packed.remove(id);
   }
 
   setWireframe(on) {
     this.wireGroup.visible = on;
+    this.packed.setWireframe(on);
     this.dirty = true;
+  }
+
+  // The JavaScript time (ms) of the newest `n` rendered frames, oldest first.
+  frameTimes(n = FRAME_SAMPLES) {
+    const k = Math.min(n, this.frames, FRAME_SAMPLES);
+    const out = [];
+    for (let i = this.frames - k; i < this.frames; ++i) out.push(this.frameMs[i % FRAME_SAMPLES]);
+    return out;
   }
 
   // The first hit of the ray through client pixel (x, y): { point, normal } in world space
   // (the geometric normal of the hit face, facing the camera), or null.
   pick(clientX, clientY) {
-    this.setRay(clientX, clientY);
-    const hits = this.raycaster.intersectObjects(this.chunkGroup.children, false);
-    for (const hit of hits) {
-      if (!hit.face) continue;
-      const normal = hit.face.normal.clone();
-      if (normal.dot(this.raycaster.ray.direction) > 0) normal.negate();
-      return { point: hit.point.clone(), normal };
-    }
-    return null;
+    const ray = this.setRay(clientX, clientY);
+    const hit = this.packed.raycast(ray);
+    if (!hit) return null;
+    if (hit.normal.dot(ray.direction) > 0) hit.normal.negate();
+    return { point: hit.point, normal: hit.normal };
   }
 
   setRay(clientX, clientY) {
@@ -245,6 +243,7 @@ export class Viewer {
     cancelAnimationFrame(this.raf);
     this.controls.dispose();
     this.setPresence([], 0);
+    this.packed.dispose();
     this.material.dispose();
     this.wireMaterial.dispose();
     this.cursorGeometry.dispose();

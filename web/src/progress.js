@@ -1,0 +1,39 @@
+// The loading indicator over the model while a session's snapshot arrives and decodes:
+// "receiving N faces…" from Joined until the snapshot is in, then "decoding k / n chunks"
+// with a bar while the decode worker answers, gone once the whole snapshot is drawn.
+//
+//   const progress = new Progress(stage);
+//   progress.receiving(faces); progress.decoding(decoded, total); progress.done();
+
+import './progress.css';
+
+export class Progress {
+  constructor(container) {
+    this.el = document.createElement('div');
+    this.el.id = 'load-progress';
+    this.el.hidden = true;
+    this.text = document.createElement('span');
+    this.bar = document.createElement('progress');
+    this.bar.max = 1;
+    this.el.append(this.text, this.bar);
+    container.append(this.el);
+  }
+
+  receiving(faces) {
+    this.el.hidden = false;
+    this.text.textContent = `receiving the session (${faces.toLocaleString('en')} faces)…`;
+    this.bar.removeAttribute('value');  // indeterminate: one WebSocket message has no progress
+  }
+
+  decoding(decoded, total) {
+    this.el.hidden = false;
+    this.text.textContent = `decoding ${decoded.toLocaleString('en')} / ${total.toLocaleString('en')} chunks`;
+    this.bar.value = total ? decoded / total : 1;
+  }
+
+  done() {
+    this.el.hidden = true;
+  }
+
+  get shown() { return !this.el.hidden; }
+}
