@@ -73,4 +73,9 @@ if(SCULPT_NODE)
     COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/predict_test.mjs
             --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist)
   set_tests_properties(e2e.predict PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+  # 327,680- and 1,310,720-face sessions in the page: load time, draw calls, JavaScript per frame
+  add_test(NAME e2e.dense
+    COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/dense_test.mjs
+            --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist)
+  set_tests_properties(e2e.dense PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
 endif()

@@ -5,8 +5,9 @@
 //
 // page -> worker: { job, chunks: [{ id, version, bytes: Uint8Array }], batchFaces }
 // worker -> page: { job, results: [{ id, version, positions, normals, indices }], decoded,
-//                   total, done }   one message per batch of about `batchFaces` faces (a
-//                   snapshot's progress), `done` on the last (an empty job gets one message)
+//                   total, done, ms }   one message per batch of about `batchFaces` faces (a
+//                   snapshot's progress), `done` on the last (an empty job gets one message);
+//                   `ms` the batch's decoding time
 //                 { job, error }    a chunk that is not a Draco mesh (the job ends there)
 //                 { loadError }     the decoder could not be loaded
 
@@ -25,6 +26,7 @@ self.onmessage = async (e) => {
   let results = [];
   let transfer = [];
   let faces = 0;
+  let t0 = performance.now();
   for (let i = 0; i < chunks.length; ++i) {
     const c = chunks[i];
     let out;
@@ -39,11 +41,12 @@ self.onmessage = async (e) => {
     faces += out.indices.length / 3;
     const last = i + 1 === chunks.length;
     if (last || faces >= batchFaces) {
-      self.postMessage({ job, results, decoded: i + 1, total: chunks.length, done: last }, transfer);
+      self.postMessage({ job, results, decoded: i + 1, total: chunks.length, done: last, ms: performance.now() - t0 }, transfer);
       results = [];
       transfer = [];
       faces = 0;
+      t0 = performance.now();
     }
   }
-  if (chunks.length === 0) self.postMessage({ job, results, decoded: 0, total: 0, done: true });
+  if (chunks.length === 0) self.postMessage({ job, results, decoded: 0, total: 0, done: true, ms: 0 });
 };

@@ -159,6 +159,8 @@ let framed = false;
 let lastError = '';
 const dabSent = new Map();  // Dab.client_seq -> send time (ms)
 let latencyMs = NaN;
+// the first snapshot: when its bytes arrived, when its first chunks and all of it were drawn
+const load = { arrived: 0, firstChunk: 0, applied: 0, drawn: 0, workerMs: 0, bytes: 0 };
 
 const stroker = new Stroker({
   viewer, panel, net: () => (readOnly ? null : net),
@@ -204,6 +206,10 @@ function onMessage(m) {
       if (!framed && m.joined.session) progress.receiving(m.joined.session.faces);
       break;
     case 'snapshot':
+      if (!load.arrived) {
+        load.arrived = net.receivedAt;
+        load.bytes = m.snapshot.chunks.reduce((n, c) => n + c.draco.length, 0);
+      }
       if (!framed) {
         viewer.frame(m.snapshot.grid || {});
         panel.setScale(viewer.scale);
@@ -230,6 +236,12 @@ function onMessage(m) {
 // a whole snapshot or delta is in the replica (and on the way to the canvas)
 function onApplied(kind, message) {
   if (kind === 'snapshot') {
+    // note: the viewer's loop asked for this frame first: it has rendered when this runs
+    if (!load.applied) {
+      load.applied = performance.now();
+      load.workerMs = replica.workerMs;
+    }
+    if (!load.drawn) requestAnimationFrame(() => { if (!load.drawn) load.drawn = performance.now(); });
     progress.done();
     if (predictor) predictor.reset();
     return;
@@ -252,11 +264,15 @@ function join() {
   replica = new Replica(DECODE_WORKER_URL, {
     onChunk: (id, chunk, old) => {
       viewer.setChunk(id, chunk);
+      if (!load.firstChunk) load.firstChunk = performance.now();
       if (predictor) predictor.serverChunk(id, chunk, old);
     },
     onRemove: (id) => viewer.removeChunk(id),
     onApplied,
-    onProgress: (decoded, total) => progress.decoding(decoded, total),
+    onProgress: (decoded, total) => {
+      viewer.holding = decoded < total;
+      progress.decoding(decoded, total);
+    },
     onError: (text) => {
       progress.done();
       if (net) net.dispose();
@@ -377,6 +393,23 @@ window.sculptTest = {
   drawCalls: () => viewer.renderer.info.render.calls,  // of the newest frame
   frameTimes: (n) => viewer.frameTimes(n),              // JavaScript ms per rendered frame
   loading: () => progress.shown,
+  loadSteps: () => progress.steps,  // progress updates shown while the snapshot decoded
+  // ms from the first snapshot's bytes to its first chunk in the buffers, to all of it in
+  // them (decoded and packed) and to the frame that drew all of it; the worker's decoding
+  // time of it
+  firstRender: () => (load.drawn ? {
+    firstChunkMs: load.firstChunk - load.arrived, appliedMs: load.applied - load.arrived, drawnMs: load.drawn - load.arrived,
+    workerMs: load.workerMs, bytes: load.bytes,
+  } : null),
+  // turns the camera about the target by `radians` (the frame-time measurement)
+  orbit: (radians) => {
+    const t = viewer.controls.target;
+    viewer.camera.position.sub(t).applyAxisAngle(viewer.camera.up, radians).add(t);
+    viewer.camera.lookAt(t);
+    viewer.dirty = true;
+  },
+  wireframe: (on) => viewer.setWireframe(on),
+
   // prediction: the figures since measurePrediction() (Predictor.report()), the dabs not
   // yet in the server's geometry, and hashes of what is drawn and of the server's geometry
   measurePrediction: () => { if (predictor) predictor.startMeasuring(); },

@@ -86,6 +86,7 @@ export class Connection {
     };
     ws.onmessage = (e) => {
       if (!(e.data instanceof ArrayBuffer)) return;
+      this.receivedAt = performance.now();  // of the newest message, before decoding it
       this.bytesIn += e.data.byteLength;
       let msg;
       try {

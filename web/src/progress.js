@@ -17,6 +17,7 @@ export class Progress {
     this.bar.max = 1;
     this.el.append(this.text, this.bar);
     container.append(this.el);
+    this.steps = 0;  // decoding() calls (the test reads it)
   }
 
   receiving(faces) {
@@ -26,6 +27,7 @@ export class Progress {
   }
 
   decoding(decoded, total) {
+    this.steps += 1;
     this.el.hidden = false;
     this.text.textContent = `decoding ${decoded.toLocaleString('en')} / ${total.toLocaleString('en')} chunks`;
     this.bar.value = total ? decoded / total : 1;

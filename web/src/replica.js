@@ -1,8 +1,8 @@
 // The page's replica of the session mesh: chunk id -> the server's geometry of that chunk
 // (positions, normals, chunk-local indices, decoded from Draco in the decode worker), and
 // its Draco bytes for the hash. Snapshots and deltas are decoded off the main thread and
-// applied in the order they arrived; a snapshot's chunks are applied batch by batch, so a
-// big one draws (and shows its progress) while it decodes. Normals come from the server, so
+// applied in the order they arrived; a snapshot is split between two workers and its
+// chunks are applied batch by batch, so a big one shows its progress while it decodes. Normals come from the server, so
 // a vertex on a chunk seam has the same position and normal in both chunks (one session
 // grid): no seam shows.
 //
@@ -34,50 +34,77 @@ export class Replica {
     this.seq = 0;
     this.grid = null;
     this.decodeMs = 0;        // of the last message: posted to the worker -> applied
+    this.workerMs = 0;        // of the last message: the workers' decoding time (summed)
     this.failed = false;
     this.queue = [];          // jobs posted, not applied yet: { job, kind, message, ... }
+    this.early = [];          // answers to jobs behind the head, in arrival order
     this.nextJob = 1;
-    this.worker = new Worker(workerUrl);
-    this.worker.onmessage = (e) => this.answer(e.data);
-    this.worker.onerror = (e) => this.fail(`the decode worker failed: ${e.message || 'cannot load it'}`);
+    // note: a snapshot is split between the workers (one per core, two at most); a delta
+    // goes to the first
+    const n = Math.max(1, Math.min(2, navigator.hardwareConcurrency || 1));
+    this.workers = Array.from({ length: n }, () => {
+      const w = new Worker(workerUrl);
+      w.onmessage = (e) => this.answer(e.data);
+      w.onerror = (e) => this.fail(`the decode worker failed: ${e.message || 'cannot load it'}`);
+      return w;
+    });
   }
 
   // whether messages are still being decoded
   get busy() { return this.queue.length > 0; }
 
   applySnapshot(snapshot) {
-    this.post('snapshot', snapshot, snapshot.chunks, SNAPSHOT_BATCH_FACES);
+    this.post('snapshot', snapshot, snapshot.chunks, SNAPSHOT_BATCH_FACES, this.workers.length);
   }
 
   applyDelta(delta) {
     // note: a delta is applied in one piece (one answer), so no frame shows half of it
-    this.post('delta', delta, delta.updates, Infinity);
+    this.post('delta', delta, delta.updates, Infinity, 1);
   }
 
-  post(kind, message, updates, batchFaces) {
+  // one job in `parts` pieces, piece k to worker k
+  post(kind, message, updates, batchFaces, parts) {
     if (this.failed) return;
     const job = this.nextJob++;
     // note: copies, so the bytes kept for the hash do not pin the whole received message
     const chunks = updates.map((c) => ({ id: c.chunkId, version: num(c.version), bytes: c.draco.slice() }));
     const bytes = new Map(chunks.map((c) => [c.id, c.bytes]));
-    this.queue.push({ job, kind, message, bytes, started: false, changed: [], t0: performance.now() });
-    this.worker.postMessage({ job, chunks, batchFaces });
+    this.queue.push({
+      job, kind, message, bytes, started: false, changed: [], t0: performance.now(), workerMs: 0,
+      parts, partsDone: 0, decoded: 0, total: chunks.length,
+    });
+    const per = Math.ceil(chunks.length / parts);
+    for (let k = 0; k < parts; ++k) this.workers[k].postMessage({ job, chunks: chunks.slice(k * per, (k + 1) * per), batchFaces });
   }
 
   answer(data) {
     if (data.loadError) return this.fail(`cannot load the Draco decoder: ${data.loadError}`);
     const head = this.queue[0];
-    if (!head || head.job !== data.job) return;  // note: after a failure, or disposed
+    if (!head || data.job < head.job) return;  // note: after a failure, or disposed
+    if (data.job !== head.job) {
+      this.early.push(data);  // a later job's piece, decoded before the head's last piece
+      return;
+    }
     if (data.error) return this.fail(data.error);
     if (!head.started) this.begin(head);
+    head.workerMs += data.ms;
     for (const r of data.results) this.set(r, head);
-    if (head.kind === 'snapshot') this.onProgress(data.decoded, data.total);
-    if (!data.done) return;
+    head.decoded += data.results.length;
+    if (head.kind === 'snapshot') this.onProgress(head.decoded, head.total);
+    if (data.done) head.partsDone += 1;
+    if (head.partsDone < head.parts) return;
     this.queue.shift();
     const m = head.message;
     this.seq = head.kind === 'snapshot' ? num(m.seq) : Math.max(this.seq, num(m.seq));
     this.decodeMs = performance.now() - head.t0;
+    this.workerMs = head.workerMs;
     this.onApplied(head.kind, m, head.changed);
+    // the answers that came early for the new head, in their order
+    const next = this.queue[0];
+    if (!next) return;
+    const mine = this.early.filter((d) => d.job === next.job);
+    this.early = this.early.filter((d) => d.job !== next.job);
+    for (const d of mine) this.answer(d);
   }
 
   // before a message's first chunk: a snapshot drops the chunks it does not hold, a delta
@@ -123,6 +150,7 @@ export class Replica {
     if (this.failed) return;
     this.failed = true;
     this.queue = [];
+    this.early = [];
     this.onError(text);
   }
 
@@ -142,8 +170,9 @@ export class Replica {
   }
 
   dispose() {
-    this.worker.terminate();
+    for (const w of this.workers) w.terminate();
     this.queue = [];
+    this.early = [];
     for (const id of [...this.chunks.keys()]) this.remove(id, null);
   }
 }

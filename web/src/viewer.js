@@ -79,19 +79,28 @@ export class Viewer {
     this.frames = 0;
     this.frameMs = new Float64Array(FRAME_SAMPLES);  // ring buffer, the newest at frames - 1
     this.dirty = true;
+    // note: while a snapshot decodes nothing is drawn: a partial frame costs as much as a
+    // whole one, and with software GL that time is taken from the decoding
+    this.holding = false;
     this.controls.addEventListener('change', () => { this.dirty = true; });
     const loop = () => {
       this.raf = requestAnimationFrame(loop);
       const t0 = performance.now();
       this.controls.update();
-      if (!this.dirty) return;
-      this.dirty = false;
-      this.renderer.render(this.scene, this.camera);
-      this.labels.render(this.scene, this.camera);
-      this.frameMs[this.frames % FRAME_SAMPLES] = performance.now() - t0;
-      this.frames += 1;
+      if (!this.dirty || this.holding) return;
+      this.renderFrame(t0);
     };
     loop();
+  }
+
+  // The render loop's work for one frame after controls.update() (timed from `t0`, before
+  // that update: frameTimes()).
+  renderFrame(t0 = performance.now()) {
+    this.dirty = false;
+    this.renderer.render(this.scene, this.camera);
+    this.labels.render(this.scene, this.camera);
+    this.frameMs[this.frames % FRAME_SAMPLES] = performance.now() - t0;
+    this.frames += 1;
   }
 
   resize() {
