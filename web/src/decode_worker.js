@@ -9,11 +9,15 @@
 //                   snapshot's progress), `done` on the last (an empty job gets one message);
 //                   `ms` the batch's decoding time
 //                 { job, error }    a chunk that is not a Draco mesh (the job ends there)
+//                 { ready }         the decoder is loaded (once, before any answer)
 //                 { loadError }     the decoder could not be loaded
 
 import { loadDecoder } from './draco.js';
 
-const ready = loadDecoder(new URL('../draco/', self.location.href)).catch((err) => {
+const ready = loadDecoder(new URL('../draco/', self.location.href)).then((decoder) => {
+  self.postMessage({ ready: true });
+  return decoder;
+}, (err) => {
   self.postMessage({ loadError: err.message });
   return null;
 });

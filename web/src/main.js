@@ -258,7 +258,7 @@ function onApplied(kind, message) {
   }
 }
 
-function join() {
+async function join() {
   $('#session-name').textContent = sessionId;
   setState('loading', '');
   replica = new Replica(DECODE_WORKER_URL, {
@@ -288,7 +288,8 @@ function join() {
     onMessage,
     onState: setState,
   });
-  net.connect();
+  // note: the decoders load before the session's bytes come (a snapshot is not held up)
+  if (await replica.ready) net.connect();
 }
 
 if (sessionId) {

@@ -7,6 +7,7 @@
 // grid): no seam shows.
 //
 //   const replica = new Replica(workerUrl, { onChunk, onRemove, onApplied, onProgress, onError });
+//   await replica.ready;                                           // the decoders are loaded
 //   replica.applySnapshot(snapshot); replica.applyDelta(delta);   // queued, applied in order
 //   replica.faces; replica.seq; replica.hash(); replica.chunks.get(id).positions ...
 //   replica.dispose();
@@ -42,12 +43,24 @@ export class Replica {
     // note: a snapshot is split between the workers (one per core, two at most); a delta
     // goes to the first
     const n = Math.max(1, Math.min(2, navigator.hardwareConcurrency || 1));
+    let loaded = 0;
+    let resolveReady;
+    // resolves once every worker has loaded its decoder (false: one could not)
+    this.ready = new Promise((r) => { resolveReady = r; });
     this.workers = Array.from({ length: n }, () => {
       const w = new Worker(workerUrl);
-      w.onmessage = (e) => this.answer(e.data);
+      w.onmessage = (e) => {
+        if (e.data.ready) {
+          loaded += 1;
+          if (loaded === n) resolveReady(true);
+        } else {
+          this.answer(e.data);
+        }
+      };
       w.onerror = (e) => this.fail(`the decode worker failed: ${e.message || 'cannot load it'}`);
       return w;
     });
+    this.resolveReady = resolveReady;
   }
 
   // whether messages are still being decoded
@@ -149,6 +162,7 @@ export class Replica {
   fail(text) {
     if (this.failed) return;
     this.failed = true;
+    this.resolveReady(false);
     this.queue = [];
     this.early = [];
     this.onError(text);
