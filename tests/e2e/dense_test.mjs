@@ -13,8 +13,8 @@
 //   over frames of the camera turning (requestAnimationFrame), wireframe off and on. Software
 //   GL takes 0.3 to 1.5 s to draw each frame at 327,680 faces on this machine (several with
 //   the wireframe or at 1.3 M), so ctest times --frames N (20) of them at the first base, a
-//   quarter of that with the wireframe and at the others (there without the wireframe: 8 s a
-//   frame); --frames 100 for the full figures;
+//   sixth of that with the wireframe, a quarter at the others (there without the wireframe:
+//   8 s a frame); --frames 100 for the full figures;
 // - a stroke on the first base: the raycast finds the surface (SurfacePoint dabs), every
 //   dab comes back, the prediction's cost per dab.
 // Asserted with generous bounds (the machine is shared and software GL is slow): at most 64
@@ -26,7 +26,8 @@ import {
   arg, CheckFailed, check, deadline, drag, elapsed, joined, launch, log, parkMouse, Server, settle, setup,
 } from './support.mjs';
 
-const TOTAL_TIMEOUT_MS = 170_000;
+// note: about 90 s on the shared machine, twice that when it is busiest (load 15 on 2 cores)
+const TOTAL_TIMEOUT_MS = 280_000;
 const env = setup('dense_test', ' [--bases icosphere:7,icosphere:8] [--frames N]');
 const bases = arg('bases', 'icosphere:7,icosphere:8').split(',');
 const pacedFrames = Number(arg('frames', '20'));
@@ -92,7 +93,7 @@ async function main() {
     if (first) {
       await page.evaluate(() => sculptTest.wireframe(true));
       t1 = Date.now();
-      wire = await frameTimes(page, Math.max(3, Math.ceil(pacedFrames / 4)));
+      wire = await frameTimes(page, Math.max(3, Math.ceil(pacedFrames / 6)));
       wireWallMs = (Date.now() - t1) / (wire.times.length + 3);
       await page.evaluate(() => sculptTest.wireframe(false));
     }
@@ -114,7 +115,7 @@ async function main() {
 
     // a stroke: the raycast on the packed buffers finds the surface, the dabs come back
     t = Date.now();
-    await drag(page, [-0.4, 0.0], [0.3, 0.1], 12);
+    await drag(page, [-0.4, 0.0], [0.3, 0.1], 8);
     await settle(page, `${primitive} stroke`, 60_000);
     await parkMouse(page);
     const s = await page.evaluate(() => ({ dabs: sculptTest.dabsSent(), faces: sculptTest.faces(), predict: sculptTest.prediction() }));

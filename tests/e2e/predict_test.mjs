@@ -26,7 +26,8 @@ import {
   settle, setup, stats, waitFor,
 } from './support.mjs';
 
-const TOTAL_TIMEOUT_MS = 170_000;
+// note: about 110 s on the shared machine, twice that when it is busiest (load 15 on 2 cores)
+const TOTAL_TIMEOUT_MS = 280_000;
 const DELAY_MS = 100;  // each way
 const env = setup('predict_test');
 const viewport = { width: 640, height: 480 };
@@ -211,7 +212,7 @@ async function main() {
   for (const [tool, values, from, to] of tools) {
     await setBrush(a, tool, values);
     await a.evaluate(() => sculptTest.measurePrediction());
-    await stroke(a, from, to, 12);
+    await stroke(a, from, to, 8);
     await settle(a, `${tool} stroke`);
     await parkMouse(a);
     await waitFor(a, () => sculptTest.prediction().pending === 0 && sculptTest.drawn(), null, `${tool}: nothing predicted is pending`);

@@ -236,11 +236,11 @@ function onMessage(m) {
 // a whole snapshot or delta is in the replica (and on the way to the canvas)
 function onApplied(kind, message) {
   if (kind === 'snapshot') {
-    // note: the viewer's loop asked for this frame first: it has rendered when this runs
     if (!load.applied) {
       load.applied = performance.now();
       load.workerMs = replica.workerMs;
     }
+    // note: the viewer's loop asked for the next frame first: it has rendered when this runs
     if (!load.drawn) requestAnimationFrame(() => { if (!load.drawn) load.drawn = performance.now(); });
     progress.done();
     if (predictor) predictor.reset();

@@ -8,7 +8,7 @@
 //   const packed = new PackedMesh({ group, wireGroup, material, wireMaterial });
 //   packed.set(id, { positions, normals, indices });   // Float32Array xyz, Uint32Array (chunk-local)
 //   packed.remove(id);
-//   packed.raycast(ray) -> { point, normal, chunkId } | null
+//   packed.raycast(ray) -> { point, normal, distance, chunkId } | null
 //   const c = packed.chunks.get(id);  c.positions(), c.normals()  (views into the slab, for
 //   in-place edits: then packed.touch(id))
 //   packed.dispose();
@@ -236,21 +236,6 @@ export class PackedMesh {
     this.lines = false;
   }
 
-  // Reserves room for about `vertices` and `triangles` more (a snapshot's totals), so a big
-  // snapshot fills one slab without growing it step by step.
-  reserve(vertices, triangles) {
-    const free = (s) => [s.vertices.capacity - s.vertices.used, s.triangles.capacity - s.triangles.used];
-    const last = this.slabs[this.slabs.length - 1];
-    if (last) {
-      const [fv, ft] = free(last);
-      if (fv >= vertices && ft >= triangles) return;
-      if (last.grow(vertices, triangles)) return;
-    }
-    const v = Math.min(MAX_VERTICES, Math.max(FIRST_VERTICES, Math.ceil(vertices * 1.25)));
-    const t = Math.min(MAX_TRIANGLES, Math.max(2 * FIRST_VERTICES, Math.ceil(triangles * 1.25)));
-    this.addSlab(v, t);
-  }
-
   addSlab(vertices, triangles) {
     const slab = new Slab(this, vertices, triangles);
     if (this.lines) slab.showLines();
@@ -290,23 +275,17 @@ export class PackedMesh {
     this.release(p);
   }
 
-  // Marks chunk `id`'s vertices (and with `topology` its triangles) for upload after an
-  // in-place edit of positions() / normals().
+  // Marks chunk `id`'s positions and normals for upload after an in-place edit of
+  // positions() / normals() (its box is the caller's: Placement.updateBox()).
   touch(id) {
     const p = this.chunks.get(id);
     if (p) this.upload(p, false);
-  }
-
-  clear() {
-    for (const id of [...this.chunks.keys()]) this.remove(id);
   }
 
   setWireframe(on) {
     this.lines = on;
     if (on) for (const s of this.slabs) s.showLines();
   }
-
-  get drawCalls() { return this.slabs.length; }
 
   place(nv, nt) {
     for (const s of this.slabs) {
