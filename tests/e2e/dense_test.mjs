@@ -102,9 +102,10 @@ async function main() {
       calls: plain.calls, wireCalls: wire.calls, frameMs: median(plain.times), wireFrameMs: median(wire.times),
       frames: plain.times.length, wireFrames: wire.times.length, wallMs, wireWallMs,
     };
-    log(`${primitive}: ${f.calls} draw calls per frame (${f.wireCalls} with the wireframe); JavaScript per frame, median of ${f.frames}: ` +
-      `${f.frameMs.toFixed(2)} ms (of ${f.wireFrames} with the wireframe: ${f.wireFrameMs.toFixed(2)} ms); target at most 4 ms. ` +
-      `A frame every ${wallMs.toFixed(0)} ms (${wireWallMs.toFixed(0)} ms with the wireframe): software GL on a busy machine`);
+    const wired = (text) => (first ? ` (${text} with the wireframe)` : ' (the wireframe not timed here)');
+    log(`${primitive}: ${f.calls} draw calls per frame${wired(f.wireCalls)}; JavaScript per frame, median of ${f.frames}: ` +
+      `${f.frameMs.toFixed(2)} ms${wired(`of ${f.wireFrames}: ${f.wireFrameMs.toFixed(2)} ms`)}; target at most 4 ms. ` +
+      `A frame every ${wallMs.toFixed(0)} ms${wired(`${wireWallMs.toFixed(0)} ms`)}: software GL on a busy machine`);
     check(f.calls <= 64 && (!first || f.wireCalls <= 64), `${primitive}: at most 64 draw calls for ${f.chunks} chunks (${f.calls}, ${f.wireCalls} with the wireframe)`);
     check(f.frameMs < 12 && (!first || f.wireFrameMs < 12), `${primitive}: median JavaScript time per frame under 12 ms (${f.frameMs.toFixed(2)} ms, ${f.wireFrameMs.toFixed(2)} ms)`);
     if (!first) {
