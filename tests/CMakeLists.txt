@@ -68,6 +68,10 @@ if(SCULPT_NODE)
     COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/browser_test.mjs
             --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist --tls)
   set_tests_properties(e2e.browser_tls PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+endif()
+# note: these two measure the page, not the server: the sanitizer build (e2e.browser still
+# runs there) would only make them slower
+if(SCULPT_NODE AND NOT SCULPT_SANITIZE)
   # local prediction of dabs behind a proxy that delays 100 ms each way (tests/e2e/predict_test.mjs)
   add_test(NAME e2e.predict
     COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/predict_test.mjs
