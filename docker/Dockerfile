@@ -1,8 +1,20 @@
-# sculpt-server image: built with the project's own install script on Debian 12, run on
-# bookworm-slim with only the shared libraries the binary loads.
+# sculpt-server image: the server built with the project's own install script on Debian 12,
+# the page (web/dist) built with npm in a Node.js stage, both run on bookworm-slim with only
+# the shared libraries the binary loads; the server serves the page (--web-dir) on :8080.
 #
-#   docker compose -f docker/compose.yaml up --build      (from the repository root)
-#   docker build -f docker/Dockerfile -t sculpt-server .   (the same, by hand)
+#   docker compose -f docker/compose.yaml --profile single up --build   (from the repository root)
+#   docker build -f docker/Dockerfile -t sculpt-server .                 (the image, by hand)
+
+# --- the page ----------------------------------------------------------------------------
+# note: the same build as `cd web && npm ci && npm run build` (docs/web.md): the packages
+# pinned by web/package-lock.json, the protobuf code generated from proto/ at build time
+FROM node:20-bookworm-slim AS web
+WORKDIR /src/web
+COPY web/package.json web/package-lock.json ./
+RUN npm ci --no-audit --no-fund
+COPY proto/ /src/proto/
+COPY web/ ./
+RUN npm run build
 
 # --- build -------------------------------------------------------------------------------
 FROM debian:bookworm AS build
@@ -41,6 +53,7 @@ RUN apt-get update -qq \
 RUN useradd --system --uid 10001 --home-dir /data --shell /usr/sbin/nologin sculpt \
  && mkdir -p /data && chown sculpt:sculpt /data
 COPY --from=build /src/build/release/server/sculpt-server /usr/local/bin/sculpt-server
+COPY --from=web /src/web/dist /usr/share/sculpt/web
 USER sculpt
 WORKDIR /data
 VOLUME /data
@@ -49,4 +62,4 @@ STOPSIGNAL SIGTERM
 HEALTHCHECK --interval=30s --timeout=3s --start-period=15s --retries=3 \
     CMD curl -fsS -o /dev/null http://localhost:8080/healthz || exit 1
 ENTRYPOINT ["sculpt-server", "serve", "--bind", "0.0.0.0", "--grpc-port", "50051", \
-            "--http-port", "8080", "--data-dir", "/data"]
+            "--http-port", "8080", "--data-dir", "/data", "--web-dir", "/usr/share/sculpt/web"]

@@ -51,8 +51,9 @@ services:
     depends_on:
       postgres: {condition: service_healthy}
     secrets: [pg_password]
-    # note: the image's entrypoint gives --data-dir; a replica replaces it with --store
-    entrypoint: ["/bin/sh", "-c", "exec sculpt-server serve --bind 0.0.0.0 --grpc-port 50051 --http-port 8080 --store \"postgresql://sculpt:$$(cat /run/secrets/pg_password)@postgres:5432/sculpt\" --replica-id $$REPLICA --advertise $$REPLICA:50051"]
+    # note: the image's entrypoint gives --data-dir; a replica replaces it with --store (and
+    # names the image's page again)
+    entrypoint: ["/bin/sh", "-c", "exec sculpt-server serve --bind 0.0.0.0 --grpc-port 50051 --http-port 8080 --web-dir /usr/share/sculpt/web --store \"postgresql://sculpt:$$(cat /run/secrets/pg_password)@postgres:5432/sculpt\" --replica-id $$REPLICA --advertise $$REPLICA:50051"]
     environment: {REPLICA: sculpt-1}
     restart: unless-stopped
     stop_signal: SIGTERM

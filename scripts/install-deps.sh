@@ -18,14 +18,21 @@ packages=(
   libgoogle-perftools-dev  # tcmalloc for sculpt-server
   clang-format             # scripts/check-format.sh: CI fails on a difference from .clang-format
 )
+node_ok() {
+  command -v npm >/dev/null &&
+    node -e 'process.exit(Number(process.versions.node.split(".")[0]) >= 18 ? 0 : 1)' 2>/dev/null
+}
 if [ "${SCULPT_NO_WEB:-0}" != 1 ]; then
   packages+=(chromium)  # the browser test drives Debian's Chromium (tests/e2e)
-  # the page (web/) builds with npm on Node.js >= 18 (Debian 12's); only the browser test's
-  # playwright-core needs >= 20, and the test says so when it cannot run
-  if ! command -v npm >/dev/null ||
-     ! node -e 'process.exit(Number(process.versions.node.split(".")[0]) >= 18 ? 0 : 1)' 2>/dev/null; then
-    echo "install-deps: web/ needs Node.js >= 18 with npm (Debian 12: apt-get install nodejs npm; or set SCULPT_NO_WEB=1)" >&2
-    exit 1
+  # the page (web/) builds with npm on Node.js >= 18: a fresh Debian 12 gets its own (18);
+  # a Node.js already on the PATH is kept when it is >= 18. Only the browser tests'
+  # playwright-core needs >= 20, and they say so (exit 77) when they cannot run.
+  if ! node_ok; then
+    if command -v node >/dev/null && ! dpkg-query -W -f='${Status}' nodejs 2>/dev/null | grep -q 'install ok installed'; then
+      echo "install-deps: web/ needs Node.js >= 18 with npm; the node on the PATH ($(node --version)) is not from Debian: upgrade it, or set SCULPT_NO_WEB=1" >&2
+      exit 1
+    fi
+    packages+=(nodejs npm)
   fi
 fi
 
@@ -48,6 +55,10 @@ sudo_cmd=()
 for attempt in 1 2 3 4 5 6 7 8 9 10; do
   if "${sudo_cmd[@]}" apt-get update -qq && \
      DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"; then
+    if [ "${SCULPT_NO_WEB:-0}" != 1 ] && ! node_ok; then
+      echo "install-deps: web/ needs Node.js >= 18 with npm, and Debian's is $(node --version 2>/dev/null || echo missing)" >&2
+      exit 1
+    fi
     exit 0
   fi
   echo "install-deps: apt failed (attempt $attempt), retrying in 15 s" >&2

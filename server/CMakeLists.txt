@@ -33,6 +33,7 @@ target_compile_definitions(sculpt_engine PUBLIC _USE_MATH_DEFINES)
 add_library(sculpt_codec STATIC
   codec/chunk_codec.cpp
   codec/draco_support.cpp
+  codec/glb.cpp
   codec/mesh_codec.cpp)
 target_include_directories(sculpt_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sculpt_codec PRIVATE draco::draco)

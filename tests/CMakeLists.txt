@@ -68,4 +68,17 @@ if(SCULPT_NODE)
     COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/browser_test.mjs
             --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist --tls)
   set_tests_properties(e2e.browser_tls PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+  # files in and out of the page: downloads opened by three.js's readers, uploads (docs/web.md)
+  add_test(NAME e2e.files
+    COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/files_test.mjs
+            --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist)
+  set_tests_properties(e2e.files PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+  # two people (their list, rename, cursors) and the brush keys; a stalled, restarted or
+  # refusing server in words (SIGSTOP); a phone's touch (docs/web.md)
+  foreach(topic page words touch)
+    add_test(NAME e2e.${topic}
+      COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/${topic}_test.mjs
+              --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist)
+    set_tests_properties(e2e.${topic} PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+  endforeach()
 endif()

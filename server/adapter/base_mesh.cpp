@@ -61,7 +61,9 @@ bool has_mesh_extension(std::string_view path) {
 }
 
 bool is_primitive_name(std::string_view name) {
-  return name == "icosphere" || name == "cube" || name == "plane" || name == "torus";
+  for (const std::string_view p : kPrimitiveNames)
+    if (name == p) return true;
+  return false;
 }
 
 }  // namespace

@@ -22,6 +22,8 @@
 namespace sculpt::adapter {
 
 inline constexpr int kMaxBaseIcosphereLevel = 9;  // 5'242'880 faces
+// The primitive names a spec may start with (icosphere takes ":N").
+inline constexpr std::string_view kPrimitiveNames[] = {"icosphere", "cube", "plane", "torus"};
 
 // Builds the mesh of `spec` and appends it to `mesh` as a new component (vertex handles
 // of `mesh` are kept; the new ones follow). On error `mesh` is unchanged and the status

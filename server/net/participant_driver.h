@@ -43,7 +43,7 @@
 
 namespace sculpt::net {
 
-inline constexpr std::size_t kMaxDisplayNameBytes = 64;
+inline constexpr std::size_t kMaxDisplayNameBytes = session::kMaxDisplayNameBytes;
 // How long a Join may go without its first message (the Hello), on every transport: a
 // stream that never says Hello would otherwise hold its connection for good.
 inline constexpr std::chrono::milliseconds kHelloTimeout{10'000};

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <thread>
 
+#include "adapter/base_mesh.h"
 #include "net/access.h"
 #include "net/creation_limit.h"
 #include "net/grpc_service.h"
@@ -147,6 +148,78 @@ void create_session(session::SessionRegistry& registry, const Access& access, Cr
         }
         respond(json_response(201, to_json(info)));
       });
+}
+
+// The export formats of GET /api/export by their `format` parameter: the file's extension.
+struct ExportFormat {
+  std::string_view name;
+  v1::UploadedMesh::Format format;
+  std::string_view content_type;
+};
+constexpr ExportFormat kExportFormats[] = {
+    {"obj", v1::UploadedMesh::FORMAT_OBJ, "model/obj"},
+    {"ply", v1::UploadedMesh::FORMAT_PLY, "application/octet-stream"},
+    {"drc", v1::UploadedMesh::FORMAT_DRACO, "application/octet-stream"},
+    {"glb", v1::UploadedMesh::FORMAT_GLB, "model/gltf-binary"},
+};
+
+// GET /api/export?session=ID&format=obj|ply|drc|glb with the session's editor or viewer key
+// in `x-sculpt-key` (the operator's token in Authorization also opens it): the mesh file, as
+// the gRPC Export gives it (glb: codec/glb.h), with its seq in `x-sculpt-seq`. The session
+// id is a query parameter so a proxy routes it as it routes /ws?session=ID
+// (docs/cluster.md). Refusals are the JSON API's errors: 400 (no session, an unknown
+// format), 401/403 (no key, a wrong one), 404, 503 (served elsewhere, shutting down).
+void export_session(session::SessionRegistry& registry, const Access& access,
+                    const HttpRequest& request, HttpResponder respond) {
+  const std::string id = query_param(request.query(), kSessionQueryParam);
+  const std::string format_name = query_param(request.query(), "format");
+  if (id.empty())
+    return respond(api_error(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                          "name the session: /api/export?session=ID&format=glb")));
+  const ExportFormat* format = nullptr;
+  for (const ExportFormat& f : kExportFormats)
+    if (f.name == format_name) format = &f;
+  if (!format)
+    return respond(api_error(grpc::Status(
+        grpc::StatusCode::INVALID_ARGUMENT,
+        "format must be obj, ply, drc or glb, got " + engine::quote_text(format_name))));
+  session::Lookup found = registry.lookup(id);
+  if (!found.session) return respond(api_error(lookup_failure(id, found.status)));
+  Credentials credentials = http_credentials(request);
+  credentials.key = std::string(request.header(kKeyMetadata));
+  if (grpc::Status s = access.check(*found.session, credentials, Need::kView); !s.ok())
+    return respond(api_error(s));
+  found.session->export_mesh(format->format, [format, respond = std::move(respond)](
+                                                 engine::Status s, v1::ExportResponse out) {
+    if (!s) return respond(api_error(to_grpc(s)));
+    HttpResponse r;
+    r.content_type = std::string(format->content_type);
+    r.body = std::move(*out.mutable_data());
+    r.headers.emplace_back("Cache-Control", "no-store");
+    r.headers.emplace_back("x-sculpt-seq", std::to_string(out.seq()));
+    respond(std::move(r));
+  });
+}
+
+// GET /api/limits: the ServerLimits of this server (what the page may offer).
+HttpResponse server_limits(const session::RegistryOptions& options) {
+  v1::ServerLimits limits;
+  limits.set_max_upload_bytes(options.max_upload_bytes);
+  const std::size_t max_faces = options.session.max_session_faces;
+  limits.set_max_session_faces(
+      static_cast<std::uint32_t>(std::min<std::size_t>(max_faces, UINT32_MAX)));
+  int level = -1;
+  while (level < adapter::kMaxBaseIcosphereLevel &&
+         (std::size_t{20} << (2 * (level + 1))) <= max_faces)
+    ++level;
+  limits.set_max_icosphere_level(static_cast<std::uint32_t>(std::max(level, 0)));
+  for (const std::string_view name : adapter::kPrimitiveNames)
+    limits.add_primitives(std::string(name));
+  for (const auto f :
+       {v1::UploadedMesh::FORMAT_OBJ, v1::UploadedMesh::FORMAT_PLY, v1::UploadedMesh::FORMAT_DRACO})
+    limits.add_upload_formats(f);
+  for (const ExportFormat& f : kExportFormats) limits.add_export_formats(f.format);
+  return json_response(200, to_json(limits));
 }
 
 }  // namespace
@@ -304,6 +377,12 @@ std::unique_ptr<SculptServer> SculptServer::start(const ServeOptions& options, s
                    [registry, access, limit](const HttpRequest& request, HttpResponder respond) {
                      create_session(*registry, *access, *limit, request, std::move(respond));
                    });
+  router.add_async("GET", "/api/export",
+                   [registry, access](const HttpRequest& request, HttpResponder respond) {
+                     export_session(*registry, *access, request, std::move(respond));
+                   });
+  router.add("GET", "/api/limits",
+             [limits = server_limits(options.registry)](const HttpRequest&) { return limits; });
   router.set_fallback(StaticFiles(web_dir.empty() ? "web/dist" : web_dir, missing_page));
 
   HttpServerOptions http_options;

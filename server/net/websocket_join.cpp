@@ -1,6 +1,8 @@
 #include "net/websocket_join.h"
 
+#include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <memory>
 #include <utility>
 
@@ -11,6 +13,9 @@
 namespace sculpt::net {
 
 namespace {
+
+// the shortest Hello.keepalive_ms honoured
+constexpr std::chrono::milliseconds kMinKeepAlive{250};
 
 // One browser participant: the WebSocket as the transport of a ParticipantDriver. The
 // WebSocket's callbacks hold this object until the connection has ended; every WebSocket
@@ -49,7 +54,23 @@ class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantD
       return driver_.fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                                        "not a serialized sculpt.v1.ClientMessage"));
     }
+    const bool first = !saw_message_;
+    saw_message_ = true;
     driver_.on_message(in_);
+    // note: after the Hello the connection's one timer is free (the Hello deadline is past)
+    if (first && in_.has_hello() && in_.hello().keepalive_ms() > 0)
+      tick_keepalive(
+          std::max(kMinKeepAlive, std::chrono::milliseconds(in_.hello().keepalive_ms())));
+  }
+
+  // Hello.keepalive_ms: a KeepAlive whenever nothing was written for `idle`; the check runs
+  // every idle / 2, so the stream is silent for at most 1.5 x idle (until the connection ends)
+  void tick_keepalive(std::chrono::milliseconds idle) {
+    ws_->after(idle / 2, [self = shared_from_this(), idle] {
+      if (self->driver_.ending()) return;
+      self->driver_.keep_alive(idle);
+      self->tick_keepalive(idle);
+    });
   }
 
   void start_write(const v1::ServerMessage& message) override {
@@ -76,6 +97,7 @@ class WsJoin : public std::enable_shared_from_this<WsJoin>, private ParticipantD
   const std::shared_ptr<WebSocket> ws_;
   ParticipantDriver driver_;
   v1::ClientMessage in_;
+  bool saw_message_ = false;  // strand only
   // a transport error's own close code (0: from the status); set on the strand, read by
   // finish() on whichever thread ends the stream
   std::atomic<std::uint16_t> close_code_{0};

@@ -9,6 +9,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -23,12 +24,16 @@
 
 namespace sculpt::session {
 
+// Hello.display_name and Rename.display_name: 1..64 bytes.
+inline constexpr std::size_t kMaxDisplayNameBytes = 64;
+
 class Participant {
  public:
   Participant(std::uint32_t id, std::string display_name, bool viewer, double events_per_second,
               const WorkLimits& work = {}, telemetry::Gauge* pending_bytes = nullptr);
 
   std::uint32_t id() const { return id_; }  // 0 for viewers
+  // The name it joined with, or its newest Rename; strand only (a Rename changes it there).
   const std::string& display_name() const { return display_name_; }
   bool viewer() const { return viewer_; }
   Outbox& outbox() { return outbox_; }
@@ -43,7 +48,7 @@ class Participant {
  private:
   friend class Session;
   const std::uint32_t id_;
-  const std::string display_name_;
+  std::string display_name_;  // strand only after construction (Rename)
   const bool viewer_;
   Outbox outbox_;
   const double rate_;
@@ -54,8 +59,11 @@ class Participant {
   // the connection's reader only: the brush of the newest Begin it sent, to estimate dabs
   std::optional<engine::BrushSettings> sent_brush_;
   // strand only
-  std::optional<engine::BrushSettings> stroke_brush_;  // of its open stroke
+  std::optional<engine::BrushSettings> stroke_brush_;       // of its open stroke
+  v1::BrushTool stroke_tool_ = v1::BRUSH_TOOL_UNSPECIFIED;  // the same, as the wire says it
   std::optional<v1::Vec3> cursor_;
+  float cursor_radius_ = 0.0f;  // Cursor.radius and tool of its newest cursor (presence)
+  v1::BrushTool cursor_tool_ = v1::BRUSH_TOOL_UNSPECIFIED;
   std::vector<std::uint64_t> tick_dabs_;  // own Dab.client_seq applied since the last flush
 };
 

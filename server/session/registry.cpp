@@ -134,6 +134,10 @@ engine::Status SessionRegistry::build_base(const v1::BaseMesh& base, engine::Tri
             return engine::invalid_argument("upload: " + error);
           return engine::build_mesh(positions, indices, "upload", out, limits);
         }
+        case v1::UploadedMesh::FORMAT_GLB:
+          return engine::invalid_argument(
+              "a .glb upload is not read by the server: convert it to PLY or OBJ (the page "
+              "does)");
         default:
           return engine::invalid_argument("upload format must be OBJ, PLY or DRACO, got " +
                                           std::to_string(up.format()));

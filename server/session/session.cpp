@@ -2,6 +2,7 @@
 
 #include <utility>
 
+#include "codec/glb.h"
 #include "codec/mesh_codec.h"
 #include "engine/mesh/mesh_io.h"
 
@@ -101,7 +102,8 @@ void Session::export_mesh(v1::UploadedMesh::Format format,
       case v1::UploadedMesh::FORMAT_PLY:
         status = engine::write_mesh_data(mesh, engine::MeshFormat::kPly, bytes);
         break;
-      case v1::UploadedMesh::FORMAT_DRACO: {
+      case v1::UploadedMesh::FORMAT_DRACO:
+      case v1::UploadedMesh::FORMAT_GLB: {
         std::vector<float> positions;
         std::vector<std::uint32_t> indices;
         positions.reserve(mesh.n_vertices() * 3);
@@ -112,8 +114,13 @@ void Session::export_mesh(v1::UploadedMesh::Format format,
           for (auto v : engine::face_vertices(mesh, f))
             indices.push_back(static_cast<std::uint32_t>(v.idx()));
         std::string error;
-        if (!codec::encode_mesh(positions, indices, self->options_.position_bits, bytes, &error))
+        if (format == v1::UploadedMesh::FORMAT_GLB) {
+          if (!codec::encode_glb(positions, indices, self->name_, bytes, &error))
+            status = engine::internal_error(error);
+        } else if (!codec::encode_mesh(positions, indices, self->options_.position_bits, bytes,
+                                       &error)) {
           status = engine::internal_error("draco export failed: " + error);
+        }
         break;
       }
       default:

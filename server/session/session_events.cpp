@@ -168,13 +168,32 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
       const v1::Cursor& c = message.cursor();
       if (c.has_position() && !finite(c.position()))
         return refuse(engine::invalid_argument("cursor position must be finite"));
+      if (!std::isfinite(c.radius()) || c.radius() < 0.0f)
+        return refuse(engine::invalid_argument("cursor radius must be finite and >= 0"));
+      if (!v1::BrushTool_IsValid(c.tool()))
+        return refuse(engine::invalid_argument("cursor tool " + std::to_string(c.tool()) +
+                                               " is not a BrushTool"));
       if (c.has_position())
         p->cursor_ = c.position();
       else
         p->cursor_.reset();
+      p->cursor_radius_ = c.radius();
+      p->cursor_tool_ = c.tool();
       presence_dirty_ = true;
       work_pending_ = true;
       // note: events applied while a flush was in flight must not wait for the tick
+      if (!pending_log_.empty() && strand_->queued() == 0) flush_async();
+      return;
+    }
+    case v1::ClientMessage::kRename: {
+      const std::string& name = message.rename().display_name();
+      if (name.empty() || name.size() > kMaxDisplayNameBytes)
+        return refuse(engine::invalid_argument("display name must be 1.." +
+                                               std::to_string(kMaxDisplayNameBytes) +
+                                               " bytes, got " + std::to_string(name.size())));
+      p->display_name_ = name;
+      presence_dirty_ = true;
+      work_pending_ = true;
       if (!pending_log_.empty() && strand_->queued() == 0) flush_async();
       return;
     }
@@ -193,8 +212,11 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   if (event.has_begin()) {
     p->stroke_brush_.emplace();
     (void)adapter::to_engine(event.begin(), *p->stroke_brush_);  // applied: it converts
+    p->stroke_tool_ = event.begin().brush().tool();
+    presence_dirty_ = true;  // Participant.stroking_tool
   } else if (event.has_end()) {
     p->stroke_brush_.reset();
+    presence_dirty_ = true;
   }
   if (event.has_dab()) {
     measured_ms = seconds_since(t0) * 1e3;

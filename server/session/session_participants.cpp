@@ -33,6 +33,8 @@ void Session::leave(const std::shared_ptr<Participant>& participant) {
   strand_->post([self = shared_from_this(), participant] {
     if (participant->viewer()) {
       std::erase(self->viewers_, participant);
+      self->presence_dirty_ = true;  // the viewer count, in the next tick's flush
+      self->work_pending_ = true;
     } else {
       if (self->sculptor_->in_stroke(participant->id())) self->end_stroke_of(participant->id());
       self->participants_.erase(participant->id());
@@ -60,6 +62,7 @@ void Session::welcome(const std::shared_ptr<Participant>& p, std::uint64_t resum
   flush();  // the newcomer starts from the published state, with nothing in flight
   if (p->viewer()) {
     viewers_.push_back(p);
+    presence_dirty_ = true;  // the viewer count (send_presence below, to everyone)
   } else {
     participants_[p->id()] = p;
     presence_dirty_ = true;
@@ -91,7 +94,11 @@ void Session::send_presence() {
     out->set_participant_id(id);
     out->set_display_name(p->display_name());
     if (p->cursor_) *out->mutable_cursor() = *p->cursor_;
+    out->set_brush_radius(p->cursor_radius_);
+    out->set_brush_tool(p->cursor_tool_);
+    if (p->stroke_brush_) out->set_stroking_tool(p->stroke_tool_);
   }
+  presence->set_viewers(static_cast<std::uint32_t>(viewers_.size()));
   for (const auto& p : recipients()) p->outbox().push_presence(presence);
 }
 

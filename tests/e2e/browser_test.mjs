@@ -311,7 +311,7 @@ async function main() {
   await pageV.goto(`${base}/?session=${session.session_id}&name=eve`, { timeout: 20_000 });
   await waitFor(pageV, () => window.sculptTest && sculptTest.state() === 'closed', null, 'page V without a key: refused');
   const refusal = await pageV.textContent('#banner');
-  check(/UNAUTHENTICATED.*needs its editor or viewer key/.test(refusal), `page V says which key it needs: "${refusal}"`);
+  check(/This link has no key.*needs its editor or viewer key/.test(refusal), `page V says which key it needs: "${refusal}"`);
   const atView = await stats(pageB);
   await pageV.goto(`${viewerLink}&name=vic`, { timeout: 20_000 });
   await waitFor(pageV, (seq) => window.sculptTest && sculptTest.connected() && sculptTest.seq() === seq && sculptTest.drawn(), atView.seq, `viewer page at seq ${atView.seq}`);
@@ -331,7 +331,7 @@ async function main() {
   check(exitCode === 0, `the server stopped cleanly on SIGTERM (exit ${exitCode})`);
   await waitFor(pageA, () => !document.querySelector('#banner').hidden && sculptTest.state() !== 'connected', null, 'page A shows the drop');
   const banner = await pageA.textContent('#banner');
-  check(/server shutting down|connection lost|cannot reach the server/.test(banner), `page A says why: "${banner}"`);
+  check(/restarting|connection to the server was lost|Cannot reach the server/.test(banner), `page A says why: "${banner}"`);
   await startServer(port);
   // note: the restart replays the session's log (slow under the sanitizers), and the
   // page's backoff has grown meanwhile (up to 8 s)

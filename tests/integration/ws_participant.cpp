@@ -90,6 +90,10 @@ bool WsParticipant::send(v1::StrokeEvent event, std::uint64_t client_seq) {
   v1::ClientMessage m;
   *m.mutable_event() = std::move(event);
   m.set_client_seq(client_seq);
+  return send_message(m);
+}
+
+bool WsParticipant::send_message(const v1::ClientMessage& m) {
   std::lock_guard lock(socket_->write_mutex);
   if (closed()) return false;
   beast::error_code ec;
@@ -121,6 +125,9 @@ void WsParticipant::drain() {
         break;
       case v1::ServerMessage::kError:
         errors[m.error().client_seq()] = m.error();
+        break;
+      case v1::ServerMessage::kPresence:
+        presence = m.presence();
         break;
       default:
         break;

@@ -37,6 +37,8 @@ class WsParticipant {
   // Sends one event with client number `client_seq` (a dab also as Dab.client_seq); false
   // when the socket is closed.
   bool send(v1::StrokeEvent event, std::uint64_t client_seq);
+  // Sends any ClientMessage as it is (a cursor, a rename); false when the socket is closed.
+  bool send_message(const v1::ClientMessage& message);
   // Applies what arrived until `done()` or `timeout`; true when done() became true.
   template <class F>
   bool pump_until(F done, std::chrono::milliseconds timeout) {
@@ -57,6 +59,7 @@ class WsParticipant {
   std::map<std::uint64_t, std::uint64_t> acks;     // client_seq -> seq
   std::map<std::uint64_t, v1::EventError> errors;  // client_seq -> error
   std::optional<v1::Joined> joined;
+  std::optional<v1::Presence> presence;  // the newest
   std::uint64_t max_ack_seq = 0;
 
  private:

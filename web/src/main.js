@@ -1,13 +1,17 @@
-// The browser client of sculpt-server (docs/web.md): the create form and the sessions made
-// in this browser, and with ?session=ID&key=KEY the live session: replica, viewer, brush,
-// status overlay, share links. A viewer key's page is read-only.
+// The browser client of sculpt-server (docs/web.md): the create form (a primitive up to the
+// server's limits, or an uploaded file) and the sessions made in this browser, and with
+// ?session=ID&key=KEY the live session: replica, viewer, brush, status overlay, people,
+// share links, downloads. A viewer key's page is read-only.
 
 import './style.css';
 import { BrushPanel, Stroker } from './brush.js';
 import { loadDecoder } from './draco.js';
+import { download, EXPORT_FORMATS, loadLimits, readUpload } from './files.js';
+import { People } from './people.js';
 import { Replica } from './replica.js';
 import { Connection, num } from './net.js';
 import { Viewer } from './viewer.js';
+import { serverMessage } from './words.js';
 
 const $ = (sel) => document.querySelector(sel);
 const params = new URLSearchParams(location.search);
@@ -31,11 +35,16 @@ function displayName() {
   if (!name) name = `guest-${Math.floor(Math.random() * 9000 + 1000)}`;
   return clampName(name);
 }
+// note: kept in localStorage across reloads; a change while in a session is a Rename the
+// others see in their people list
 const nameInput = $('#display-name');
 nameInput.value = displayName();
 nameInput.addEventListener('change', () => {
   const v = clampName(nameInput.value.trim());
-  if (v) localStorage.setItem('sculpt.name', v);
+  if (!v) return;
+  nameInput.value = v;
+  localStorage.setItem('sculpt.name', v);
+  if (net && net.connected && !readOnly) net.send({ rename: { displayName: v } });
 });
 
 // --- sessions (POST /api/sessions) ----------------------------------------------------
@@ -92,29 +101,84 @@ function refreshSessions() {
   }
 }
 
+// the base menu: every primitive, the icosphere at every level the server allows
+let limits = null;
+async function fillBaseMenu() {
+  limits = await loadLimits();
+  const select = $('#new-primitive');
+  const options = [];
+  const fmt = (n) => n.toLocaleString('en');
+  for (const p of limits.primitives) {
+    if (p === 'icosphere') {
+      for (let level = 0; level <= limits.max_icosphere_level; ++level) {
+        options.push(new Option(`sphere, level ${level} (${fmt(20 * 4 ** level)} faces)`, `icosphere:${level}`));
+      }
+    } else {
+      const faces = { cube: 12, plane: 2048, torus: 3072 }[p];
+      options.push(new Option(faces ? `${p} (${fmt(faces)} faces)` : p, p));
+    }
+  }
+  select.replaceChildren(...options);
+  select.value = limits.max_icosphere_level >= 4 ? 'icosphere:4' : options[0].value;
+  $('#upload-hint').textContent = `or start from a mesh file (.obj, .ply, .glb, .drc; up to ${(limits.max_upload_bytes / 2 ** 20).toFixed(0)} MiB and ${fmt(limits.max_session_faces)} faces)`;
+}
+
+async function create(base) {
+  const name = $('#new-name').value.trim() || 'untitled';
+  const info = await api('POST', { name, base });
+  remember(info);
+  location.href = link(info.session_id, info.editor_key);
+}
+
 $('#create-form').addEventListener('submit', async (e) => {
   e.preventDefault();
-  const name = $('#new-name').value.trim() || 'untitled';
-  const primitive = $('#new-primitive').value;
   const button = $('#create-button');
   button.disabled = true;
   try {
-    const info = await api('POST', { name, base: { primitive } });
-    remember(info);
-    location.href = link(info.session_id, info.editor_key);
+    await create({ primitive: $('#new-primitive').value });
   } catch (err) {
-    toast(`cannot create the session: ${err.message}`);
+    toast(`Cannot create the session: ${err.message}`);
     button.disabled = false;
   }
 });
 
-// the share links of a session this browser created (it alone knows both keys)
+$('#upload').addEventListener('change', async (e) => {
+  const input = e.target;
+  const file = input.files && input.files[0];
+  if (!file) return;
+  const status = $('#upload-status');
+  status.hidden = false;
+  status.dataset.state = 'busy';
+  status.textContent = `reading ${file.name}…`;
+  try {
+    const base = await readUpload(file, limits);
+    status.textContent = `starting a session from ${file.name}…`;
+    if (!$('#new-name').value.trim()) $('#new-name').value = file.name.replace(/\.[^.]*$/, '');
+    await create(base);
+  } catch (err) {
+    // note: the server's reason names the line or element ("upload:12: malformed ...")
+    status.dataset.state = 'error';
+    status.textContent = `Cannot start a session from ${file.name}: ${err.message}`;
+    input.value = '';
+  }
+});
+
+// the share links: both of a session this browser created (it alone knows both keys),
+// else the link this page was opened with (an editor's or a viewer's, once Joined says)
 function showShareLinks() {
   const mine = mySessions().find((s) => s.id === sessionId);
-  if (!mine || !mine.editorKey || !mine.viewerKey) return;
-  $('#editor-link').value = link(sessionId, mine.editorKey);
-  $('#viewer-link').value = link(sessionId, mine.viewerKey);
-  $('#share').hidden = false;
+  const both = mine && mine.editorKey && mine.viewerKey;
+  $('#editor-link').value = both ? link(sessionId, mine.editorKey) : linkKey ? link(sessionId, linkKey) : '';
+  $('#viewer-link').value = both ? link(sessionId, mine.viewerKey) : '';
+  $('#viewer-row').hidden = !both;
+  $('#copy-viewer-link').hidden = !both;
+  $('#share').hidden = !$('#editor-link').value;
+}
+// once joined: a link that is not this browser's own says which kind it is
+function labelOwnLink() {
+  if (!$('#viewer-row').hidden) return;
+  $('#editor-label').textContent = readOnly ? 'viewer' : 'editor';
+  $('#copy-editor-link').textContent = readOnly ? 'copy viewer link' : 'copy editor link';
 }
 async function copyLink(input) {
   input.select();
@@ -129,6 +193,37 @@ $('#copy-editor-link').addEventListener('click', () => copyLink($('#editor-link'
 $('#copy-viewer-link').addEventListener('click', () => copyLink($('#viewer-link')));
 
 refreshSessions();
+fillBaseMenu();
+
+// --- downloads (GET /api/export) ------------------------------------------------------
+for (const [value, label] of EXPORT_FORMATS) $('#export-format').add(new Option(label, value));
+$('#download').addEventListener('click', async () => {
+  const format = $('#export-format').value;
+  const button = $('#download');
+  button.disabled = true;
+  try {
+    const name = $('#session-name').textContent || sessionId;
+    const got = await download(sessionId, linkKey, format, name);
+    lastDownload = got;
+    toast(`saved ${got.name} (${(got.bytes / 1024).toFixed(0)} KiB, the session at seq ${got.seq})`);
+  } catch (err) {
+    toast(`Cannot download the session: ${err.message}`);
+  } finally {
+    button.disabled = false;
+  }
+});
+let lastDownload = null;
+
+// --- the panel: collapsible (a phone's screen is mostly the model) --------------------
+const smallScreen = window.matchMedia('(max-width: 600px)');
+function setPanelOpen(open) {
+  document.body.classList.toggle('panel-closed', !open);
+  $('#panel-toggle').setAttribute('aria-expanded', String(open));
+  $('#panel-toggle').textContent = open ? 'hide panel' : 'panel';
+}
+$('#panel-toggle').addEventListener('click', () => setPanelOpen(document.body.classList.contains('panel-closed')));
+// note: in a session on a small screen the panel starts closed: the model comes first
+setPanelOpen(!(smallScreen.matches && sessionId));
 
 // --- messages -------------------------------------------------------------------------
 let toastTimer = null;
@@ -142,7 +237,12 @@ function toast(text) {
 
 // --- the live session -----------------------------------------------------------------
 const viewer = new Viewer($('#stage'));
-const panel = new BrushPanel($('#brush'), () => {});
+// note: the panel calls back from its constructor too, hence its own argument
+const panel = new BrushPanel($('#brush'), (p) => {
+  const b = p.settings();
+  viewer.setSymmetry([b.mirrorX, b.mirrorY, b.mirrorZ]);
+});
+const people = new People($('#people-list'));
 let net = null;
 let replica = null;
 let ownId = 0;
@@ -151,6 +251,9 @@ let framed = false;
 let lastError = '';
 const dabSent = new Map();  // Dab.client_seq -> send time (ms)
 let latencyMs = NaN;
+// since the connection dropped, until it is back: { restarted } (the server shut down or
+// could not be reached meanwhile: it went away and came back)
+let dropped = null;
 
 const stroker = new Stroker({
   viewer, panel, net: () => (readOnly ? null : net),
@@ -158,23 +261,46 @@ const stroker = new Stroker({
     dabSent.set(seq, performance.now());
     if (dabSent.size > 4096) dabSent.delete(dabSent.keys().next().value);
   },
+  onPaused: () => {
+    toast(net && net.state === 'closed' ? 'Sculpting is off: this page is disconnected (see above).' : 'Sculpting is paused until the server answers again.');
+  },
 });
 
-function setState(state, detail) {
+// The connection's state in words (net.js: { text, reason, retryMs }): the banner says what
+// happened and what to do; the server's own message, without its code, is the detail line.
+function setState(state, info = {}) {
   const el = $('#state');
   el.textContent = state;
   el.dataset.state = state;
   const banner = $('#banner');
-  if (state === 'reconnecting' || state === 'closed') {
-    banner.textContent = state === 'closed'
-      ? `Disconnected: ${detail}`
-      : `Connection lost: ${detail}`;
+  const detail = serverMessage(info.reason);
+  if (state === 'reconnecting' || state === 'closed' || state === 'stalled') {
+    let text = info.text || '';
+    if (state === 'reconnecting') {
+      if (info.retryMs !== undefined) text += ` (next try in ${(info.retryMs / 1000).toFixed(1)} s)`;
+      text += ' Sculpting is paused.';
+      if (!dropped) dropped = { restarted: false };
+      if (/UNAVAILABLE|shutting down|cannot reach the server/.test(info.reason || '')) dropped.restarted = true;
+    }
+    banner.replaceChildren(document.createTextNode(text));
+    if (detail && state === 'closed') {
+      const small = document.createElement('small');
+      small.textContent = `The server said: ${detail}`;
+      banner.append(small);
+    }
     banner.hidden = false;
     banner.dataset.state = state;
-  } else {
+    if (stroker.stroking) stroker.up(null);
+  } else if (state === 'connected') {
+    banner.hidden = true;
+    if (dropped) {
+      toast(dropped.restarted ? 'The server restarted; you are back.' : 'Reconnected; you are back.');
+      dropped = null;
+    }
+  } else if (state !== 'connecting') {
     banner.hidden = true;
   }
-  if (detail) lastError = detail;
+  if (info.reason) lastError = info.reason;
 }
 
 function onMessage(m) {
@@ -183,6 +309,7 @@ function onMessage(m) {
       ownId = m.joined.participantId;
       // note: the server decides what the key opens; id 0 is a viewer, whose events it refuses
       readOnly = ownId === 0;
+      labelOwnLink();
       document.body.classList.toggle('read-only', readOnly);
       $('#read-only').hidden = !readOnly;
       $('#session-name').textContent = m.joined.session ? m.joined.session.name : sessionId;
@@ -211,11 +338,12 @@ function onMessage(m) {
     }
     case 'presence':
       viewer.setPresence(m.presence.participants, ownId);
+      people.update(m.presence, ownId);
       $('#participants').textContent = String(m.presence.participants.length);
       break;
     case 'error':
       lastError = m.error.message;
-      toast(`refused: ${m.error.message}`);
+      toast(`The server refused that: ${m.error.message}`);
       break;
     default:
       break;
@@ -229,7 +357,7 @@ async function join() {
   try {
     decoder = await loadDecoder();
   } catch (err) {
-    setState('closed', `cannot load the Draco decoder: ${err.message}`);
+    setState('closed', { text: `This page cannot decode meshes here (the Draco decoder did not load: ${err.message}). Reload the page.` });
     return;
   }
   replica = new Replica(decoder, {
@@ -254,7 +382,7 @@ if (sessionId) {
   join();
 } else {
   document.body.classList.add('no-session');
-  setState('no session', '');
+  setState('no session');
 }
 
 // --- undo / redo / wireframe ----------------------------------------------------------
@@ -279,8 +407,24 @@ window.addEventListener('keydown', (e) => {
     viewer.setWireframe(wire.checked);
   } else if (key === '[' || key === ']') {
     panel.radius = panel.radius * (key === ']' ? 1.15 : 1 / 1.15);
+    stroker.refreshRing();  // note: at once, not at the next pointer move
+  } else if (key === 'f' && !e.ctrlKey && !e.metaKey && !e.altKey) {
+    stroker.resizeKey = true;
   }
+  ringMode(e);
 });
+window.addEventListener('keyup', (e) => {
+  if (e.key.toLowerCase() === 'f') stroker.resizeKey = false;
+  ringMode(e);
+});
+window.addEventListener('blur', () => {
+  stroker.resizeKey = false;
+  viewer.setRingMode('normal');
+});
+// the ring says what a drag would do: Shift smooths, Ctrl inverts
+function ringMode(e) {
+  viewer.setRingMode(e.shiftKey ? 'smooth' : e.ctrlKey && !panel.drags ? 'invert' : 'normal');
+}
 
 // --- status overlay -------------------------------------------------------------------
 let lastBytes = 0;
@@ -341,4 +485,19 @@ window.sculptTest = {
   },
   target: () => viewer.controls.target.toArray(),
   scale: () => viewer.scale,
+  // the brush ring: { radius, visible, mirrors } (mirrors: images shown under symmetry)
+  ring: () => ({
+    radius: viewer.ringState ? viewer.ringState.radius : 0,
+    visible: viewer.ring.visible,
+    mirrors: viewer.mirrorRings.filter((m) => m.visible).length,
+  }),
+  brushRadius: () => panel.radius,
+  strokes: () => stroker.strokes,
+  lastBrush: () => stroker.lastBrush,
+  cameraDistance: () => viewer.camera.position.distanceTo(viewer.controls.target),
+  // the people list: [{ id, name, doing, me }], and others' cursors: [{ id, radius, label }]
+  people: () => people.rows,
+  cursors: () => [...viewer.cursors.entries()].map(([id, c]) => ({ id, radius: c.radius, label: c.el.textContent })),
+  banner: () => ($('#banner').hidden ? '' : $('#banner').textContent),
+  lastDownload: () => lastDownload,
 };

@@ -11,14 +11,20 @@
 //   net.send({ event: { dab: {...} } });      // a ClientMessage; returns its client_seq
 //   net.dispose();
 //
-// States: 'connecting', 'connected' (after Joined), 'reconnecting' (detail: why, and when
-// the next try is), 'closed' (detail: why; no retry: the server refused us for a reason a
-// retry cannot fix, e.g. an unknown session or a missing or wrong key).
+// States: 'connecting', 'connected' (after Joined), 'stalled' (connected, but nothing came
+// for STALL_MS although the server writes a KeepAlive every KEEPALIVE_MS of silence: it
+// stopped answering; back to 'connected' with its next message), 'reconnecting' (why, and
+// when the next try is), 'closed' (why; no retry: the server refused us for a reason a retry
+// cannot fix, e.g. an unknown session or a missing or wrong key).
+//
+// onState(state, { text, reason, retryMs }): `text` says it in words (words.js), `reason`
+// is the server's close reason as sent ("5 NOT_FOUND: no session 'x'"), for the details.
 //
 // The session key (the link's ?key=) travels in Hello.key: a browser cannot set the
 // x-sculpt-key header a gRPC client sends.
 
 import { sculpt } from '../gen/sculpt.js';
+import { explain } from './words.js';
 
 export const pb = sculpt.v1;
 
@@ -26,6 +32,10 @@ export const pb = sculpt.v1;
 const FINAL_CODES = new Set([1003, 1008, 1009]);
 const FIRST_BACKOFF_MS = 100;
 const MAX_BACKOFF_MS = 2000;
+// Hello.keepalive_ms: the server writes a KeepAlive after this much silence (at most 1.5x
+// it between two messages), so STALL_MS without any message means it stopped answering
+export const KEEPALIVE_MS = 750;
+export const STALL_MS = 2000;
 
 // The wait before retry number `attempt` (0-based); the jitter keeps the pages of a replica
 // that went away from all coming back in the same millisecond.
@@ -59,6 +69,16 @@ export class Connection {
     // bytes received, for bytes/s
     this.bytesIn = 0;
     this.bytesOut = 0;
+    this.lastMessageMs = 0;  // performance.now() of the newest message
+    this.stallTimer = setInterval(() => this.checkStall(), 250);
+  }
+
+  checkStall() {
+    if (this.state === 'connected' && performance.now() - this.lastMessageMs > STALL_MS) {
+      this.setState('stalled', {
+        text: `The server has not answered for ${(STALL_MS / 1000).toFixed(0)} s: sculpting is paused until it does.`,
+      });
+    }
   }
 
   url() {
@@ -69,7 +89,7 @@ export class Connection {
   connect() {
     if (this.disposed) return;
     clearTimeout(this.timer);
-    this.setState('connecting', this.attempt ? `attempt ${this.attempt + 1}` : '');
+    this.setState('connecting', { text: this.attempt ? `connecting (attempt ${this.attempt + 1})…` : 'connecting…' });
     const ws = new WebSocket(this.url());
     ws.binaryType = 'arraybuffer';
     this.ws = ws;
@@ -78,7 +98,9 @@ export class Connection {
     ws.onopen = () => {
       opened = true;
       const hello = {
-        hello: { sessionId: this.sessionId, displayName: this.displayName, key: this.key },
+        hello: {
+          sessionId: this.sessionId, displayName: this.displayName, key: this.key, keepaliveMs: KEEPALIVE_MS,
+        },
       };
       const resume = this.resumeSeq();
       if (resume > 0) hello.hello.resumeAfterSeq = resume;
@@ -87,6 +109,8 @@ export class Connection {
     ws.onmessage = (e) => {
       if (!(e.data instanceof ArrayBuffer)) return;
       this.bytesIn += e.data.byteLength;
+      this.lastMessageMs = performance.now();
+      if (this.state === 'stalled') this.setState('connected', { text: '' });
       let msg;
       try {
         msg = pb.ServerMessage.decode(new Uint8Array(e.data));
@@ -97,22 +121,23 @@ export class Connection {
       if (msg.message === 'joined') {
         this.joined = true;
         this.attempt = 0;
-        this.setState('connected', '');
+        this.setState('connected', { text: '' });
       }
       this.onMessage(msg);
     };
     ws.onclose = (e) => {
       if (this.ws !== ws) return;
       this.ws = null;
-      const reason = e.reason || (opened ? closeText(e.code) : 'cannot reach the server');
       if (this.disposed) return;
-      if (FINAL_CODES.has(e.code)) {
-        this.setState('closed', `${reason} (WebSocket ${e.code})`);
+      const said = explain(e.code, e.reason, opened);
+      const reason = e.reason || (opened ? closeText(e.code) : 'cannot reach the server');
+      if (said.final || FINAL_CODES.has(e.code)) {
+        this.setState('closed', { text: said.text, reason });
         return;
       }
       const delay = backoffMs(this.attempt);
       this.attempt += 1;
-      this.setState('reconnecting', `${reason} (WebSocket ${e.code}); retrying in ${(delay / 1000).toFixed(1)} s`);
+      this.setState('reconnecting', { text: said.text, reason, retryMs: delay });
       this.timer = setTimeout(() => this.connect(), delay);
     };
   }
@@ -143,14 +168,15 @@ export class Connection {
     return this.nextClientSeq++;
   }
 
-  setState(state, detail) {
+  setState(state, info) {
     this.state = state;
-    this.onState(state, detail);
+    this.onState(state, info);
   }
 
   dispose() {
     this.disposed = true;
     clearTimeout(this.timer);
+    clearInterval(this.stallTimer);
     if (this.ws) this.ws.close(1000, 'page closed');
     this.ws = null;
   }

@@ -1,6 +1,8 @@
 // The three.js scene: one mesh per chunk (sharing one clay material), a wireframe overlay
 // per chunk (the toggle that shows the adaptive detail), the orbit camera, the brush ring
-// under the pointer and the other participants' cursors with their names.
+// under the pointer (with its mirror images and faint symmetry planes when symmetry is on,
+// tinted while Shift smooths or Ctrl inverts) and the other participants' cursors: a ring of
+// their brush radius in their colour, labelled with their name and tool.
 //
 // Camera (OrbitControls): right drag or a left drag that starts off the model rotates,
 // middle drag or Shift + left drag off the model pans, the wheel zooms. A left drag that
@@ -9,6 +11,14 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import { CSS2DObject, CSS2DRenderer } from 'three/examples/jsm/renderers/CSS2DRenderer.js';
+import { TOOLS } from './brush.js';
+import { participantHue } from './people.js';
+
+const TOOL_NAMES = new Map(TOOLS.map(([name, value]) => [value, name]));
+// the brush ring's colour: sculpting, smoothing (Shift held), inverted (Ctrl held)
+const RING_COLORS = { normal: 0xffe08a, smooth: 0x8ad2ff, invert: 0xff8a8a };
+// the mirror images of a point under X, Y, Z symmetry: every sign combination but (1,1,1)
+const MIRRORS = [[-1, 1, 1], [1, -1, 1], [1, 1, -1], [-1, -1, 1], [-1, 1, -1], [1, -1, -1], [-1, -1, -1]];
 
 export class Viewer {
   constructor(container) {
@@ -62,9 +72,33 @@ export class Viewer {
     this.ring.renderOrder = 10;
     this.ring.visible = false;
     this.scene.add(this.ring);
+    // its mirror images (one per sign combination) and the symmetry planes x/y/z = 0
+    this.mirrorRings = MIRRORS.map((signs) => {
+      const m = new THREE.Mesh(this.ring.geometry, this.ring.material);
+      m.renderOrder = 10;
+      m.visible = false;
+      m.userData.signs = signs;
+      this.scene.add(m);
+      return m;
+    });
+    this.planeMaterial = new THREE.MeshBasicMaterial({
+      color: 0x9fc4ff, transparent: true, opacity: 0.08, side: THREE.DoubleSide, depthWrite: false,
+    });
+    this.planeGeometry = new THREE.PlaneGeometry(1, 1);
+    this.planes = ['x', 'y', 'z'].map((axis) => {
+      const m = new THREE.Mesh(this.planeGeometry, this.planeMaterial);
+      // PlaneGeometry lies in z = 0: turn it into x = 0 or y = 0
+      if (axis === 'x') m.rotation.y = Math.PI / 2;
+      if (axis === 'y') m.rotation.x = Math.PI / 2;
+      m.visible = false;
+      this.scene.add(m);
+      return m;
+    });
+    this.symmetry = [false, false, false];
+    this.ringState = null;  // { point, normal, radius } of the ring shown
 
-    this.cursors = new Map();  // participant id -> { sphere, label }
-    this.cursorGeometry = new THREE.SphereGeometry(1, 16, 12);
+    this.cursors = new Map();  // participant id -> { ring, label, el }
+    this.cursorGeometry = new THREE.RingGeometry(0.9, 1, 48);
     this.raycaster = new THREE.Raycaster();
     this.scale = 1;
 
@@ -114,6 +148,7 @@ export class Viewer {
     this.camera.far = dist * 20;
     this.camera.updateProjectionMatrix();
     this.controls.update();
+    for (const plane of this.planes) plane.scale.setScalar(radius * 3);
     this.dirty = true;
   }
 
@@ -186,17 +221,56 @@ export class Viewer {
     return (2 * dist * Math.tan(THREE.MathUtils.degToRad(this.camera.fov / 2))) / h;
   }
 
+  // The brush ring at `hit` ({ point, normal }) with `radius`, or none (null). Redrawn in
+  // the next frame; its mirror images follow under symmetry.
   showRing(hit, radius) {
-    if (!hit) {
-      if (this.ring.visible) this.dirty = true;
-      this.ring.visible = false;
-      return;
-    }
+    this.ringState = hit ? { point: hit.point.clone(), normal: hit.normal.clone(), radius } : null;
+    this.placeRings();
+  }
+
+  // The same ring, another radius ([ and ], F + drag): drawn in the next frame.
+  resizeRing(radius) {
+    if (!this.ringState) return;
+    this.ringState.radius = radius;
+    this.placeRings();
+  }
+
+  // Symmetry across x/y/z = 0 ([bool, bool, bool]): mirrored rings and faint planes.
+  setSymmetry(axes) {
+    this.symmetry = axes.slice(0, 3);
+    this.planes.forEach((plane, i) => { plane.visible = this.symmetry[i]; });
+    this.placeRings();
+  }
+
+  // 'normal', 'smooth' (Shift held) or 'invert' (Ctrl held): the ring's colour.
+  setRingMode(mode) {
+    const color = RING_COLORS[mode] ?? RING_COLORS.normal;
+    if (this.ring.material.color.getHex() === color) return;
+    this.ring.material.color.setHex(color);
     this.dirty = true;
-    this.ring.visible = true;
-    this.ring.position.copy(hit.point);
-    this.ring.scale.setScalar(radius);
-    this.ring.quaternion.setFromUnitVectors(new THREE.Vector3(0, 0, 1), hit.normal.clone().normalize());
+  }
+
+  placeRings() {
+    this.dirty = true;
+    const s = this.ringState;
+    this.ring.visible = !!s;
+    for (const m of this.mirrorRings) m.visible = false;
+    if (!s) return;
+    const z = new THREE.Vector3(0, 0, 1);
+    const place = (mesh, signs) => {
+      const [sx, sy, sz] = signs;
+      mesh.position.set(s.point.x * sx, s.point.y * sy, s.point.z * sz);
+      mesh.scale.setScalar(s.radius);
+      const n = new THREE.Vector3(s.normal.x * sx, s.normal.y * sy, s.normal.z * sz).normalize();
+      mesh.quaternion.setFromUnitVectors(z, n);
+      mesh.visible = true;
+    };
+    place(this.ring, [1, 1, 1]);
+    for (const m of this.mirrorRings) {
+      const signs = m.userData.signs;
+      // note: an image exists for a combination of the enabled axes only (the server's mirror)
+      if (signs.every((sgn, i) => sgn === 1 || this.symmetry[i])) place(m, signs);
+    }
   }
 
   // Other participants: [{ participantId, displayName, cursor }]; `ownId` is skipped.
@@ -208,34 +282,42 @@ export class Viewer {
       seen.add(p.participantId);
       let c = this.cursors.get(p.participantId);
       if (!c) {
-        const color = new THREE.Color().setHSL(((p.participantId * 0.61803) % 1), 0.7, 0.6);
-        const sphere = new THREE.Mesh(this.cursorGeometry, new THREE.MeshBasicMaterial({ color }));
+        const color = new THREE.Color().setHSL(participantHue(p.participantId), 0.7, 0.6);
+        // a ring of their brush radius, facing the camera (their surface normal is not sent)
+        const ring = new THREE.Mesh(this.cursorGeometry, new THREE.MeshBasicMaterial({
+          color, transparent: true, opacity: 0.9, side: THREE.DoubleSide, depthTest: false,
+        }));
+        ring.renderOrder = 9;
+        ring.onBeforeRender = (renderer, scene, camera) => { ring.quaternion.copy(camera.quaternion); };
         const el = document.createElement('div');
         el.className = 'cursor-label';
         el.style.borderColor = `#${color.getHexString()}`;
         const label = new CSS2DObject(el);
         label.center.set(0, 1.4);
-        sphere.add(label);
-        this.scene.add(sphere);
-        c = { sphere, label, el };
+        ring.add(label);
+        this.scene.add(ring);
+        c = { ring, label, el };
         this.cursors.set(p.participantId, c);
       }
       // note: names are not identities: the server's participant id tells two "ada"s apart
-      c.el.textContent = `${p.displayName} #${p.participantId}`;
-      c.sphere.scale.setScalar(this.scale * 0.025);
+      const tool = TOOL_NAMES.get(p.strokingTool || p.brushTool);
+      c.el.textContent = `${p.displayName} #${p.participantId}${tool ? ` · ${tool}` : ''}`;
+      // a cursor that gives no radius shows a small ring
+      c.ring.scale.setScalar(p.brushRadius > 0 ? p.brushRadius : this.scale * 0.025);
+      c.radius = p.brushRadius || 0;
       if (p.cursor) {
-        c.sphere.position.set(p.cursor.x || 0, p.cursor.y || 0, p.cursor.z || 0);
-        c.sphere.visible = true;
+        c.ring.position.set(p.cursor.x || 0, p.cursor.y || 0, p.cursor.z || 0);
+        c.ring.visible = true;
         c.el.style.display = '';
       } else {
-        c.sphere.visible = false;
+        c.ring.visible = false;
         c.el.style.display = 'none';
       }
     }
     for (const [id, c] of this.cursors) {
       if (seen.has(id)) continue;
-      this.scene.remove(c.sphere);
-      c.sphere.material.dispose();
+      this.scene.remove(c.ring);
+      c.ring.material.dispose();
       c.el.remove();
       this.cursors.delete(id);
     }
@@ -250,6 +332,8 @@ export class Viewer {
     this.cursorGeometry.dispose();
     this.ring.geometry.dispose();
     this.ring.material.dispose();
+    this.planeGeometry.dispose();
+    this.planeMaterial.dispose();
     this.renderer.dispose();
   }
 }

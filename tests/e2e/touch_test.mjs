@@ -1,0 +1,92 @@
+// End-to-end: a phone (docs/web.md, "Touch and small screens"), against the real server in
+// Debian's Chromium with a 390x844 touch viewport (playwright's hasTouch and isMobile; touches
+// through the DevTools protocol, two at once).
+//
+//   node tests/e2e/touch_test.mjs --server build/release/server/sculpt-server [--web-dir web/dist]
+//
+// 1. the panel starts closed and, open, covers less than half the screen;
+// 2. a two-finger pinch zooms (the camera distance changes) and sends no dab;
+// 3. one finger on the model sculpts.
+// Every wait is bounded; exit 0 pass, 1 fail, 2 usage, 77 skipped (page_support).
+
+import {
+  check, CheckFailed, deadline, joined, launch, log, modelOnScreen, Server, settle, setup,
+} from './page_support.mjs';
+
+const env = setup('touch_test');
+const server = new Server(env);
+let browser = null;
+const clear = deadline(100_000, () => server.kill());
+
+// CDP touch points at (x, y) pairs
+function touch(cdp, type, points) {
+  return cdp.send('Input.dispatchTouchEvent', {
+    type, touchPoints: points.map(([x, y], id) => ({ x, y, id, radiusX: 5, radiusY: 5, force: 1 })),
+  });
+}
+
+async function phone(base, info) {
+  const context = await browser.newContext({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true, ignoreHTTPSErrors: env.tls });
+  const page = await context.newPage();
+  await page.goto(`${base}/?session=${info.session_id}&key=${info.editor_key}&name=pat`, { timeout: 20_000 });
+  await joined(page, 'the phone joined', 30_000);
+  check(await page.evaluate(() => document.body.classList.contains('panel-closed')) && !(await page.isVisible('#panel')),
+    'on a phone the panel starts closed');
+  await page.tap('#panel-toggle');
+  const box = await page.locator('#panel').boundingBox();
+  check(box && (box.width * box.height) / (390 * 844) < 0.5, `open, it covers ${((box.width * box.height) / (390 * 844) * 100).toFixed(0)}% of the screen`);
+  await page.tap('#panel-toggle');
+  check(!(await page.isVisible('#panel')), 'and closes again');
+
+  const cdp = await context.newCDPSession(page);
+  const p = await modelOnScreen(page);
+  const dist0 = await page.evaluate(() => sculptTest.cameraDistance());
+  const dabs0 = await page.evaluate(() => sculptTest.dabsSent());
+  // two fingers on the model, spreading apart: a pinch
+  await touch(cdp, 'touchStart', [[p.cx - 30, p.cy], [p.cx + 30, p.cy]]);
+  for (let i = 1; i <= 10; ++i) {
+    await touch(cdp, 'touchMove', [[p.cx - 30 - 3 * i, p.cy], [p.cx + 30 + 3 * i, p.cy]]);
+    await page.waitForTimeout(20);
+  }
+  await touch(cdp, 'touchEnd', []);
+  await page.waitForTimeout(400);
+  const dist1 = await page.evaluate(() => sculptTest.cameraDistance());
+  check(dist1 < dist0 * 0.9 && (await page.evaluate(() => sculptTest.dabsSent())) === dabs0,
+    `a two-finger pinch zooms (camera distance ${dist0.toFixed(2)} -> ${dist1.toFixed(2)}) and sends no dab`);
+  // one finger on the model sculpts
+  const q = await modelOnScreen(page);
+  await touch(cdp, 'touchStart', [[q.cx - 0.3 * q.r, q.cy]]);
+  for (let i = 1; i <= 12; ++i) {
+    await touch(cdp, 'touchMove', [[q.cx + (-0.3 + 0.05 * i) * q.r, q.cy]]);
+    await page.waitForTimeout(20);
+  }
+  await touch(cdp, 'touchEnd', []);
+  await settle(page, 'the finger stroke');
+  check((await page.evaluate(() => sculptTest.dabsSent())) > dabs0, 'one finger on the model sculpts');
+  await context.close();
+}
+
+async function main() {
+  const port = await server.start();
+  const base = server.origin(port);
+  log(`server up on ${base}`);
+  browser = await launch(env);
+  const info = await server.create('phone', 'icosphere:3');
+  await phone(base, info);
+}
+
+let status = 0;
+try {
+  await main();
+  log('PASS');
+} catch (err) {
+  status = 1;
+  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
+  console.error(`--- server log (tail) ---\n${server.tail()}`);
+} finally {
+  if (browser) await browser.close().catch(() => {});
+  await server.stop();
+  server.cleanup();
+  clear();
+}
+process.exit(status);
