@@ -2,7 +2,8 @@
 // server in Debian's Chromium.
 //
 //   node tests/e2e/page_test.mjs --server build/release/server/sculpt-server [--web-dir web/dist]
-//        [--screenshot docs/two-people]      (writes docs/two-people-1.png ... -3.png)
+//        [--screenshot docs/two-people]   (docs/two-people-1.png: alice's view while bob strokes,
+//                                          -2.png: alice's mirrored ring, -3.png: bob's view)
 //
 // 1. people: alice's list shows bob (his colour, name, "idle"); bob's rename reaches alice
 //    and survives bob's reload; while bob strokes alice reads "sculpting with Draw"; bob's
@@ -120,9 +121,15 @@ async function keys(alice, bob) {
   check(frame.rendered === 1 && frame.changed > 30 && Math.abs(r1 / r0 - 1.15) < 0.02,
     `']' redraws the ring in the next frame (${frame.changed} pixels changed, radius x${(r1 / r0).toFixed(3)})`);
   await alice.check('#mirror-x');
-  await hoverModel(alice, 0.35, 0.0);
+  await hoverModel(alice, 0.18, -0.05);
   check((await alice.evaluate(() => sculptTest.ring().mirrors)) === 1, 'X symmetry shows one mirrored ring');
-  await shot(bob, 2);
+  if (screenshot) {
+    // the whole model: the panel closed
+    await alice.click('#panel-toggle');
+    await hoverModel(alice, 0.18, -0.05);
+    await shot(alice, 2);
+    await alice.click('#panel-toggle');
+  }
   await alice.uncheck('#mirror-x');
 
   const strokes = () => alice.evaluate(() => sculptTest.strokes());
@@ -178,7 +185,13 @@ async function main() {
 
   await people(alice, bob, base, info);
   await keys(alice, bob);
-  await shot(alice, 3);
+  if (screenshot) {
+    // bob's side: alice's ring, name and tool on the model, both in his list
+    await hoverModel(alice, 0.25, 0.15);
+    await waitFor(bob, () => sculptTest.cursors().some((c) => c.radius > 0), null, 'bob sees alice\'s ring');
+    await bob.waitForTimeout(300);
+    await shot(bob, 3);
+  }
   await contextB.close();
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 }

@@ -37,6 +37,7 @@ const TOUCH_HOLD_MS = 120;
 const RESIZE_PX_PER_E = 150;
 
 export class BrushPanel {
+  // onChange(panel): after every change of a control, and once from the constructor
   constructor(root, onChange) {
     this.root = root;
     this.onChange = onChange;
