@@ -24,12 +24,18 @@ let browser = null;
 const clear = deadline(110_000, () => { server.process.kill('SIGCONT'); server.kill(); });
 
 async function words(alice, base, port, info) {
-  // SIGSTOP: the server answers nothing; 2 s later the page says it is stalled
-  const dabs = await alice.evaluate(() => sculptTest.dabsSent());
+  // SIGSTOP in the middle of a stroke: the server answers nothing; 2 s later the page says it
+  // is stalled (and ends the stroke: its end reaches the server when it runs again)
+  const m = await modelOnScreen(alice);
+  await alice.mouse.move(m.cx - 0.1 * m.r, m.cy + 0.2 * m.r);
+  await alice.mouse.down();
+  for (let i = 1; i <= 5; ++i) await alice.mouse.move(m.cx + (-0.1 + 0.06 * i) * m.r, m.cy + 0.2 * m.r);
   server.process.kill('SIGSTOP');
   const stoppedAt = Date.now();
   try {
     await waitFor(alice, () => sculptTest.state() === 'stalled', null, 'the page shows the server stalled', 6_000);
+    await alice.mouse.up();
+    const dabs = await alice.evaluate(() => sculptTest.dabsSent());
     const after = (Date.now() - stoppedAt) / 1000;
     const banner = await alice.evaluate(() => sculptTest.banner());
     check(/has not answered for 2 s: sculpting is paused/.test(banner), `stalled after ${after.toFixed(1)} s: "${banner}"`);
@@ -45,6 +51,12 @@ async function words(alice, base, port, info) {
   }
   await waitFor(alice, () => sculptTest.state() === 'connected' && !sculptTest.banner(), null, 'connected again after SIGCONT', 10_000);
   log('ok: after SIGCONT the page says connected');
+  // the stroke the stall cut short was closed: the next one is taken
+  const strokes = await alice.evaluate(() => sculptTest.strokes());
+  await drag(alice, [-0.1, -0.3], [0.5, -0.3], 10);
+  await settle(alice, 'a stroke after the stall');
+  check((await alice.evaluate(() => sculptTest.strokes())) === strokes + 1 && !/already open/.test(await alice.evaluate(() => sculptTest.lastError())),
+    'the first stroke after the stall is taken (the one it cut short was ended)');
 
   // a restart, in words
   check(await server.stop() === 0, 'the server stopped on SIGTERM');

@@ -370,8 +370,9 @@ export class Stroker {
     if (!s.touch) this.viewer.controls.enabled = true;
     const el = this.viewer.renderer.domElement;
     if (!s.touch && el.hasPointerCapture(s.pointerId)) el.releasePointerCapture(s.pointerId);
-    const net = this.connection();
-    if (net) net.send({ event: { end: {} } });
+    // note: also while stalled: the server must close the stroke, or the next one is refused
+    const net = this.net();
+    if (net && net.open) net.send({ event: { end: {} } });
   }
 
   // the cursor others see: at most 20 per second, and one "off the mesh" when it leaves;

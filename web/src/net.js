@@ -36,6 +36,7 @@ const MAX_BACKOFF_MS = 2000;
 // it between two messages), so STALL_MS without any message means it stopped answering
 export const KEEPALIVE_MS = 750;
 export const STALL_MS = 2000;
+const STALL_CHECK_MS = 250;
 
 // The wait before retry number `attempt` (0-based); the jitter keeps the pages of a replica
 // that went away from all coming back in the same millisecond.
@@ -70,11 +71,18 @@ export class Connection {
     this.bytesIn = 0;
     this.bytesOut = 0;
     this.lastMessageMs = 0;  // performance.now() of the newest message
-    this.stallTimer = setInterval(() => this.checkStall(), 250);
+    this.lastCheckMs = 0;
+    this.stallTimer = setInterval(() => this.checkStall(), STALL_CHECK_MS);
   }
 
   checkStall() {
-    if (this.state === 'connected' && performance.now() - this.lastMessageMs > STALL_MS) {
+    const now = performance.now();
+    const late = now - this.lastCheckMs > 2 * STALL_CHECK_MS;
+    this.lastCheckMs = now;
+    // note: a check that comes late had the main thread busy (a long frame): messages that
+    // arrived meanwhile may still wait in the queue behind it, so it judges nothing
+    if (late) return;
+    if (this.state === 'connected' && now - this.lastMessageMs > STALL_MS) {
       this.setState('stalled', {
         text: `The server has not answered for ${(STALL_MS / 1000).toFixed(0)} s: sculpting is paused until it does.`,
       });
@@ -146,11 +154,18 @@ export class Connection {
     return this.state === 'connected' && this.ws && this.ws.readyState === WebSocket.OPEN;
   }
 
+  // Joined and the socket open, stalled or not: what was sent still arrives once the server
+  // answers again (a stroke's end must, or its stroke stays open there).
+  get open() {
+    return (this.state === 'connected' || this.state === 'stalled') && this.ws && this.ws.readyState === WebSocket.OPEN;
+  }
+
   // Sends a ClientMessage (plain object in protobufjs field names) with the next client_seq
-  // unless it has one (takeClientSeq()); returns it, or 0 when not connected (the message
-  // is dropped: a stroke does not survive a reconnect).
+  // unless it has one (takeClientSeq()); returns it, or 0 when the socket is not open (the
+  // message is dropped: a stroke does not survive a reconnect). Callers that start a stroke
+  // check `connected` first: no stroke starts while the server is stalled.
   send(message) {
-    if (!this.connected) return 0;
+    if (!this.open) return 0;
     const seq = message.clientSeq || this.nextClientSeq++;
     this.sendRaw({ ...message, clientSeq: seq });
     return seq;
