@@ -189,5 +189,26 @@ TEST_F(PageApi, PresenceCarriesBrushStrokeRenameAndViewers) {
   EXPECT_EQ(a_in_b()->display_name(), "ada lovelace");
 }
 
+TEST_F(PageApi, AWebSocketThatAsksForKeepalivesGetsThemWhileIdle) {
+  ASSERT_NO_FATAL_FAILURE(start_server());
+  const v1::SessionInfo created = create_session("icosphere:2");
+  const int port = server_->http_port();
+  // note: the page's stall detection rests on this: silence means the server stopped
+  WsParticipant asks(port, created.session_id(), "ada", 0, {}, created.editor_key(), 300);
+  WsParticipant quiet(port, created.session_id(), "bob", 0, {}, created.editor_key());
+  ASSERT_TRUE(asks.connected() && quiet.connected()) << asks.error() << quiet.error();
+  ASSERT_TRUE(asks.pump_until([&] { return asks.keepalives >= 4; }, kWait))
+      << "keepalives: " << asks.keepalives;
+  (void)quiet.pump_until([] { return false; }, milliseconds(100));  // what came meanwhile
+  EXPECT_EQ(quiet.keepalives, 0) << "no keepalive_ms: only --keepalive-seconds (20 s)";
+  // a request below the floor is raised to 250 ms, not honoured as 1 ms
+  WsParticipant eager(port, created.session_id(), "cy", 0, {}, created.editor_key(), 1);
+  ASSERT_TRUE(eager.connected()) << eager.error();
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(eager.pump_until([&] { return eager.keepalives >= 3; }, kWait));
+  EXPECT_GE(std::chrono::steady_clock::now() - t0, milliseconds(500))
+      << "three keepalives came faster than the 250 ms floor allows";
+}
+
 }  // namespace
 }  // namespace sculpt::integration

@@ -19,7 +19,8 @@ struct WsParticipant::Socket {
 
 WsParticipant::WsParticipant(int http_port, const std::string& session_id,
                              const std::string& display_name, std::uint64_t resume_after_seq,
-                             client::Replica replica, const std::string& key)
+                             client::Replica replica, const std::string& key,
+                             std::uint32_t keepalive_ms)
     : socket_(std::make_unique<Socket>()), replica_(std::move(replica)) {
   beast::error_code ec;
   asio::ip::tcp::endpoint endpoint(asio::ip::make_address("127.0.0.1"),
@@ -43,6 +44,7 @@ WsParticipant::WsParticipant(int http_port, const std::string& session_id,
   hello.mutable_hello()->set_display_name(display_name);
   hello.mutable_hello()->set_resume_after_seq(resume_after_seq);
   if (!key.empty()) hello.mutable_hello()->set_key(key);
+  hello.mutable_hello()->set_keepalive_ms(keepalive_ms);
   socket_->ws.write(asio::buffer(hello.SerializeAsString()), ec);
   if (ec) {
     error_ = "websocket hello: " + ec.message();
@@ -128,6 +130,9 @@ void WsParticipant::drain() {
         break;
       case v1::ServerMessage::kPresence:
         presence = m.presence();
+        break;
+      case v1::ServerMessage::kKeepalive:
+        ++keepalives;
         break;
       default:
         break;

@@ -23,11 +23,11 @@ namespace sculpt::integration {
 class WsParticipant {
  public:
   // Connects to 127.0.0.1:`http_port`, upgrades `/ws?session=ID` and sends the Hello
-  // (`resume_after_seq`, `key` when not empty). connected() says whether the upgrade worked
-  // (error() why not).
+  // (`resume_after_seq`, `key` when not empty, `keepalive_ms`). connected() says whether the
+  // upgrade worked (error() why not).
   WsParticipant(int http_port, const std::string& session_id, const std::string& display_name,
                 std::uint64_t resume_after_seq = 0, client::Replica replica = {},
-                const std::string& key = "");
+                const std::string& key = "", std::uint32_t keepalive_ms = 0);
   ~WsParticipant();
   WsParticipant(const WsParticipant&) = delete;
   WsParticipant& operator=(const WsParticipant&) = delete;
@@ -60,6 +60,7 @@ class WsParticipant {
   std::map<std::uint64_t, v1::EventError> errors;  // client_seq -> error
   std::optional<v1::Joined> joined;
   std::optional<v1::Presence> presence;  // the newest
+  int keepalives = 0;                    // KeepAlive messages received
   std::uint64_t max_ack_seq = 0;
 
  private:
