@@ -19,7 +19,8 @@ struct WsParticipant::Socket {
 
 WsParticipant::WsParticipant(int http_port, const std::string& session_id,
                              const std::string& display_name, std::uint64_t resume_after_seq,
-                             client::Replica replica, const std::string& key)
+                             client::Replica replica, const std::string& key,
+                             std::uint32_t keepalive_ms)
     : socket_(std::make_unique<Socket>()), replica_(std::move(replica)) {
   beast::error_code ec;
   asio::ip::tcp::endpoint endpoint(asio::ip::make_address("127.0.0.1"),
@@ -43,6 +44,7 @@ WsParticipant::WsParticipant(int http_port, const std::string& session_id,
   hello.mutable_hello()->set_display_name(display_name);
   hello.mutable_hello()->set_resume_after_seq(resume_after_seq);
   if (!key.empty()) hello.mutable_hello()->set_key(key);
+  hello.mutable_hello()->set_keepalive_ms(keepalive_ms);
   socket_->ws.write(asio::buffer(hello.SerializeAsString()), ec);
   if (ec) {
     error_ = "websocket hello: " + ec.message();
@@ -90,6 +92,10 @@ bool WsParticipant::send(v1::StrokeEvent event, std::uint64_t client_seq) {
   v1::ClientMessage m;
   *m.mutable_event() = std::move(event);
   m.set_client_seq(client_seq);
+  return send_message(m);
+}
+
+bool WsParticipant::send_message(const v1::ClientMessage& m) {
   std::lock_guard lock(socket_->write_mutex);
   if (closed()) return false;
   beast::error_code ec;
@@ -121,6 +127,12 @@ void WsParticipant::drain() {
         break;
       case v1::ServerMessage::kError:
         errors[m.error().client_seq()] = m.error();
+        break;
+      case v1::ServerMessage::kPresence:
+        presence = m.presence();
+        break;
+      case v1::ServerMessage::kKeepalive:
+        ++keepalives;
         break;
       default:
         break;

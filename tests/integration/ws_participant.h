@@ -23,11 +23,11 @@ namespace sculpt::integration {
 class WsParticipant {
  public:
   // Connects to 127.0.0.1:`http_port`, upgrades `/ws?session=ID` and sends the Hello
-  // (`resume_after_seq`, `key` when not empty). connected() says whether the upgrade worked
-  // (error() why not).
+  // (`resume_after_seq`, `key` when not empty, `keepalive_ms`). connected() says whether the
+  // upgrade worked (error() why not).
   WsParticipant(int http_port, const std::string& session_id, const std::string& display_name,
                 std::uint64_t resume_after_seq = 0, client::Replica replica = {},
-                const std::string& key = "");
+                const std::string& key = "", std::uint32_t keepalive_ms = 0);
   ~WsParticipant();
   WsParticipant(const WsParticipant&) = delete;
   WsParticipant& operator=(const WsParticipant&) = delete;
@@ -37,6 +37,8 @@ class WsParticipant {
   // Sends one event with client number `client_seq` (a dab also as Dab.client_seq); false
   // when the socket is closed.
   bool send(v1::StrokeEvent event, std::uint64_t client_seq);
+  // Sends any ClientMessage as it is (a cursor, a rename); false when the socket is closed.
+  bool send_message(const v1::ClientMessage& message);
   // Applies what arrived until `done()` or `timeout`; true when done() became true.
   template <class F>
   bool pump_until(F done, std::chrono::milliseconds timeout) {
@@ -57,6 +59,8 @@ class WsParticipant {
   std::map<std::uint64_t, std::uint64_t> acks;     // client_seq -> seq
   std::map<std::uint64_t, v1::EventError> errors;  // client_seq -> error
   std::optional<v1::Joined> joined;
+  std::optional<v1::Presence> presence;  // the newest
+  int keepalives = 0;                    // KeepAlive messages received
   std::uint64_t max_ack_seq = 0;
 
  private:

@@ -11,14 +11,20 @@
 //   net.send({ event: { dab: {...} } });      // a ClientMessage; returns its client_seq
 //   net.dispose();
 //
-// States: 'connecting', 'connected' (after Joined), 'reconnecting' (detail: why, and when
-// the next try is), 'closed' (detail: why; no retry: the server refused us for a reason a
-// retry cannot fix, e.g. an unknown session or a missing or wrong key).
+// States: 'connecting', 'connected' (after Joined), 'stalled' (connected, but nothing came
+// for STALL_MS although the server writes a KeepAlive every KEEPALIVE_MS of silence: it
+// stopped answering; back to 'connected' with its next message), 'reconnecting' (why, and
+// when the next try is), 'closed' (why; no retry: the server refused us for a reason a retry
+// cannot fix, e.g. an unknown session or a missing or wrong key).
+//
+// onState(state, { text, reason, retryMs }): `text` says it in words (words.js), `reason`
+// is the server's close reason as sent ("5 NOT_FOUND: no session 'x'"), for the details.
 //
 // The session key (the link's ?key=) travels in Hello.key: a browser cannot set the
 // x-sculpt-key header a gRPC client sends.
 
 import { sculpt } from '../gen/sculpt.js';
+import { explain } from './words.js';
 
 export const pb = sculpt.v1;
 
@@ -26,6 +32,11 @@ export const pb = sculpt.v1;
 const FINAL_CODES = new Set([1003, 1008, 1009]);
 const FIRST_BACKOFF_MS = 100;
 const MAX_BACKOFF_MS = 2000;
+// Hello.keepalive_ms: the server writes a KeepAlive after this much silence (at most 1.5x
+// it between two messages), so STALL_MS without any message means it stopped answering
+export const KEEPALIVE_MS = 750;
+export const STALL_MS = 2000;
+const STALL_CHECK_MS = 250;
 
 // The wait before retry number `attempt` (0-based); the jitter keeps the pages of a replica
 // that went away from all coming back in the same millisecond.
@@ -59,6 +70,23 @@ export class Connection {
     // bytes received, for bytes/s
     this.bytesIn = 0;
     this.bytesOut = 0;
+    this.lastMessageMs = 0;  // performance.now() of the newest message
+    this.lastCheckMs = 0;
+    this.stallTimer = setInterval(() => this.checkStall(), STALL_CHECK_MS);
+  }
+
+  checkStall() {
+    const now = performance.now();
+    const late = now - this.lastCheckMs > 2 * STALL_CHECK_MS;
+    this.lastCheckMs = now;
+    // note: a check that comes late had the main thread busy (a long frame): messages that
+    // arrived meanwhile may still wait in the queue behind it, so it judges nothing
+    if (late) return;
+    if (this.state === 'connected' && now - this.lastMessageMs > STALL_MS) {
+      this.setState('stalled', {
+        text: `The server has not answered for ${(STALL_MS / 1000).toFixed(0)} s: sculpting is paused until it does.`,
+      });
+    }
   }
 
   url() {
@@ -69,7 +97,7 @@ export class Connection {
   connect() {
     if (this.disposed) return;
     clearTimeout(this.timer);
-    this.setState('connecting', this.attempt ? `attempt ${this.attempt + 1}` : '');
+    this.setState('connecting', { text: this.attempt ? `connecting (attempt ${this.attempt + 1})…` : 'connecting…' });
     const ws = new WebSocket(this.url());
     ws.binaryType = 'arraybuffer';
     this.ws = ws;
@@ -78,7 +106,9 @@ export class Connection {
     ws.onopen = () => {
       opened = true;
       const hello = {
-        hello: { sessionId: this.sessionId, displayName: this.displayName, key: this.key },
+        hello: {
+          sessionId: this.sessionId, displayName: this.displayName, key: this.key, keepaliveMs: KEEPALIVE_MS,
+        },
       };
       const resume = this.resumeSeq();
       if (resume > 0) hello.hello.resumeAfterSeq = resume;
@@ -88,6 +118,8 @@ export class Connection {
       if (!(e.data instanceof ArrayBuffer)) return;
       this.receivedAt = performance.now();  // of the newest message, before decoding it
       this.bytesIn += e.data.byteLength;
+      this.lastMessageMs = performance.now();
+      if (this.state === 'stalled') this.setState('connected', { text: '' });
       let msg;
       try {
         msg = pb.ServerMessage.decode(new Uint8Array(e.data));
@@ -98,22 +130,23 @@ export class Connection {
       if (msg.message === 'joined') {
         this.joined = true;
         this.attempt = 0;
-        this.setState('connected', '');
+        this.setState('connected', { text: '' });
       }
       this.onMessage(msg);
     };
     ws.onclose = (e) => {
       if (this.ws !== ws) return;
       this.ws = null;
-      const reason = e.reason || (opened ? closeText(e.code) : 'cannot reach the server');
       if (this.disposed) return;
-      if (FINAL_CODES.has(e.code)) {
-        this.setState('closed', `${reason} (WebSocket ${e.code})`);
+      const said = explain(e.code, e.reason, opened);
+      const reason = e.reason || (opened ? closeText(e.code) : 'cannot reach the server');
+      if (said.final || FINAL_CODES.has(e.code)) {
+        this.setState('closed', { text: said.text, reason });
         return;
       }
       const delay = backoffMs(this.attempt);
       this.attempt += 1;
-      this.setState('reconnecting', `${reason} (WebSocket ${e.code}); retrying in ${(delay / 1000).toFixed(1)} s`);
+      this.setState('reconnecting', { text: said.text, reason, retryMs: delay });
       this.timer = setTimeout(() => this.connect(), delay);
     };
   }
@@ -122,11 +155,18 @@ export class Connection {
     return this.state === 'connected' && this.ws && this.ws.readyState === WebSocket.OPEN;
   }
 
+  // Joined and the socket open, stalled or not: what was sent still arrives once the server
+  // answers again (a stroke's end must, or its stroke stays open there).
+  get open() {
+    return (this.state === 'connected' || this.state === 'stalled') && this.ws && this.ws.readyState === WebSocket.OPEN;
+  }
+
   // Sends a ClientMessage (plain object in protobufjs field names) with the next client_seq
-  // unless it has one (takeClientSeq()); returns it, or 0 when not connected (the message
-  // is dropped: a stroke does not survive a reconnect).
+  // unless it has one (takeClientSeq()); returns it, or 0 when the socket is not open (the
+  // message is dropped: a stroke does not survive a reconnect). Callers that start a stroke
+  // check `connected` first: no stroke starts while the server is stalled.
   send(message) {
-    if (!this.connected) return 0;
+    if (!this.open) return 0;
     const seq = message.clientSeq || this.nextClientSeq++;
     this.sendRaw({ ...message, clientSeq: seq });
     return seq;
@@ -144,14 +184,15 @@ export class Connection {
     return this.nextClientSeq++;
   }
 
-  setState(state, detail) {
+  setState(state, info) {
     this.state = state;
-    this.onState(state, detail);
+    this.onState(state, info);
   }
 
   dispose() {
     this.disposed = true;
     clearTimeout(this.timer);
+    clearInterval(this.stallTimer);
     if (this.ws) this.ws.close(1000, 'page closed');
     this.ws = null;
   }
