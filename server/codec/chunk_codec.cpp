@@ -212,6 +212,38 @@ bool encode_chunk(const ChunkData& chunk, const QuantizationGrid& grid,
   return encoder.encode(chunk, out_bytes, error);
 }
 
+// --- quantized geometry hash ----------------------------------------------------------
+
+std::uint64_t quantized_geometry_hash(const ChunkData& chunk, const QuantizationGrid& grid) {
+  // note: the same steps as Draco's AttributeQuantizationTransform (explicit origin and
+  // range) and AttributeOctahedronTransform, which ChunkEncoder configures
+  draco::Quantizer quantizer;
+  quantizer.Init(grid.range,
+                 static_cast<std::int32_t>((std::uint32_t{1} << grid.position_bits) - 1));
+  draco::OctahedronToolBox octahedron;
+  (void)octahedron.SetQuantizationBits(grid.normal_bits);
+  std::uint64_t h = kFnvOffset;
+  const auto add = [&h](std::uint64_t word) { h = (h ^ word) * kFnvPrime; };
+  const std::size_t n_points = std::min(chunk.positions.size(), chunk.normals.size()) / 3;
+  add(n_points);
+  for (std::size_t i = 0; i < n_points; ++i) {
+    const float* p = &chunk.positions[3 * i];
+    std::uint64_t q[3];
+    for (int k = 0; k < 3; ++k)
+      q[k] = static_cast<std::uint32_t>(quantizer.QuantizeFloat(p[k] - grid.origin[k]));
+    std::int32_t s = 0, t = 0;
+    octahedron.FloatVectorToQuantizedOctahedralCoords(&chunk.normals[3 * i], &s, &t);
+    add(q[0] | (q[1] << 32));
+    add(q[2] | (std::uint64_t{static_cast<std::uint32_t>(s)} << 32));
+    add(static_cast<std::uint32_t>(t));
+  }
+  add(chunk.indices.size());
+  for (std::size_t i = 0; i + 1 < chunk.indices.size(); i += 2)
+    add(chunk.indices[i] | (std::uint64_t{chunk.indices[i + 1]} << 32));
+  if (chunk.indices.size() % 2 == 1) add(chunk.indices.back());
+  return mix64(h);
+}
+
 // --- decode -----------------------------------------------------------------------------
 
 bool decode_chunk(std::string_view bytes, DecodedChunk& out, std::string* error) {

@@ -105,6 +105,18 @@ class ChunkEncoder {
   std::unique_ptr<Impl> impl_;  // the configured draco::Encoder
 };
 
+// A 64-bit hash of what ChunkEncoder::encode hands Draco's coder for `chunk` on `grid`: the
+// triangles' indices, each vertex's position as Draco quantizes it on the grid and its
+// normal in Draco's octahedral coordinates of grid.normal_bits (Draco's own quantizer and
+// transform, so the integers are the ones it would code). Draco's output is a function of
+// those integers alone, so two chunks with equal hashes decode to the same triangles (up to
+// 2^-64 collisions): the server skips re-encoding a dirty chunk whose hash equals that of its
+// last encode (a relaxation or a normal change below one quantization step). The hash
+// depends on the vertex and triangle order, so a reordered but equal chunk hashes
+// differently (it is then encoded: never wrong, only not skipped). O(vertices + triangles),
+// no allocation. Precondition: is_valid(grid) and normals.size() == positions.size().
+std::uint64_t quantized_geometry_hash(const ChunkData& chunk, const QuantizationGrid& grid);
+
 // One-shot form of ChunkEncoder(grid, options).encode(chunk, out_bytes, error); builds the
 // encoder configuration for this call only (a few small option maps).
 bool encode_chunk(const ChunkData& chunk, const QuantizationGrid& grid,

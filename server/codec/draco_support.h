@@ -24,11 +24,13 @@
 #pragma GCC diagnostic ignored "-Wshadow"
 #pragma GCC diagnostic ignored "-Wunused-parameter"
 #pragma GCC diagnostic ignored "-Wsign-compare"
+#include <draco/compression/attributes/normal_compression_utils.h>
 #include <draco/compression/config/compression_shared.h>
 #include <draco/compression/decode.h>
 #include <draco/compression/encode.h>
 #include <draco/core/decoder_buffer.h>
 #include <draco/core/encoder_buffer.h>
+#include <draco/core/quantization_utils.h>
 #include <draco/mesh/mesh.h>
 #pragma GCC diagnostic pop
 

@@ -47,7 +47,13 @@ bool ChunkCache::extract(engine::AdaptiveMesh& mesh, engine::ChunkId id, EncodeJ
   job.data.positions = std::move(g.positions);
   job.data.normals = std::move(g.normals);
   job.data.indices = std::move(g.indices);
+  job.quantized_hash = codec::quantized_geometry_hash(job.data, grid_);
   return true;
+}
+
+bool ChunkCache::unchanged(const EncodeJob& job) const {
+  const auto it = chunks_.find(job.id);
+  return it != chunks_.end() && it->second.draco && it->second.quantized_hash == job.quantized_hash;
 }
 
 void ChunkCache::encode_range(EncodeJob* begin, EncodeJob* end,
@@ -108,6 +114,7 @@ void ChunkCache::commit(const EncodeJob& job, std::uint64_t seq, ChunkState& sta
   state.draco = job.bytes;
   state.changed_seq = seq;
   state.checksum.reset();
+  state.quantized_hash = job.quantized_hash;
 }
 
 void ChunkCache::commit(const std::vector<EncodeJob>& jobs,

@@ -39,6 +39,9 @@ struct EncodeJob {
   codec::ChunkData data;
   std::shared_ptr<const std::string> bytes;
   bool ok = false;  // encoded
+  // codec::quantized_geometry_hash of `data`: equal to the cached chunk's, the encode would
+  // give the recipients what they hold already
+  std::uint64_t quantized_hash = 0;
 };
 
 class ChunkCache {
@@ -56,6 +59,10 @@ class ChunkCache {
   // outside the grid (the session needs a new one).
   bool extract(engine::AdaptiveMesh& mesh, engine::ChunkId id, EncodeJob& job,
                bool* outside_grid) const;
+  // True when the cache holds `job`'s chunk with the same quantized geometry (the hash
+  // extract() computed): its encode would decode to the triangles the recipients hold, so
+  // the flush leaves it out (no encode, no version, nothing sent).
+  bool unchanged(const EncodeJob& job) const;
   // Encodes every job (ok false and a log line for one that fails). `heavy`: a share handed
   // to another pool thread goes to the pool's heavy lane (see is_heavy()).
   void encode(std::vector<EncodeJob>& jobs, bool heavy = false);
@@ -93,6 +100,7 @@ class ChunkCache {
     std::shared_ptr<const std::string> draco;
     std::uint64_t changed_seq = 0;
     std::optional<std::uint64_t> checksum;  // of the decoded bytes, computed on demand
+    std::uint64_t quantized_hash = 0;       // of the geometry `draco` encodes
   };
 
   void encode_range(EncodeJob* begin, EncodeJob* end, codec::ChunkEncoder& encoder) const;

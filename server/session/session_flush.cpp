@@ -136,6 +136,7 @@ void Session::on_done(const std::shared_ptr<Publication>& pub) {
 }
 
 void Session::land(Publication& pub) {
+  if (metrics_) metrics_->flushes.inc();
   if (metrics_ && pub.handed_off != Clock::time_point{})
     metrics_->store_append_seconds.observe(
         std::chrono::duration<double>(pub.durable_at - pub.handed_off).count());
@@ -168,7 +169,14 @@ void Session::prepare_changes(Publication& pub) {
   pub.jobs.reserve(changes.updated.size());
   for (const engine::ChunkId id : changes.updated) {
     bool outside = false;
-    if (chunks_.extract(sculptor_->mesh(), id, pub.jobs.emplace_back(), &outside)) continue;
+    if (chunks_.extract(sculptor_->mesh(), id, pub.jobs.emplace_back(), &outside)) {
+      // note: a dirty chunk whose change is below one quantization step (relaxation, the
+      // normals of the brush's outer ring) would be encoded to what everyone holds
+      if (!chunks_.unchanged(pub.jobs.back())) continue;
+      pub.jobs.pop_back();
+      if (metrics_) metrics_->chunk_encodes_skipped.inc();
+      continue;
+    }
     pub.jobs.pop_back();
     if (outside) {  // every chunk again, on a new grid, when the flush lands
       pub.regrid = true;

@@ -15,6 +15,12 @@ SessionMetrics::SessionMetrics(telemetry::Registry& r)
       dabs_applied(r.counter("sculpt_dabs_total", "Dabs applied")),
       events_refused(r.counter("sculpt_events_refused_total", "Events refused with an EventError")),
       chunks_encoded(r.counter("sculpt_chunks_encoded_total", "Chunk Draco encodes")),
+      chunk_encodes_skipped(
+          r.counter("sculpt_chunk_encodes_skipped_total",
+                    "Dirty chunks not encoded: their geometry on the session grid did not change")),
+      flushes(r.counter("sculpt_flushes_total",
+                        "Session flushes (one log append, one encode per changed chunk, one "
+                        "delta per recipient)")),
       chunk_bytes_encoded(r.counter("sculpt_chunk_bytes_encoded_total", "Bytes of encoded chunks")),
       snapshots_sent(r.counter("sculpt_snapshots_total", "Full snapshots queued to recipients")),
       checkpoints(r.counter("sculpt_checkpoints_total", "Session checkpoints stored")),

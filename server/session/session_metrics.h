@@ -20,6 +20,8 @@ struct SessionMetrics {
   telemetry::Counter& dabs_applied;
   telemetry::Counter& events_refused;
   telemetry::Counter& chunks_encoded;
+  telemetry::Counter& chunk_encodes_skipped;  // dirty chunks whose quantized geometry held
+  telemetry::Counter& flushes;                // flushes that published a delta or acks
   telemetry::Counter& chunk_bytes_encoded;
   telemetry::Counter& snapshots_sent;
   telemetry::Counter& checkpoints;

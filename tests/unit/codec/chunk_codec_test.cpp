@@ -573,6 +573,58 @@ TEST(ChunkCodecChecksum, ChangesWhenOneVertexMovesMoreThanAStep) {
   EXPECT_EQ(geometry_checksum(n), geometry_checksum(o));
 }
 
+// The server skips encoding a dirty chunk whose quantized hash did not change, so an equal
+// hash must mean equal decoded triangles. Seeded nudges of up to 0.6 steps (positions) and
+// about one octahedral spacing (normals): some cross a rounding boundary, most do not, and
+// for every one an equal hash comes with an equal decoded checksum.
+TEST(ChunkCodecQuantizedHash, EqualHashesDecodeToEqualGeometry) {
+  const Patch patch = make_patch(12, 12);
+  const QuantizationGrid grid = grid_for(patch);
+  const ChunkData chunk = make_chunk(patch, 0, 12, 1);
+  const std::uint64_t base_hash = quantized_geometry_hash(chunk, grid);
+  const std::uint64_t base_sum = geometry_checksum(decode_or_die(encode_or_die(chunk, grid)));
+  EXPECT_EQ(quantized_geometry_hash(chunk, grid), base_hash) << "deterministic";
+  const double step = position_step(grid);
+  const double spacing = 2.0 / (std::ldexp(1.0, grid.normal_bits) - 2.0);
+  int equal = 0, different = 0;
+  for (std::uint64_t trial = 0; trial < 60; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    ChunkData nudged = chunk;
+    for (std::size_t v = 0; v < 3; ++v) {
+      const std::size_t vertex = (trial * 37 + v * 11) % (nudged.positions.size() / 3);
+      for (int k = 0; k < 3; ++k) {
+        const std::uint64_t salt = trial * 1000 + v * 10 + static_cast<std::uint64_t>(k);
+        nudged.positions[3 * vertex + k] += static_cast<float>(0.6 * step * hash_noise(salt));
+        nudged.normals[3 * vertex + k] += static_cast<float>(0.5 * spacing * hash_noise(salt + 7));
+      }
+    }
+    const bool same_hash = quantized_geometry_hash(nudged, grid) == base_hash;
+    const bool same_sum = geometry_checksum(decode_or_die(encode_or_die(nudged, grid))) == base_sum;
+    if (same_hash) {
+      EXPECT_TRUE(same_sum) << "an equal hash must decode to the same triangles";
+    }
+    (same_hash ? equal : different) += 1;
+  }
+  // both outcomes happen, so the test sees both sides of the rounding
+  EXPECT_GT(equal, 0);
+  EXPECT_GT(different, 0);
+
+  // a move of more than a step, a turned normal, a flipped triangle: a different hash
+  ChunkData moved = chunk;
+  moved.positions[3 * 60 + 1] += static_cast<float>(1.5 * step);
+  EXPECT_NE(quantized_geometry_hash(moved, grid), base_hash);
+  ChunkData turned = chunk;
+  turned.normals[3 * 60 + 0] += 0.2f;
+  EXPECT_NE(quantized_geometry_hash(turned, grid), base_hash);
+  ChunkData flipped = chunk;
+  std::swap(flipped.indices[0], flipped.indices[1]);
+  EXPECT_NE(quantized_geometry_hash(flipped, grid), base_hash);
+  // the same chunk on another grid codes other integers
+  QuantizationGrid finer = grid;
+  finer.position_bits += 1;
+  EXPECT_NE(quantized_geometry_hash(chunk, finer), base_hash);
+}
+
 TEST(ChunkCodecChecksum, ReplicaChecksumCombinesChunksById) {
   const Patch patch = make_patch(10, 10);
   const QuantizationGrid grid = grid_for(patch);
