@@ -59,6 +59,33 @@ SessionRegistry::SessionRegistry(const RegistryOptions& options, telemetry::Regi
                       [this] { return static_cast<double>(memory_.used_bytes()); });
     metrics->gauge_fn("sculpt_memory_budget_bytes", "--max-memory (0: no limit)",
                       [this] { return static_cast<double>(memory_.max_bytes()); });
+    // overload (docs/server.md, "Overload"): one figure over every session, naming none
+    metrics->gauge_fn(
+        "sculpt_session_lag_seconds",
+        "The largest lag of any session: how long its oldest applied and "
+        "unpublished dab has waited (0: every session is up to date)",
+        [this] {
+          double lag = 0.0;
+          for_each_session([&](const Session& s) { lag = std::max(lag, s.lag_seconds()); });
+          return lag;
+        });
+    metrics->gauge_fn("sculpt_session_effective_tick_hz",
+                      "The lowest effective tick rate of any session: below --tick-hz while a "
+                      "session that fell behind coalesces more dabs per flush",
+                      [this] {
+                        Clock::duration longest = options_.session.tick_period;
+                        for_each_session([&](const Session& s) {
+                          longest = std::max(longest, s.effective_tick());
+                        });
+                        return 1.0 / std::chrono::duration<double>(longest).count();
+                      });
+    metrics->gauge_fn(
+        "sculpt_sessions_busy",
+        "Sessions whose participants are told the server is busy (Presence.server_busy)", [this] {
+          double busy = 0.0;
+          for_each_session([&](const Session& s) { busy += s.busy() ? 1.0 : 0.0; });
+          return busy;
+        });
   }
 }
 

@@ -121,6 +121,12 @@ class SessionRegistry {
  private:
   explicit SessionRegistry(const RegistryOptions& options, telemetry::Registry* metrics);
   void run_ticker();
+  // `visit` on every live session, under mutex_ (the /metrics gauges)
+  template <class Visit>
+  void for_each_session(Visit visit) const {
+    std::lock_guard lock(mutex_);
+    for (const auto& entry : sessions_) visit(*entry.second);
+  }
   // The ticker's idle check: unloads every session idle for options_.idle_unload.
   void unload_idle();
   // A replica's holdings that must end (LeaseKeeper::ending) and its sessions that stopped

@@ -57,7 +57,9 @@ void Session::tick() {
   if (!work_pending_ || tick_posted_.exchange(true)) return;
   strand_->post([self = shared_from_this()] {
     self->tick_posted_ = false;
-    self->flush_async();
+    // note: a coalescing session waits for its effective tick; work_pending_ stays set, so
+    // a later tick comes back for it
+    if (!self->coalescing() || self->flush_due()) self->flush_async();
   });
 }
 

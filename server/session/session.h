@@ -88,7 +88,14 @@ struct SessionOptions {
   // backlog of events also flushes itself once a period has passed since its last flush,
   // so acks and deltas keep flowing under overload.
   std::chrono::steady_clock::duration tick_period = std::chrono::milliseconds(16);
+  // Overload (docs/server.md, "Overload"): a session whose oldest unpublished dab has waited
+  // `lag` coalesces for an effective tick of lag / 2, within [tick_period, kMaxCoalescedTicks
+  // tick periods], so that each chunk is encoded once for more dabs while it is behind; its
+  // participants are told (Presence.server_busy) while the lag is above busy_lag, until it
+  // is under half of it.
+  std::chrono::steady_clock::duration busy_lag = std::chrono::milliseconds(250);
 };
+inline constexpr int kMaxCoalescedTicks = 8;
 
 // What ListSessions shows; readable from any thread.
 struct SessionSummary {
@@ -190,6 +197,14 @@ class Session : public std::enable_shared_from_this<Session> {
   bool store_failing() const { return store_failing_ || store_recovering_; }
   std::int64_t lease_epoch() const { return lease_epoch_; }
 
+  // Overload, readable from any thread (the registry's /metrics gauges): how long the oldest
+  // dab applied and not yet published has waited (zero when everything is published), the
+  // effective tick the session coalesces for, and whether its participants are told it is
+  // busy.
+  double lag_seconds() const;
+  Clock::duration effective_tick() const { return Clock::duration(effective_tick_.load()); }
+  bool busy() const { return busy_.load(); }
+
  private:
   Session(std::string id, std::string name, std::int64_t created_at_ms, store::KeyHashes keys,
           store::SessionStore& store, ThreadPool& pool, const SessionOptions& options,
@@ -232,6 +247,13 @@ class Session : public std::enable_shared_from_this<Session> {
   void publish(Publication& pub);
   void regrid_and_publish(Publication& pub);
   void reencode_all();  // new grid or rebuilt mesh: every chunk, then a snapshot to all
+  // The lag of the oldest unpublished dab, and from it the effective tick and the busy flag
+  // (a Presence when it changes); after every applied dab and every landing.
+  void update_lag();
+  bool coalescing() const { return effective_tick() > options_.tick_period; }
+  // A flush is due: a tick (the effective one) passed since the last, or, unless the session
+  // coalesces, nothing waits behind the event just handled.
+  bool flush_due() const;
 
   // --- checkpoints, restore, reload (session_checkpoint.cpp), on the strand -------------
   engine::Status load_from_store(bool from_base = false);  // restore()'s work; also after a
@@ -296,6 +318,19 @@ class Session : public std::enable_shared_from_this<Session> {
   std::size_t attached_ = 0;
   std::atomic<Clock::rep> last_active_{Clock::now().time_since_epoch().count()};
   void touch() { last_active_ = Clock::now().time_since_epoch().count(); }
+
+  // overload: the arrival of the oldest dab not yet published (0: none), the effective tick
+  std::atomic<Clock::rep> oldest_unpublished_{0};
+  std::atomic<Clock::rep> effective_tick_{options_.tick_period.count()};
+  std::atomic<bool> busy_{false};
+  std::uint32_t lag_ms_told_ = 0;  // strand: Presence.lag_ms, the lag when busy began
+  // events posted to the strand and not yet handled, and the arrival of the oldest of them
+  // (after a handled one: that one's, at most one arrival gap early): the lag of a strand
+  // that gets no thread at all
+  mutable std::mutex queue_mutex_;
+  std::size_t queued_ = 0;
+  Clock::time_point oldest_queued_;
+  Clock::time_point oldest_pending() const;  // the older of the two, max() when none
 
   std::atomic<bool> tick_posted_{false};
   std::atomic<bool> work_pending_{false};

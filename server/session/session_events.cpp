@@ -86,6 +86,10 @@ Clock::duration Session::submit(const std::shared_ptr<Participant>& participant,
     metrics_->queued_events.inc();
     metrics_->queued_engine_seconds.add(charge_ms / 1e3);
   }
+  {
+    std::lock_guard lock(queue_mutex_);
+    if (queued_++ == 0) oldest_queued_ = arrival;
+  }
   strand_->post([self = shared_from_this(), participant, message, arrival,
                  charge_ms] { self->handle(participant, message, arrival, charge_ms); },
                 /*heavy=*/charge_ms > options_.heavy_dab_ms);
@@ -139,6 +143,10 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
       }
     }
   } settle{*this, *p, charged_ms, estimate, measured_ms};
+  {
+    std::lock_guard lock(queue_mutex_);
+    if (--queued_ > 0) oldest_queued_ = arrival;
+  }
   // note: never acknowledged, so dropped: nothing acknowledged is ever lost, and neither a
   // participant's backlog nor a stopping server waits for them
   if (p->left() || closing_ || shut_down_) {
@@ -175,7 +183,7 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
       presence_dirty_ = true;
       work_pending_ = true;
       // note: events applied while a flush was in flight must not wait for the tick
-      if (!pending_log_.empty() && strand_->queued() == 0) flush_async();
+      if (!pending_log_.empty() && flush_due()) flush_async();
       return;
     }
     case v1::ClientMessage::kEvent:
@@ -205,6 +213,7 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
     }
     p->tick_dabs_.push_back(event.dab().client_seq());
     pending_dab_arrivals_.push_back(arrival);
+    update_lag();
   }
   record(p->id(), event);
   pending_acks_.push_back({p, seq_, message.client_seq()});
@@ -215,8 +224,10 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   // Flush when nothing waits behind this event: alone, a dab is published at once; under
   // load, the events queued behind it are applied first and share one flush (one fsync,
   // one encode per chunk), so batches grow with the load instead of latency. The tick
-  // period bounds how long a busy strand may go without publishing.
-  if (strand_->queued() == 0 || Clock::now() - last_flush_ >= options_.tick_period) flush_async();
+  // period bounds how long a busy strand may go without publishing; a strand that fell
+  // behind flushes only once per effective tick (update_lag), so that each chunk is encoded
+  // once for more dabs until it has caught up.
+  if (flush_due()) flush_async();
 }
 
 engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& event) {

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <utility>
 
 #include "session/session.h"
@@ -131,8 +132,54 @@ void Session::on_done(const std::shared_ptr<Publication>& pub) {
   // note: the writer set the status before posting this, so the strand's queue orders it
   land(*pub);
   // what was applied while the append ran goes now, unless more events wait on the strand
-  // (the last of them flushes)
-  if (work_pending_ && strand_->queued() == 0) flush_async();
+  // (the last of them flushes) or the session coalesces (the ticker flushes)
+  if (work_pending_ && flush_due()) flush_async();
+}
+
+bool Session::flush_due() const {
+  if (Clock::now() - last_flush_ >= effective_tick()) return true;
+  return !coalescing() && strand_->queued() == 0;
+}
+
+Clock::time_point Session::oldest_pending() const {
+  const Clock::rep unpublished = oldest_unpublished_.load();
+  Clock::time_point oldest =
+      unpublished == 0 ? Clock::time_point::max() : Clock::time_point(Clock::duration(unpublished));
+  std::lock_guard lock(queue_mutex_);
+  return queued_ > 0 ? std::min(oldest, oldest_queued_) : oldest;
+}
+
+double Session::lag_seconds() const {
+  const Clock::time_point oldest = oldest_pending();
+  if (oldest == Clock::time_point::max()) return 0.0;
+  return std::max(0.0, seconds_since(oldest));
+}
+
+// note: the lag is the age of the oldest dab applied and not yet published, so it counts
+// the wait on the strand's queue (a dab is applied late) as well as the wait for its flush;
+// with an effective tick of lag / 2 a session that keeps up again halves its tick at every
+// flush, back to the configured one
+void Session::update_lag() {
+  Clock::time_point oldest = Clock::time_point::max();
+  if (in_flight_ && !in_flight_->dab_arrivals.empty()) oldest = in_flight_->dab_arrivals.front();
+  if (!pending_dab_arrivals_.empty()) oldest = std::min(oldest, pending_dab_arrivals_.front());
+  oldest_unpublished_ = oldest == Clock::time_point::max() ? 0 : oldest.time_since_epoch().count();
+  oldest = oldest_pending();
+  const Clock::duration lag =
+      oldest == Clock::time_point::max() ? Clock::duration{0} : Clock::now() - oldest;
+  const Clock::duration tick = options_.tick_period;
+  effective_tick_ = std::clamp<Clock::duration>(lag / 2, tick, kMaxCoalescedTicks * tick).count();
+  const bool busy = busy_ ? lag > options_.busy_lag / 2 : lag > options_.busy_lag;
+  if (busy != busy_) {
+    busy_ = busy;
+    lag_ms_told_ = busy ? static_cast<std::uint32_t>(
+                              std::chrono::duration_cast<std::chrono::milliseconds>(lag).count())
+                        : 0;
+    presence_dirty_ = true;
+    work_pending_ = true;
+    log(Level::kInfo, busy ? "session busy" : "session caught up",
+        {{"session", id_}, {"lag_ms", std::chrono::duration<double, std::milli>(lag).count()}});
+  }
 }
 
 void Session::land(Publication& pub) {
@@ -159,6 +206,7 @@ void Session::land(Publication& pub) {
   if (metrics_)
     for (const Clock::time_point t : pub.dab_arrivals)
       metrics_->dab_to_publish_seconds.observe(seconds_since(t));
+  update_lag();
   if (presence_dirty_) send_presence();
   update_summary();
   maybe_checkpoint();  // nothing is in flight here: every caller took it out first

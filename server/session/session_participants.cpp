@@ -92,6 +92,8 @@ void Session::send_presence() {
     out->set_display_name(p->display_name());
     if (p->cursor_) *out->mutable_cursor() = *p->cursor_;
   }
+  presence->set_server_busy(busy_);
+  presence->set_lag_ms(lag_ms_told_);
   for (const auto& p : recipients()) p->outbox().push_presence(presence);
 }
 

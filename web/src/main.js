@@ -212,6 +212,7 @@ function onMessage(m) {
     case 'presence':
       viewer.setPresence(m.presence.participants, ownId);
       $('#participants').textContent = String(m.presence.participants.length);
+      showBusy(!!m.presence.serverBusy, m.presence.lagMs || 0);
       break;
     case 'error':
       lastError = m.error.message;
@@ -298,6 +299,20 @@ setInterval(() => {
   $('#rate').textContent = formatRate(rate);
 }, 250);
 
+// the server tells a session that fell far behind (Presence.server_busy): every dab still
+// lands, later than usual, so say so instead of leaving the sculptor guessing
+function showBusy(busy, lagMs) {
+  let row = $('#busy');
+  if (!row) {
+    row = document.createElement('div');
+    row.id = 'busy';
+    row.className = 'busy';
+    $('#status').appendChild(row);
+  }
+  row.hidden = !busy;
+  row.textContent = busy ? `server busy (${(lagMs / 1000).toFixed(1)} s behind)` : '';
+}
+
 function formatRate(r) {
   if (r >= 1 << 20) return `${(r / (1 << 20)).toFixed(1)} MiB/s`;
   if (r >= 1024) return `${(r / 1024).toFixed(1)} KiB/s`;
@@ -328,6 +343,7 @@ window.sculptTest = {
   editorLink: () => $('#editor-link').value,
   viewerLink: () => $('#viewer-link').value,
   dabsSent: () => stroker.dabs,
+  busy: () => !!($('#busy') && !$('#busy').hidden),
   pendingDabs: () => dabSent.size,
   latencyMs: () => latencyMs,
   lastError: () => lastError,
