@@ -48,10 +48,11 @@ if(INTEGRATION_TEST_SOURCES)
     SCULPT_HAPROXY_CONFIG="${CMAKE_SOURCE_DIR}/docker/haproxy.cfg")
   add_dependencies(sculpt_integration_tests sculpt-server)
   gtest_discover_tests(sculpt_integration_tests TEST_PREFIX "integration." DISCOVERY_TIMEOUT 60
-                       TEST_FILTER "-HostileBudget.Flood*" PROPERTIES TIMEOUT 300)
-  # note: the flood measures latency on a 2-core machine: alone, not beside another test
+                       TEST_FILTER "-HostileBudget.Flood*:LoadOverload.*" PROPERTIES TIMEOUT 300)
+  # note: the flood measures latency on a 2-core machine, and the overload run (LoadOverload)
+  # takes both cores: each alone, not beside another test
   gtest_discover_tests(sculpt_integration_tests TEST_PREFIX "integration." DISCOVERY_TIMEOUT 60
-                       TEST_FILTER "HostileBudget.Flood*" PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+                       TEST_FILTER "HostileBudget.Flood*:LoadOverload.*" PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
 endif()
 
 # The browser client end to end: the real server, the built page (web/dist) and Debian's
