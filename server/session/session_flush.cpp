@@ -136,9 +136,12 @@ void Session::on_done(const std::shared_ptr<Publication>& pub) {
   if (work_pending_ && flush_due()) flush_async();
 }
 
+// note: a strand whose queue is empty has caught up with its arrivals: it flushes at once
+// whatever its lag (a lag from waiting for a pool thread busy with other sessions is no
+// backlog of its own, and coalescing would only delay its dabs); the effective tick spaces
+// the flushes of a strand working through a backlog
 bool Session::flush_due() const {
-  if (Clock::now() - last_flush_ >= effective_tick()) return true;
-  return !coalescing() && strand_->queued() == 0;
+  return strand_->queued() == 0 || Clock::now() - last_flush_ >= effective_tick();
 }
 
 Clock::time_point Session::oldest_pending() const {
@@ -155,8 +158,8 @@ double Session::lag_seconds() const {
   return std::max(0.0, seconds_since(oldest));
 }
 
-// note: the lag is the age of the oldest dab applied and not yet published, so it counts
-// the wait on the strand's queue (a dab is applied late) as well as the wait for its flush;
+// note: the lag is the age of the oldest event queued for the strand or dab applied and not
+// yet published, so it counts the wait on the strand's queue as well as that for a flush;
 // with an effective tick of lag / 2 a session that keeps up again halves its tick at every
 // flush, back to the configured one
 void Session::update_lag() {
