@@ -1,5 +1,3 @@
-#include <time.h>
-
 #include <cmath>
 #include <cstdio>
 
@@ -12,13 +10,6 @@ namespace {
 
 bool finite(const v1::Vec3& v) {
   return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z());
-}
-
-// CPU seconds of the calling thread (CLOCK_THREAD_CPUTIME_ID).
-double thread_cpu_seconds() {
-  timespec t{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return static_cast<double>(t.tv_sec) + static_cast<double>(t.tv_nsec) * 1e-9;
 }
 
 std::string fixed(double v, int digits = 1) {
@@ -206,7 +197,6 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   if (event.has_dab())
     if (engine::Status s = admit_dab(*p, event.dab(), &estimate); !s) return refuse(s);
   const auto t0 = Clock::now();
-  const double cpu0 = thread_cpu_seconds();
   if (engine::Status s = apply_event(p->id(), event); !s) return refuse(s);
   if (event.has_begin()) {
     p->stroke_brush_.emplace();
@@ -215,13 +205,9 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
     p->stroke_brush_.reset();
   }
   if (event.has_dab()) {
-    // note: the budget is charged the strand thread's CPU time, not the wall time: on a
-    // machine that is busy or slow for a moment the wall time includes the preemptions, and
-    // a sculptor would be refused for the machine's load (the cost model was fitted on a
-    // quiet machine, where the two are the same)
-    measured_ms = (thread_cpu_seconds() - cpu0) * 1e3;
+    measured_ms = seconds_since(t0) * 1e3;
     if (metrics_) {
-      metrics_->dab_apply_seconds.observe(seconds_since(t0));
+      metrics_->dab_apply_seconds.observe(measured_ms / 1e3);
       metrics_->dabs_applied.inc();
       if (estimate > 0) metrics_->dab_cost_ratio.observe(measured_ms / estimate);
     }
