@@ -99,6 +99,8 @@ void Session::send_presence() {
     if (p->stroke_brush_) out->set_stroking_tool(p->stroke_tool_);
   }
   presence->set_viewers(static_cast<std::uint32_t>(viewers_.size()));
+  presence->set_server_busy(busy_);
+  presence->set_lag_ms(lag_ms_told_);
   for (const auto& p : recipients()) p->outbox().push_presence(presence);
 }
 
