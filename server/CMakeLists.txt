@@ -49,6 +49,7 @@ target_link_libraries(sculpt_wire PUBLIC sculpt_proto)
 # adapter: wire -> engine (stroke events, base mesh specs); the live session and the
 # offline runner both convert here. adapter -> engine, wire.
 add_library(sculpt_adapter STATIC
+  adapter/authored_history.cpp
   adapter/events.cpp
   adapter/base_mesh.cpp)
 target_include_directories(sculpt_adapter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -68,4 +68,10 @@ if(SCULPT_NODE)
     COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/browser_test.mjs
             --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist --tls)
   set_tests_properties(e2e.browser_tls PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+  # undo per participant with two pages: one's Ctrl+Z leaves the other's stroke, a refusal
+  # names who changed the region
+  add_test(NAME e2e.undo
+    COMMAND ${SCULPT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/undo_test.mjs
+            --server $<TARGET_FILE:sculpt-server> --web-dir ${PROJECT_SOURCE_DIR}/web/dist)
+  set_tests_properties(e2e.undo PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
 endif()

@@ -142,6 +142,12 @@ std::shared_ptr<Connection::Stream> Connection::attach(std::uint64_t resume_afte
     hello.set_session_id(options_.session_id);
     hello.set_display_name(options_.display_name);
     hello.set_resume_after_seq(resume_after_seq);
+    {
+      // note: the undo identity the server gave the first stream: a reconnect keeps
+      // undoing its own strokes (docs/server.md, "Undo")
+      std::lock_guard<std::mutex> lock(mutex_);
+      hello.set_author(author_);
+    }
     s->join = s->client.join(hello, so);
   }
   const auto deadline = Clock::now() + timeout;
@@ -379,6 +385,7 @@ bool Connection::handle_locked(const Received& r, Stream& s) {
     case v1::ServerMessage::kJoined:
       s.joined = true;
       participant_id_ = m.joined().participant_id();
+      if (!m.joined().author().empty()) author_ = m.joined().author();
       break;
     case v1::ServerMessage::kSnapshot:
     case v1::ServerMessage::kDelta: {

@@ -29,9 +29,10 @@
 // after reaching the target (a proxy without a replica for the session, a replica that does
 // not serve it now) is retried the same way within open_timeout. The server answers
 // with a Delta of what changed since (counted in ConnectionStats::resumed_with_delta) or a
-// Snapshot (resumed_with_snapshot). Any other end (NOT_FOUND, INVALID_ARGUMENT, OK after
-// close(), exhausted reconnect bounds) is final: state() becomes kFailed or kClosed and
-// final_status() says why.
+// Snapshot (resumed_with_snapshot). Each later Hello carries the Joined.author of the
+// first stream, so undo and redo keep acting on this connection's own strokes. Any other end
+// (NOT_FOUND, INVALID_ARGUMENT, OK after close(), exhausted reconnect bounds) is final: state()
+// becomes kFailed or kClosed and final_status() says why.
 //
 // Events while disconnected (the policy). send() never queues and never re-sends: while
 // the connection is not live it refuses the event at once (SendResult::status UNAVAILABLE,
@@ -277,6 +278,7 @@ class Connection {
   grpc::Status last_drop_status_;
   ConnectionStats stats_;
   std::uint32_t participant_id_ = 0;
+  std::string author_;  // Joined.author of the first stream, sent in every later Hello
   std::string served_by_;
   v1::Presence presence_;
   std::map<std::uint64_t, EventOutcome> outcomes_;

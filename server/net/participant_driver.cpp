@@ -1,5 +1,7 @@
 #include "net/participant_driver.h"
 
+#include <algorithm>
+#include <cctype>
 #include <utility>
 #include <vector>
 
@@ -95,6 +97,16 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
                  " bytes, got " + std::to_string(h.display_name().size())));
     return false;
   }
+  // note: a token others could guess would let them undo this participant's strokes
+  const std::string& author = h.author();
+  if (!author.empty() && (author.size() < 16 || author.size() > 128 ||
+                          !std::all_of(author.begin(), author.end(), [](char c) {
+                            return std::isalnum(static_cast<unsigned char>(c)) || c == '-' ||
+                                   c == '_';
+                          }))) {
+    fail(invalid("author must be 16..128 characters of A-Z a-z 0-9 - _, or unset"));
+    return false;
+  }
   if (!registry_.accepting()) {
     fail(shutting_down());
     return false;
@@ -109,12 +121,13 @@ bool ParticipantDriver::hello(const v1::ClientMessage& message) {
     return false;
   }
   std::shared_ptr<Participant> participant =
-      session->join(h.display_name(), h.resume_after_seq(), /*viewer=*/read_only);
+      session->join(h.display_name(), h.resume_after_seq(), /*viewer=*/read_only, author);
   if (!participant && registry_.accepting()) {
     // note: it was being unloaded as we found it (idle); finding it again reloads it
     session = registry_.find(h.session_id());
     if (session)
-      participant = session->join(h.display_name(), h.resume_after_seq(), /*viewer=*/read_only);
+      participant =
+          session->join(h.display_name(), h.resume_after_seq(), /*viewer=*/read_only, author);
   }
   if (!participant) {
     fail(shutting_down());

@@ -5,7 +5,7 @@
 #include <string_view>
 #include <vector>
 
-#include "adapter/events.h"
+#include "adapter/authored_history.h"
 #include "engine/mesh/mesh_bytes.h"
 #include "engine/sculptor.h"
 #include "sculpt/v1/sculpt.pb.h"
@@ -48,6 +48,7 @@ int run_log_replay(const LogReplayOptions& options, std::ostream& out, std::ostr
     return 2;
   }
   engine::Sculptor sculptor{engine::AdaptiveMesh(std::move(base))};
+  adapter::AuthoredHistory history(sculptor.options().history_budget_bytes);
 
   std::uint64_t events = 0, rebases = 0;
   std::int64_t last_seq = 0, rebased_at = 0;
@@ -69,7 +70,7 @@ int run_log_replay(const LogReplayOptions& options, std::ostream& out, std::ostr
         runs.back().last_seq = seq;
         if (!logged.rebase()) {
           // note: an event the live session refused was never logged; one logged applies again
-          (void)adapter::apply_event(sculptor, logged.participant_id(), logged.event());
+          (void)history.apply(sculptor, logged.participant_id(), logged.author(), logged.event());
           ++events;
         }
         if (logged.rebase() ||
@@ -79,6 +80,7 @@ int run_log_replay(const LogReplayOptions& options, std::ostream& out, std::ostr
             failed = "rebase at seq " + std::to_string(seq) + ": " + s.message();
             return false;
           }
+          history.clear();
           rebased_at = seq;
           ++rebases;
         }

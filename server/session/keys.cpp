@@ -5,6 +5,8 @@
 #include <openssl/sha.h>
 
 #include <array>
+#include <chrono>
+#include <string>
 
 namespace sculpt::session {
 namespace {
@@ -40,6 +42,17 @@ bool random_key(std::string* out) {
 }
 
 }  // namespace
+
+std::string new_author_token() {
+  std::string token;
+  if (!random_key(&token)) {
+    // note: the CSPRNG failing is rare enough that a clock-based token (unique, guessable)
+    // is the better failure than refusing the join
+    token = std::to_string(std::chrono::steady_clock::now().time_since_epoch().count());
+    token.append(16, '0');
+  }
+  return token;
+}
 
 engine::Status new_session_keys(SessionKeys* out) {
   SessionKeys keys;

@@ -31,6 +31,10 @@ struct SessionKeys {
 // Two fresh keys. INTERNAL when the CSPRNG fails (nothing is made then).
 engine::Status new_session_keys(SessionKeys* out);
 
+// A participant's undo identity when its Hello named none (Hello.author): random text as a
+// key is made, never stored as a secret (it grants undoing that participant's strokes only).
+std::string new_author_token();
+
 // SHA-256 of the key's text (32 bytes).
 std::string hash_key(std::string_view key);
 store::KeyHashes hash_keys(const SessionKeys& keys);

@@ -7,9 +7,10 @@ namespace sculpt::session {
 
 Participant::Participant(std::uint32_t id, std::string display_name, bool viewer,
                          double events_per_second, const WorkLimits& work,
-                         telemetry::Gauge* pending_bytes)
+                         telemetry::Gauge* pending_bytes, std::string author)
     : id_(id),
       display_name_(std::move(display_name)),
+      author_(std::move(author)),
       viewer_(viewer),
       outbox_(OutboxLimits{}, pending_bytes),
       rate_(events_per_second),

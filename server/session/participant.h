@@ -26,10 +26,13 @@ namespace sculpt::session {
 class Participant {
  public:
   Participant(std::uint32_t id, std::string display_name, bool viewer, double events_per_second,
-              const WorkLimits& work = {}, telemetry::Gauge* pending_bytes = nullptr);
+              const WorkLimits& work = {}, telemetry::Gauge* pending_bytes = nullptr,
+              std::string author = {});
 
   std::uint32_t id() const { return id_; }  // 0 for viewers
   const std::string& display_name() const { return display_name_; }
+  // whose strokes it undoes and redoes (Hello.author); empty for viewers
+  const std::string& author() const { return author_; }
   bool viewer() const { return viewer_; }
   Outbox& outbox() { return outbox_; }
   WorkBudget& budget() { return budget_; }
@@ -44,6 +47,7 @@ class Participant {
   friend class Session;
   const std::uint32_t id_;
   const std::string display_name_;
+  const std::string author_;
   const bool viewer_;
   Outbox outbox_;
   const double rate_;

@@ -20,6 +20,8 @@ Session::Session(std::string id, std::string name, std::int64_t created_at_ms,
       metrics_(metrics),
       pool_(pool),
       strand_(Strand::create(pool)),
+      history_(engine::SculptorOptions{}.history_budget_bytes,
+               [this](const std::string& author) { return author_name(author); }),
       chunks_(id_, pool, options.position_bits, options.normal_bits, options.encode_speed,
               metrics) {
   summary_.id = id_;

@@ -51,6 +51,7 @@
 #include <string>
 #include <vector>
 
+#include "adapter/authored_history.h"
 #include "engine/errors.h"
 #include "engine/sculptor.h"
 #include "sculpt/v1/sculpt.pb.h"
@@ -134,9 +135,11 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // A new participant (viewer: a watcher, id 0) with a display name. Its outbox gets
   // Joined, then a Snapshot, or the Delta since `resume_after_seq` when the session can
-  // still give one, then Presence. Returns null when the session is shutting down.
+  // still give one, then Presence. `author`: whose strokes it undoes and redoes
+  // (Hello.author, checked by the caller); empty: a fresh one, told in Joined.author.
+  // Returns null when the session is shutting down.
   std::shared_ptr<Participant> join(const std::string& display_name, std::uint64_t resume_after_seq,
-                                    bool viewer);
+                                    bool viewer, std::string author = {});
   // The participant is gone: its open stroke is ended, its outbox closed.
   void leave(const std::shared_ptr<Participant>& participant);
   // An event or a cursor from `participant`. Refused (an EventError in its outbox,
@@ -206,10 +209,16 @@ class Session : public std::enable_shared_from_this<Session> {
   // A dab's refusal before the engine sees it: estimated above max_dab_ms, or growth that
   // does not fit the memory budget. OK when it may be applied; `estimate_ms` gets the model's.
   engine::Status admit_dab(const Participant& p, const v1::Dab& dab, double* estimate_ms) const;
-  // The wire event through the engine, validated there; stroke `key` is the participant's.
-  engine::Status apply_event(std::uint32_t key, const v1::StrokeEvent& event);
-  void record(std::uint32_t key, const v1::StrokeEvent& event);  // an applied event
-  void end_stroke_of(std::uint32_t key);                         // applied and recorded
+  // The wire event through the engine, validated there; stroke `key` is the participant's,
+  // undo and redo act on `author`'s steps (history_).
+  engine::Status apply_event(std::uint32_t key, const std::string& author,
+                             const v1::StrokeEvent& event);
+  // an applied event, logged with its author (and, for a begin, the author's display name)
+  void record(std::uint32_t key, const v1::StrokeEvent& event, const std::string& author = {},
+              const std::string& author_name = {});
+  void end_stroke_of(std::uint32_t key);  // applied and recorded
+  // How an undo refusal names `author`: "bob (participant 3)", "... who has left".
+  std::string author_name(const std::string& author) const;
 
   // --- the flush pipeline (session_flush.cpp), on the strand ----------------------------
   // One part of `pub` finished (any thread); the last one posts on_done() and sets `done`.
@@ -270,9 +279,15 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // strand state
   std::optional<engine::Sculptor> sculptor_;
-  ChunkCache chunks_;                // the encoded chunks on the session grid
-  std::uint64_t seq_ = 0;            // newest applied event
-  std::uint64_t published_seq_ = 0;  // newest event durable and sent
+  adapter::AuthoredHistory history_;  // of sculptor_, cleared whenever it is rebuilt
+  struct AuthorSeen {
+    std::string name;
+    std::uint32_t participant_id = 0;
+  };
+  std::map<std::string, AuthorSeen> authors_;  // newest display name and id of each author
+  ChunkCache chunks_;                          // the encoded chunks on the session grid
+  std::uint64_t seq_ = 0;                      // newest applied event
+  std::uint64_t published_seq_ = 0;            // newest event durable and sent
   std::uint64_t checkpoint_seq_ = 0;
   Clock::time_point checkpoint_time_ = Clock::now();  // of the last checkpoint (or the load)
   std::string checkpoint_bytes_;          // of the rebase at checkpoint_seq_, until stored

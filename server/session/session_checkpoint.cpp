@@ -122,6 +122,7 @@ engine::Status Session::load_from_store(bool from_base) {
       return engine::internal_error("session " + id_ + ": base unreadable: " + s.message());
   }
   sculptor_ = std::move(sculptor);
+  history_.clear();
   checkpoint_seq_ = from_seq;
   seq_ = from_seq;
 
@@ -141,7 +142,11 @@ engine::Status Session::load_from_store(bool from_base) {
           return true;
         }
         // note: every logged event was applied once; it applies again the same way
-        if (engine::Status s = apply_event(logged.participant_id(), logged.event()); !s)
+        if (logged.event().has_begin() && !logged.author().empty())
+          authors_[logged.author()] = {logged.author_name(), logged.participant_id()};
+        if (engine::Status s =
+                apply_event(logged.participant_id(), logged.author(), logged.event());
+            !s)
           log(Level::kWarn, "logged event no longer applies",
               {{"session", id_}, {"seq", seq}, {"error", s.message()}});
         max_key = std::max(max_key, logged.participant_id());
@@ -206,6 +211,7 @@ void Session::rebase() {
     log(Level::kError, "rebase failed", {{"session", id_}, {"error", s.message()}});
     return;
   }
+  history_.clear();  // handles renumbered
   checkpoint_seq_ = seq_;
 }
 

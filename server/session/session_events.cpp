@@ -189,7 +189,7 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   if (event.has_dab())
     if (engine::Status s = admit_dab(*p, event.dab(), &estimate); !s) return refuse(s);
   const auto t0 = Clock::now();
-  if (engine::Status s = apply_event(p->id(), event); !s) return refuse(s);
+  if (engine::Status s = apply_event(p->id(), p->author(), event); !s) return refuse(s);
   if (event.has_begin()) {
     p->stroke_brush_.emplace();
     (void)adapter::to_engine(event.begin(), *p->stroke_brush_);  // applied: it converts
@@ -206,7 +206,7 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
     p->tick_dabs_.push_back(event.dab().client_seq());
     pending_dab_arrivals_.push_back(arrival);
   }
-  record(p->id(), event);
+  record(p->id(), event, p->author(), p->display_name());
   pending_acks_.push_back({p, seq_, message.client_seq()});
   // note: checkpoint points depend on the event sequence only (never on tick timing), so a
   // replay of the same events checkpoints at the same seqs: `sculpt-server replay
@@ -219,14 +219,19 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   if (strand_->queued() == 0 || Clock::now() - last_flush_ >= options_.tick_period) flush_async();
 }
 
-engine::Status Session::apply_event(std::uint32_t key, const v1::StrokeEvent& event) {
-  return adapter::apply_event(*sculptor_, key, event);
+engine::Status Session::apply_event(std::uint32_t key, const std::string& author,
+                                    const v1::StrokeEvent& event) {
+  return history_.apply(*sculptor_, key, author, event);
 }
 
-void Session::record(std::uint32_t key, const v1::StrokeEvent& event) {
+void Session::record(std::uint32_t key, const v1::StrokeEvent& event, const std::string& author,
+                     const std::string& author_name) {
   v1::LoggedEvent logged;
   logged.set_participant_id(key);
   *logged.mutable_event() = event;
+  // note: a dab and an end belong to the stroke the begin opened; only these need an author
+  if (event.has_begin() || event.has_undo() || event.has_redo()) logged.set_author(author);
+  if (event.has_begin()) logged.set_author_name(author_name);
   logged.set_lease_epoch(lease_epoch_);
   pending_log_.push_back(logged.SerializeAsString());
   ++seq_;
@@ -237,7 +242,17 @@ void Session::record(std::uint32_t key, const v1::StrokeEvent& event) {
 void Session::end_stroke_of(std::uint32_t key) {
   v1::StrokeEvent end;
   end.mutable_end();
-  if (apply_event(key, end)) record(key, end);
+  if (apply_event(key, {}, end)) record(key, end);
+}
+
+std::string Session::author_name(const std::string& author) const {
+  for (const auto& [id, p] : participants_)
+    if (p->author() == author)
+      return p->display_name() + " (participant " + std::to_string(id) + ")";
+  const auto it = authors_.find(author);
+  if (it == authors_.end()) return "another participant";
+  return it->second.name + " (participant " + std::to_string(it->second.participant_id) +
+         ", who has left)";
 }
 
 }  // namespace sculpt::session

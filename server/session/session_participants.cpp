@@ -5,7 +5,8 @@
 namespace sculpt::session {
 
 std::shared_ptr<Participant> Session::join(const std::string& display_name,
-                                           std::uint64_t resume_after_seq, bool viewer) {
+                                           std::uint64_t resume_after_seq, bool viewer,
+                                           std::string author) {
   {
     std::lock_guard lock(attach_mutex_);
     if (closing_) return nullptr;
@@ -13,9 +14,13 @@ std::shared_ptr<Participant> Session::join(const std::string& display_name,
   }
   touch();
   const std::uint32_t id = viewer ? 0 : next_participant_id_++;
-  auto p = std::make_shared<Participant>(id, display_name, viewer, options_.max_events_per_second,
-                                         options_.work,
-                                         metrics_ ? &metrics_->outbox_pending_bytes : nullptr);
+  if (viewer)
+    author.clear();
+  else if (author.empty())
+    author = new_author_token();
+  auto p = std::make_shared<Participant>(
+      id, display_name, viewer, options_.max_events_per_second, options_.work,
+      metrics_ ? &metrics_->outbox_pending_bytes : nullptr, std::move(author));
   if (metrics_) metrics_->participants.inc();
   strand_->post(
       [self = shared_from_this(), p, resume_after_seq] { self->welcome(p, resume_after_seq); });
@@ -62,11 +67,13 @@ void Session::welcome(const std::shared_ptr<Participant>& p, std::uint64_t resum
     viewers_.push_back(p);
   } else {
     participants_[p->id()] = p;
+    authors_[p->author()] = {p->display_name(), p->id()};
     presence_dirty_ = true;
   }
   update_summary();
   v1::Joined joined;
   joined.set_participant_id(p->id());
+  joined.set_author(p->author());
   v1::SessionInfo* info = joined.mutable_session();
   *info = to_session_info(summary());
   info->set_seq(published_seq_);
@@ -103,7 +110,7 @@ void Session::update_summary() {
   if (options_.memory) {
     const engine::AdaptiveMesh& mesh = sculptor_->mesh();
     const std::uint64_t bytes = MemoryBudget::session_bytes(
-        mesh.n_live_faces() + mesh.n_deleted_faces(), chunks_.bytes(), sculptor_->history_bytes());
+        mesh.n_live_faces() + mesh.n_deleted_faces(), chunks_.bytes(), history_.bytes());
     options_.memory->update(memory_bytes_, bytes);
     memory_bytes_ = bytes;
   }

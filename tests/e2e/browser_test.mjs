@@ -13,7 +13,7 @@
 //    the same chunk bytes (the page's hash) and a canvas that shows the stroke (close to
 //    A's render, far from the unsculpted one); A sees B among the participants, labelled
 //    "bob #ID";
-// 4. B strokes, A shows it live; Ctrl+Z in A undoes it in B, Ctrl+Shift+Z redoes it;
+// 4. B strokes, A shows it live; Ctrl+Z in B undoes it in A, Ctrl+Shift+Z redoes it;
 // 5. page V: the link without its key is refused with a clear message; the viewer link
 //    opens read-only (same chunk bytes, a notice, a drag sends nothing, Ctrl+Z undoes
 //    nothing);
@@ -297,11 +297,12 @@ async function main() {
   const a2 = await stats(pageA);
   check(a2.faces === bAfter.faces && a2.hash === bAfter.hash, `page A shows page B's stroke live (${a2.faces} faces, hash ${a2.hash})`);
 
-  // undo (Ctrl+Z) in A undoes B's stroke for both; redo (Ctrl+Shift+Z) brings it back
-  await pageA.keyboard.press('Control+z');
-  await waitFor(pageB, (faces) => sculptTest.faces() === faces, after.faces, 'undo: back to the first stroke in page B');
-  await pageA.keyboard.press('Control+Shift+z');
-  await waitFor(pageB, (faces) => sculptTest.faces() === faces, bAfter.faces, 'redo: page B shows its stroke again');
+  // undo (Ctrl+Z) in B undoes B's own stroke for both; redo (Ctrl+Shift+Z) brings it back
+  // (undo is per participant: undo_test.mjs)
+  await pageB.keyboard.press('Control+z');
+  await waitFor(pageA, (faces) => sculptTest.faces() === faces, after.faces, 'undo: back to the first stroke in page A');
+  await pageB.keyboard.press('Control+Shift+z');
+  await waitFor(pageA, (faces) => sculptTest.faces() === faces, bAfter.faces, 'redo: page A shows B\'s stroke again');
   log('ok: undo and redo from the keyboard reach every participant');
 
   // the link without its key is refused, saying which key it needs; the viewer link is read-only

@@ -1,5 +1,6 @@
-// Several participants on one session of a real server: interleaved strokes, session-wide
-// undo, late joiners and viewers, streams that end in the middle of a stroke.
+// Several participants on one session of a real server: interleaved strokes, late joiners
+// and viewers, streams that end in the middle of a stroke (undo per participant:
+// undo_test.cpp).
 
 #include <set>
 
@@ -124,62 +125,6 @@ TEST_F(Collaboration, TwoClientsSculptOneSessionAtOnce) {
   EXPECT_TRUE(b.stream().finish().ok());
 }
 
-TEST_F(Collaboration, UndoIsSessionWideAndOverlappingStrokesAreOneStep) {
-  ASSERT_NO_FATAL_FAILURE(start_server());
-  const v1::SessionInfo created = create_session("icosphere:3");
-  const std::string id = created.session_id();
-  Participant a(*client_, id, "ada", 1000);
-  Participant b(*client_, id, "bob", 2000);
-  ASSERT_TRUE(a.wait_ready());
-  ASSERT_TRUE(b.wait_ready());
-  const std::uint64_t fp0 = get_session(id).mesh_fingerprint();
-
-  ASSERT_TRUE(send_all(a, stroke(test_brush(), arc_dabs(15, 0.3, 0.0, 1.0))));
-  const std::uint64_t fp_a = get_session(id).mesh_fingerprint();
-  ASSERT_TRUE(send_all(b, stroke(test_brush(), arc_dabs(15, -0.3, 3.0, 4.0))));
-  const std::uint64_t fp_ab = get_session(id).mesh_fingerprint();
-  EXPECT_NE(fp0, fp_a);
-  EXPECT_NE(fp_a, fp_ab);
-
-  // ada's undo takes back bob's stroke: the newest step of anyone
-  ASSERT_TRUE(send_all(a, {client::make_undo()}));
-  EXPECT_TRUE(a.errors.empty()) << a.errors.begin()->second.message();
-  EXPECT_EQ(hex64(get_session(id).mesh_fingerprint()), hex64(fp_a))
-      << "undo did not restore the mesh before bob's stroke";
-  ASSERT_TRUE(send_all(b, {client::make_redo()}));
-  EXPECT_EQ(hex64(get_session(id).mesh_fingerprint()), hex64(fp_ab)) << "redo";
-
-  // overlapping strokes of both: one undo step
-  const std::size_t a_before = a.sent_client_seqs.size(), b_before = b.sent_client_seqs.size();
-  a.send(client::make_begin(test_brush()));
-  ASSERT_TRUE(a.wait_all_answered());
-  b.send(client::make_begin(test_brush()));
-  ASSERT_TRUE(b.wait_all_answered());
-  const auto ad = arc_dabs(10, 0.9, 0.0, 3.0), bd = arc_dabs(10, -0.9, 0.0, 3.0);
-  for (std::size_t i = 0; i < ad.size(); ++i) {
-    a.send(ad[i]);
-    ASSERT_TRUE(a.wait_all_answered());
-    b.send(bd[i]);
-    ASSERT_TRUE(b.wait_all_answered());
-  }
-  a.send(client::make_end());
-  ASSERT_TRUE(a.wait_all_answered());
-  b.send(client::make_end());
-  ASSERT_TRUE(b.wait_all_answered());
-  EXPECT_EQ(a.acks.size(), a.sent_client_seqs.size());
-  EXPECT_EQ(b.acks.size(), b.sent_client_seqs.size());
-  EXPECT_GT(a.sent_client_seqs.size(), a_before);
-  EXPECT_GT(b.sent_client_seqs.size(), b_before);
-  EXPECT_NE(get_session(id).mesh_fingerprint(), fp_ab);
-  ASSERT_TRUE(send_all(b, {client::make_undo()}));
-  EXPECT_TRUE(b.errors.empty());
-  EXPECT_EQ(hex64(get_session(id).mesh_fingerprint()), hex64(fp_ab))
-      << "one undo must take back both overlapping strokes";
-  // the replicas follow the undo too
-  ASSERT_NO_FATAL_FAILURE(expect_converged(a, id, *client_, "ada"));
-  ASSERT_NO_FATAL_FAILURE(expect_converged(b, id, *client_, "bob"));
-}
-
 TEST_F(Collaboration, LateJoinerAndViewerGetASnapshotThenFollowLiveDeltas) {
   ASSERT_NO_FATAL_FAILURE(start_server());
   const std::string id = create_session("icosphere:3").session_id();
@@ -265,7 +210,7 @@ TEST_F(Collaboration, AStreamEndingMidStrokeHasItsStrokeEndedByTheServer) {
     last_ack = a.max_ack_seq;
     EXPECT_TRUE(a.stream().finish().ok()) << describe(a.stream().finish());
   }
-  // the server appends the StrokeEnd: seq moves by one, and the stroke is an undo step
+  // the server appends the StrokeEnd: seq moves by one, and the stroke is ada's undo step
   ASSERT_TRUE(b.pump_until([&] {
     const auto info = client_->get_session(id);
     return info.ok() && info.value.seq() == last_ack + 1;
@@ -273,10 +218,14 @@ TEST_F(Collaboration, AStreamEndingMidStrokeHasItsStrokeEndedByTheServer) {
       << get_session(id).seq() << ", expected last ack " << last_ack
       << " + 1 (the server's StrokeEnd)";
   EXPECT_EQ(get_session(id).participants(), 1u);
+  // the ended stroke is ada's step: bob has nothing of his to undo (undo_test.cpp)
+  const std::uint64_t fp1 = get_session(id).mesh_fingerprint();
+  EXPECT_NE(fp1, fp0);
   ASSERT_TRUE(send_all(b, {client::make_undo()}));
-  ASSERT_TRUE(b.errors.empty()) << "undo after the server ended ada's stroke: "
-                                << b.errors.begin()->second.message();
-  EXPECT_EQ(hex64(get_session(id).mesh_fingerprint()), hex64(fp0));
+  ASSERT_EQ(b.errors.size(), 1u);
+  EXPECT_NE(b.errors.begin()->second.message().find("nothing to undo"), std::string::npos)
+      << b.errors.begin()->second.message();
+  EXPECT_EQ(hex64(get_session(id).mesh_fingerprint()), hex64(fp1));
   ASSERT_NO_FATAL_FAILURE(expect_converged(b, id, *client_, "bob"));
 }
 

@@ -395,11 +395,21 @@ Participant::Participant(client::SessionClient& client, const std::string& sessi
                          const std::string& display_name, std::uint64_t first_client_seq,
                          std::uint64_t resume_after_seq, client::Replica replica,
                          const client::StreamOptions& options)
+    : Participant(
+          client,
+          [&] {
+            v1::Hello hello;
+            hello.set_session_id(session_id);
+            hello.set_display_name(display_name);
+            hello.set_resume_after_seq(resume_after_seq);
+            return hello;
+          }(),
+          first_client_seq, std::move(replica), options) {}
+
+Participant::Participant(client::SessionClient& client, const v1::Hello& hello,
+                         std::uint64_t first_client_seq, client::Replica replica,
+                         const client::StreamOptions& options)
     : replica_(std::move(replica)), next_client_seq_(first_client_seq) {
-  v1::Hello hello;
-  hello.set_session_id(session_id);
-  hello.set_display_name(display_name);
-  hello.set_resume_after_seq(resume_after_seq);
   stream_ = client.join(hello, options);
 }
 

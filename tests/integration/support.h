@@ -121,6 +121,10 @@ class Participant {
               const std::string& display_name, std::uint64_t first_client_seq,
               std::uint64_t resume_after_seq, client::Replica replica,
               const client::StreamOptions& options = test_stream_options());
+  // With a Hello of the test's own (Hello.author, a resume).
+  Participant(client::SessionClient& client, const v1::Hello& hello, std::uint64_t first_client_seq,
+              client::Replica replica = {},
+              const client::StreamOptions& options = test_stream_options());
 
   // Sends one event with the next client number (a dab also gets it as Dab.client_seq);
   // returns that number, 0 when the write failed.

@@ -56,6 +56,9 @@ export class Connection {
     this.timer = null;
     this.disposed = false;
     this.nextClientSeq = 1;
+    // the undo identity the server gave the first Joined, sent in every later Hello so
+    // that a reconnect keeps undoing this page's own strokes (docs/server.md, "Undo")
+    this.author = '';
     // bytes received, for bytes/s
     this.bytesIn = 0;
     this.bytesOut = 0;
@@ -82,6 +85,7 @@ export class Connection {
       };
       const resume = this.resumeSeq();
       if (resume > 0) hello.hello.resumeAfterSeq = resume;
+      if (this.author) hello.hello.author = this.author;
       this.sendRaw(hello);
     };
     ws.onmessage = (e) => {
@@ -96,6 +100,7 @@ export class Connection {
       }
       if (msg.message === 'joined') {
         this.joined = true;
+        this.author = msg.joined.author || this.author;
         this.attempt = 0;
         this.setState('connected', '');
       }
