@@ -544,14 +544,14 @@ TEST_F(ClientCli, ReplayConvergesAndMatchesTheOfflineRunner) {
   EXPECT_EQ(json_field(r.out, "mesh_fingerprint"), fingerprint);
   EXPECT_EQ(json_field(r.out, "server_checksum"), hex64(info.mirror_checksum()));
 
-  // the human summary of a second, paced run (an undo of the stroke and a redo)
+  // a second run is another participant (its own undo identity): the first run's stroke is
+  // not its to undo (docs/server.md, "Undo"), and the refusals change nothing
   TempDir tmp;
   std::ofstream(tmp.file("undo_redo.jsonl")) << "# undo then redo the standard stroke\n"
                                                 "{\"undo\":{}}\n\n{\"redo\":{}}\n";
   const ProcessResult again = cli({"replay", id, "--strokes", tmp.file("undo_redo.jsonl")});
-  ASSERT_TRUE(exited_with(again, 0)) << show(again);
-  EXPECT_NE(again.out.find(": match"), std::string::npos) << show(again);
-  EXPECT_EQ(hex64(get_session(id).mesh_fingerprint()), fingerprint) << "undo + redo restores it";
+  EXPECT_NE(again.err.find("nothing to undo"), std::string::npos) << show(again);
+  EXPECT_EQ(hex64(get_session(id).mesh_fingerprint()), fingerprint) << "a refusal changed it";
 }
 
 TEST_F(ClientCli, ReplayWithARefusedEventExitsOneNamingTheLine) {
