@@ -234,6 +234,10 @@ async function main() {
   // B, which never predicted, holds and draws the same
   await waitFor(b, (seq) => sculptTest.seq() === seq && sculptTest.drawn(), last.seq, `page B at seq ${last.seq}`);
   await parkMouse(b);
+  // note: symmetry off on A, whose last stroke mirrored: its mirror rings and the faint
+  // symmetry plane are not the mesh
+  await setBrush(a, 'Draw', { '#mirror-x': false });
+  await parkMouse(a);
   const sb = await stats(b);
   check(sb.hash === last.hash, `pages A and B hold the same chunk bytes (hash ${sb.hash})`);
   check(await b.evaluate(() => sculptTest.drawnHash()) === await a.evaluate(() => sculptTest.drawnHash()), 'pages A and B draw the same positions');
