@@ -125,6 +125,18 @@ bool opens_sliver(const TriMesh& m, HalfedgeHandle h, ShapeCache& shapes) {
   return new_cos < old_cos - 0.01f;
 }
 
+// Whether the two faces of `h`'s edge bend less than 20 degrees: a coarse pair across a
+// hard edge (a cube's) keeps its diagonal, or the flip would cut the corner off.
+bool nearly_flat(const TriMesh& m, HalfedgeHandle h) {
+  constexpr float kFlatCosine = 0.94f;
+  const HalfedgeHandle o = m.opposite_halfedge_handle(h);
+  const Vec3 a = m.point(m.to_vertex_handle(h)), b = m.point(m.to_vertex_handle(o));
+  const Vec3 c = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
+  const Vec3 d = m.point(m.to_vertex_handle(m.next_halfedge_handle(o)));
+  const Vec3 n1 = area_vector(b, a, c), n2 = area_vector(a, b, d);
+  return OpenMesh::dot(n1, n2) >= kFlatCosine * n1.norm() * n2.norm();
+}
+
 // Whether either face of edge `e` intersects the surface around it.
 bool crosses_surface(const AdaptiveMesh& mesh, EdgeHandle e, FlipScratch& scratch) {
   const TriMesh& m = mesh.mesh();
@@ -186,8 +198,9 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
       const float new_size = std::max(incircle_radius(m.point(c), m.point(d), m.point(a)),
                                       incircle_radius(m.point(d), m.point(c), m.point(b)));
       const bool coarse = new_size > threshold;
-      if (coarse && new_size > std::max(incircle_radius(m.point(b), m.point(a), m.point(c)),
-                                        incircle_radius(m.point(a), m.point(b), m.point(d))))
+      if (coarse && (new_size > std::max(incircle_radius(m.point(b), m.point(a), m.point(c)),
+                                         incircle_radius(m.point(a), m.point(b), m.point(d))) ||
+                     !nearly_flat(m, h)))
         continue;
       if (!mesh.flip_edge(e)) continue;
       if (crosses_surface(mesh, e, scratch)) {

@@ -132,12 +132,29 @@ TEST(Flip, AnEdgeWithAFaceOutsideTheDomainIsNotFlipped) {
 }
 
 TEST(Flip, NoFlipMakesAFaceAboveTheDetailSize) {
-  // the new pair's incircle radius (0.29) is above the threshold of detail 0.5 (0.14)
+  // the new pair's incircle radius (0.29) is above the threshold of detail 0.5 (0.14); so
+  // is the old pair's, and a flip of faces already above it may not grow them: none passes
+  // 0.29 after the flips
   AdaptiveMesh am(make_grid(2, 3));
-  const auto odd = triangles(am.mesh());
+  float before = 0.0f;
+  for (auto f : am.mesh().faces()) {
+    const FacePoints p = face_points(am.mesh(), f);
+    before = std::max(before, incircle_radius(p.p[0], p.p[1], p.p[2]));
+  }
   FaceSet d = all_faces(am);
-  EXPECT_EQ(flip_edges(am, d, 0.5f, FlipOptions{}).edges_flipped, 0u);
-  EXPECT_EQ(triangles(am.mesh()), odd);
+  flip_edges(am, d, 0.5f, FlipOptions{});
+  for (auto f : am.mesh().faces()) {
+    const FacePoints p = face_points(am.mesh(), f);
+    EXPECT_LE(incircle_radius(p.p[0], p.p[1], p.p[2]), before * 1.0001f);
+  }
+  // within the detail (0.29 <= threshold of detail 1.5), no flip may pass it either
+  AdaptiveMesh fine(make_grid(2, 3));
+  FaceSet all = all_faces(fine);
+  flip_edges(fine, all, 1.5f, FlipOptions{});
+  for (auto f : fine.mesh().faces()) {
+    const FacePoints p = face_points(fine.mesh(), f);
+    EXPECT_LE(incircle_radius(p.p[0], p.p[1], p.p[2]), incircle_threshold(1.5f));
+  }
 }
 
 TEST(Flip, ScrambledSphereGetsCloserToValenceSixAndStaysValid) {
