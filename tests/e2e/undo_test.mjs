@@ -36,7 +36,8 @@ const chromiumPath = arg('chromium', '/usr/bin/chromium');
 const headed = process.argv.includes('--headed');
 const tls = false;
 // note: software GL renders every frame on the CPU: a small window keeps the test quick
-const viewport = { width: 640, height: 480 };
+// note: as wide as browser_test.mjs: at 640 px the panel covers the left of the model
+const viewport = { width: 960, height: 640 };
 
 function log(msg) {
   console.log(`[e2e ${((Date.now() - t0) / 1000).toFixed(1)}s] ${msg}`);
