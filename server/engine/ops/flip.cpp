@@ -125,16 +125,17 @@ bool opens_sliver(const TriMesh& m, HalfedgeHandle h, ShapeCache& shapes) {
   return new_cos < old_cos - 0.01f;
 }
 
-// Whether the two faces of `h`'s edge bend less than 20 degrees: a coarse pair across a
-// hard edge (a cube's) keeps its diagonal, or the flip would cut the corner off.
-bool nearly_flat(const TriMesh& m, HalfedgeHandle h) {
-  constexpr float kFlatCosine = 0.94f;
+constexpr float kFlatCosine = 0.94f;  // 20 degrees
+constexpr float kPleatCosine = 0.5f;  // 60 degrees
+
+// Whether the two faces of `h`'s edge bend less than the angle of `cosine`.
+bool bends_under(const TriMesh& m, HalfedgeHandle h, float cosine) {
   const HalfedgeHandle o = m.opposite_halfedge_handle(h);
   const Vec3 a = m.point(m.to_vertex_handle(h)), b = m.point(m.to_vertex_handle(o));
   const Vec3 c = m.point(m.to_vertex_handle(m.next_halfedge_handle(h)));
   const Vec3 d = m.point(m.to_vertex_handle(m.next_halfedge_handle(o)));
   const Vec3 n1 = area_vector(b, a, c), n2 = area_vector(a, b, d);
-  return OpenMesh::dot(n1, n2) >= kFlatCosine * n1.norm() * n2.norm();
+  return OpenMesh::dot(n1, n2) >= cosine * n1.norm() * n2.norm();
 }
 
 // Whether either face of edge `e` intersects the surface around it.
@@ -158,6 +159,9 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
   std::vector<EdgeHandle>& edges = scratch.edges;
   for (int round = 0; round < options.rounds; ++round) {
     edges.clear();
+    // note: only a domain that bends sharply somewhere (a groove's walls, a pinched fold) can
+    // bring a flat pair near another sheet; a smooth one checks only the coarse flips
+    bool pleated = false;
     const std::uint32_t seen = mesh.new_mark();
     for (FaceHandle f : domain.faces) {
       if (m.status(f).deleted()) continue;
@@ -166,7 +170,9 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
         if (mesh.edge_marked(e, seen)) continue;
         mesh.set_edge_mark(e, seen);
         const FaceHandle g = m.opposite_face_handle(h);
-        if (g.is_valid() && domain.contains(mesh, g)) edges.push_back(e);
+        if (!g.is_valid() || !domain.contains(mesh, g)) continue;
+        edges.push_back(e);
+        if (!pleated) pleated = !bends_under(m, h, kPleatCosine);
       }
     }
     // note: domain order is deterministic, so the edges need no sort
@@ -200,10 +206,12 @@ FlipStats flip_edges(AdaptiveMesh& mesh, const FaceSet& domain, float detail,
       const bool coarse = new_size > threshold;
       if (coarse && (new_size > std::max(incircle_radius(m.point(b), m.point(a), m.point(c)),
                                          incircle_radius(m.point(a), m.point(b), m.point(d))) ||
-                     !nearly_flat(m, h)))
+                     // a coarse pair across a hard edge (a cube's) keeps its diagonal, or
+                     // the flip would cut the corner off
+                     !bends_under(m, h, kFlatCosine)))
         continue;
       if (!mesh.flip_edge(e)) continue;
-      if (crosses_surface(mesh, e, scratch)) {
+      if ((coarse || pleated) && crosses_surface(mesh, e, scratch)) {
         // the new diagonal reaches another sheet of the surface (a deep groove's far wall,
         // a pinched fold): put it back
         mesh.flip_edge(e);
