@@ -50,6 +50,11 @@ double number_at(const pb::Struct& root, const std::string& path) {
 class LoadOverload : public ServerTest {};
 
 TEST_F(LoadOverload, TwiceTheLoadHasNoErrorsNoMismatchesAShowingLagAndLosesNothing) {
+#if defined(__SANITIZE_ADDRESS__)
+  // note: 32 sculptors at sanitizer speed (10x) on 2 cores outrun the test's bounds; the
+  // strand's coalescing runs under the sanitizers in the unit tests (Overload.*)
+  GTEST_SKIP() << "the overload run is in the Release build";
+#endif
   ASSERT_EQ(access(load_binary().c_str(), X_OK), 0) << load_binary() << " is missing";
   std::vector<std::string> args = default_args();
   args.insert(args.end(), {"--threads", "1"});
