@@ -335,25 +335,6 @@ std::size_t SharedHistory::redo_depth(Author author) const {
 // ---------------------------------------------------------------------------------------
 // EditRecord out of stack order (see edit_record.h)
 
-namespace {
-
-void write_vertex(TriMesh& m, const VertexImage& im) {
-  const VertexHandle v(im.idx);
-  m.vertex(v) = im.item;
-  m.set_point(v, im.point);
-  m.set_normal(v, im.normal);
-  m.status(v).set_bits(im.status);
-}
-void write_edge(TriMesh& m, const EdgeImage& im) {
-  const EdgeHandle e(im.idx);
-  m.edge(e) = im.item;
-  m.status(e).set_bits(im.status);
-  m.status(m.halfedge_handle(e, 0)).set_bits(im.h0_status);
-  m.status(m.halfedge_handle(e, 1)).set_bits(im.h1_status);
-}
-
-}  // namespace
-
 // note: EditRecord is AdaptiveMesh's friend: these are the one place outside the mesh that
 // writes its arrays, and they write only what the record names
 
@@ -442,9 +423,9 @@ void EditRecord::undo_in_place(EditRecord& r, AdaptiveMesh& am) {
   for (const auto& im : before.faces) chunks.push_back(im.chunk);
 
   for (std::size_t i = 0; i < before.vertices.size(); ++i)
-    if (touched(r.vertex_touch, i)) write_vertex(m, before.vertices[i]);
+    if (touched(r.vertex_touch, i)) before.vertices[i].write_to(m);
   for (std::size_t i = 0; i < before.edges.size(); ++i)
-    if (touched(r.edge_touch, i)) write_edge(m, before.edges[i]);
+    if (touched(r.edge_touch, i)) before.edges[i].write_to(m);
   for (std::size_t i = 0; i < before.faces.size(); ++i) {
     const FaceImage& im = before.faces[i];
     const FaceHandle f(im.idx);
@@ -507,9 +488,9 @@ void EditRecord::redo_in_place(EditRecord& r, AdaptiveMesh& am) {
   // note: after.* list the before-images' elements first, in the same order, then the
   // appended ones (always written)
   for (std::size_t i = 0; i < after.vertices.size(); ++i)
-    if (touched(r.vertex_touch, i)) write_vertex(m, after.vertices[i]);
+    if (touched(r.vertex_touch, i)) after.vertices[i].write_to(m);
   for (std::size_t i = 0; i < after.edges.size(); ++i)
-    if (touched(r.edge_touch, i)) write_edge(m, after.edges[i]);
+    if (touched(r.edge_touch, i)) after.edges[i].write_to(m);
   for (std::size_t i = 0; i < after.faces.size(); ++i) {
     const FaceImage& im = after.faces[i];
     const FaceHandle f(im.idx);

@@ -206,25 +206,6 @@ std::unique_ptr<EditRecord> AdaptiveMesh::end_edit() {
   return record;
 }
 
-namespace {
-
-void write_vertex(TriMesh& m, const VertexImage& im) {
-  const VertexHandle v(im.idx);
-  m.vertex(v) = im.item;
-  m.set_point(v, im.point);
-  m.set_normal(v, im.normal);
-  m.status(v).set_bits(im.status);
-}
-void write_edge(TriMesh& m, const EdgeImage& im) {
-  const EdgeHandle e(im.idx);
-  m.edge(e) = im.item;
-  m.status(e).set_bits(im.status);
-  m.status(m.halfedge_handle(e, 0)).set_bits(im.h0_status);
-  m.status(m.halfedge_handle(e, 1)).set_bits(im.h1_status);
-}
-
-}  // namespace
-
 void AdaptiveMesh::undo_edit(EditRecord& record) {
   assert(!edit_);
   Images& before = record.before;
@@ -268,8 +249,8 @@ void AdaptiveMesh::undo_edit(EditRecord& record) {
     record.has_after = true;
   }
   mesh_->resize(before.n_vertices, before.n_edges, before.n_faces);
-  for (const auto& im : before.vertices) write_vertex(*mesh_, im);
-  for (const auto& im : before.edges) write_edge(*mesh_, im);
+  for (const auto& im : before.vertices) im.write_to(*mesh_);
+  for (const auto& im : before.edges) im.write_to(*mesh_);
   for (const auto& im : before.faces) {
     const FaceHandle f(im.idx);
     mesh_->face(f) = im.item;
@@ -307,8 +288,8 @@ void AdaptiveMesh::redo_edit(EditRecord& record) {
     mesh_->property(face_mark_prop_, f) = 0;
     mesh_->property(face_journal_prop_, f) = 0;
   }
-  for (const auto& im : after.vertices) write_vertex(*mesh_, im);
-  for (const auto& im : after.edges) write_edge(*mesh_, im);
+  for (const auto& im : after.vertices) im.write_to(*mesh_);
+  for (const auto& im : after.edges) im.write_to(*mesh_);
   for (const auto& im : after.faces) {
     const FaceHandle f(im.idx);
     mesh_->face(f) = im.item;

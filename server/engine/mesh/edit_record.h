@@ -18,11 +18,26 @@ struct VertexImage {
   TriMesh::Vertex item;
   Vec3 point, normal;
   unsigned status;
+  // puts the image back into `m` (undo, redo, in stack order or in place)
+  void write_to(TriMesh& m) const {
+    const VertexHandle v(idx);
+    m.vertex(v) = item;
+    m.set_point(v, point);
+    m.set_normal(v, normal);
+    m.status(v).set_bits(status);
+  }
 };
 struct EdgeImage {
   int idx;
   TriMesh::Edge item;
   unsigned status, h0_status, h1_status;
+  void write_to(TriMesh& m) const {
+    const EdgeHandle e(idx);
+    m.edge(e) = item;
+    m.status(e).set_bits(status);
+    m.status(m.halfedge_handle(e, 0)).set_bits(h0_status);
+    m.status(m.halfedge_handle(e, 1)).set_bits(h1_status);
+  }
 };
 struct FaceImage {
   int idx;
