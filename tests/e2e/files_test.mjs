@@ -20,7 +20,7 @@ import { createRequire } from 'node:module';
 import { join } from 'node:path';
 import { pathToFileURL } from 'node:url';
 import {
-  check, CheckFailed, deadline, drag, joined, launch, log, parkMouse, repo, Server, settle, setup,
+  check, CheckFailed, deadline, drag, joined, joinSession, launch, log, parkMouse, repo, Server, settle, setup,
 } from './support.mjs';
 
 const env = setup('files_test');
@@ -108,8 +108,7 @@ async function main() {
 
   // 2. a sculpted session, downloaded in every format
   const info = await server.create('files', 'icosphere:3');
-  await page.goto(`${base}/?session=${info.session_id}&key=${info.editor_key}&name=ada`, { timeout: 20_000 });
-  await joined(page, 'the page joined');
+  await joinSession(page, base, info, { name: 'ada', what: 'the page joined' });
   await drag(page, [-0.2, -0.25], [0.7, 0.2], 25);
   await settle(page, 'the stroke');
   await parkMouse(page);

@@ -17,8 +17,8 @@
 
 import { resolve } from 'node:path';
 import {
-  arg, check, CheckFailed, deadline, difference, drag, joined, launch, log, modelOnScreen, parkMouse, pixels,
-  Server, settle, setup, waitFor,
+  arg, check, CheckFailed, deadline, difference, drag, joined, launch, log, modelOnScreen, openSession, parkMouse,
+  pixels, Server, settle, setup, waitFor,
 } from './support.mjs';
 
 const env = setup('page_test', ' [--screenshot PREFIX]');
@@ -167,21 +167,13 @@ async function main() {
   browser = await launch(env);
   const errors = [];
   const info = await server.create('two people', 'icosphere:3');
-  const contextA = await browser.newContext(contextOptions);
-  const alice = await contextA.newPage();
-  alice.on('pageerror', (e) => errors.push(`alice: ${e.message}`));
-  await alice.goto(`${base}/?session=${info.session_id}&key=${info.editor_key}&name=alice`, { timeout: 20_000 });
-  await joined(alice, 'alice joined');
+  const { page: alice } = await openSession(browser, base, info, { name: 'alice', contextOptions, errors });
   const imgBefore = await pixels(alice);
   await drag(alice, [-0.3, -0.2], [0.6, -0.1], 20);
   await settle(alice, 'alice\'s stroke');
   check(difference(imgBefore, await pixels(alice)) > 0.002, 'alice\'s stroke shows');
-  const contextB = await browser.newContext(contextOptions);
-  const bob = await contextB.newPage();
-  bob.on('pageerror', (e) => errors.push(`bob: ${e.message}`));
   // note: no name in bob's link: the name he types is kept by his browser
-  await bob.goto(`${base}/?session=${info.session_id}&key=${info.editor_key}`, { timeout: 20_000 });
-  await joined(bob, 'bob joined');
+  const { context: contextB, page: bob } = await openSession(browser, base, info, { label: 'bob', what: 'bob joined', contextOptions, errors });
 
   await people(alice, bob, base, info);
   await keys(alice, bob);

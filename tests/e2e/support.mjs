@@ -6,6 +6,7 @@
 //   const env = setup('dense_test');             // exits 77 (skipped) or 2 (usage) itself
 //   const server = new Server(env);  const port = await server.start();
 //   const browser = await launch(env);
+//   const { page } = await openSession(browser, server.origin(), await server.create('t', 'icosphere:3'), { name: 'ada' });
 //   ...
 //   await server.stop();  server.cleanup();
 //
@@ -207,6 +208,31 @@ export async function waitFor(page, fn, fnArg, what, timeout = 20_000) {
 // The page joined its session and drew it.
 export function joined(page, what, timeout = 20_000) {
   return waitFor(page, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, what, timeout);
+}
+
+// The link of session `info` (a SessionInfo) on `base` with its editor key, and `&name=NAME`
+// when a name is given (without one the page uses the name its browser kept).
+export function sessionLink(base, info, name = '') {
+  return `${base}/?session=${info.session_id}&key=${info.editor_key}${name ? `&name=${encodeURIComponent(name)}` : ''}`;
+}
+
+// `page` opens session `info`'s editor link (sessionLink) and waits until it joined and drew
+// the session (`timeout` ms at most).
+export async function joinSession(page, base, info, { name = '', what = `${name || 'the page'} joined`, timeout = 20_000 } = {}) {
+  await page.goto(sessionLink(base, info, name), { timeout: 20_000 });
+  await joined(page, what, timeout);
+}
+
+// A new browser context (`contextOptions`) with one page joined to session `info` as
+// joinSession does; the page's errors are pushed to `errors` (when given), prefixed with
+// `label` (the name unless given). Resolves to { context, page }.
+export async function openSession(browser, base, info, { contextOptions = {}, errors = null, label, ...join } = {}) {
+  const context = await browser.newContext(contextOptions);
+  const page = await context.newPage();
+  const prefix = label ?? join.name ?? '';
+  if (errors) page.on('pageerror', (e) => errors.push(prefix ? `${prefix}: ${e.message}` : e.message));
+  await joinSession(page, base, info, join);
+  return { context, page };
 }
 
 // The WebGL canvas (drawing buffer preserved) averaged down to 160x100 grey levels.

@@ -10,7 +10,7 @@
 // Every wait is bounded; exit 0 pass, 1 fail, 2 usage, 77 skipped (support.mjs).
 
 import {
-  check, CheckFailed, deadline, joined, launch, log, modelOnScreen, Server, settle, setup,
+  check, CheckFailed, deadline, launch, log, modelOnScreen, openSession, Server, settle, setup,
 } from './support.mjs';
 
 const env = setup('touch_test');
@@ -26,10 +26,10 @@ function touch(cdp, type, points) {
 }
 
 async function phone(base, info) {
-  const context = await browser.newContext({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true, ignoreHTTPSErrors: env.tls });
-  const page = await context.newPage();
-  await page.goto(`${base}/?session=${info.session_id}&key=${info.editor_key}&name=pat`, { timeout: 20_000 });
-  await joined(page, 'the phone joined', 30_000);
+  const { context, page } = await openSession(browser, base, info, {
+    name: 'pat', what: 'the phone joined', timeout: 30_000,
+    contextOptions: { viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true, ignoreHTTPSErrors: env.tls },
+  });
   check(await page.evaluate(() => document.body.classList.contains('panel-closed')) && !(await page.isVisible('#panel')),
     'on a phone the panel starts closed');
   await page.tap('#panel-toggle');

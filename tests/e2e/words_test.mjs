@@ -12,7 +12,7 @@
 // Every wait is bounded; exit 0 pass, 1 fail, 2 usage, 77 skipped (support.mjs).
 
 import {
-  check, CheckFailed, deadline, drag, joined, launch, log, modelOnScreen, parkMouse,
+  check, CheckFailed, deadline, drag, launch, log, modelOnScreen, openSession, parkMouse,
   Server, settle, setup, waitFor,
 } from './support.mjs';
 
@@ -90,11 +90,7 @@ async function main() {
   browser = await launch(env);
   const errors = [];
   const info = await server.create('words', 'icosphere:3');
-  const context = await browser.newContext(contextOptions);
-  const alice = await context.newPage();
-  alice.on('pageerror', (e) => errors.push(e.message));
-  await alice.goto(`${base}/?session=${info.session_id}&key=${info.editor_key}&name=alice`, { timeout: 20_000 });
-  await joined(alice, 'alice joined');
+  const { page: alice } = await openSession(browser, base, info, { name: 'alice', label: '', contextOptions, errors });
   await alice.click('#panel-toggle');  // note: at this width the panel covers the model's left
   await drag(alice, [-0.2, -0.2], [0.5, -0.1], 10);
   await settle(alice, 'a stroke');

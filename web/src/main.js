@@ -52,6 +52,32 @@ nameInput.addEventListener('change', () => {
   if (net && net.connected && !readOnly) net.send({ rename: { displayName: v } });
 });
 
+// --- undo identity --------------------------------------------------------------------
+// Hello.author, whose strokes this page undoes (docs/server.md, "Undo"): the server gives
+// one in the first Joined; the page keeps it per session in localStorage, as it keeps the
+// name, so a reload rejoins as the same author and Ctrl+Z still takes back the strokes made
+// before it. (Two tabs of one browser in one session are one author, as they are one name.)
+const AUTHORS_KEY = 'sculpt.authors';
+const MAX_AUTHORS = 100;  // sessions remembered, the newest first
+const AUTHOR_RE = /^[A-Za-z0-9_-]{16,128}$/;  // what the server takes (else it refuses the Hello)
+function authors() {
+  try {
+    const list = JSON.parse(localStorage.getItem(AUTHORS_KEY) || '[]');
+    return Array.isArray(list) ? list.filter((a) => a && typeof a.session === 'string' && AUTHOR_RE.test(a.author)) : [];
+  } catch {
+    return [];
+  }
+}
+function storedAuthor(id) {
+  const entry = authors().find((a) => a.session === id);
+  return entry ? entry.author : '';
+}
+function keepAuthor(id, author) {
+  if (!AUTHOR_RE.test(author || '') || storedAuthor(id) === author) return;
+  const list = [{ session: id, author }, ...authors().filter((a) => a.session !== id)];
+  localStorage.setItem(AUTHORS_KEY, JSON.stringify(list.slice(0, MAX_AUTHORS)));
+}
+
 // --- sessions (POST /api/sessions) ----------------------------------------------------
 // The server lists sessions to its operator only; the page remembers the ones created in
 // this browser, with their keys (localStorage: they are this browser's to share).
@@ -322,6 +348,7 @@ function onMessage(m) {
   switch (m.message) {
     case 'joined':
       ownId = m.joined.participantId;
+      keepAuthor(sessionId, m.joined.author);
       // note: the server decides what the key opens; id 0 is a viewer, whose events it refuses
       readOnly = ownId === 0;
       labelOwnLink();
@@ -412,6 +439,7 @@ async function join() {
   net = new Connection({
     sessionId,
     key: linkKey,
+    author: storedAuthor(sessionId),
     displayName: clampName(nameInput.value.trim()) || 'guest',
     resumeSeq: () => (replica ? replica.seq : 0),
     onMessage,

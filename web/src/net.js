@@ -5,7 +5,7 @@
 // page applied (Hello.resume_after_seq): after a replica stops or dies the proxy sends the
 // retry to the session's replica now. Browsers answer the server's pings themselves.
 //
-//   const net = new Connection({ sessionId, key, displayName, resumeSeq: () => replica.seq,
+//   const net = new Connection({ sessionId, key, author, displayName, resumeSeq: () => replica.seq,
 //                                onMessage: (m) => ..., onState: (state, detail) => ... });
 //   net.connect();
 //   net.send({ event: { dab: {...} } });      // a ClientMessage; returns its client_seq
@@ -54,7 +54,7 @@ export function num(v) {
 }
 
 export class Connection {
-  constructor({ sessionId, key, displayName, resumeSeq, onMessage, onState }) {
+  constructor({ sessionId, key, author, displayName, resumeSeq, onMessage, onState }) {
     this.sessionId = sessionId;
     this.key = key || '';
     this.displayName = displayName;
@@ -67,9 +67,10 @@ export class Connection {
     this.timer = null;
     this.disposed = false;
     this.nextClientSeq = 1;
-    // the undo identity the server gave the first Joined, sent in every later Hello so
-    // that a reconnect keeps undoing this page's own strokes (docs/server.md, "Undo")
-    this.author = '';
+    // the undo identity (Hello.author): `author` (kept by the page across reloads) or the
+    // one the server gave the first Joined, sent in every later Hello so that a reconnect
+    // keeps undoing this page's own strokes (docs/server.md, "Undo")
+    this.author = author || '';
     // bytes received, for bytes/s
     this.bytesIn = 0;
     this.bytesOut = 0;
