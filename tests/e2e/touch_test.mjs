@@ -6,7 +6,9 @@
 //
 // 1. the panel starts closed and, open, covers less than half the screen;
 // 2. a two-finger pinch zooms (the camera distance changes) and sends no dab;
-// 3. one finger on the model sculpts.
+// 3. two fingers moving together orbit: the camera turns about the target at the same
+//    distance, no dab is sent and the mesh stays as it was;
+// 4. one finger on the model sculpts.
 // Every wait is bounded; exit 0 pass, 1 fail, 2 usage, 77 skipped (support.mjs).
 
 import {
@@ -53,6 +55,22 @@ async function phone(base, info) {
   const dist1 = await page.evaluate(() => sculptTest.cameraDistance());
   check(dist1 < dist0 * 0.9 && (await page.evaluate(() => sculptTest.dabsSent())) === dabs0,
     `a two-finger pinch zooms (camera distance ${dist0.toFixed(2)} -> ${dist1.toFixed(2)}) and sends no dab`);
+  // two fingers on the model moving together, the same distance apart: an orbit
+  const o = await modelOnScreen(page);
+  const before = await page.evaluate(() => ({ dir: sculptTest.cameraDirection(), dist: sculptTest.cameraDistance(), hash: sculptTest.hash(), seq: sculptTest.seq() }));
+  await touch(cdp, 'touchStart', [[o.cx - 40, o.cy], [o.cx + 40, o.cy]]);
+  for (let i = 1; i <= 10; ++i) {
+    await touch(cdp, 'touchMove', [[o.cx - 40 + 8 * i, o.cy + 2 * i], [o.cx + 40 + 8 * i, o.cy + 2 * i]]);
+    await page.waitForTimeout(20);
+  }
+  await touch(cdp, 'touchEnd', []);
+  await page.waitForTimeout(400);  // note: the controls' damping runs on for a few frames
+  const after = await page.evaluate(() => ({ dir: sculptTest.cameraDirection(), dist: sculptTest.cameraDistance(), hash: sculptTest.hash(), seq: sculptTest.seq() }));
+  const degrees = (Math.acos(Math.min(1, before.dir.reduce((sum, v, k) => sum + v * after.dir[k], 0))) * 180) / Math.PI;
+  check(degrees > 5 && Math.abs(after.dist / before.dist - 1) < 0.05,
+    `two fingers moving together orbit: the view turned ${degrees.toFixed(1)} degrees, the distance ${before.dist.toFixed(2)} -> ${after.dist.toFixed(2)}`);
+  check((await page.evaluate(() => sculptTest.dabsSent())) === dabs0 && after.hash === before.hash && after.seq === before.seq,
+    'and sent no dab: the mesh is as it was');
   // one finger on the model sculpts
   const q = await modelOnScreen(page);
   await touch(cdp, 'touchStart', [[q.cx - 0.3 * q.r, q.cy]]);

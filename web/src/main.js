@@ -623,6 +623,8 @@ window.sculptTest = {
   strokes: () => stroker.strokes,
   lastBrush: () => stroker.lastBrush,
   cameraDistance: () => viewer.camera.position.distanceTo(viewer.controls.target),
+  // the unit vector from the orbit target to the camera (the view's orientation)
+  cameraDirection: () => viewer.camera.position.clone().sub(viewer.controls.target).normalize().toArray(),
   // the people list: [{ id, name, doing, me }], and others' cursors: [{ id, radius, label }]
   people: () => people.rows,
   cursors: () => [...viewer.cursors.entries()].map(([id, c]) => ({ id, radius: c.radius, label: c.el.textContent })),
