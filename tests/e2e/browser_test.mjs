@@ -2,7 +2,7 @@
 // `chromium`, driven by playwright-core from web/node_modules).
 //
 //   node tests/e2e/browser_test.mjs --server build/release/server/sculpt-server \
-//        [--web-dir web/dist] [--chromium /usr/bin/chromium] [--screenshot docs/screenshot.png]
+//        [--web-dir web/dist] [--chromium /usr/bin/chromium]
 //
 // 1. start the server on free ports with a temp data dir;
 // 2. page A creates a session with the page's form: it lands on ?session=ID&key=KEY and
@@ -18,7 +18,7 @@
 //    opens read-only (same chunk bytes, a notice, a drag sends nothing, Ctrl+Z undoes
 //    nothing);
 // 6. the server stops: the pages say so, reconnect when it is back, and resume;
-// 7. with --screenshot PNG: a sculpted session for docs/ (PNG and PNG-wireframe.png).
+// (The pictures in docs/ come from scripts/screenshots.mjs.)
 // With --tls all of it runs over https and wss: the server gets a self-signed certificate
 // for localhost (made with the openssl binary) and the browser is told to accept it.
 // Every wait is bounded; the server is stopped (SIGTERM, then SIGKILL) whatever happens.
@@ -27,17 +27,15 @@
 // when chromium, the built page or web/node_modules is missing, unless
 // SCULPT_E2E_REQUIRED=1 (CI), which makes that 2.
 
-import { resolve } from 'node:path';
 import {
-  arg, CheckFailed, check, deadline, difference, drag, elapsed, flag, launch, log, parkMouse, pixels, Server, settle, setup, stats, waitFor,
+  CheckFailed, check, deadline, difference, drag, elapsed, flag, launch, log, parkMouse, pixels, Server, settle, setup, stats, waitFor,
 } from './support.mjs';
 
-const screenshot = arg('screenshot', '');
-const TOTAL_TIMEOUT_MS = screenshot ? 360_000 : 200_000;
-const env = setup('browser_test', ' [--screenshot PNG]');
+const TOTAL_TIMEOUT_MS = 200_000;
+const env = setup('browser_test');
 const tls = flag('tls');
 // note: software GL renders every frame on the CPU: a small window keeps the test quick
-const viewport = screenshot ? { width: 1200, height: 800 } : { width: 960, height: 640 };
+const viewport = { width: 960, height: 640 };
 const contextOptions = { viewport, ignoreHTTPSErrors: tls };
 const server = new Server(env);
 
@@ -169,73 +167,10 @@ async function main() {
 
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 
-  if (screenshot) await beautyShot(browser, base, resolve(screenshot));
   await browser.close();
   browser = null;
   const finalExit = await server.stop();
   check(finalExit === 0, `the restarted server stopped cleanly too (exit ${finalExit})`);
-}
-
-// A sculpted session for docs/: a new session, a symmetric clay face from the front, and a
-// second participant's cursor; then the same with the wireframe (the adaptive detail).
-async function beautyShot(browser, base, path) {
-  const res = await fetch(`${base}/api/sessions`, {
-    method: 'POST', headers: { 'Content-Type': 'application/json' },
-    body: JSON.stringify({ name: 'clay study', base: { primitive: 'icosphere:4' } }),
-  });
-  const { session_id: id, editor_key: key } = await res.json();
-  const context = await browser.newContext(contextOptions);
-  const page = await context.newPage();
-  await page.goto(`${base}/?session=${id}&key=${key}&name=alice`, { timeout: 20_000 });
-  await waitFor(page, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'beauty page');
-  // orbit to face the model (right drag): the symmetry plane x = 0 runs down the middle
-  await page.mouse.move(1000, 700);
-  await page.mouse.down({ button: 'right' });
-  for (let i = 1; i <= 10; ++i) await page.mouse.move(1000 + 4.3 * i, 700);
-  await page.mouse.up({ button: 'right' });
-  const set = (values) => page.evaluate((v) => {
-    for (const [sel, value] of Object.entries(v)) {
-      const e = document.querySelector(sel);
-      if (e.type === 'checkbox') e.checked = value; else e.value = value;
-      e.dispatchEvent(new Event('input', { bubbles: true }));
-    }
-  }, values);
-  // [tool, panel values, from, to, pointer moves]
-  const strokes = [
-    ['Clay', { '#mirror-x': true, '#strength': '80', '#radius': '620' }, [-0.7, -0.3], [-0.1, -0.4], 30],
-    ['Crease', { '#radius': '470', '#strength': '90' }, [-0.55, -0.05], [-0.2, -0.08], 15],
-    ['Draw', { '#radius': '620', '#strength': '70' }, [0.0, -0.25], [0.0, 0.25], 20],
-    ['Crease', { '#radius': '520', '#strength': '70' }, [-0.45, 0.5], [-0.02, 0.58], 25],
-    ['Inflate', { '#radius': '680', '#strength': '40' }, [-0.6, 0.25], [-0.5, 0.3], 6],
-  ];
-  for (const [tool, values, from, to, steps] of strokes) {
-    await page.selectOption('#tool', { label: tool });
-    await set(values);
-    await drag(page, from, to, steps);
-    await settle(page, `${tool} stroke`);
-  }
-  await parkMouse(page);
-  // bob hovers over the cheek: alice sees his cursor and name
-  const contextB = await browser.newContext(contextOptions);
-  const bob = await contextB.newPage();
-  await bob.goto(`${base}/?session=${id}&key=${key}&name=bob`, { timeout: 20_000 });
-  await waitFor(bob, () => window.sculptTest && sculptTest.connected() && sculptTest.faces() > 0 && sculptTest.drawn(), null, 'bob joined');
-  const p = await bob.evaluate(() => {
-    const [x, y, z] = sculptTest.target();
-    return sculptTest.project(x, y, z);
-  });
-  await bob.mouse.move(p.x + 10, p.y + 70);
-  await bob.mouse.move(p.x + 14, p.y + 74);
-  await page.waitForTimeout(1000);
-  await page.screenshot({ path });
-  log(`screenshot saved to ${path}`);
-  await page.check('#wireframe');
-  await page.waitForTimeout(800);
-  const wirePath = path.replace(/\.png$/, '-wireframe.png');
-  await page.screenshot({ path: wirePath });
-  log(`screenshot saved to ${wirePath}`);
-  await contextB.close();
-  await context.close();
 }
 
 let status = 0;
