@@ -5,8 +5,9 @@
 //   node tests/e2e/dense_test.mjs --server build/release/server/sculpt-server [--web-dir web/dist] [--bases icosphere:7,icosphere:8]
 //
 // - first render: from the snapshot's bytes arriving to its first chunks drawn and to the
-//   frame that drew all of it (decoding in the worker, packing into the buffers); the load
-//   progress was shown while it decoded;
+//   frame that drew all of it (decoding in the worker, packing into the buffers), and where
+//   the main thread's time went (sculptTest.firstRender()); the load progress was shown
+//   while it decoded;
 // - draw calls per frame (renderer.info.render.calls), wireframe off and on: a few, however
 //   many chunks (the per-chunk design made 2,048 and 4,096 at 327,680 faces);
 // - JavaScript time per frame (performance.now() around the render loop's work), the median
@@ -76,6 +77,8 @@ async function main() {
     log(`${primitive}: ${load.faces} faces in ${load.chunks} chunks (${(load.bytes / 1048576).toFixed(1)} MiB of Draco); from the snapshot's bytes: ` +
       `first chunks in the buffers ${load.firstChunkMs.toFixed(0)} ms, all of it decoded and packed ${load.appliedMs.toFixed(0)} ms ` +
       `(the workers' decoding ${load.workerMs.toFixed(0)} ms in all), drawn ${load.drawnMs.toFixed(0)} ms (target under 1000 ms at 327,680 faces; busy machine, software GL); ` +
+      `on the main thread: parsing the message ${load.parseMs.toFixed(0)} ms, posting it to the workers ${load.postMs.toFixed(0)} ms, ` +
+      `applying their answers ${load.mainMs.toFixed(0)} ms, the frame that drew it ${load.frameMs.toFixed(0)} ms of JavaScript; ` +
       `page open to drawn ${Date.now() - t} ms`);
     check(load.faces === info.faces, `${primitive}: the page holds the session's ${info.faces} faces`);
     check(load.steps >= 2, `${primitive}: the load progress was shown while it decoded (${load.steps} updates)`);

@@ -138,7 +138,8 @@ async function fillBaseMenu() {
   limits = await loadLimits();
   const select = $('#new-primitive');
   const options = [];
-  const fmt = (n) => n.toLocaleString('en');
+  // note: one formatter: toLocaleString makes one per call (tens of ms at page start)
+  const fmt = new Intl.NumberFormat('en').format;
   for (const p of limits.primitives) {
     if (p === 'icosphere') {
       for (let level = 0; level <= limits.max_icosphere_level; ++level) {
@@ -282,11 +283,12 @@ const predicting = params.get('predict') !== '0';
 let ownId = 0;
 let readOnly = false;  // joined with the viewer key (Joined.participant_id 0)
 let framed = false;
+let sessionFaces = 0;  // Joined.session.faces: the size of the snapshot that follows
 let lastError = '';
 const dabSent = new Map();  // Dab.client_seq -> send time (ms)
 let latencyMs = NaN;
 // the first snapshot: when its bytes arrived, when its first chunks and all of it were drawn
-const load = { arrived: 0, firstChunk: 0, applied: 0, drawn: 0, workerMs: 0, bytes: 0 };
+const load = { arrived: 0, parsed: 0, firstChunk: 0, applied: 0, drawn: 0, workerMs: 0, bytes: 0, timing: null, frameMs: 0 };
 // since the connection dropped, until it is back: { restarted } (the server shut down or
 // could not be reached meanwhile: it went away and came back)
 let dropped = null;
@@ -358,12 +360,20 @@ function onMessage(m) {
       document.title = `${$('#session-name').textContent} · sculpt`;
       // note: the first join always gets a snapshot; a resume may get a delta instead
       if (!framed && m.joined.session) progress.receiving(m.joined.session.faces);
+      sessionFaces = m.joined.session ? m.joined.session.faces : 0;
       break;
     case 'snapshot':
       if (!load.arrived) {
         load.arrived = net.receivedAt;
+        load.parsed = performance.now();
         load.bytes = m.snapshot.chunks.reduce((n, c) => n + c.draco.length, 0);
       }
+      // note: the first snapshot's room in the buffers at once (its faces from Joined;
+      // vertices, with the copies on chunk seams, about 0.65 per face at 160 faces a chunk)
+      if (!viewer.packed.chunks.size && sessionFaces) viewer.packed.reserve(Math.ceil(0.7 * sessionFaces), sessionFaces);
+      // note: and no frame until all of it is in (progress.js says how far it is): a frame
+      // now would upload the empty buffers, and again with the mesh in them
+      viewer.holding = true;
       if (!framed) {
         viewer.frame(m.snapshot.grid || {});
         panel.setScale(viewer.scale);
@@ -395,9 +405,16 @@ function onApplied(kind, message) {
     if (!load.applied) {
       load.applied = performance.now();
       load.workerMs = replica.workerMs;
+      load.timing = replica.timing;
     }
     // note: the viewer's loop asked for the next frame first: it has rendered when this runs
-    if (!load.drawn) requestAnimationFrame(() => { if (!load.drawn) load.drawn = performance.now(); });
+    if (!load.drawn) {
+      requestAnimationFrame(() => {
+        if (load.drawn) return;
+        load.drawn = performance.now();
+        load.frameMs = viewer.frameTimes(1)[0] || 0;
+      });
+    }
     progress.done();
     if (predictor) predictor.reset();
     return;
@@ -431,6 +448,7 @@ async function join() {
     },
     onError: (text) => {
       progress.done();
+      viewer.holding = false;
       if (net) net.dispose();
       setState('closed', { text });
     },
@@ -586,9 +604,11 @@ window.sculptTest = {
   // ms from the first snapshot's bytes to its first chunk in the buffers, to all of it in
   // them (decoded and packed) and to the frame that drew all of it; the worker's decoding
   // time of it
+  // (and where it went: parsing the message, posting it to the workers, the main thread
+  // applying their answers, the JavaScript of the frame that drew it)
   firstRender: () => (load.drawn ? {
     firstChunkMs: load.firstChunk - load.arrived, appliedMs: load.applied - load.arrived, drawnMs: load.drawn - load.arrived,
-    workerMs: load.workerMs, bytes: load.bytes,
+    workerMs: load.workerMs, bytes: load.bytes, parseMs: load.parsed - load.arrived, ...load.timing, frameMs: load.frameMs,
   } : null),
   // turns the camera about the target by `radians` (the frame-time measurement)
   orbit: (radians) => {

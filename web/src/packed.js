@@ -6,6 +6,7 @@
 // one when it fits and uploaded as that range only (BufferAttribute.addUpdateRange).
 //
 //   const packed = new PackedMesh({ group, wireGroup, material, wireMaterial });
+//   packed.reserve(vertices, triangles);               // room for a snapshot, before its chunks
 //   packed.set(id, { positions, normals, indices });   // Float32Array xyz, Uint32Array (chunk-local)
 //   packed.remove(id);
 //   packed.raycast(ray) -> { point, normal, distance, chunkId } | null
@@ -162,6 +163,19 @@ class Slab {
     let tCap = this.triangles.capacity;
     while (vCap - this.vertices.used < vertices && vCap < MAX_VERTICES) vCap *= 2;
     while (tCap - this.triangles.used < triangles && tCap < MAX_TRIANGLES) tCap *= 2;
+    return this.resize(vCap, tCap);
+  }
+
+  // Room for `vertices` and `triangles` more, exactly (up to the maximum): no doubling, so
+  // nothing unused is uploaded. False when nothing changed.
+  reserve(vertices, triangles) {
+    return this.resize(Math.max(this.vertices.capacity, this.vertices.used + vertices),
+      Math.max(this.triangles.capacity, this.triangles.used + triangles));
+  }
+
+  // New buffers of `vCap` vertices and `tCap` triangles (at most the maximum, never
+  // smaller) with the old contents; false when that is the present size.
+  resize(vCap, tCap) {
     vCap = Math.min(vCap, MAX_VERTICES);
     tCap = Math.min(tCap, MAX_TRIANGLES);
     if (vCap === this.vertices.capacity && tCap === this.triangles.capacity) return false;
@@ -234,6 +248,16 @@ export class PackedMesh {
     this.slabs = [];
     this.chunks = new Map();  // id -> Placement
     this.lines = false;
+    // note: a slab from the start, empty: the first frame (the page waiting for the
+    // session) compiles its material's shaders, not the frame that first draws the mesh
+    this.addSlab(FIRST_VERTICES, 2 * FIRST_VERTICES);
+  }
+
+  // Makes room for `vertices` and `triangles` more in the newest slab (up to a slab's
+  // maximum), so that the chunks of a snapshot are placed without a slab doubling (copying
+  // every buffer) on the way. An estimate is fine: a shortfall grows the slab as before.
+  reserve(vertices, triangles) {
+    this.slabs[this.slabs.length - 1].reserve(vertices, triangles);
   }
 
   addSlab(vertices, triangles) {

@@ -7,6 +7,9 @@
 
 import './progress.css';
 
+// note: one formatter (toLocaleString makes one per call)
+const COUNT = new Intl.NumberFormat('en');
+
 export class Progress {
   constructor(container) {
     this.el = document.createElement('div');
@@ -22,14 +25,14 @@ export class Progress {
 
   receiving(faces) {
     this.el.hidden = false;
-    this.text.textContent = `receiving the session (${faces.toLocaleString('en')} faces)…`;
+    this.text.textContent = `receiving the session (${COUNT.format(faces)} faces)…`;
     this.bar.removeAttribute('value');  // indeterminate: one WebSocket message has no progress
   }
 
   decoding(decoded, total) {
     this.steps += 1;
     this.el.hidden = false;
-    this.text.textContent = `decoding ${decoded.toLocaleString('en')} / ${total.toLocaleString('en')} chunks`;
+    this.text.textContent = `decoding ${COUNT.format(decoded)} / ${COUNT.format(total)} chunks`;
     this.bar.value = total ? decoded / total : 1;
   }
 

@@ -36,6 +36,9 @@ export class Replica {
     this.grid = null;
     this.decodeMs = 0;        // of the last message: posted to the worker -> applied
     this.workerMs = 0;        // of the last message: the workers' decoding time (summed)
+    // of the last message, in ms: posting it to the workers (copying its chunks' bytes), the
+    // main thread's time applying the workers' answers, from posted to the first answer
+    this.timing = { postMs: 0, mainMs: 0, firstAnswerMs: 0 };
     this.failed = false;
     this.queue = [];          // jobs posted, not applied yet: { job, kind, message, ... }
     this.early = [];          // answers to jobs behind the head, in arrival order
@@ -79,15 +82,18 @@ export class Replica {
   post(kind, message, updates, batchFaces, parts) {
     if (this.failed) return;
     const job = this.nextJob++;
+    const t0 = performance.now();
     // note: copies, so the bytes kept for the hash do not pin the whole received message
     const chunks = updates.map((c) => ({ id: c.chunkId, version: num(c.version), bytes: c.draco.slice() }));
     const bytes = new Map(chunks.map((c) => [c.id, c.bytes]));
-    this.queue.push({
-      job, kind, message, bytes, started: false, changed: [], t0: performance.now(), workerMs: 0,
-      parts, partsDone: 0, decoded: 0, total: chunks.length,
-    });
+    const head = {
+      job, kind, message, bytes, started: false, changed: [], t0, workerMs: 0,
+      parts, partsDone: 0, decoded: 0, total: chunks.length, postMs: 0, mainMs: 0, firstAnswerMs: 0,
+    };
+    this.queue.push(head);
     const per = Math.ceil(chunks.length / parts);
     for (let k = 0; k < parts; ++k) this.workers[k].postMessage({ job, chunks: chunks.slice(k * per, (k + 1) * per), batchFaces });
+    head.postMs = performance.now() - t0;
   }
 
   answer(data) {
@@ -99,11 +105,32 @@ export class Replica {
       return;
     }
     if (data.error) return this.fail(data.error);
-    if (!head.started) this.begin(head);
+    const t0 = performance.now();
+    if (!head.started) {
+      head.firstAnswerMs = t0 - head.t0;
+      this.begin(head);
+    }
     head.workerMs += data.ms;
-    for (const r of data.results) this.set(r, head);
-    head.decoded += data.results.length;
+    const b = data.batch;
+    // note: a snapshot's chunks are views into their batch's arrays (no copy: a batch stays
+    // in memory while one of its chunks is current, at most the snapshot's size again); a
+    // delta's are copied, so that a chunk no stroke touches again cannot pin a delta's worth
+    const own = head.kind === 'delta' ? (a) => a.slice() : (a) => a;
+    let v = 0;
+    let t = 0;
+    for (let i = 0; i < b.ids.length; ++i) {
+      const nv = b.vertices[i];
+      const nt = b.triangles[i];
+      this.set({
+        id: b.ids[i], version: b.versions[i], positions: own(b.positions.subarray(3 * v, 3 * (v + nv))),
+        normals: own(b.normals.subarray(3 * v, 3 * (v + nv))), indices: own(b.indices.subarray(3 * t, 3 * (t + nt))),
+      }, head);
+      v += nv;
+      t += nt;
+    }
+    head.decoded += b.ids.length;
     if (head.kind === 'snapshot') this.onProgress(head.decoded, head.total);
+    head.mainMs += performance.now() - t0;
     if (data.done) head.partsDone += 1;
     if (head.partsDone < head.parts) return;
     this.queue.shift();
@@ -111,6 +138,7 @@ export class Replica {
     this.seq = head.kind === 'snapshot' ? num(m.seq) : Math.max(this.seq, num(m.seq));
     this.decodeMs = performance.now() - head.t0;
     this.workerMs = head.workerMs;
+    this.timing = { postMs: head.postMs, mainMs: head.mainMs, firstAnswerMs: head.firstAnswerMs };
     this.onApplied(head.kind, m, head.changed);
     // the answers that came early for the new head, in their order
     const next = this.queue[0];
