@@ -4,7 +4,10 @@
 // (an init script), so any build of the page can be measured, old or new:
 //
 //   node bench/web_frames.mjs --server build/release/server/sculpt-server \
-//        --web-dir web/dist --other-web-dir OLD/web/dist [--base icosphere:7] [--frames 20]
+//        --web-dir web/dist --other-web-dir OLD/web/dist [--base icosphere:7] [--frames 20] [--runs 1]
+//
+// --runs N measures the builds N times, alternating (A B A B ...: the machine's load changes
+// by the minute), and prints the medians and ranges of the runs.
 //
 // - first render: from the arrival of the snapshot (the first WebSocket message above
 //   100 KB) to the end of the first animation frame after it that drew the mesh;
@@ -19,10 +22,11 @@
 
 import { arg, joined, launch, log, Server, setup } from '../tests/e2e/support.mjs';
 
-const env = setup('web_frames', ' --other-web-dir DIR [--base icosphere:7] [--frames 20]');
+const env = setup('web_frames', ' --other-web-dir DIR [--base icosphere:7] [--frames 20] [--runs 1]');
 const builds = [env.webDir, arg('other-web-dir', '')].filter(Boolean);
 const base = arg('base', 'icosphere:7');
 const frames = Number(arg('frames', '20'));
+const runs = Math.max(1, Number(arg('runs', '1')));
 const viewport = { width: 480, height: 360 };
 
 // runs in the page before its own scripts
@@ -56,7 +60,7 @@ const median = (xs) => [...xs].sort((a, b) => a - b)[Math.floor(xs.length / 2)];
 const browser = await launch(env);
 const results = [];
 try {
-  for (const webDir of builds) {
+  for (const webDir of Array.from({ length: runs }, () => builds).flat()) {
     const server = new Server({ ...env, webDir }, ['--max-faces', '8000000']);
     try {
       await server.start();
@@ -93,10 +97,21 @@ try {
       server.cleanup();
     }
   }
-  if (results.length === 2) {
-    const [a, b] = results;
-    log(`ratios (${b.webDir} / ${a.webDir}): first render ${(b.loadMs / a.loadMs).toFixed(1)}x, draw calls ${(b.calls / a.calls).toFixed(0)}x, ` +
-      `JavaScript per frame ${(b.frameMs / a.frameMs).toFixed(1)}x`);
+  const summary = builds.map((webDir) => {
+    const mine = results.filter((r) => r.webDir === webDir);
+    const of = (key) => ({ median: median(mine.map((r) => r[key])), min: Math.min(...mine.map((r) => r[key])), max: Math.max(...mine.map((r) => r[key])) });
+    return { webDir, loadMs: of('loadMs'), frameMs: of('frameMs'), calls: median(mine.map((r) => r.calls)) };
+  });
+  if (runs > 1) {
+    for (const b of summary) {
+      log(`${b.webDir}: ${runs} runs: first render median ${b.loadMs.median.toFixed(0)} ms (${b.loadMs.min.toFixed(0)} to ${b.loadMs.max.toFixed(0)}); ` +
+        `JavaScript per frame median ${b.frameMs.median.toFixed(2)} ms (${b.frameMs.min.toFixed(2)} to ${b.frameMs.max.toFixed(2)})`);
+    }
+  }
+  if (summary.length === 2) {
+    const [a, b] = summary;
+    log(`ratios (${b.webDir} / ${a.webDir}${runs > 1 ? ', medians' : ''}): first render ${(b.loadMs.median / a.loadMs.median).toFixed(1)}x, draw calls ${(b.calls / a.calls).toFixed(0)}x, ` +
+      `JavaScript per frame ${(b.frameMs.median / a.frameMs.median).toFixed(1)}x`);
   }
 } finally {
   await browser.close();
