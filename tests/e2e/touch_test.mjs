@@ -4,7 +4,8 @@
 //
 //   node tests/e2e/touch_test.mjs --server build/release/server/sculpt-server [--web-dir web/dist]
 //
-// 1. the panel starts closed and, open, covers less than half the screen;
+// 1. the panel starts closed and, open, covers less than half the screen and neither the
+//    model's centre nor the Undo button (scripts/screenshots.mjs shows it);
 // 2. a two-finger pinch zooms (the camera distance changes) and sends no dab;
 // 3. two fingers moving together orbit: the camera turns about the target at the same
 //    distance, no dab is sent and the mesh stays as it was;
@@ -37,6 +38,10 @@ async function phone(base, info) {
   await page.tap('#panel-toggle');
   const box = await page.locator('#panel').boundingBox();
   check(box && (box.width * box.height) / (390 * 844) < 0.5, `open, it covers ${((box.width * box.height) / (390 * 844) * 100).toFixed(0)}% of the screen`);
+  const undo = await page.locator('#undo').boundingBox();
+  const centre = await modelOnScreen(page);
+  check(box.y + box.height < centre.cy && box.y + box.height < undo.y,
+    `and ends (y ${(box.y + box.height).toFixed(0)}) above the model's centre (y ${centre.cy.toFixed(0)}) and the Undo button (y ${undo.y.toFixed(0)})`);
   await page.tap('#panel-toggle');
   check(!(await page.isVisible('#panel')), 'and closes again');
 
