@@ -869,8 +869,13 @@ TEST(Replicas, AnIdleSessionIsReleased) {
   const std::string id = create_id(*a, "icosphere:1");
   ASSERT_TRUE(a->lookup(id).session);
   ASSERT_TRUE(eventually([&] { return a->size() == 0; }));
-  const Lookup on_b = b->lookup(id);
-  ASSERT_TRUE(on_b.session) << on_b.status.message();
+  // note: a leaves its table before its log is flushed and its lease released (unload_idle),
+  // so b may find the lease still held for a moment
+  Lookup on_b;
+  ASSERT_TRUE(eventually([&] {
+    on_b = b->lookup(id);
+    return on_b.session != nullptr;
+  })) << on_b.status.message();
   EXPECT_EQ(on_b.session->lease_epoch(), 2);
 }
 
