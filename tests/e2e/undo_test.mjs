@@ -1,5 +1,5 @@
-// End-to-end undo per participant (docs/server.md, "Undo"): the real sculpt-server and two
-// pages in headless Chromium (Debian's `chromium`, driven by playwright-core).
+// End-to-end undo per participant (docs/server.md, "Undo"): the real sculpt-server and two,
+// then three, pages in headless Chromium (Debian's `chromium`, driven by playwright-core).
 //
 //   node tests/e2e/undo_test.mjs --server build/release/server/sculpt-server [--web-dir web/dist]
 //
@@ -9,7 +9,9 @@
 //    B's stroke alone; Ctrl+Shift+Z in A brings hers back;
 // 4. A reloads the page (a new participant, the same undo identity kept in localStorage):
 //    Ctrl+Z takes back her stroke from before the reload and not B's; redo;
-// 5. B strokes over A's stroke; Ctrl+Z in A is refused: the page shows the server's message
+// 5. page C (carol) joins and strokes the lower right, apart from A's stroke; Ctrl+Z in A
+//    takes back A's stroke alone (B's and C's newer ones stay) in all three pages; redo;
+// 6. B strokes over A's stroke; Ctrl+Z in A is refused: the page shows the server's message
 //    naming "bob (participant ID)", and the mesh stays as it is.
 // Every wait is bounded; the server is stopped whatever happens. Exit 0 pass, 1 fail,
 // 2 usage, 77 skipped (support.mjs).
@@ -88,6 +90,32 @@ async function main() {
   log('ok: after a reload Ctrl+Z in A still undid A\'s stroke, not B\'s');
   await pageA.keyboard.press('Control+Shift+z');
   await waitFor(pageB, (faces) => sculptTest.faces() === faces, afterAB.faces, 'redo after the reload: A\'s stroke is back in page B');
+
+  // a third person, C, strokes the lower right of the model, apart from A's stroke (undo
+  // footprints are coarser than a stroke: B's stroke is too near to be undone around C's):
+  // Ctrl+Z in A takes back A's stroke alone, B's and C's newer ones staying, in all three pages
+  const pageC = await (await browser.newContext(contextOptions)).newPage();
+  pageC.on('pageerror', (e) => errors.push(`C: ${e.message}`));
+  await pageC.goto(`${editorLink}&name=carol`, { timeout: 20_000 });
+  await joined(pageC, 'page C: joined, snapshot drawn');
+  await waitFor(pageC, (faces) => sculptTest.faces() === faces, afterAB.faces, 'page C holds both strokes');
+  await drag(pageC, [0.45, 0.3], [0.5, 0.35], 12);
+  await settle(pageC, 'page C');
+  await parkMouse(pageC);
+  const afterABC = await stats(pageC);
+  check(afterABC.faces > afterAB.faces, `C's stroke refined the mesh too (${afterABC.faces} faces)`);
+  await waitFor(pageA, (seq) => sculptTest.seq() >= seq, afterABC.seq, 'page A at page C\'s seq');
+  await waitFor(pageB, (seq) => sculptTest.seq() >= seq, afterABC.seq, 'page B at page C\'s seq');
+  const withoutAlice = afterABC.faces - (afterA.faces - base0.faces);
+  await pageA.keyboard.press('Control+z');
+  for (const [page, name] of [[pageA, 'A'], [pageB, 'B'], [pageC, 'C']])
+    await waitFor(page, (faces) => sculptTest.faces() === faces, withoutAlice, `page ${name} shows B's and C's strokes without A's (${withoutAlice} faces)`);
+  const [hA, hB, hC] = await Promise.all([pageA, pageB, pageC].map(async (p) => (await stats(p)).hash));
+  check(hA === hB && hB === hC, 'the three pages hold the same chunks');
+  log('ok: with three people, Ctrl+Z in A undid A\'s stroke only');
+  await pageA.keyboard.press('Control+Shift+z');
+  await waitFor(pageC, (faces) => sculptTest.faces() === faces, afterABC.faces, 'redo: A\'s stroke is back in page C');
+  await waitFor(pageB, (faces) => sculptTest.faces() === faces, afterABC.faces, 'and in page B');
 
   // B strokes over A's stroke: A's undo is refused, naming B
   await drag(pageB, ...upper, 30);
