@@ -216,6 +216,7 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
   if (event.has_dab())
     if (engine::Status s = admit_dab(*p, event.dab(), &estimate); !s) return refuse(s);
   const auto t0 = Clock::now();
+  const double cpu0 = thread_cpu_ms();
   if (engine::Status s = apply_event(p->id(), p->author(), event); !s) return refuse(s);
   if (event.has_begin()) {
     p->stroke_brush_.emplace();
@@ -227,9 +228,12 @@ void Session::handle(const std::shared_ptr<Participant>& p, const v1::ClientMess
     presence_dirty_ = true;
   }
   if (event.has_dab()) {
-    measured_ms = seconds_since(t0) * 1e3;
+    // note: the budget is settled in CPU time (the engine runs on this thread alone): in
+    // wall time a machine busy with other work made every dab look several times dearer
+    // and refused honest sculptors
+    measured_ms = thread_cpu_ms() - cpu0;
     if (metrics_) {
-      metrics_->dab_apply_seconds.observe(measured_ms / 1e3);
+      metrics_->dab_apply_seconds.observe(seconds_since(t0));
       metrics_->dabs_applied.inc();
       if (estimate > 0) metrics_->dab_cost_ratio.observe(measured_ms / estimate);
     }

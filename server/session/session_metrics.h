@@ -2,6 +2,8 @@
 // The session layer's metrics (served on /metrics by net/). Every session of a server
 // shares one set; a null SessionMetrics* (unit tests) records nothing.
 
+#include <time.h>
+
 #include <chrono>
 
 #include "telemetry/metrics.h"
@@ -13,6 +15,14 @@ using Clock = std::chrono::steady_clock;
 // Seconds from `t` to now, for the histograms below.
 inline double seconds_since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// CPU time the calling thread has used, in milliseconds: what a dab cost the machine, whatever
+// else ran beside it (wall time on a starved machine reads several times the work).
+inline double thread_cpu_ms() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) * 1e3 + static_cast<double>(t.tv_nsec) * 1e-6;
 }
 
 struct SessionMetrics {
