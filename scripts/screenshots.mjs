@@ -17,7 +17,7 @@
 import { tmpdir } from 'node:os';
 import { join, resolve } from 'node:path';
 import {
-  arg, check, CheckFailed, deadline, drag, launch, log, openSession, parkMouse, repo, Server, settle, setup,
+  arg, check, deadline, drag, launch, log, openSession, parkMouse, repo, runAndExit, Server, settle, setup,
 } from '../tests/e2e/support.mjs';
 
 const env = setup('screenshots', ' [--out DIR]');
@@ -142,18 +142,4 @@ async function main() {
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 }
 
-let status = 0;
-try {
-  await main();
-  log('done');
-} catch (err) {
-  status = 1;
-  console.error(`[screenshots] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
-  console.error(`--- server log (tail) ---\n${server.tail()}`);
-} finally {
-  if (browser) await browser.close().catch(() => {});
-  await server.stop();
-  server.cleanup();
-  clear();
-}
-process.exit(status);
+await runAndExit(main, { server, browser: () => browser, cancel: clear, label: 'screenshots', passed: () => 'done' });

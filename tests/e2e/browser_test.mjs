@@ -28,7 +28,7 @@
 // SCULPT_E2E_REQUIRED=1 (CI), which makes that 2.
 
 import {
-  CheckFailed, check, deadline, difference, drag, elapsed, flag, launch, log, parkMouse, pixels, Server, settle, setup, stats, waitFor,
+  check, deadline, difference, drag, elapsed, flag, launch, log, parkMouse, pixels, runAndExit, Server, settle, setup, stats, waitFor,
 } from './support.mjs';
 
 const TOTAL_TIMEOUT_MS = 200_000;
@@ -173,18 +173,4 @@ async function main() {
   check(finalExit === 0, `the restarted server stopped cleanly too (exit ${finalExit})`);
 }
 
-let status = 0;
-try {
-  await main();
-  log(`PASS in ${elapsed().toFixed(1)} s`);
-} catch (err) {
-  status = 1;
-  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
-  if (server.log) console.error(`--- server log (tail) ---\n${server.tail()}`);
-} finally {
-  if (browser) await browser.close().catch(() => {});
-  await server.stop();
-  server.cleanup();
-  cancelDeadline();
-}
-process.exit(status);
+await runAndExit(main, { server, browser: () => browser, cancel: cancelDeadline, passed: () => `PASS in ${elapsed().toFixed(1)} s` });

@@ -24,7 +24,7 @@
 // Exit status as browser_test.mjs (0, 1 failed, 2 usage, 77 skipped).
 
 import {
-  arg, CheckFailed, check, deadline, drag, elapsed, joined, launch, log, parkMouse, Server, settle, setup,
+  arg, check, deadline, drag, elapsed, joined, launch, log, parkMouse, runAndExit, Server, settle, setup,
 } from './support.mjs';
 
 // note: about 90 s on the shared machine, twice that when it is busiest (load 15 on 2 cores)
@@ -133,18 +133,4 @@ async function main() {
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 }
 
-let status = 0;
-try {
-  await main();
-  log(`PASS in ${elapsed().toFixed(1)} s`);
-} catch (err) {
-  status = 1;
-  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
-  if (server.log) console.error(`--- server log (tail) ---\n${server.tail()}`);
-} finally {
-  if (browser) await browser.close().catch(() => {});
-  await server.stop();
-  server.cleanup();
-  cancelDeadline();
-}
-process.exit(status);
+await runAndExit(main, { server, browser: () => browser, cancel: cancelDeadline, passed: () => `PASS in ${elapsed().toFixed(1)} s` });

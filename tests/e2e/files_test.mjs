@@ -20,7 +20,7 @@ import { createRequire } from 'node:module';
 import { join } from 'node:path';
 import { pathToFileURL } from 'node:url';
 import {
-  check, CheckFailed, deadline, drag, joined, joinSession, launch, log, parkMouse, repo, Server, settle, setup,
+  check, CheckFailed, deadline, drag, joined, joinSession, launch, log, parkMouse, repo, runAndExit, Server, settle, setup,
 } from './support.mjs';
 
 const env = setup('files_test');
@@ -159,18 +159,4 @@ async function main() {
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 }
 
-let status = 0;
-try {
-  await main();
-  log('PASS');
-} catch (err) {
-  status = 1;
-  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
-  console.error(`--- server log (tail) ---\n${server.tail()}`);
-} finally {
-  if (browser) await browser.close().catch(() => {});
-  await server.stop();
-  server.cleanup();
-  clear();
-}
-process.exit(status);
+await runAndExit(main, { server, browser: () => browser, cancel: clear });

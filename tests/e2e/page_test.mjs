@@ -17,8 +17,7 @@
 
 import { resolve } from 'node:path';
 import {
-  arg, check, CheckFailed, deadline, difference, drag, joined, launch, log, modelOnScreen, openSession, parkMouse,
-  pixels, Server, settle, setup, waitFor,
+  arg, check, deadline, difference, drag, joined, launch, log, modelOnScreen, openSession, parkMouse, pixels, runAndExit, Server, settle, setup, waitFor,
 } from './support.mjs';
 
 const env = setup('page_test', ' [--screenshot PREFIX]');
@@ -188,18 +187,4 @@ async function main() {
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 }
 
-let status = 0;
-try {
-  await main();
-  log('PASS');
-} catch (err) {
-  status = 1;
-  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
-  console.error(`--- server log (tail) ---\n${server.tail()}`);
-} finally {
-  if (browser) await browser.close().catch(() => {});
-  await server.stop();
-  server.cleanup();
-  clear();
-}
-process.exit(status);
+await runAndExit(main, { server, browser: () => browser, cancel: clear });

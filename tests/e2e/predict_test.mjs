@@ -22,8 +22,7 @@
 
 import net from 'node:net';
 import {
-  CheckFailed, check, deadline, difference, elapsed, joined, launch, log, modelOnScreen, parkMouse, pixels, Server,
-  settle, setup, stats, waitFor,
+  check, deadline, difference, elapsed, joined, launch, log, modelOnScreen, parkMouse, pixels, runAndExit, Server, settle, setup, stats, waitFor,
 } from './support.mjs';
 
 // note: about 110 s on the shared machine, twice that when it is busiest (load 15 on 2 cores)
@@ -250,19 +249,7 @@ async function main() {
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 }
 
-let status = 0;
-try {
-  await main();
-  log(`PASS in ${elapsed().toFixed(1)} s`);
-} catch (err) {
-  status = 1;
-  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
-  if (server.log) console.error(`--- server log (tail) ---\n${server.tail()}`);
-} finally {
-  if (browser) await browser.close().catch(() => {});
-  if (proxy) proxy.close();
-  await server.stop();
-  server.cleanup();
-  cancelDeadline();
-}
-process.exit(status);
+await runAndExit(main, {
+  server, browser: () => browser, cancel: cancelDeadline, passed: () => `PASS in ${elapsed().toFixed(1)} s`,
+  cleanup: () => { if (proxy) proxy.close(); },
+});

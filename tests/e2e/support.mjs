@@ -193,6 +193,30 @@ export function deadline(ms, onExpire) {
   return () => clearTimeout(timer);
 }
 
+// Runs the script's `main` and exits: 0 when it returns (logging `passed()`), 1 when it throws
+// (the failure and the server's log tail). Whatever happens, first `cleanup`, the browser
+// (`browser()`, null before launch) closed, the server stopped and its files removed, and the
+// deadline cancelled.
+export async function runAndExit(main, { server, browser, cancel, cleanup = () => {}, label = 'e2e', passed = () => 'PASS', tailLines } = {}) {
+  let status = 0;
+  try {
+    await main();
+    log(passed());
+  } catch (err) {
+    status = 1;
+    console.error(`[${label}] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
+    if (server.log) console.error(`--- server log (tail) ---\n${server.tail(tailLines)}`);
+  } finally {
+    cleanup();
+    const b = browser();
+    if (b) await b.close().catch(() => {});
+    await server.stop();
+    server.cleanup();
+    cancel();
+  }
+  process.exit(status);
+}
+
 // --- page helpers -------------------------------------------------------------------
 export async function waitFor(page, fn, fnArg, what, timeout = 20_000) {
   try {

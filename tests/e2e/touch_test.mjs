@@ -13,7 +13,7 @@
 // Every wait is bounded; exit 0 pass, 1 fail, 2 usage, 77 skipped (support.mjs).
 
 import {
-  check, CheckFailed, deadline, launch, log, modelOnScreen, openSession, Server, settle, setup,
+  check, deadline, launch, log, modelOnScreen, openSession, runAndExit, Server, settle, setup,
 } from './support.mjs';
 
 const env = setup('touch_test');
@@ -98,18 +98,4 @@ async function main() {
   await phone(base, info);
 }
 
-let status = 0;
-try {
-  await main();
-  log('PASS');
-} catch (err) {
-  status = 1;
-  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
-  console.error(`--- server log (tail) ---\n${server.tail()}`);
-} finally {
-  if (browser) await browser.close().catch(() => {});
-  await server.stop();
-  server.cleanup();
-  clear();
-}
-process.exit(status);
+await runAndExit(main, { server, browser: () => browser, cancel: clear });

@@ -17,7 +17,7 @@
 // 2 usage, 77 skipped (support.mjs).
 
 import {
-  check, CheckFailed, deadline, drag, joined, launch, log, parkMouse, Server, settle, setup, stats, waitFor,
+  check, deadline, drag, joined, launch, log, parkMouse, runAndExit, Server, settle, setup, stats, waitFor,
 } from './support.mjs';
 
 const env = setup('undo_test');
@@ -137,18 +137,4 @@ async function main() {
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 }
 
-let status = 0;
-try {
-  await main();
-  log('PASS');
-} catch (err) {
-  status = 1;
-  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
-  console.error(`--- server log (tail) ---\n${server.tail(60)}`);
-} finally {
-  if (browser) await browser.close().catch(() => {});
-  await server.stop();
-  server.cleanup();
-  clear();
-}
-process.exit(status);
+await runAndExit(main, { server, browser: () => browser, cancel: clear, tailLines: 60 });

@@ -12,8 +12,7 @@
 // Every wait is bounded; exit 0 pass, 1 fail, 2 usage, 77 skipped (support.mjs).
 
 import {
-  check, CheckFailed, deadline, drag, launch, log, modelOnScreen, openSession, parkMouse,
-  Server, settle, setup, waitFor,
+  check, deadline, drag, launch, log, modelOnScreen, openSession, parkMouse, runAndExit, Server, settle, setup, waitFor,
 } from './support.mjs';
 
 const env = setup('words_test');
@@ -99,19 +98,8 @@ async function main() {
   check(errors.length === 0, `no page errors${errors.length ? `: ${errors.join('; ')}` : ''}`);
 }
 
-let status = 0;
-try {
-  await main();
-  log('PASS');
-} catch (err) {
-  status = 1;
-  console.error(`[e2e] FAIL: ${err instanceof CheckFailed ? err.message : err.stack || err}`);
-  console.error(`--- server log (tail) ---\n${server.tail()}`);
-} finally {
-  if (browser) await browser.close().catch(() => {});
-  if (server.process) server.process.kill('SIGCONT');
-  await server.stop();
-  server.cleanup();
-  clear();
-}
-process.exit(status);
+// note: a server stopped by SIGSTOP (the stall case) is woken first, so it can stop
+await runAndExit(main, {
+  server, browser: () => browser, cancel: clear,
+  cleanup: () => { if (server.process) server.process.kill('SIGCONT'); },
+});
